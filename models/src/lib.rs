@@ -1,0 +1,9 @@
+//! agvnav core: the navigation method of the paper and the AGV plant model, as plain Rust over plain data.
+//!
+//! Nothing in this crate does I/O, reads a clock, or knows of MAVLink, FMI or tokio: time comes in
+//! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
+#![deny(missing_docs)]
+
+pub mod geom;
+pub mod grid;
+pub mod rng;
