@@ -181,3 +181,93 @@ mod tests {
         assert!(map.is_blocked_at(5.0, 5.0));
     }
 }
+
+/// An axis-aligned rectangle of cells in the navigator's global cell coordinates.
+///
+/// Global cell (ix, iy) covers x ∈ [ix·s, (ix+1)·s), y ∈ [iy·s, (iy+1)·s). Grids laid over a
+/// `CellRect` are row-major with row 0 at the bottom: index = (iy − iy0)·width + (ix − ix0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CellRect {
+    /// Column of the left edge.
+    pub ix0: i64,
+    /// Row of the bottom edge.
+    pub iy0: i64,
+    /// Number of columns.
+    pub width: usize,
+    /// Number of rows.
+    pub height: usize,
+}
+
+impl CellRect {
+    /// Number of cells.
+    pub fn n_cells(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// True when global cell (ix, iy) lies inside.
+    #[inline]
+    pub fn contains(&self, ix: i64, iy: i64) -> bool {
+        ix >= self.ix0
+            && iy >= self.iy0
+            && ix < self.ix0 + self.width as i64
+            && iy < self.iy0 + self.height as i64
+    }
+
+    /// Flat index of global cell (ix, iy), or `None` outside.
+    #[inline]
+    pub fn idx(&self, ix: i64, iy: i64) -> Option<usize> {
+        self.contains(ix, iy)
+            .then(|| (iy - self.iy0) as usize * self.width + (ix - self.ix0) as usize)
+    }
+
+    /// Global cell of a flat index.
+    #[inline]
+    pub fn cell(&self, idx: usize) -> (i64, i64) {
+        (
+            self.ix0 + (idx % self.width) as i64,
+            self.iy0 + (idx / self.width) as i64,
+        )
+    }
+
+    /// True when the flat index lies on the rectangle's border.
+    pub fn on_border(&self, idx: usize) -> bool {
+        let (c, r) = (idx % self.width, idx / self.width);
+        c == 0 || r == 0 || c + 1 == self.width || r + 1 == self.height
+    }
+
+    /// The smallest rectangle containing both.
+    pub fn union(&self, other: &CellRect) -> CellRect {
+        let ix0 = self.ix0.min(other.ix0);
+        let iy0 = self.iy0.min(other.iy0);
+        let ix1 = (self.ix0 + self.width as i64).max(other.ix0 + other.width as i64);
+        let iy1 = (self.iy0 + self.height as i64).max(other.iy0 + other.height as i64);
+        CellRect {
+            ix0,
+            iy0,
+            width: (ix1 - ix0) as usize,
+            height: (iy1 - iy0) as usize,
+        }
+    }
+
+    /// The rectangle grown by `margin` cells on every side.
+    pub fn grown(&self, margin: usize) -> CellRect {
+        CellRect {
+            ix0: self.ix0 - margin as i64,
+            iy0: self.iy0 - margin as i64,
+            width: self.width + 2 * margin,
+            height: self.height + 2 * margin,
+        }
+    }
+}
+
+/// The global cell that contains world point (x, y) for cell size `s`.
+#[inline]
+pub fn cell_of_point(x: f64, y: f64, s: f64) -> (i64, i64) {
+    ((x / s).floor() as i64, (y / s).floor() as i64)
+}
+
+/// The world position of the centre of global cell (ix, iy) for cell size `s`.
+#[inline]
+pub fn cell_center(ix: i64, iy: i64, s: f64) -> (f64, f64) {
+    ((ix as f64 + 0.5) * s, (iy as f64 + 0.5) * s)
+}

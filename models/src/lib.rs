@@ -6,4 +6,7 @@
 
 pub mod geom;
 pub mod grid;
+pub mod heading;
+pub mod odometry;
 pub mod rng;
+pub mod window;
