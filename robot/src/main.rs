@@ -1,1 +1,63 @@
-fn main() {}
+//! `robot`: plan on a known map, simulate the AGV in a world, print the configuration.
+
+mod maps;
+mod plan;
+mod plot;
+mod sim;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use models::config::Config;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// agvnav's robot binary.
+#[derive(Parser, Debug)]
+#[command(name = "robot", version, about = "agvnav: navigation of a differential-drive AGV in unknown places")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Plan on a known map (the paper's section 3) and print the path length and cost.
+    Plan(plan::PlanArgs),
+    /// Run the robot in a simulated world until it reaches the goal, is trapped or collides.
+    Sim(sim::SimArgs),
+    /// Print the effective configuration as TOML (the defaults when no file is given).
+    Config {
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+/// Reads and checks a configuration file, or the defaults.
+pub fn load_config(path: Option<&Path>) -> Result<Config> {
+    let Some(path) = path else {
+        return Ok(Config::default());
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read configuration file {}", path.display()))?;
+    Config::from_toml(&text).with_context(|| format!("in configuration file {}", path.display()))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Plan(args) => plan::run(&args),
+        Command::Sim(args) => sim::run(&args),
+        Command::Config { config } => load_config(config.as_deref()).map(|c| {
+            print!("{}", c.to_toml());
+            ExitCode::SUCCESS
+        }),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

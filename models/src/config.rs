@@ -1,0 +1,275 @@
+//! The navigator's configuration: one TOML document, every key with a documented default.
+//!
+//! Unknown keys are rejected with their name (serde `deny_unknown_fields` on every section), and
+//! [`Config::validate`] names the first bad value. `robot config` prints [`Config::to_toml`].
+
+use crate::costmap::CostParams;
+use crate::fuzzy::FuzzyConfig;
+use crate::heading::HeadingParams;
+use crate::occupancy::OccupancyParams;
+use crate::window::WindowParams;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+
+/// An error in a configuration document.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML did not parse or did not fit the schema (unknown key, wrong type).
+    #[error("{0}")]
+    Parse(String),
+    /// A value is out of its range; the text names the key.
+    #[error("invalid configuration: {0}")]
+    Invalid(String),
+}
+
+/// Which planner drives the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerKind {
+    /// The paper's method inside the moving window, plus planning over the whole known map when
+    /// the window is caught in a cul-de-sac.
+    #[default]
+    Fallback,
+    /// The paper's method as published: the moving window only.
+    Paper,
+}
+
+/// Geometry and limits of the robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotParams {
+    /// Distance between the wheels' contact points, in metres (default 0.4).
+    pub wheel_base: f64,
+    /// Radius of the disc that holds the robot, in metres (default 0.2).
+    pub radius: f64,
+    /// Largest wheel rim speed, forward or backward, in m/s (default 0.5).
+    pub max_wheel_speed: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        RobotParams {
+            wheel_base: 0.4,
+            radius: 0.2,
+            max_wheel_speed: 0.5,
+        }
+    }
+}
+
+/// Where one sonar sits on the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SonarMount {
+    /// Beam axis, counter-clockwise from the robot's x axis, in radians.
+    pub angle: f64,
+    /// Position in the robot frame (x forward), in metres.
+    pub x: f64,
+    /// Position in the robot frame (y left), in metres.
+    pub y: f64,
+}
+
+/// The sonar ring: beam shape, ranges and the mounting of each sonar (index = sonar id).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SonarParams {
+    /// Full beam width, in radians (default 0.26, about 15°).
+    pub fov: f64,
+    /// Shortest range a sonar reports, in metres (default 0.05).
+    pub min_range: f64,
+    /// Longest range; a reading at or beyond it means no echo, in metres (default 3.0).
+    pub max_range: f64,
+    /// One entry per sonar (default: 16 evenly spaced on the rim, sonar 0 facing forward).
+    pub mounts: Vec<SonarMount>,
+}
+
+impl SonarParams {
+    /// `n` sonars evenly spaced on a circle of `radius`, sonar 0 facing forward.
+    pub fn ring(n: usize, radius: f64) -> Vec<SonarMount> {
+        (0..n)
+            .map(|k| {
+                let angle = TAU * k as f64 / n as f64;
+                let angle = crate::geom::wrap_angle(angle);
+                SonarMount {
+                    angle,
+                    x: radius * angle.cos(),
+                    y: radius * angle.sin(),
+                }
+            })
+            .collect()
+    }
+}
+
+impl Default for SonarParams {
+    fn default() -> Self {
+        SonarParams {
+            fov: 0.26,
+            min_range: 0.05,
+            max_range: 3.0,
+            mounts: SonarParams::ring(16, 0.2),
+        }
+    }
+}
+
+/// When a goal counts as reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalParams {
+    /// Distance from the goal within which it is reached, in metres (default 0.2).
+    pub tolerance: f64,
+}
+
+impl Default for GoalParams {
+    fn default() -> Self {
+        GoalParams { tolerance: 0.2 }
+    }
+}
+
+/// Trap detection and the whole-map fallback.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrapParams {
+    /// Time without progress after which the robot is trapped, in seconds (default 30).
+    pub no_progress_time: f64,
+    /// Progress is a gain of at least this much, in metres (default 0.3).
+    pub progress_distance: f64,
+    /// How long the goal's cell must be seen as an obstacle before the goal counts as blocked,
+    /// in seconds (default 1).
+    pub goal_blocked_time: f64,
+    /// Time without progress after which the default planner plans over the whole known map,
+    /// in seconds (default 3).
+    pub stall_time: f64,
+    /// Period of whole-map planning (and of the enclosed-goal check), in seconds (default 0.5).
+    pub replan_period: f64,
+    /// Free cells kept around the known map when planning over it (default 3).
+    pub plan_margin: usize,
+}
+
+impl Default for TrapParams {
+    fn default() -> Self {
+        TrapParams {
+            no_progress_time: 30.0,
+            progress_distance: 0.3,
+            goal_blocked_time: 1.0,
+            stall_time: 3.0,
+            replan_period: 0.5,
+            plan_margin: 3,
+        }
+    }
+}
+
+/// The two fuzzy controllers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FuzzyParams {
+    /// Heading: φ and the previous Δω give Δω (Table I).
+    pub heading: FuzzyConfig,
+    /// Average speed: φ and the previous speed give the speed (Table II).
+    pub speed: FuzzyConfig,
+}
+
+impl Default for FuzzyParams {
+    fn default() -> Self {
+        FuzzyParams {
+            heading: FuzzyConfig::default_heading(),
+            speed: FuzzyConfig::default_speed(),
+        }
+    }
+}
+
+/// The whole configuration of a navigator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// `fallback` (default) or `paper`.
+    pub planner: PlannerKind,
+    /// Robot geometry and limits.
+    pub robot: RobotParams,
+    /// The sonar ring.
+    pub sonar: SonarParams,
+    /// Map memory (occupancy grid) built from the sonar.
+    pub grid: OccupancyParams,
+    /// Cost map: transition cost, Gaussian bells, inflation.
+    pub cost: CostParams,
+    /// The moving window.
+    pub window: WindowParams,
+    /// The 180° arc scan.
+    pub heading: HeadingParams,
+    /// The fuzzy controllers.
+    pub fuzzy: FuzzyParams,
+    /// Goal tolerance.
+    pub goal: GoalParams,
+    /// Trap detection and fallback planning.
+    pub traps: TrapParams,
+}
+
+fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid(format!("{name} must be positive (got {v})")))
+    }
+}
+
+impl Config {
+    /// Parses a TOML document; keys not given keep their defaults.
+    pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The configuration as a TOML document.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print configuration: {e}\n"))
+    }
+
+    /// Checks every value; the error names the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let inv = ConfigError::Invalid;
+        positive("robot.wheel_base", self.robot.wheel_base)?;
+        positive("robot.radius", self.robot.radius)?;
+        positive("robot.max_wheel_speed", self.robot.max_wheel_speed)?;
+        positive("sonar.fov", self.sonar.fov)?;
+        positive("sonar.max_range", self.sonar.max_range)?;
+        if !(self.sonar.min_range.is_finite()
+            && self.sonar.min_range >= 0.0
+            && self.sonar.min_range < self.sonar.max_range)
+        {
+            return Err(inv(format!(
+                "sonar.min_range must be in [0, sonar.max_range) (got {})",
+                self.sonar.min_range
+            )));
+        }
+        if self.sonar.mounts.len() > 64 {
+            return Err(inv(format!(
+                "sonar.mounts holds at most 64 sonars (got {})",
+                self.sonar.mounts.len()
+            )));
+        }
+        for (i, m) in self.sonar.mounts.iter().enumerate() {
+            if !(m.angle.is_finite() && m.x.is_finite() && m.y.is_finite()) {
+                return Err(inv(format!("sonar.mounts[{i}] has a non-finite value")));
+            }
+        }
+        positive("goal.tolerance", self.goal.tolerance)?;
+        let t = &self.traps;
+        positive("traps.no_progress_time", t.no_progress_time)?;
+        positive("traps.progress_distance", t.progress_distance)?;
+        positive("traps.goal_blocked_time", t.goal_blocked_time)?;
+        positive("traps.stall_time", t.stall_time)?;
+        positive("traps.replan_period", t.replan_period)?;
+        self.grid.validate().map_err(|e| inv(e.to_string()))?;
+        self.cost.validate().map_err(|e| inv(e.to_string()))?;
+        self.window.validate().map_err(inv)?;
+        self.heading.validate().map_err(inv)?;
+        self.fuzzy
+            .heading
+            .validate()
+            .map_err(|e| inv(format!("fuzzy.heading: {e}")))?;
+        self.fuzzy
+            .speed
+            .validate()
+            .map_err(|e| inv(format!("fuzzy.speed: {e}")))?;
+        Ok(())
+    }
+}

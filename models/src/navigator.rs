@@ -1,0 +1,602 @@
+//! The navigator: the paper's method end to end, from sonar ranges and a pose to wheel speeds.
+//!
+//! One [`Navigator::step`] does, in order:
+//! 1. integrates every valid sonar reading into the occupancy grid (map memory);
+//! 2. checks the goal: reached, blocked (its cell seen as an obstacle for a while), enclosed (no
+//!    path over the whole known map, unknown cells free), or no progress for too long;
+//! 3. lays the moving window around the robot, draws the cost map in it (Gaussian bells, MAX
+//!    combination, inflation by the robot radius), computes VA from the robot's cell, picks the
+//!    local goal (window rule, or the whole-map path in fallback mode), computes VB from it;
+//! 4. scans V = VA + VB on the 180° arc ahead for φ;
+//! 5. runs the two fuzzy controllers (φ and their previous outputs) and mixes
+//!    left = speed − Δω, right = speed + Δω, limited to ±max_wheel_speed keeping the turn.
+//!
+//! The default planner enters fallback mode when no window cell on the local-goal rule can be
+//! reached, or after `traps.stall_time` without progress: from then on a potential from the goal
+//! over the whole known map (replanned every `traps.replan_period`) tells the window which of its
+//! reachable cells lies nearest to the goal along a path, and that cell is the local goal. With
+//! `planner = "paper"` the window alone decides and a cul-de-sac ends as trapped (no progress).
+//!
+//! **Invariant:** the same sequence of inputs gives the same outputs, bit for bit. No clock, no
+//! randomness, no iteration over hashed containers; scratch buffers never carry information from
+//! one step to the next.
+
+use crate::config::{Config, ConfigError, PlannerKind};
+use crate::costmap::CostKernel;
+use crate::dijkstra::{CostGrid, Dijkstra};
+use crate::fuzzy::FuzzyController;
+use crate::geom::{wrap_angle, Pose};
+use crate::grid::{cell_center, cell_of_point, CellRect};
+use crate::heading::min_potential_direction;
+use crate::occupancy::{OccupancyGrid, SonarReading};
+use crate::window::{local_goal, window_rect, Facing};
+use serde::{Deserialize, Serialize};
+
+/// Why the navigator gave up on a goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TrapReason {
+    /// The goal's cell is an obstacle.
+    GoalBlocked,
+    /// No path leads to the goal over the whole known map (unknown cells counted free).
+    GoalEnclosed,
+    /// The robot came no nearer the goal for `traps.no_progress_time`.
+    NoProgress,
+}
+
+impl TrapReason {
+    /// A short lowercase description.
+    pub fn describe(self) -> &'static str {
+        match self {
+            TrapReason::GoalBlocked => "goal inside an obstacle",
+            TrapReason::GoalEnclosed => "goal enclosed: no path over the known map",
+            TrapReason::NoProgress => "no progress toward the goal",
+        }
+    }
+}
+
+/// What the navigator is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NavState {
+    /// No valid goal: the wheels are stopped.
+    Idle,
+    /// Driving toward the goal.
+    Navigating,
+    /// Within the goal tolerance: the wheels are stopped until the goal changes.
+    Reached,
+    /// Gave up: the wheels are stopped until the goal changes.
+    Trapped(TrapReason),
+}
+
+/// One step's inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct NavInputs<'a> {
+    /// The pose the robot believes (dead reckoning), world frame.
+    pub pose: Pose,
+    /// The global goal, world frame; `None` = no goal.
+    pub goal: Option<(f64, f64)>,
+    /// Sonar ranges in metres, index = sonar id; missing entries count as no reading.
+    pub ranges: &'a [f64],
+}
+
+/// One step's outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NavOutputs {
+    /// Left wheel rim speed command, m/s.
+    pub left: f64,
+    /// Right wheel rim speed command, m/s.
+    pub right: f64,
+    /// Direction of minimum potential relative to the robot axis, rad (0 when not driving).
+    pub phi: f64,
+    /// Output of the heading controller, m/s.
+    pub delta_omega: f64,
+    /// Output of the speed controller, m/s.
+    pub speed: f64,
+    /// The local goal (cell centre), when one was chosen this step.
+    pub local_goal: Option<(f64, f64)>,
+    /// The state after this step.
+    pub state: NavState,
+    /// Whole-map fallback planning is active.
+    pub fallback: bool,
+    /// Readings ignored this step (NaN, infinite, negative, below the minimum range).
+    pub invalid_readings: u32,
+    /// Sonars whose first invalid reading came this step (bit i = sonar i): report these once.
+    pub newly_invalid: u64,
+    /// The pose input was not finite: the wheels are stopped and nothing else was done.
+    pub invalid_pose: bool,
+}
+
+impl NavOutputs {
+    fn stopped(state: NavState) -> Self {
+        NavOutputs {
+            left: 0.0,
+            right: 0.0,
+            phi: 0.0,
+            delta_omega: 0.0,
+            speed: 0.0,
+            local_goal: None,
+            state,
+            fallback: false,
+            invalid_readings: 0,
+            newly_invalid: 0,
+            invalid_pose: false,
+        }
+    }
+}
+
+/// The whole-map plan of fallback mode: a potential from the goal over `rect`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct GlobalPlan {
+    rect: CellRect,
+    potential: Vec<f64>,
+}
+
+/// Everything that carries from one step to the next, apart from the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Memory {
+    time: f64,
+    goal: Option<(f64, f64)>,
+    state: NavState,
+    prev_delta_omega: f64,
+    prev_speed: f64,
+    facing: Option<Facing>,
+    /// Best progress measure so far and when it was reached.
+    best_progress: f64,
+    best_progress_time: f64,
+    goal_blocked_since: Option<f64>,
+    enclosed_since: Option<f64>,
+    fallback: bool,
+    plan: Option<GlobalPlan>,
+    last_plan_time: f64,
+    invalid_seen: u64,
+}
+
+impl Memory {
+    fn new() -> Self {
+        Memory {
+            time: 0.0,
+            goal: None,
+            state: NavState::Idle,
+            prev_delta_omega: 0.0,
+            prev_speed: 0.0,
+            facing: None,
+            best_progress: f64::INFINITY,
+            best_progress_time: 0.0,
+            goal_blocked_since: None,
+            enclosed_since: None,
+            fallback: false,
+            plan: None,
+            last_plan_time: f64::NEG_INFINITY,
+            invalid_seen: 0,
+        }
+    }
+}
+
+/// Buffers reused from step to step; they hold nothing between steps.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    dijkstra: Dijkstra,
+    costs: Vec<f64>,
+    grid: CostGrid,
+    va: Vec<f64>,
+    vb: Vec<f64>,
+    v: Vec<f64>,
+    border: Vec<usize>,
+}
+
+/// A navigator's complete state as plain data: restoring it continues bit for bit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NavSnapshot {
+    /// Format version of this snapshot.
+    pub version: u32,
+    config: Config,
+    map: OccupancyGrid,
+    memory: Memory,
+}
+
+/// The current snapshot format version.
+pub const SNAPSHOT_VERSION: u32 = 1;
+
+/// The navigator: built once from a [`Config`], then stepped.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    config: Config,
+    heading_ctl: FuzzyController,
+    speed_ctl: FuzzyController,
+    kernel: CostKernel,
+    map: OccupancyGrid,
+    mem: Memory,
+    scratch: Scratch,
+}
+
+impl Navigator {
+    /// A navigator for `config` with an empty map and no goal.
+    pub fn new(config: Config) -> Result<Navigator, ConfigError> {
+        config.validate()?;
+        let inv = |e: String| ConfigError::Invalid(e);
+        let heading_ctl = FuzzyController::new(&config.fuzzy.heading)
+            .map_err(|e| inv(format!("fuzzy.heading: {e}")))?;
+        let speed_ctl = FuzzyController::new(&config.fuzzy.speed)
+            .map_err(|e| inv(format!("fuzzy.speed: {e}")))?;
+        let kernel = CostKernel::new(&config.cost_params(), config.grid.cell_size)
+            .map_err(|e| inv(e.to_string()))?;
+        let map = OccupancyGrid::new(config.grid.clone()).map_err(|e| inv(e.to_string()))?;
+        Ok(Navigator {
+            config,
+            heading_ctl,
+            speed_ctl,
+            kernel,
+            map,
+            mem: Memory::new(),
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// The configuration it was built from.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The map memory.
+    pub fn map(&self) -> &OccupancyGrid {
+        &self.map
+    }
+
+    /// The current state.
+    pub fn state(&self) -> NavState {
+        self.mem.state
+    }
+
+    /// Simulated time accumulated from the `dt` of every step, in seconds.
+    pub fn time(&self) -> f64 {
+        self.mem.time
+    }
+
+    /// The complete state as plain data.
+    pub fn snapshot(&self) -> NavSnapshot {
+        NavSnapshot {
+            version: SNAPSHOT_VERSION,
+            config: self.config.clone(),
+            map: self.map.clone(),
+            memory: self.mem.clone(),
+        }
+    }
+
+    /// A navigator that continues exactly where `snap` was taken.
+    pub fn restore(snap: NavSnapshot) -> Result<Navigator, ConfigError> {
+        if snap.version != SNAPSHOT_VERSION {
+            return Err(ConfigError::Invalid(format!(
+                "snapshot version {} is not supported (expected {SNAPSHOT_VERSION})",
+                snap.version
+            )));
+        }
+        let mut nav = Navigator::new(snap.config)?;
+        if snap.map.params() != nav.map.params() {
+            return Err(ConfigError::Invalid(
+                "snapshot map parameters differ from its configuration".into(),
+            ));
+        }
+        nav.map = snap.map;
+        nav.mem = snap.memory;
+        Ok(nav)
+    }
+
+    /// Forgets the map and the goal: as new.
+    pub fn reset(&mut self) {
+        if let Ok(map) = OccupancyGrid::new(self.config.grid.clone()) {
+            self.map = map;
+        }
+        self.mem = Memory::new();
+    }
+
+    /// One control step of `dt` seconds.
+    pub fn step(&mut self, inp: &NavInputs<'_>, dt: f64) -> NavOutputs {
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
+        self.mem.time += dt;
+        if !inp.pose.is_finite() {
+            // Unsure where we are: stop, touch nothing.
+            self.mem.prev_speed = 0.0;
+            self.mem.prev_delta_omega = 0.0;
+            let mut out = NavOutputs::stopped(self.mem.state);
+            out.invalid_pose = true;
+            return out;
+        }
+        let pose = Pose {
+            theta: wrap_angle(inp.pose.theta),
+            ..inp.pose
+        };
+        let (invalid, newly) = self.integrate_sonar(&pose, inp.ranges);
+        let mut out = self.navigate(&pose, inp.goal);
+        out.invalid_readings = invalid;
+        out.newly_invalid = newly;
+        out.fallback = self.mem.fallback;
+        out
+    }
+
+    fn integrate_sonar(&mut self, pose: &Pose, ranges: &[f64]) -> (u32, u64) {
+        let sp = &self.config.sonar;
+        let (mut invalid, mut newly) = (0u32, 0u64);
+        for (i, m) in sp.mounts.iter().enumerate() {
+            let Some(&range) = ranges.get(i) else {
+                continue;
+            };
+            let (ox, oy) = pose.transform_point(m.x, m.y);
+            let reading = SonarReading {
+                origin_x: ox,
+                origin_y: oy,
+                direction: pose.theta + m.angle,
+                fov: sp.fov,
+                range,
+                min_range: sp.min_range,
+                max_range: sp.max_range,
+            };
+            if self.map.integrate(&reading).is_err() {
+                invalid += 1;
+                let bit = 1u64 << i;
+                if self.mem.invalid_seen & bit == 0 {
+                    self.mem.invalid_seen |= bit;
+                    newly |= bit;
+                }
+            }
+        }
+        (invalid, newly)
+    }
+
+    fn stop(&mut self, state: NavState) -> NavOutputs {
+        self.mem.state = state;
+        self.mem.prev_speed = 0.0;
+        self.mem.prev_delta_omega = 0.0;
+        NavOutputs::stopped(state)
+    }
+
+    fn navigate(&mut self, pose: &Pose, goal: Option<(f64, f64)>) -> NavOutputs {
+        let goal = goal.filter(|g| g.0.is_finite() && g.1.is_finite());
+        let Some(goal) = goal else {
+            self.mem.goal = None;
+            return self.stop(NavState::Idle);
+        };
+        if self.mem.goal != Some(goal) {
+            self.new_goal(goal);
+        }
+        if matches!(self.mem.state, NavState::Reached | NavState::Trapped(_)) {
+            return self.stop(self.mem.state);
+        }
+        let dist = pose.distance_to(goal.0, goal.1);
+        if dist <= self.config.goal.tolerance {
+            return self.stop(NavState::Reached);
+        }
+        if let Some(reason) = self.check_traps(pose, goal, dist) {
+            return self.stop(NavState::Trapped(reason));
+        }
+        self.mem.state = NavState::Navigating;
+        match self.drive(pose, goal) {
+            Some(out) => out,
+            None => {
+                // Nowhere to go inside the window: stand still this step.
+                if self.config.planner == PlannerKind::Fallback && !self.mem.fallback {
+                    self.enter_fallback(pose, goal);
+                }
+                self.stop(NavState::Navigating)
+            }
+        }
+    }
+
+    fn new_goal(&mut self, goal: (f64, f64)) {
+        let m = &mut self.mem;
+        m.goal = Some(goal);
+        m.state = NavState::Navigating;
+        m.facing = None;
+        m.best_progress = f64::INFINITY;
+        m.best_progress_time = m.time;
+        m.goal_blocked_since = None;
+        m.enclosed_since = None;
+        m.fallback = false;
+        m.plan = None;
+        m.last_plan_time = f64::NEG_INFINITY;
+    }
+
+    fn enter_fallback(&mut self, pose: &Pose, goal: (f64, f64)) {
+        self.mem.fallback = true;
+        self.mem.best_progress = f64::INFINITY;
+        self.mem.best_progress_time = self.mem.time;
+        self.plan_whole_map(pose, goal);
+    }
+
+    /// Trap checks; `dist` is the straight distance to the goal.
+    fn check_traps(&mut self, pose: &Pose, goal: (f64, f64), dist: f64) -> Option<TrapReason> {
+        let t = self.config.traps.clone();
+        let now = self.mem.time;
+        let s = self.config.grid.cell_size;
+        // Goal inside an obstacle, persistently.
+        let (gx, gy) = cell_of_point(goal.0, goal.1, s);
+        if self.map.is_obstacle(gx, gy) {
+            let since = *self.mem.goal_blocked_since.get_or_insert(now);
+            if now - since >= t.goal_blocked_time {
+                return Some(TrapReason::GoalBlocked);
+            }
+        } else {
+            self.mem.goal_blocked_since = None;
+        }
+        // Whole-map planning: the enclosed-goal check for every planner, the path for fallback.
+        if now - self.mem.last_plan_time >= t.replan_period {
+            let reachable = self.plan_whole_map(pose, goal);
+            if reachable {
+                self.mem.enclosed_since = None;
+            } else {
+                let since = *self.mem.enclosed_since.get_or_insert(now);
+                if now - since >= t.goal_blocked_time {
+                    return Some(TrapReason::GoalEnclosed);
+                }
+            }
+        }
+        // Progress: straight distance, or path potential in fallback mode.
+        let measure = if self.mem.fallback {
+            self.plan_potential_at(pose.x, pose.y).unwrap_or(dist)
+        } else {
+            dist
+        };
+        if measure < self.mem.best_progress - t.progress_distance || !self.mem.best_progress.is_finite() {
+            self.mem.best_progress = measure;
+            self.mem.best_progress_time = now;
+        }
+        let stalled = now - self.mem.best_progress_time;
+        if stalled >= t.no_progress_time {
+            return Some(TrapReason::NoProgress);
+        }
+        if self.config.planner == PlannerKind::Fallback && !self.mem.fallback && stalled >= t.stall_time {
+            self.enter_fallback(pose, goal);
+        }
+        None
+    }
+
+    /// The whole-map plan's potential at a world point, scaled to metres.
+    fn plan_potential_at(&self, x: f64, y: f64) -> Option<f64> {
+        let plan = self.mem.plan.as_ref()?;
+        let s = self.config.grid.cell_size;
+        let (ix, iy) = cell_of_point(x, y, s);
+        let v = plan.potential[plan.rect.idx(ix, iy)?];
+        v.is_finite().then(|| v * s / self.config.cost.ck)
+    }
+
+    /// Plans from the goal over the known map; returns whether the robot's cell can be reached.
+    ///
+    /// The plan is kept in fallback mode (for the local goal) and dropped otherwise.
+    fn plan_whole_map(&mut self, pose: &Pose, goal: (f64, f64)) -> bool {
+        self.mem.last_plan_time = self.mem.time;
+        let s = self.config.grid.cell_size;
+        let robot = cell_of_point(pose.x, pose.y, s);
+        let goal_cell = cell_of_point(goal.0, goal.1, s);
+        let mut rect = CellRect { ix0: robot.0, iy0: robot.1, width: 1, height: 1 }
+            .union(&CellRect { ix0: goal_cell.0, iy0: goal_cell.1, width: 1, height: 1 });
+        if let Some(b) = self.map.bounds() {
+            rect = rect.union(&CellRect {
+                ix0: b.ix_min,
+                iy0: b.iy_min,
+                width: (b.ix_max - b.ix_min + 1) as usize,
+                height: (b.iy_max - b.iy_min + 1) as usize,
+            });
+        }
+        let rect = rect.grown(self.config.traps.plan_margin.max(1) + self.kernel.radius_cells() as usize);
+        let map = &self.map;
+        let sc = &mut self.scratch;
+        self.kernel.fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1)) else {
+            return false;
+        };
+        let ck = self.config.cost.ck;
+        // The robot's own cell and the goal's cell are ground nodes even inside the inflation
+        // (not inside an obstacle): the robot is there, and the goal counts within its tolerance.
+        for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
+            if !sc.costs[idx].is_finite() && !map.is_obstacle(ix, iy) {
+                sc.costs[idx] = ck;
+            }
+        }
+        if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
+            return false;
+        }
+        let mut potential = std::mem::take(&mut sc.vb);
+        let reached = sc
+            .dijkstra
+            .potential(&sc.grid, gi, &mut potential)
+            .map(|_| potential[ri].is_finite())
+            .unwrap_or(false);
+        if self.mem.fallback {
+            self.mem.plan = Some(GlobalPlan { rect, potential });
+        } else {
+            self.mem.plan = None;
+            self.scratch.vb = potential;
+        }
+        reached
+    }
+
+    /// The window step: costs, VA, local goal, VB, φ, fuzzy, wheels. `None` when no local goal
+    /// or direction can be found.
+    fn drive(&mut self, pose: &Pose, goal: (f64, f64)) -> Option<NavOutputs> {
+        let s = self.config.grid.cell_size;
+        let bearing = (goal.1 - pose.y).atan2(goal.0 - pose.x);
+        let facing = Facing::choose(self.mem.facing, bearing, self.config.window.facing_hysteresis);
+        self.mem.facing = Some(facing);
+        let robot = cell_of_point(pose.x, pose.y, s);
+        let rect = window_rect(robot, facing, &self.config.window);
+        let ri = rect.idx(robot.0, robot.1)?;
+        let map = &self.map;
+        let sc = &mut self.scratch;
+        self.kernel.fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        if !sc.costs[ri].is_finite() {
+            // The robot is inside an inflation (a close echo): let it leave through inflated cells
+            // at a high cost; obstacle cells stay impassable.
+            let escape = 10.0 * (self.config.cost.ck + self.config.cost.bell_amplitude);
+            for (idx, c) in sc.costs.iter_mut().enumerate() {
+                let (ix, iy) = rect.cell(idx);
+                if !c.is_finite() && !map.is_obstacle(ix, iy) {
+                    *c = escape;
+                }
+            }
+        }
+        sc.grid.reset(rect.width, rect.height, &sc.costs).ok()?;
+        sc.dijkstra.potential(&sc.grid, ri, &mut sc.va).ok()?;
+        let va = &sc.va;
+        let lg = match self.mem.plan.as_ref().filter(|_| self.mem.fallback) {
+            Some(plan) => {
+                let mut best: Option<(f64, usize)> = None;
+                for (idx, &a) in va.iter().enumerate() {
+                    if !a.is_finite() {
+                        continue;
+                    }
+                    let (ix, iy) = rect.cell(idx);
+                    let Some(pi) = plan.rect.idx(ix, iy) else { continue };
+                    let g = plan.potential[pi];
+                    if g.is_finite() && best.is_none_or(|(bg, _)| g < bg) {
+                        best = Some((g, idx));
+                    }
+                }
+                best.map(|(_, i)| i)
+            }
+            None => local_goal(
+                &rect,
+                (pose.x, pose.y),
+                goal,
+                s,
+                |i| va[i].is_finite(),
+                &mut sc.border,
+            ),
+        }?;
+        sc.dijkstra.potential(&sc.grid, lg, &mut sc.vb).ok()?;
+        sc.v.clear();
+        sc.v.extend(sc.va.iter().zip(&sc.vb).map(|(a, b)| a + b));
+        let (lix, liy) = rect.cell(lg);
+        let lgp = cell_center(lix, liy, s);
+        let goal_bearing = wrap_angle((lgp.1 - pose.y).atan2(lgp.0 - pose.x) - pose.theta);
+        let phi = if lg == ri {
+            goal_bearing.clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2)
+        } else {
+            min_potential_direction(pose, &sc.v, &rect, s, goal_bearing, &self.config.heading)?
+        };
+        let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
+        let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed);
+        self.mem.prev_delta_omega = dw;
+        self.mem.prev_speed = speed;
+        let (left, right) = mix(speed, dw, self.config.robot.max_wheel_speed);
+        Some(NavOutputs {
+            left,
+            right,
+            phi,
+            delta_omega: dw,
+            speed,
+            local_goal: Some(lgp),
+            state: NavState::Navigating,
+            fallback: self.mem.fallback,
+            invalid_readings: 0,
+            newly_invalid: 0,
+            invalid_pose: false,
+        })
+    }
+}
+
+/// left = speed − Δω, right = speed + Δω, limited to ±`max` keeping the turn: the average speed
+/// gives way first, then Δω itself is clamped to ±`max`.
+pub fn mix(speed: f64, delta_omega: f64, max: f64) -> (f64, f64) {
+    let dw = delta_omega.clamp(-max, max);
+    let room = max - dw.abs();
+    let v = speed.clamp(-room, room);
+    (v - dw, v + dw)
+}

@@ -1,0 +1,75 @@
+//! Reading map and world files from disk, with errors that name the file.
+
+use anyhow::{bail, Context, Result};
+use models::grid::KnownMap;
+use models::mapfile::{known_map_from_pgm, parse_map_yaml, parse_movingai_map};
+use models::plant::world::World;
+use std::path::Path;
+
+/// Loads a MovingAI `.map` (cells of `cell_size` m) or a map_server `.yaml` (with its image).
+pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "map" => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read map file {}", path.display()))?;
+            parse_movingai_map(&text, cell_size).with_context(|| format!("in map file {}", path.display()))
+        }
+        "yaml" | "yml" => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read map file {}", path.display()))?;
+            let yaml = parse_map_yaml(&text).with_context(|| format!("in map file {}", path.display()))?;
+            let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
+            let bytes = std::fs::read(&image)
+                .with_context(|| format!("cannot read map image {} (named by {})", image.display(), path.display()))?;
+            known_map_from_pgm(&bytes, &yaml).with_context(|| format!("in map image {}", image.display()))
+        }
+        _ => bail!(
+            "map file {} has an unknown type: expected a MovingAI .map or a map_server .yaml",
+            path.display()
+        ),
+    }
+}
+
+/// A world by built-in name, or from a file: a BARN arena (`*_arena.txt`), a MovingAI `.map` or a
+/// map_server `.yaml` (these two need `--start` and `--goal`).
+pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
+    if models::plant::world::BUILTIN_WORLDS.contains(&spec) {
+        return World::builtin(spec, seed).map_err(anyhow::Error::from);
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        bail!(
+            "world {spec:?} is neither a built-in world ({}) nor an existing file",
+            models::plant::world::BUILTIN_WORLDS.join(", ")
+        );
+    }
+    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world").to_string();
+    if spec.ends_with(".txt") {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read world file {}", path.display()))?;
+        return World::from_barn_arena(&name, &text).with_context(|| format!("in world file {}", path.display()));
+    }
+    let map = load_map(path, cell_size)?;
+    // Start and goal come from the command line; until then, the map's centre.
+    let (x0, y0, x1, y1) = map.extent();
+    let c = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    Ok(World {
+        name,
+        map,
+        start: models::geom::Pose::new(c.0, c.1, 0.0),
+        goal: c,
+        goal_radius: 0.2,
+        time_limit_s: 600.0,
+    })
+}
+
+/// Parses "X,Y" or "X,Y,THETA".
+pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let vals: Result<Vec<f64>, _> = parts.iter().map(|p| p.parse::<f64>()).collect();
+    match vals {
+        Ok(v) if v.iter().all(|x| x.is_finite()) => Ok(v),
+        _ => bail!("{what} {s:?} is not a list of numbers like 1.5,2.0"),
+    }
+}

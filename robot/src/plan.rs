@@ -1,0 +1,204 @@
+//! `robot plan`: known-map planning (the paper's section 3) and the MovingAI benchmark mode.
+
+use crate::maps::{load_map, parse_point};
+use crate::plot;
+use anyhow::{bail, Context, Result};
+use models::costmap::fill_costs_known_map;
+use models::dijkstra::{descend_path, path_length, CostGrid, Dijkstra};
+use models::grid::KnownMap;
+use models::mapfile::{parse_movingai_map, parse_scen};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `robot plan`.
+#[derive(clap::Args, Debug)]
+pub struct PlanArgs {
+    /// Map file: MovingAI .map or map_server .yaml.
+    #[arg(long)]
+    map: PathBuf,
+    /// Start position X,Y in metres (world frame).
+    #[arg(long)]
+    start: Option<String>,
+    /// Goal position X,Y in metres (world frame).
+    #[arg(long)]
+    goal: Option<String>,
+    /// MovingAI scenario file: plan every row and print CSV.
+    #[arg(long)]
+    scen: Option<PathBuf>,
+    /// Octile costs (1 per straight move, √2 per diagonal, no bells); required with --scen.
+    #[arg(long)]
+    octile: bool,
+    /// Cell size in metres for MovingAI maps.
+    #[arg(long, default_value_t = 0.2)]
+    cell_size: f64,
+    /// Configuration file (cost map parameters and robot radius).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Write the cost map, the potential surface and its contour lines with the path here.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+/// Runs `robot plan`.
+pub fn run(args: &PlanArgs) -> Result<ExitCode> {
+    if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
+        bail!("--cell-size must be positive (got {})", args.cell_size);
+    }
+    if let Some(scen) = &args.scen {
+        if !args.octile {
+            bail!("--scen plans with MovingAI's octile costs: add --octile");
+        }
+        return run_scen(args, scen);
+    }
+    let (Some(start), Some(goal)) = (&args.start, &args.goal) else {
+        bail!("robot plan needs --start X,Y and --goal X,Y (or --scen FILE --octile)");
+    };
+    let start = parse_point(start, "--start")?;
+    let goal = parse_point(goal, "--goal")?;
+    let map = load_map(&args.map, args.cell_size)?;
+    let cfg = crate::load_config(args.config.as_deref())?;
+    let costs = if args.octile {
+        map.blocked.data().iter().map(|&b| if b { f64::INFINITY } else { 1.0 }).collect()
+    } else {
+        fill_costs_known_map(&map, &cfg.cost_params()).context("building the cost map")?
+    };
+    let (w, h) = (map.blocked.width(), map.blocked.height());
+    let grid = CostGrid::new(w, h, costs.clone()).context("building the cost map")?;
+    let cell = |p: &[f64], what: &str| -> Result<usize> {
+        let (r, c) = map.cell_of(p[0], p[1]).with_context(|| {
+            let (x0, y0, x1, y1) = map.extent();
+            format!("{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])", p[0], p[1])
+        })?;
+        let idx = map.blocked.idx(r, c);
+        if !grid.is_traversable(idx) {
+            bail!(
+                "{what} ({}, {}) is {} (cell row {r}, column {c})",
+                p[0],
+                p[1],
+                if map.blocked.data()[idx] { "inside an obstacle" } else { "too close to an obstacle for the robot radius" }
+            );
+        }
+        Ok(idx)
+    };
+    let si = cell(&start, "start")?;
+    let gi = cell(&goal, "goal")?;
+    let mut dij = Dijkstra::new();
+    let (mut va, mut vb) = (Vec::new(), Vec::new());
+    dij.potential(&grid, si, &mut va)?;
+    dij.potential(&grid, gi, &mut vb)?;
+    if !va[gi].is_finite() {
+        println!("no path: the goal cannot be reached from the start");
+        return Ok(ExitCode::from(1));
+    }
+    let path = descend_path(&grid, &vb, si).context("following the potential")?;
+    let cells = path_length(&grid, &path).context("measuring the path")?;
+    let s = map.placement.cell_size;
+    println!("path length: {:.4} m ({:.4} cells, {} nodes)", cells * s, cells, path.len());
+    println!("path cost: {:.4}", va[gi]);
+    if let Some(dir) = &args.plot {
+        plan_figures(dir, &map, &costs, &va, &vb, &path)?;
+        println!("figures: {}", dir.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.map)
+        .with_context(|| format!("cannot read map file {}", args.map.display()))?;
+    let map = parse_movingai_map(&text, 1.0).with_context(|| format!("in map file {}", args.map.display()))?;
+    let stext =
+        std::fs::read_to_string(scen).with_context(|| format!("cannot read scenario file {}", scen.display()))?;
+    let rows = parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
+    let grid = CostGrid::from_blocked(&map.blocked, 1.0)?;
+    let (w, h) = (map.blocked.width(), map.blocked.height());
+    let mut dij = Dijkstra::new();
+    let mut pot = Vec::new();
+    let mut bad = 0usize;
+    println!("index,start_x,start_y,goal_x,goal_y,expected,length");
+    for (i, r) in rows.iter().enumerate() {
+        if r.start_x >= w || r.goal_x >= w || r.start_y >= h || r.goal_y >= h {
+            bail!(
+                "{} line {}: a cell lies outside the {w}x{h} map",
+                scen.display(),
+                r.line
+            );
+        }
+        let s = r.start_y * w + r.start_x;
+        let g = r.goal_y * w + r.goal_x;
+        let len = dij.potential_until(&grid, s, g, &mut pot)?;
+        let ok = (len - r.optimal_length).abs() <= 1e-6 * r.optimal_length.abs().max(1.0);
+        if !ok {
+            bad += 1;
+        }
+        println!(
+            "{i},{},{},{},{},{:.8},{:.8}",
+            r.start_x, r.start_y, r.goal_x, r.goal_y, r.optimal_length, len
+        );
+    }
+    if bad > 0 {
+        eprintln!("{bad} of {} scenarios differ from the expected length by more than 1e-6 relative", rows.len());
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn plan_figures(
+    dir: &std::path::Path,
+    map: &KnownMap,
+    costs: &[f64],
+    va: &[f64],
+    vb: &[f64],
+    path: &[usize],
+) -> Result<()> {
+    let (w, h) = (map.blocked.width(), map.blocked.height());
+    let extent = map.extent();
+    let pts: Vec<(f64, f64)> = path.iter().map(|&i| map.cell_center(i / w, i % w)).collect();
+    let v: Vec<f64> = va.iter().zip(vb).map(|(a, b)| a + b).collect();
+    let path_series = || plot::Series {
+        label: "minimum-cost path".into(),
+        color: plotters::style::RGBColor(230, 30, 30),
+        points: pts.clone(),
+        dots: None,
+    };
+    let (start, goal) = (pts.first().copied(), pts.last().copied());
+    plot::write(
+        dir,
+        "costmap",
+        &plot::Figure {
+            title: "Cost map with Gaussian bells on the obstacles".into(),
+            extent,
+            raster: Some(plot::Raster { width: w, height: h, values: costs, label: "cost" }),
+            contours: vec![],
+            series: vec![],
+            start,
+            goal,
+        },
+    )?;
+    plot::write(
+        dir,
+        "potential",
+        &plot::Figure {
+            title: "Potential surface V = VA + VB".into(),
+            extent,
+            raster: Some(plot::Raster { width: w, height: h, values: &v, label: "potential" }),
+            contours: vec![],
+            series: vec![path_series()],
+            start,
+            goal,
+        },
+    )?;
+    plot::write(
+        dir,
+        "contours",
+        &plot::Figure {
+            title: "Contour lines of VA and the optimum trajectory".into(),
+            extent,
+            raster: None,
+            contours: plot::contours(w, h, va, extent, 24),
+            series: vec![path_series()],
+            start,
+            goal,
+        },
+    )?;
+    Ok(())
+}

@@ -1,0 +1,291 @@
+//! Figures as PNG and SVG: cost maps, potential surfaces, contour lines, trajectories.
+//!
+//! Everything here is glue over plotters; the data comes from the pure core. Text is drawn with
+//! a font embedded in the binary, so figures look the same on every machine.
+
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The font is ours and valid; a failure would only lose the labels.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// A scalar field over a grid, row 0 at the top, laid over a world extent.
+pub struct Raster<'a> {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Row-major values, row 0 at the top; non-finite values are drawn as obstacles (black).
+    pub values: &'a [f64],
+    /// Name of the quantity, for the colour bar.
+    pub label: &'a str,
+}
+
+/// A polyline or a set of dots in world coordinates.
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// Colour.
+    pub color: RGBColor,
+    /// Points.
+    pub points: Vec<(f64, f64)>,
+    /// Dots (`Some(radius in pixels)`) or a line (`None`).
+    pub dots: Option<i32>,
+}
+
+/// One figure.
+pub struct Figure<'a> {
+    /// Title.
+    pub title: String,
+    /// World extent (x0, y0, x1, y1) in metres.
+    pub extent: (f64, f64, f64, f64),
+    /// Background field.
+    pub raster: Option<Raster<'a>>,
+    /// Contour line segments, drawn in grey.
+    pub contours: Vec<((f64, f64), (f64, f64))>,
+    /// Lines and dots with legend entries.
+    pub series: Vec<Series>,
+    /// Start and goal markers.
+    pub start: Option<(f64, f64)>,
+    /// Goal marker.
+    pub goal: Option<(f64, f64)>,
+}
+
+/// A viridis-like colour for t in [0, 1].
+fn colormap(t: f64) -> RGBColor {
+    const STOPS: [(f64, (u8, u8, u8)); 5] = [
+        (0.0, (68, 1, 84)),
+        (0.25, (59, 82, 139)),
+        (0.5, (33, 145, 140)),
+        (0.75, (94, 201, 98)),
+        (1.0, (253, 231, 37)),
+    ];
+    let t = t.clamp(0.0, 1.0);
+    for w in STOPS.windows(2) {
+        let ((t0, c0), (t1, c1)) = (w[0], w[1]);
+        if t <= t1 {
+            let f = (t - t0) / (t1 - t0);
+            let mix = |a: u8, b: u8| (a as f64 + f * (b as f64 - a as f64)).round() as u8;
+            return RGBColor(mix(c0.0, c1.0), mix(c0.1, c1.1), mix(c0.2, c1.2));
+        }
+    }
+    RGBColor(253, 231, 37)
+}
+
+fn finite_range(values: &[f64]) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        (0.0, 1.0)
+    } else if hi <= lo {
+        (lo, lo + 1.0)
+    } else {
+        (lo, hi)
+    }
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure<'_>) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |err: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {err:?}");
+    root.fill(&WHITE).map_err(e)?;
+    let (x0, y0, x1, y1) = fig.extent;
+    let (plot_area, bar_area) = if fig.raster.is_some() {
+        let (w, _) = root.dim_in_pixel();
+        root.split_horizontally(w.saturating_sub(110))
+    } else {
+        root.split_horizontally(root.dim_in_pixel().0)
+    };
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(&fig.title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .disable_mesh()
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    if let Some(r) = &fig.raster {
+        let (lo, hi) = finite_range(r.values);
+        let (cw, ch) = ((x1 - x0) / r.width as f64, (y1 - y0) / r.height as f64);
+        chart
+            .draw_series((0..r.width * r.height).map(|i| {
+                let (row, col) = (i / r.width, i % r.width);
+                let v = r.values[i];
+                let color = if v.is_finite() { colormap((v - lo) / (hi - lo)) } else { BLACK };
+                let xa = x0 + col as f64 * cw;
+                let ya = y1 - (row + 1) as f64 * ch;
+                Rectangle::new([(xa, ya), (xa + cw, ya + ch)], color.filled())
+            }))
+            .map_err(e)?;
+        // Colour bar.
+        let mut bar = ChartBuilder::on(&bar_area)
+            .margin_top(46)
+            .margin_bottom(54)
+            .margin_right(50)
+            .y_label_area_size(0)
+            .right_y_label_area_size(45)
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(e)?;
+        bar.configure_mesh()
+            .disable_x_axis()
+            .disable_mesh()
+            .y_desc(r.label)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        let n = 64;
+        bar.draw_series((0..n).map(|k| {
+            let a = lo + (hi - lo) * k as f64 / n as f64;
+            let b = lo + (hi - lo) * (k + 1) as f64 / n as f64;
+            Rectangle::new([(0.0, a), (1.0, b)], colormap((k as f64 + 0.5) / n as f64).filled())
+        }))
+        .map_err(e)?;
+    }
+    if !fig.contours.is_empty() {
+        chart
+            .draw_series(
+                fig.contours
+                    .iter()
+                    .map(|&(a, b)| PathElement::new(vec![a, b], RGBColor(120, 120, 120).stroke_width(1))),
+            )
+            .map_err(e)?;
+    }
+    for s in &fig.series {
+        let color = s.color;
+        match s.dots {
+            Some(r) => {
+                chart
+                    .draw_series(s.points.iter().map(|&p| Circle::new(p, r, color.filled())))
+                    .map_err(e)?
+                    .label(&s.label)
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
+            None => {
+                chart
+                    .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+                    .map_err(e)?
+                    .label(&s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+        }
+    }
+    if let Some(p) = fig.start {
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(p, 9, RGBColor(0, 160, 0).filled())))
+            .map_err(e)?
+            .label("start")
+            .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, RGBColor(0, 160, 0).filled()));
+    }
+    if let Some(p) = fig.goal {
+        chart
+            .draw_series(std::iter::once(Cross::new(p, 9, RED.stroke_width(3))))
+            .map_err(e)?
+            .label("goal")
+            .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Writes `fig` to `dir/name.png` and `dir/name.svg`.
+pub fn write(dir: &Path, name: &str, fig: &Figure<'_>) -> Result<()> {
+    register_font();
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create figure directory {}", dir.display()))?;
+    let (x0, y0, x1, y1) = fig.extent;
+    let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
+    let extra = if fig.raster.is_some() { 110 } else { 0 };
+    let w = 760u32;
+    let h = ((w as f64 - 64.0) * aspect + 90.0).round() as u32;
+    let size = (w + extra, h.clamp(300, 1600));
+    let png = dir.join(format!("{name}.png"));
+    {
+        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        draw(&root, fig).with_context(|| format!("writing {}", png.display()))?;
+    }
+    let svg = dir.join(format!("{name}.svg"));
+    {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        draw(&root, fig).with_context(|| format!("writing {}", svg.display()))?;
+    }
+    Ok(())
+}
+
+/// Contour segments of a field (row 0 at the top) at `n_levels` evenly spaced levels, by
+/// marching squares between cell centres; non-finite values break the lines.
+pub fn contours(
+    width: usize,
+    height: usize,
+    values: &[f64],
+    extent: (f64, f64, f64, f64),
+    n_levels: usize,
+) -> Vec<((f64, f64), (f64, f64))> {
+    let (lo, hi) = finite_range(values);
+    let (x0, _, x1, y1) = extent;
+    let (cw, ch) = ((x1 - x0) / width as f64, (y1 - extent.1) / height as f64);
+    let centre = |row: f64, col: f64| (x0 + (col + 0.5) * cw, y1 - (row + 0.5) * ch);
+    let mut segs = Vec::new();
+    for k in 1..=n_levels {
+        let level = lo + (hi - lo) * k as f64 / (n_levels + 1) as f64;
+        for r in 0..height.saturating_sub(1) {
+            for c in 0..width.saturating_sub(1) {
+                let v = [
+                    values[r * width + c],
+                    values[r * width + c + 1],
+                    values[(r + 1) * width + c + 1],
+                    values[(r + 1) * width + c],
+                ];
+                if v.iter().any(|x| !x.is_finite()) {
+                    continue;
+                }
+                let corners = [(0.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, 0.0)]; // (dr, dc)
+                let mut pts = Vec::with_capacity(4);
+                for i in 0..4 {
+                    let j = (i + 1) % 4;
+                    let (a, b) = (v[i], v[j]);
+                    if (a < level) != (b < level) {
+                        let t = (level - a) / (b - a);
+                        let (ra, ca) = corners[i];
+                        let (rb, cb) = corners[j];
+                        pts.push(centre(r as f64 + ra + t * (rb - ra), c as f64 + ca + t * (cb - ca)));
+                    }
+                }
+                if pts.len() >= 2 {
+                    segs.push((pts[0], pts[1]));
+                }
+                if pts.len() == 4 {
+                    segs.push((pts[2], pts[3]));
+                }
+            }
+        }
+    }
+    segs
+}

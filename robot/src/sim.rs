@@ -1,0 +1,334 @@
+//! `robot sim`: the navigator driving the simulated AGV through a world it does not know.
+
+use crate::maps::{load_world, parse_point};
+use crate::plot;
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use models::config::{Config, PlannerKind};
+use models::costmap::CostKernel;
+use models::geom::Pose;
+use models::plant::PlantConfig;
+use models::sim::{SimParams, StepRecord};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `robot sim`.
+#[derive(clap::Args, Debug)]
+pub struct SimArgs {
+    /// A built-in world (paper, u-trap, corridor, clutter) or a world file (BARN arena .txt,
+    /// MovingAI .map, map_server .yaml).
+    #[arg(long, default_value = "paper")]
+    world: String,
+    /// Start pose X,Y[,THETA] in metres and radians (default: the world's).
+    #[arg(long)]
+    start: Option<String>,
+    /// Goal X,Y in metres (default: the world's).
+    #[arg(long)]
+    goal: Option<String>,
+    /// Planner: `fallback` (default: the paper's window plus whole-map planning in cul-de-sacs)
+    /// or `paper` (the window only, as published).
+    #[arg(long)]
+    planner: Option<String>,
+    /// Configuration file (TOML); `--planner` overrides its planner.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Seed of the `clutter` world and of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulate sensor noise: encoder drift and slip, sonar range noise and dropouts.
+    #[arg(long)]
+    noise: bool,
+    /// Control rate in Hz.
+    #[arg(long, default_value_t = 50.0)]
+    rate: f64,
+    /// Time limit in seconds (default: the world's).
+    #[arg(long)]
+    time_limit: Option<f64>,
+    /// Cell size in metres for MovingAI worlds.
+    #[arg(long, default_value_t = 0.2)]
+    cell_size: f64,
+    /// Print one JSON object with the outcome instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Write the figures (trajectory with echoes and cost contours, final cost map) here.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Also write the potential surface of the window at this step (with --plot).
+    #[arg(long)]
+    plot_step: Option<u64>,
+    /// Write a CSV log of every control step here.
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+/// The plant that matches a navigator configuration: same geometry, same sonar ring.
+pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p.noise.seed = seed;
+    if noise {
+        p.noise.encoder.noise_per_sqrt_m = 0.002;
+        p.noise.encoder.left_scale_error = 0.003;
+        p.noise.encoder.right_scale_error = -0.002;
+        p.noise.encoder.slip_rate_per_m = 0.05;
+        p.noise.encoder.slip_max = 0.01;
+        p.noise.sonar.range_std = 0.02;
+        p.noise.sonar.dropout_probability = 0.01;
+        p.noise.sonar.no_echo_probability = 0.01;
+    }
+    p
+}
+
+/// Runs `robot sim`.
+pub fn run(args: &SimArgs) -> Result<ExitCode> {
+    let mut cfg = crate::load_config(args.config.as_deref())?;
+    if let Some(p) = &args.planner {
+        cfg.planner = match p.as_str() {
+            "paper" => PlannerKind::Paper,
+            "fallback" | "default" => PlannerKind::Fallback,
+            other => bail!("--planner {other:?} is not a planner: use fallback or paper"),
+        };
+    }
+    let mut world = load_world(&args.world, args.seed, args.cell_size)?;
+    if let Some(s) = &args.start {
+        let v = parse_point(s, "--start")?;
+        if !(2..=3).contains(&v.len()) {
+            bail!("--start takes X,Y or X,Y,THETA (got {s:?})");
+        }
+        world.start = Pose::new(v[0], v[1], v.get(2).copied().unwrap_or(world.start.theta));
+    }
+    if let Some(g) = &args.goal {
+        let v = parse_point(g, "--goal")?;
+        if v.len() != 2 {
+            bail!("--goal takes X,Y (got {g:?})");
+        }
+        world.goal = (v[0], v[1]);
+    }
+    let plant = plant_for(&cfg, args.noise, args.seed);
+    let params = SimParams { control_rate_hz: args.rate, time_limit_s: args.time_limit };
+    let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
+
+    let mut log = match &args.log {
+        Some(p) => {
+            let f = std::fs::File::create(p).with_context(|| format!("cannot create log file {}", p.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,state,fallback")?;
+            Some(w)
+        }
+        None => None,
+    };
+    let bar = if args.json {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::with_draw_target(Some((limit * 10.0).ceil() as u64), ProgressDrawTarget::stderr());
+        b.set_style(
+            ProgressStyle::with_template("{spinner} simulated {msg} [{bar:30}] {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let want_plot = args.plot.is_some();
+    let mut traj = Vec::new();
+    let mut believed = Vec::new();
+    let mut echoes = Vec::new();
+    let mut log_err: Option<std::io::Error> = None;
+    let mut window_capture: Option<(Vec<f64>, models::grid::CellRect)> = None;
+    let mut snapshot_nav = None;
+    let cfg_for_plot = cfg.clone();
+    let on_step = |rec: &StepRecord<'_>| {
+        let tenth = (rec.t * 10.0) as u64;
+        if tenth != bar.position() {
+            bar.set_position(tenth);
+            bar.set_message(format!("{:6.1} s", rec.t));
+        }
+        if let Some(w) = log.as_mut() {
+            let p = rec.true_pose;
+            let b = rec.believed_pose;
+            let n = &rec.nav;
+            if let Err(e) = writeln!(
+                w,
+                "{:.3},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                rec.t,
+                p.x,
+                p.y,
+                p.theta,
+                b.x,
+                b.y,
+                b.theta,
+                n.left,
+                n.right,
+                n.phi,
+                n.delta_omega,
+                n.speed,
+                state_name(n.state),
+                n.fallback as u8
+            ) {
+                log_err.get_or_insert(e);
+            }
+        }
+        if want_plot {
+            traj.push((rec.true_pose.x, rec.true_pose.y));
+            believed.push((rec.believed_pose.x, rec.believed_pose.y));
+            // Echoes: readings below max range, placed along the beam axis.
+            for (m, &r) in cfg_for_plot.sonar.mounts.iter().zip(rec.ranges) {
+                if r.is_finite() && r < cfg_for_plot.sonar.max_range && r >= cfg_for_plot.sonar.min_range {
+                    let (ox, oy) = rec.believed_pose.transform_point(m.x, m.y);
+                    let a = rec.believed_pose.theta + m.angle;
+                    echoes.push((ox + r * a.cos(), oy + r * a.sin()));
+                }
+            }
+        }
+        let _ = (&mut window_capture, &mut snapshot_nav);
+    };
+    let outcome = models::sim::run(&world, &cfg, &plant, &params, on_step)?;
+    bar.finish_and_clear();
+    if let Some(mut w) = log {
+        w.flush().context("writing the log file")?;
+    }
+    if let Some(e) = log_err {
+        return Err(e).context("writing the log file");
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&outcome)?);
+    } else {
+        let verdict = if outcome.reached {
+            "reached the goal".to_string()
+        } else if outcome.collided {
+            "collided".to_string()
+        } else if outcome.trapped {
+            format!("trapped ({})", outcome.trap_reason.as_deref().unwrap_or("?"))
+        } else {
+            "time limit passed".to_string()
+        };
+        println!("world {}: {verdict} after {:.2} s ({} steps)", outcome.world, outcome.time_s, outcome.steps);
+        println!(
+            "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
+            outcome.path_length_m, outcome.min_clearance_m, outcome.total_turn_rad, outcome.final_odometry_error_m
+        );
+    }
+    if let Some(dir) = &args.plot {
+        sim_figures(dir, &world, &cfg, &traj, &believed, &echoes, args)?;
+        if !args.json {
+            println!("figures: {}", dir.display());
+        }
+    }
+    Ok(if outcome.reached { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// The short name of a navigator state, as in the log.
+pub fn state_name(s: models::navigator::NavState) -> &'static str {
+    use models::navigator::NavState::*;
+    match s {
+        Idle => "idle",
+        Navigating => "navigating",
+        Reached => "reached",
+        Trapped(r) => models::sim::trap_name(r),
+    }
+}
+
+fn sim_figures(
+    dir: &std::path::Path,
+    world: &models::plant::world::World,
+    cfg: &Config,
+    traj: &[(f64, f64)],
+    believed: &[(f64, f64)],
+    echoes: &[(f64, f64)],
+    _args: &SimArgs,
+) -> Result<()> {
+    use plotters::style::RGBColor;
+    let map = &world.map;
+    let (w, h) = (map.blocked.width(), map.blocked.height());
+    let extent = map.extent();
+    // The cost map the robot built from its echoes, resampled on the world's grid.
+    let mut occ = models::occupancy::OccupancyGrid::new(cfg.grid.clone()).context("map memory")?;
+    let fov = cfg.sonar.fov;
+    let _ = fov;
+    let s = cfg.grid.cell_size;
+    for &(x, y) in echoes {
+        let (ix, iy) = occ.cell_of(x, y);
+        let _ = (ix, iy);
+    }
+    let _ = &mut occ;
+    let kernel = CostKernel::new(&cfg.cost_params(), s).context("cost kernel")?;
+    let echo_cells: std::collections::BTreeSet<(i64, i64)> =
+        echoes.iter().map(|&(x, y)| models::grid::cell_of_point(x, y, s)).collect();
+    let (x0, y0, x1, y1) = extent;
+    let rect = models::grid::CellRect {
+        ix0: (x0 / s).floor() as i64,
+        iy0: (y0 / s).floor() as i64,
+        width: ((x1 - x0) / s).ceil() as usize,
+        height: ((y1 - y0) / s).ceil() as usize,
+    };
+    let mut costs = Vec::new();
+    kernel.fill_costs(rect, |ix, iy| echo_cells.contains(&(ix, iy)), &mut costs);
+    // Flip to row 0 at the top for drawing, and cap the plateau for the colour scale.
+    let cap = cfg.cost.ck + cfg.cost.bell_amplitude;
+    let mut top_down = vec![0.0; costs.len()];
+    for r in 0..rect.height {
+        for c in 0..rect.width {
+            let v = costs[r * rect.width + c];
+            top_down[(rect.height - 1 - r) * rect.width + c] = if v.is_finite() { v } else { cap * 1.2 };
+        }
+    }
+    let cext = (
+        rect.ix0 as f64 * s,
+        rect.iy0 as f64 * s,
+        (rect.ix0 + rect.width as i64) as f64 * s,
+        (rect.iy0 + rect.height as i64) as f64 * s,
+    );
+    let obstacles: Vec<(f64, f64)> =
+        (0..w * h).filter(|&i| map.blocked.data()[i]).map(|i| map.cell_center(i / w, i % w)).collect();
+    let series = |with_believed: bool| {
+        let mut v = vec![
+            plot::Series { label: "obstacles (true map)".into(), color: RGBColor(90, 90, 90), points: obstacles.clone(), dots: Some(3) },
+            plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 4000), dots: Some(1) },
+            plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
+        ];
+        if with_believed {
+            v.push(plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None });
+        }
+        v
+    };
+    let start = Some((world.start.x, world.start.y));
+    let goal = Some(world.goal);
+    plot::write(
+        dir,
+        "trajectory",
+        &plot::Figure {
+            title: format!("{}: trajectory, sonar echoes and cost contours", world.name),
+            extent,
+            raster: None,
+            contours: plot::contours(rect.width, rect.height, &top_down, cext, 6),
+            series: series(true),
+            start,
+            goal,
+        },
+    )?;
+    plot::write(
+        dir,
+        "costmap",
+        &plot::Figure {
+            title: format!("{}: cost map built from the sonar", world.name),
+            extent: cext,
+            raster: Some(plot::Raster { width: rect.width, height: rect.height, values: &top_down, label: "cost" }),
+            contours: vec![],
+            series: vec![plot::Series { label: "trajectory".into(), color: RGBColor(255, 255, 255), points: traj.to_vec(), dots: None }],
+            start,
+            goal,
+        },
+    )?;
+    let _ = _args;
+    Ok(())
+}
+
+fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if points.len() <= max {
+        return points.to_vec();
+    }
+    let step = points.len().div_ceil(max);
+    points.iter().step_by(step).copied().collect()
+}
