@@ -4,6 +4,7 @@
 //! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
 #![deny(missing_docs)]
 
+pub mod dijkstra;
 pub mod geom;
 pub mod grid;
 pub mod rng;
