@@ -7,4 +7,5 @@
 pub mod dijkstra;
 pub mod geom;
 pub mod grid;
+pub mod mapfile;
 pub mod rng;

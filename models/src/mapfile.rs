@@ -1,0 +1,706 @@
+//! Parsers for map files: MovingAI `.map` and `.scen`, and ROS map_server PGM + YAML.
+//!
+//! They take text or bytes the caller has read; errors name the line (1-based), column, key or
+//! value that was wrong.
+
+use thiserror::Error;
+
+use crate::grid::{Grid, KnownMap, Placement};
+
+/// What was wrong with a map, scenario, YAML or PGM file.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum MapError {
+    /// A header line is missing or does not read as expected.
+    #[error("line {line}: expected {expected}, found `{found}`")]
+    Header {
+        /// 1-based line number.
+        line: usize,
+        /// What the line should have been.
+        expected: &'static str,
+        /// What it was (empty at the end of the text).
+        found: String,
+    },
+    /// A map row holds a character that is neither passable nor blocked.
+    #[error("line {line}, column {column}: unknown map character {ch:?}")]
+    BadChar {
+        /// 1-based line number.
+        line: usize,
+        /// 1-based column (in characters).
+        column: usize,
+        /// The character.
+        ch: char,
+    },
+    /// A map row is not as wide as the header says.
+    #[error("line {line}: map row has {found} cells, expected {expected}")]
+    RowLength {
+        /// 1-based line number.
+        line: usize,
+        /// Width from the header.
+        expected: usize,
+        /// Cells in the row.
+        found: usize,
+    },
+    /// The map ends before all rows were read.
+    #[error("line {line}: map ends after {found} rows, expected {expected}")]
+    MissingRows {
+        /// The line after the last one read.
+        line: usize,
+        /// Height from the header.
+        expected: usize,
+        /// Rows found.
+        found: usize,
+    },
+    /// A scenario line does not have the 9 tab-separated fields.
+    #[error("line {line}: scenario has {found} fields, expected 9")]
+    ScenFields {
+        /// 1-based line number.
+        line: usize,
+        /// Fields found.
+        found: usize,
+    },
+    /// A field or key has a value that cannot be used.
+    #[error("line {line}: bad value `{value}` for {key}: {reason}")]
+    BadValue {
+        /// 1-based line number.
+        line: usize,
+        /// Field or key name.
+        key: &'static str,
+        /// The value found.
+        value: String,
+        /// Why it is wrong.
+        reason: &'static str,
+    },
+    /// A YAML line is not `key: value`.
+    #[error("line {line}: expected `key: value`, found `{found}`")]
+    YamlSyntax {
+        /// 1-based line number.
+        line: usize,
+        /// The line.
+        found: String,
+    },
+    /// A YAML key appears twice.
+    #[error("line {line}: duplicate key {key}")]
+    DuplicateKey {
+        /// 1-based line number of the second occurrence.
+        line: usize,
+        /// The key.
+        key: String,
+    },
+    /// A required YAML key is missing.
+    #[error("missing key {key}")]
+    MissingKey {
+        /// The key.
+        key: &'static str,
+    },
+    /// The PGM header is malformed.
+    #[error("pgm line {line}: bad {field}: {found}")]
+    PgmHeader {
+        /// 1-based line number in the header.
+        line: usize,
+        /// Header field (`magic`, `width`, `height`, `maxval`).
+        field: &'static str,
+        /// What was found.
+        found: String,
+    },
+    /// The PGM pixel data is short or holds a bad sample.
+    #[error("pgm pixel data: {problem}")]
+    PgmData {
+        /// What is wrong, with sample index or line.
+        problem: String,
+    },
+}
+
+/// A MovingAI `.map` into a known map with the given cell size and origin (0, 0).
+///
+/// Passable: `.` `G` `S`; blocked: `@` `O` `T` `W`. Row 0 of the file is the top row.
+pub fn parse_movingai_map(text: &str, cell_size: f64) -> Result<KnownMap, MapError> {
+    if !(cell_size > 0.0 && cell_size.is_finite()) {
+        return Err(MapError::BadValue {
+            line: 0,
+            key: "cell size",
+            value: cell_size.to_string(),
+            reason: "expected a positive number",
+        });
+    }
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    let mut next = |expected| {
+        lines
+            .next()
+            .map(|(n, l)| (n, l.trim_end_matches('\r')))
+            .ok_or(MapError::Header {
+                line: text.lines().count() + 1,
+                expected,
+                found: String::new(),
+            })
+    };
+    let (n, l) = next("`type octile`")?;
+    if l.trim() != "type octile" {
+        return Err(header(n, "`type octile`", l));
+    }
+    let height = header_number(next("`height H`")?, "height", "`height H`")?;
+    let width = header_number(next("`width W`")?, "width", "`width W`")?;
+    let (n, l) = next("`map`")?;
+    if l.trim() != "map" {
+        return Err(header(n, "`map`", l));
+    }
+    let n_cells = width.checked_mul(height).ok_or(MapError::BadValue {
+        line: n - 1,
+        key: "width",
+        value: width.to_string(),
+        reason: "width × height is too large",
+    })?;
+    let mut blocked = Vec::with_capacity(n_cells.min(1 << 26));
+    let mut rows = 0;
+    let mut last_line = n;
+    for (n, l) in lines.by_ref().take(height) {
+        last_line = n;
+        let l = l.trim_end_matches('\r');
+        let mut cells = 0;
+        for (c, ch) in l.chars().enumerate() {
+            let b = match ch {
+                '.' | 'G' | 'S' => false,
+                '@' | 'O' | 'T' | 'W' => true,
+                _ => {
+                    return Err(MapError::BadChar {
+                        line: n,
+                        column: c + 1,
+                        ch,
+                    })
+                }
+            };
+            blocked.push(b);
+            cells += 1;
+        }
+        if cells != width {
+            return Err(MapError::RowLength {
+                line: n,
+                expected: width,
+                found: cells,
+            });
+        }
+        rows += 1;
+    }
+    if rows != height {
+        return Err(MapError::MissingRows {
+            line: last_line + 1,
+            expected: height,
+            found: rows,
+        });
+    }
+    let blocked = Grid::from_vec(width, height, blocked).ok_or(MapError::MissingRows {
+        line: last_line + 1,
+        expected: height,
+        found: rows,
+    })?;
+    Ok(KnownMap {
+        blocked,
+        placement: Placement {
+            cell_size,
+            origin_x: 0.0,
+            origin_y: 0.0,
+        },
+    })
+}
+
+fn header(line: usize, expected: &'static str, found: &str) -> MapError {
+    MapError::Header {
+        line,
+        expected,
+        found: found.to_string(),
+    }
+}
+
+fn header_number(
+    (line, l): (usize, &str),
+    key: &'static str,
+    expected: &'static str,
+) -> Result<usize, MapError> {
+    let mut parts = l.split_whitespace();
+    if parts.next() != Some(key) {
+        return Err(header(line, expected, l));
+    }
+    let value = parts.next().unwrap_or("");
+    match (value.parse::<usize>(), parts.next()) {
+        (Ok(v), None) if v > 0 => Ok(v),
+        _ => Err(MapError::BadValue {
+            line,
+            key,
+            value: value.to_string(),
+            reason: "expected a positive integer",
+        }),
+    }
+}
+
+/// One query of a MovingAI `.scen` file; x is the column and y the row from the top.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioRow {
+    /// 1-based line number in the file.
+    pub line: usize,
+    /// Difficulty bucket.
+    pub bucket: u32,
+    /// Map file name as written.
+    pub map: String,
+    /// Map width.
+    pub map_width: usize,
+    /// Map height.
+    pub map_height: usize,
+    /// Start column.
+    pub start_x: usize,
+    /// Start row.
+    pub start_y: usize,
+    /// Goal column.
+    pub goal_x: usize,
+    /// Goal row.
+    pub goal_y: usize,
+    /// Optimal octile length.
+    pub optimal_length: f64,
+}
+
+/// A MovingAI `.scen` file (`version 1`, then 9 tab-separated fields per line).
+///
+/// Blank lines are skipped. Cell coordinates are checked against the map size on the line.
+pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    match lines.next() {
+        Some((_, l)) if l.trim() == "version 1" || l.trim() == "version 1.0" => {}
+        Some((n, l)) => return Err(header(n, "`version 1`", l)),
+        None => return Err(header(1, "`version 1`", "")),
+    }
+    let mut rows = Vec::new();
+    for (n, l) in lines {
+        let l = l.trim_end_matches('\r');
+        if l.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split('\t').collect();
+        if f.len() != 9 {
+            return Err(MapError::ScenFields {
+                line: n,
+                found: f.len(),
+            });
+        }
+        let int = |i: usize, key: &'static str| {
+            f[i].trim()
+                .parse::<usize>()
+                .map_err(|_| MapError::BadValue {
+                    line: n,
+                    key,
+                    value: f[i].to_string(),
+                    reason: "expected a non-negative integer",
+                })
+        };
+        let bucket = int(0, "bucket")?;
+        let map_width = int(2, "map width")?;
+        let map_height = int(3, "map height")?;
+        let start_x = int(4, "start_x")?;
+        let start_y = int(5, "start_y")?;
+        let goal_x = int(6, "goal_x")?;
+        let goal_y = int(7, "goal_y")?;
+        for (v, key, limit) in [
+            (start_x, "start_x", map_width),
+            (goal_x, "goal_x", map_width),
+            (start_y, "start_y", map_height),
+            (goal_y, "goal_y", map_height),
+        ] {
+            if v >= limit {
+                return Err(MapError::BadValue {
+                    line: n,
+                    key,
+                    value: v.to_string(),
+                    reason: "outside the map",
+                });
+            }
+        }
+        let optimal_length = match f[8].trim().parse::<f64>() {
+            Ok(v) if v >= 0.0 && v.is_finite() => v,
+            _ => {
+                return Err(MapError::BadValue {
+                    line: n,
+                    key: "optimal_length",
+                    value: f[8].to_string(),
+                    reason: "expected a non-negative number",
+                })
+            }
+        };
+        rows.push(ScenarioRow {
+            line: n,
+            bucket: u32::try_from(bucket).map_err(|_| MapError::BadValue {
+                line: n,
+                key: "bucket",
+                value: f[0].to_string(),
+                reason: "too large",
+            })?,
+            map: f[1].to_string(),
+            map_width,
+            map_height,
+            start_x,
+            start_y,
+            goal_x,
+            goal_y,
+            optimal_length,
+        });
+    }
+    Ok(rows)
+}
+
+/// How map_server turns pixel values into occupancy (`mode` in the YAML).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MapMode {
+    /// Occupied, free or unknown by the thresholds (the default).
+    #[default]
+    Trinary,
+    /// Like trinary for occupied cells; in between is a scaled cost (not kept here).
+    Scale,
+    /// Pixel values are occupancy percentages (0–100).
+    Raw,
+}
+
+/// The map_server YAML that goes with a PGM.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapYaml {
+    /// Image file name, relative to the YAML file.
+    pub image: String,
+    /// Cell size in metres.
+    pub resolution: f64,
+    /// World pose of the lower-left pixel: x, y, yaw (yaw is kept but not applied).
+    pub origin: [f64; 3],
+    /// When true, white means occupied.
+    pub negate: bool,
+    /// Occupancy above which a cell is blocked.
+    pub occupied_thresh: f64,
+    /// Occupancy below which a cell is free.
+    pub free_thresh: f64,
+    /// Interpretation of the pixel values.
+    pub mode: MapMode,
+}
+
+/// A map_server YAML: `key: value` lines, `#` comments; unknown keys are ignored.
+///
+/// Required keys: `image`, `resolution`, `origin`, `negate`, `occupied_thresh`, `free_thresh`;
+/// `mode` is optional (`trinary`, `scale` or `raw`).
+pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
+    let mut image = None;
+    let mut resolution = None;
+    let mut origin = None;
+    let mut negate = None;
+    let mut occupied = None;
+    let mut free = None;
+    let mut mode = None;
+    let mut seen: Vec<String> = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let l = strip_comment(raw).trim();
+        if l.is_empty() || l == "---" {
+            continue;
+        }
+        let Some((key, value)) = l.split_once(':') else {
+            return Err(MapError::YamlSyntax {
+                line,
+                found: raw.to_string(),
+            });
+        };
+        let (key, value) = (key.trim(), value.trim());
+        if key.is_empty() {
+            return Err(MapError::YamlSyntax {
+                line,
+                found: raw.to_string(),
+            });
+        }
+        if seen.iter().any(|k| k == key) {
+            return Err(MapError::DuplicateKey {
+                line,
+                key: key.to_string(),
+            });
+        }
+        seen.push(key.to_string());
+        let bad = |key: &'static str, reason: &'static str| MapError::BadValue {
+            line,
+            key,
+            value: value.to_string(),
+            reason,
+        };
+        match key {
+            "image" => {
+                let v = unquote(value);
+                if v.is_empty() {
+                    return Err(bad("image", "expected a file name"));
+                }
+                image = Some(v.to_string());
+            }
+            "resolution" => {
+                resolution = Some(
+                    number(value)
+                        .filter(|&v| v > 0.0)
+                        .ok_or(bad("resolution", "expected a positive number"))?,
+                )
+            }
+            "origin" => {
+                let inner = value
+                    .strip_prefix('[')
+                    .and_then(|v| v.strip_suffix(']'))
+                    .ok_or(bad("origin", "expected [x, y, yaw]"))?;
+                let parts: Option<Vec<f64>> = inner.split(',').map(number).collect();
+                match parts.as_deref() {
+                    Some(&[x, y, yaw]) => origin = Some([x, y, yaw]),
+                    _ => return Err(bad("origin", "expected [x, y, yaw]")),
+                }
+            }
+            "negate" => {
+                negate = Some(match value {
+                    "0" | "false" | "False" => false,
+                    "1" | "true" | "True" => true,
+                    _ => return Err(bad("negate", "expected 0 or 1")),
+                })
+            }
+            "occupied_thresh" => {
+                occupied = Some(
+                    number(value)
+                        .filter(|v| (0.0..=1.0).contains(v))
+                        .ok_or(bad("occupied_thresh", "expected a number in [0, 1]"))?,
+                )
+            }
+            "free_thresh" => {
+                free = Some(
+                    number(value)
+                        .filter(|v| (0.0..=1.0).contains(v))
+                        .ok_or(bad("free_thresh", "expected a number in [0, 1]"))?,
+                )
+            }
+            "mode" => {
+                mode = Some(match unquote(value) {
+                    "trinary" => MapMode::Trinary,
+                    "scale" => MapMode::Scale,
+                    "raw" => MapMode::Raw,
+                    _ => return Err(bad("mode", "expected trinary, scale or raw")),
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(MapYaml {
+        image: image.ok_or(MapError::MissingKey { key: "image" })?,
+        resolution: resolution.ok_or(MapError::MissingKey { key: "resolution" })?,
+        origin: origin.ok_or(MapError::MissingKey { key: "origin" })?,
+        negate: negate.ok_or(MapError::MissingKey { key: "negate" })?,
+        occupied_thresh: occupied.ok_or(MapError::MissingKey {
+            key: "occupied_thresh",
+        })?,
+        free_thresh: free.ok_or(MapError::MissingKey { key: "free_thresh" })?,
+        mode: mode.unwrap_or_default(),
+    })
+}
+
+fn strip_comment(l: &str) -> &str {
+    // A `#` starts a comment unless it is inside quotes; map files rarely quote one.
+    let mut in_quote = None;
+    for (i, ch) in l.char_indices() {
+        match (ch, in_quote) {
+            ('"' | '\'', None) => in_quote = Some(ch),
+            (c, Some(q)) if c == q => in_quote = None,
+            ('#', None) => return &l[..i],
+            _ => {}
+        }
+    }
+    l
+}
+
+fn unquote(v: &str) -> &str {
+    let v = v.trim();
+    for q in ['"', '\''] {
+        if let Some(inner) = v.strip_prefix(q).and_then(|s| s.strip_suffix(q)) {
+            return inner;
+        }
+    }
+    v
+}
+
+fn number(v: &str) -> Option<f64> {
+    v.trim().parse::<f64>().ok().filter(|x| x.is_finite())
+}
+
+/// A grayscale PGM image: `P5` (binary) or `P2` (ASCII), maxval up to 65535.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pgm {
+    /// Pixel values, row-major, row 0 at the top.
+    pub pixels: Grid<u16>,
+    /// The largest value a pixel may take.
+    pub maxval: u16,
+}
+
+/// Parses a PGM image (P5 or P2; 16-bit P5 samples are big-endian, as the format says).
+pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, MapError> {
+    let mut cur = PgmCursor {
+        bytes,
+        pos: 0,
+        line: 1,
+    };
+    let magic = cur.token();
+    let binary = match magic {
+        Some(b"P5") => true,
+        Some(b"P2") => false,
+        other => {
+            return Err(MapError::PgmHeader {
+                line: 1,
+                field: "magic",
+                found: other
+                    .map(|t| String::from_utf8_lossy(t).into_owned())
+                    .unwrap_or_default(),
+            })
+        }
+    };
+    let width = cur.header_number("width", u32::MAX as u64)? as usize;
+    let height = cur.header_number("height", u32::MAX as u64)? as usize;
+    let maxval = cur.header_number("maxval", 65535)? as u16;
+    let n = width
+        .checked_mul(height)
+        .filter(|&n| n <= 1 << 32)
+        .ok_or(MapError::PgmHeader {
+            line: cur.line,
+            field: "height",
+            found: format!("{width}×{height} is too large"),
+        })?;
+    let mut data = Vec::with_capacity(n.min(bytes.len()));
+    if binary {
+        // Exactly one whitespace byte separates the header from the samples.
+        cur.pos += 1;
+        let sample = if maxval > 255 { 2 } else { 1 };
+        let body = bytes.get(cur.pos..).unwrap_or(&[]);
+        if body.len() < n * sample {
+            return Err(MapError::PgmData {
+                problem: format!(
+                    "expected {} bytes for {width}×{height} pixels, found {}",
+                    n * sample,
+                    body.len()
+                ),
+            });
+        }
+        if sample == 1 {
+            data.extend(body[..n].iter().map(|&b| b as u16));
+        } else {
+            data.extend(
+                body[..2 * n]
+                    .chunks_exact(2)
+                    .map(|c| u16::from_be_bytes([c[0], c[1]])),
+            );
+        }
+        if let Some(i) = data.iter().position(|&v| v > maxval) {
+            return Err(MapError::PgmData {
+                problem: format!(
+                    "pixel {i} (row {}, column {}) is {}, above maxval {maxval}",
+                    i / width,
+                    i % width,
+                    data[i]
+                ),
+            });
+        }
+    } else {
+        for i in 0..n {
+            let tok = cur.token().ok_or(MapError::PgmData {
+                problem: format!("expected {n} samples, found {i}"),
+            })?;
+            // The cursor stops right after the token, so this is the token's line.
+            let line = cur.line;
+            let v = std::str::from_utf8(tok)
+                .ok()
+                .and_then(|t| t.parse::<u16>().ok())
+                .filter(|&v| v <= maxval)
+                .ok_or_else(|| MapError::PgmData {
+                    problem: format!(
+                        "line {line}: sample {i} is `{}`, expected an integer ≤ {maxval}",
+                        String::from_utf8_lossy(tok)
+                    ),
+                })?;
+            data.push(v);
+        }
+    }
+    let pixels = Grid::from_vec(width, height, data).ok_or(MapError::PgmData {
+        problem: "pixel count does not match the size".to_string(),
+    })?;
+    Ok(Pgm { pixels, maxval })
+}
+
+struct PgmCursor<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    line: usize,
+}
+
+impl<'a> PgmCursor<'a> {
+    /// The next whitespace-separated token, skipping `#` comments.
+    fn token(&mut self) -> Option<&'a [u8]> {
+        loop {
+            match self.bytes.get(self.pos)? {
+                b'\n' => {
+                    self.line += 1;
+                    self.pos += 1;
+                }
+                b' ' | b'\t' | b'\r' | 0x0b | 0x0c => self.pos += 1,
+                b'#' => {
+                    while self.bytes.get(self.pos).is_some_and(|&b| b != b'\n') {
+                        self.pos += 1;
+                    }
+                }
+                _ => break,
+            }
+        }
+        let start = self.pos;
+        while self
+            .bytes
+            .get(self.pos)
+            .is_some_and(|b| !b.is_ascii_whitespace() && *b != b'#')
+        {
+            self.pos += 1;
+        }
+        Some(&self.bytes[start..self.pos])
+    }
+
+    fn header_number(&mut self, field: &'static str, max: u64) -> Result<u64, MapError> {
+        let tok = self.token();
+        let line = self.line;
+        tok.and_then(|t| std::str::from_utf8(t).ok())
+            .and_then(|t| t.parse::<u64>().ok())
+            .filter(|&v| v > 0 && v <= max)
+            .ok_or_else(|| MapError::PgmHeader {
+                line,
+                field,
+                found: tok
+                    .map(|t| format!("`{}`", String::from_utf8_lossy(t)))
+                    .unwrap_or_else(|| "end of file".to_string()),
+            })
+    }
+}
+
+/// A known map from a map_server PGM and its YAML: blocked where occupancy > `occupied_thresh`.
+///
+/// Occupancy p = (maxval − v) / maxval, or v / maxval with `negate` (for 8-bit images this is
+/// map_server's (255 − v) / 255); in `raw` mode p = v / 100. The placement's origin is the YAML
+/// origin (the lower-left corner); its yaw is not applied.
+pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
+    let pgm = parse_pgm(bytes)?;
+    let maxval = pgm.maxval as f64;
+    let blocked: Vec<bool> = pgm
+        .pixels
+        .data()
+        .iter()
+        .map(|&v| {
+            let v = v as f64;
+            let p = match (yaml.mode, yaml.negate) {
+                (MapMode::Raw, _) => v / 100.0,
+                (_, false) => (maxval - v) / maxval,
+                (_, true) => v / maxval,
+            };
+            p > yaml.occupied_thresh
+        })
+        .collect();
+    let (w, h) = (pgm.pixels.width(), pgm.pixels.height());
+    Ok(KnownMap {
+        blocked: Grid::from_vec(w, h, blocked).ok_or(MapError::PgmData {
+            problem: "pixel count does not match the size".to_string(),
+        })?,
+        placement: Placement {
+            cell_size: yaml.resolution,
+            origin_x: yaml.origin[0],
+            origin_y: yaml.origin[1],
+        },
+    })
+}

@@ -1,0 +1,237 @@
+//! Map file parsers: good files give the expected maps, malformed ones say what and where.
+
+use models::mapfile::{
+    known_map_from_pgm, parse_map_yaml, parse_movingai_map, parse_pgm, parse_scen, MapMode,
+};
+
+fn data(name: &str) -> Vec<u8> {
+    let path = format!("{}/../tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// One malformed input and the exact error message it must give.
+fn check(result: Result<impl std::fmt::Debug, impl std::fmt::Display>, expected: &str) {
+    match result {
+        Ok(v) => panic!("expected error `{expected}`, parsed {v:?}"),
+        Err(e) => assert_eq!(e.to_string(), expected),
+    }
+}
+
+#[test]
+fn movingai_map_reads_arena() {
+    let text = String::from_utf8(data("movingai/arena.map")).unwrap();
+    let map = parse_movingai_map(&text, 0.2).unwrap();
+    assert_eq!((map.blocked.width(), map.blocked.height()), (49, 49));
+    assert_eq!(map.placement.cell_size, 0.2);
+    // Row 1 (the second line of the grid) of arena.map starts with `T.`.
+    assert!(map.blocked.get(1, 0).copied().unwrap());
+    let row1: Vec<char> = text.lines().nth(5).unwrap().chars().collect();
+    for (c, ch) in row1.iter().enumerate() {
+        assert_eq!(
+            *map.blocked.get(1, c).unwrap(),
+            !matches!(ch, '.' | 'G' | 'S')
+        );
+    }
+}
+
+#[test]
+fn movingai_map_errors() {
+    let ok_head = "type octile\nheight 2\nwidth 3\nmap\n";
+    let cases = [
+        (
+            "type grid\n",
+            "line 1: expected `type octile`, found `type grid`",
+        ),
+        (
+            "type octile\nheight x\n",
+            "line 2: bad value `x` for height: expected a positive integer",
+        ),
+        (
+            "type octile\nwidth 3\n",
+            "line 2: expected `height H`, found `width 3`",
+        ),
+        (
+            "type octile\nheight 2\n",
+            "line 3: expected `width W`, found ``",
+        ),
+        (
+            "type octile\nheight 2\nwidth 3\nmop\n",
+            "line 4: expected `map`, found `mop`",
+        ),
+        (
+            &format!("{ok_head}...\n.x.\n"),
+            "line 6, column 2: unknown map character 'x'",
+        ),
+        (
+            &format!("{ok_head}...\n....\n"),
+            "line 6: map row has 4 cells, expected 3",
+        ),
+        (
+            &format!("{ok_head}.@.\n"),
+            "line 6: map ends after 1 rows, expected 2",
+        ),
+    ];
+    for (text, expected) in cases {
+        check(parse_movingai_map(text, 1.0), expected);
+    }
+    let map = parse_movingai_map(&format!("{ok_head}.GS\r\n@OT\r\n"), 1.0).unwrap();
+    assert_eq!(map.blocked.data(), &[false, false, false, true, true, true]);
+}
+
+#[test]
+fn scen_reads_and_rejects() {
+    let rows =
+        parse_scen("version 1\n3\tm.map\t512\t512\t40\t261\t50\t267\t14.24264069\n").unwrap();
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    assert_eq!(
+        (
+            r.line,
+            r.bucket,
+            r.map.as_str(),
+            r.start_x,
+            r.start_y,
+            r.goal_x,
+            r.goal_y
+        ),
+        (2, 3, "m.map", 40, 261, 50, 267)
+    );
+    assert_eq!(r.optimal_length, 14.24264069);
+    let cases = [
+        (
+            "version 2\n",
+            "line 1: expected `version 1`, found `version 2`",
+        ),
+        (
+            "version 1\n0\tm\t4\t4\t1\t1\t2\n",
+            "line 2: scenario has 7 fields, expected 9",
+        ),
+        (
+            "version 1\n\n0\tm\t4\t4\t1\tq\t2\t2\t1\n",
+            "line 3: bad value `q` for start_y: expected a non-negative integer",
+        ),
+        (
+            "version 1\n0\tm\t4\t4\t1\t1\t4\t2\t3\n",
+            "line 2: bad value `4` for goal_x: outside the map",
+        ),
+        (
+            "version 1\n0\tm\t4\t4\t1\t1\t2\t2\tnan\n",
+            "line 2: bad value `nan` for optimal_length: expected a non-negative number",
+        ),
+    ];
+    for (text, expected) in cases {
+        check(parse_scen(text), expected);
+    }
+}
+
+const YAML: &str = "image: map.pgm  # the image\nresolution: 0.05\norigin: [-1.5, 2.0, 0.0]\n\
+negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
+
+#[test]
+fn yaml_reads_and_rejects() {
+    let y = parse_map_yaml(&format!("{YAML}mode: trinary\nunknown_key: whatever\n")).unwrap();
+    assert_eq!(y.image, "map.pgm");
+    assert_eq!(y.resolution, 0.05);
+    assert_eq!(y.origin, [-1.5, 2.0, 0.0]);
+    assert!(!y.negate);
+    assert_eq!(
+        (y.occupied_thresh, y.free_thresh, y.mode),
+        (0.65, 0.196, MapMode::Trinary)
+    );
+    let nav2 =
+        parse_map_yaml(&String::from_utf8(data("nav2_bench/100by100_10.yaml")).unwrap()).unwrap();
+    assert!(nav2.negate);
+    let cases = [
+        (
+            YAML.replace("0.05", "-1"),
+            "line 2: bad value `-1` for resolution: expected a positive number",
+        ),
+        (
+            YAML.replace("[-1.5, 2.0, 0.0]", "[1, 2]"),
+            "line 3: bad value `[1, 2]` for origin: expected [x, y, yaw]",
+        ),
+        (
+            YAML.replace("negate: 0", "negate: maybe"),
+            "line 4: bad value `maybe` for negate: expected 0 or 1",
+        ),
+        (
+            YAML.replace("0.65", "1.5"),
+            "line 5: bad value `1.5` for occupied_thresh: expected a number in [0, 1]",
+        ),
+        (
+            YAML.replace("free_thresh: 0.196", "free_thresh"),
+            "line 6: expected `key: value`, found `free_thresh`",
+        ),
+        (
+            YAML.replace("free_thresh: 0.196\n", ""),
+            "missing key free_thresh",
+        ),
+        (format!("{YAML}negate: 1\n"), "line 7: duplicate key negate"),
+        (
+            format!("{YAML}mode: fancy\n"),
+            "line 7: bad value `fancy` for mode: expected trinary, scale or raw",
+        ),
+    ];
+    for (text, expected) in cases {
+        check(parse_map_yaml(&text), expected);
+    }
+}
+
+#[test]
+fn pgm_p2_p5_and_16_bit() {
+    let p2 = parse_pgm(b"P2\n# comment\n3 2\n255\n0 128 255\n255 0 7\n").unwrap();
+    assert_eq!(p2.pixels.data(), &[0, 128, 255, 255, 0, 7]);
+    let mut p5 = b"P5 3 2 255\n".to_vec();
+    p5.extend([0, 128, 255, 255, 0, 7]);
+    assert_eq!(parse_pgm(&p5).unwrap(), p2);
+    let mut p16 = b"P5\n2 1\n65535\n".to_vec();
+    p16.extend([0xff, 0xff, 0x01, 0x02]);
+    assert_eq!(parse_pgm(&p16).unwrap().pixels.data(), &[65535, 0x0102]);
+
+    // negate 0: dark is occupied; p = (255 - v) / 255 > 0.65 means v < 89.25.
+    let yaml = parse_map_yaml(YAML).unwrap();
+    let map = known_map_from_pgm(&p5, &yaml).unwrap();
+    assert_eq!(map.blocked.data(), &[true, false, false, false, true, true]);
+    assert_eq!(
+        (map.placement.origin_x, map.placement.origin_y),
+        (-1.5, 2.0)
+    );
+    let negated = parse_map_yaml(&YAML.replace("negate: 0", "negate: 1")).unwrap();
+    let map = known_map_from_pgm(&p5, &negated).unwrap();
+    assert_eq!(
+        map.blocked.data(),
+        &[false, false, true, true, false, false]
+    );
+}
+
+#[test]
+fn pgm_errors() {
+    let cases: [(&[u8], &str); 6] = [
+        (b"P6 1 1 255\n\0", "pgm line 1: bad magic: P6"),
+        (b"P5\n0 1\n255\n", "pgm line 2: bad width: `0`"),
+        (b"P5\n2\n", "pgm line 3: bad height: end of file"),
+        (b"P2\n2 1\n99999\n", "pgm line 3: bad maxval: `99999`"),
+        (
+            b"P5 2 2 255\n\x01\x02\x03",
+            "pgm pixel data: expected 4 bytes for 2×2 pixels, found 3",
+        ),
+        (
+            b"P2 2 1 15\n3\n16\n",
+            "pgm pixel data: line 3: sample 1 is `16`, expected an integer ≤ 15",
+        ),
+    ];
+    for (bytes, expected) in cases {
+        check(parse_pgm(bytes), expected);
+    }
+}
+
+#[test]
+fn nav2_bench_map() {
+    let yaml =
+        parse_map_yaml(&String::from_utf8(data("nav2_bench/100by100_10.yaml")).unwrap()).unwrap();
+    let map = known_map_from_pgm(&data("nav2_bench/100by100_10.pgm"), &yaml).unwrap();
+    assert_eq!((map.blocked.width(), map.blocked.height()), (2000, 2000));
+    assert_eq!(map.placement.cell_size, 0.05);
+    // The image holds 413 060 pixels of 255 (occupied with negate: 1) and the rest 0.
+    assert_eq!(map.blocked.data().iter().filter(|&&b| b).count(), 413_060);
+}
