@@ -254,11 +254,16 @@ fn offset(p: usize, dr: isize, dc: isize, pw: usize) -> usize {
     (p as isize + dr * pw as isize + dc) as usize
 }
 
-/// Which priority queue [`Dijkstra`] uses; both give bit-identical potentials.
+/// Which priority queue [`Dijkstra`] uses; all give bit-identical potentials.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum QueueKind {
-    /// A radix heap on the bit pattern of the (non-negative) f64 keys: the faster one.
+    /// Buckets of width just under the smallest edge cost (Dial's method for real costs): every
+    /// cell in the lowest bucket is final, so a bucket is settled in any order without sorting.
+    /// Falls back to [`QueueKind::Radix`] when a traversable cell costs 0 or the largest cost is
+    /// more than [`MAX_BUCKET_COST_RATIO`] times the smallest.
     #[default]
+    Bucket,
+    /// A radix heap on the bit pattern of the (non-negative) f64 keys.
     Radix,
     /// `std::collections::BinaryHeap` with lazy deletion: the textbook reference.
     Binary,
@@ -331,7 +336,19 @@ impl RadixHeap {
     }
 }
 
+/// The largest ratio of largest to smallest traversable cost for which [`QueueKind::Bucket`]
+/// uses buckets (their number grows with it).
+pub const MAX_BUCKET_COST_RATIO: f64 = 1024.0;
+
+/// Dial's buckets over real keys: bucket k holds keys in [k·δ, (k+1)·δ), δ below every edge cost.
+#[derive(Debug, Default)]
+struct BucketQueue {
+    buckets: Vec<Vec<u32>>,
+    fallback: RadixHeap,
+}
+
 enum Queue {
+    Bucket(BucketQueue),
     Radix(RadixHeap),
     Binary(BinaryHeap<Reverse<(u64, u32)>>),
 }
@@ -365,6 +382,7 @@ impl Dijkstra {
     /// A solver with the given queue.
     pub fn with_queue(kind: QueueKind) -> Self {
         let queue = match kind {
+            QueueKind::Bucket => Queue::Bucket(BucketQueue::default()),
             QueueKind::Radix => Queue::Radix(RadixHeap::default()),
             QueueKind::Binary => Queue::Binary(BinaryHeap::new()),
         };
@@ -377,6 +395,7 @@ impl Dijkstra {
     /// The queue this solver uses.
     pub fn queue_kind(&self) -> QueueKind {
         match self.queue {
+            Queue::Bucket(_) => QueueKind::Bucket,
             Queue::Radix(_) => QueueKind::Radix,
             Queue::Binary(_) => QueueKind::Binary,
         }
@@ -430,20 +449,13 @@ impl Dijkstra {
             dist[src] = 0.0;
             let pw = grid.width + 2;
             match &mut self.queue {
-                Queue::Radix(q) => {
-                    q.clear();
-                    q.push(0, src as u32);
-                    while let Some((key, u)) = q.pop() {
-                        let u = u as usize;
-                        if key != dist[u].to_bits() {
-                            continue;
-                        }
-                        if u == stop {
-                            break;
-                        }
-                        relax(half, dist, u, pw, |k, v| q.push(k, v));
+                Queue::Bucket(q) => match bucket_width(grid) {
+                    Some((delta, n_buckets)) => {
+                        run_buckets(&mut q.buckets, delta, n_buckets, half, dist, src, stop, pw)
                     }
-                }
+                    None => run_radix(&mut q.fallback, half, dist, src, stop, pw),
+                },
+                Queue::Radix(q) => run_radix(q, half, dist, src, stop, pw),
                 Queue::Binary(q) => {
                     q.clear();
                     q.push(Reverse((0, src as u32)));
@@ -468,6 +480,102 @@ impl Dijkstra {
             out.extend_from_slice(&dist[start..start + w]);
         }
         Ok(target.map(|t| out[t]).unwrap_or(0.0))
+    }
+}
+
+fn run_radix(
+    q: &mut RadixHeap,
+    half: &[f64],
+    dist: &mut [f64],
+    src: usize,
+    stop: usize,
+    pw: usize,
+) {
+    q.clear();
+    q.push(0, src as u32);
+    while let Some((key, u)) = q.pop() {
+        let u = u as usize;
+        if key != dist[u].to_bits() {
+            continue;
+        }
+        if u == stop {
+            break;
+        }
+        relax(half, dist, u, pw, |k, v| q.push(k, v));
+    }
+}
+
+/// The bucket width δ and the number of buckets in the ring, or `None` when buckets do not fit
+/// (a zero cost, or costs spread wider than [`MAX_BUCKET_COST_RATIO`]).
+fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for &c in &grid.cost {
+        if c < f64::INFINITY {
+            lo = lo.min(c);
+            hi = hi.max(c);
+        }
+    }
+    if !(lo > 0.0 && hi <= lo * MAX_BUCKET_COST_RATIO) {
+        return None;
+    }
+    // Every edge costs at least `lo` (orthogonal, both ends at `lo`). The margin keeps a
+    // relaxed key out of its parent's bucket despite rounding in `key / δ`.
+    let delta = lo * (1.0 - 1e-6);
+    let max_edge = SQRT_2 * hi;
+    Some((delta, (max_edge / delta).ceil() as usize + 2))
+}
+
+/// Dijkstra with Dial's buckets of width `delta` (below every edge cost).
+///
+/// A cell in the lowest non-empty bucket cannot be improved: anything still to be settled is
+/// at least that bucket's lower bound, and one more edge adds more than a bucket width. So each
+/// bucket is settled in any order; the result is the same fixed point as with a heap.
+#[allow(clippy::too_many_arguments)]
+fn run_buckets(
+    buckets: &mut Vec<Vec<u32>>,
+    delta: f64,
+    n_buckets: usize,
+    half: &[f64],
+    dist: &mut [f64],
+    src: usize,
+    stop: usize,
+    pw: usize,
+) {
+    let inv = 1.0 / delta;
+    let bucket_of = |key: f64| (key * inv) as usize;
+    if buckets.len() < n_buckets {
+        buckets.resize_with(n_buckets, Vec::new);
+    }
+    for b in buckets.iter_mut() {
+        b.clear();
+    }
+    buckets[0].push(src as u32);
+    let mut pending = 1usize;
+    let mut k = 0usize;
+    while pending > 0 {
+        let slot = k % n_buckets;
+        let mut cur = std::mem::take(&mut buckets[slot]);
+        pending -= cur.len();
+        for &u in &cur {
+            let u = u as usize;
+            // Stale: the cell was improved into an earlier bucket and settled there.
+            if bucket_of(dist[u]) != k {
+                continue;
+            }
+            if u == stop {
+                buckets[slot] = cur;
+                return;
+            }
+            relax(half, dist, u, pw, |key, v| {
+                let b = bucket_of(f64::from_bits(key));
+                debug_assert!(b > k && b < k + n_buckets);
+                buckets[b % n_buckets].push(v);
+                pending += 1;
+            });
+        }
+        cur.clear();
+        buckets[slot] = cur;
+        k += 1;
     }
 }
 

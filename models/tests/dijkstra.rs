@@ -74,27 +74,82 @@ fn random_grid() -> impl Strategy<Value = (usize, usize, Vec<f64>, usize)> {
     })
 }
 
+/// Grids whose traversable costs are all positive, so `QueueKind::Bucket` uses its buckets.
+fn positive_grid() -> impl Strategy<Value = (usize, usize, Vec<f64>, usize)> {
+    (1usize..12, 1usize..12).prop_flat_map(|(w, h)| {
+        let cell = prop_oneof![
+            1 => Just(f64::INFINITY),
+            2 => Just(1.0),
+            4 => 0.01f64..10.0,
+        ];
+        (
+            Just(w),
+            Just(h),
+            proptest::collection::vec(cell, w * h),
+            0..w * h,
+        )
+    })
+}
+
+fn check_against_brute_force(
+    w: usize,
+    h: usize,
+    cost: Vec<f64>,
+    source: usize,
+) -> Result<(), TestCaseError> {
+    let expected = brute_force(w, h, &cost, source);
+    let grid = CostGrid::new(w, h, cost).unwrap();
+    let mut reference = Vec::new();
+    Dijkstra::with_queue(QueueKind::Binary)
+        .potential(&grid, source, &mut reference)
+        .unwrap();
+    for i in 0..w * h {
+        prop_assert!(
+            close(reference[i], expected[i], 1e-12),
+            "cell {}: dijkstra {} brute force {}",
+            i,
+            reference[i],
+            expected[i]
+        );
+    }
+    for kind in [QueueKind::Bucket, QueueKind::Radix] {
+        let mut out = Vec::new();
+        Dijkstra::with_queue(kind)
+            .potential(&grid, source, &mut out)
+            .unwrap();
+        for i in 0..w * h {
+            prop_assert_eq!(
+                out[i].to_bits(),
+                reference[i].to_bits(),
+                "{:?} cell {}",
+                kind,
+                i
+            );
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #[test]
     fn dijkstra_equals_fixed_point((w, h, cost, source) in random_grid()) {
-        let expected = brute_force(w, h, &cost, source);
-        let grid = CostGrid::new(w, h, cost).unwrap();
-        let mut radix_out = Vec::new();
-        let mut binary_out = Vec::new();
-        Dijkstra::with_queue(QueueKind::Radix).potential(&grid, source, &mut radix_out).unwrap();
-        Dijkstra::with_queue(QueueKind::Binary).potential(&grid, source, &mut binary_out).unwrap();
-        for i in 0..w * h {
-            prop_assert_eq!(radix_out[i].to_bits(), binary_out[i].to_bits(), "cell {}", i);
-            prop_assert!(close(radix_out[i], expected[i], 1e-12),
-                "cell {}: dijkstra {} brute force {}", i, radix_out[i], expected[i]);
-        }
+        check_against_brute_force(w, h, cost, source)?;
     }
 
     #[test]
-    fn early_exit_agrees_on_target((w, h, cost, source) in random_grid(), t in 0usize..144) {
+    fn dijkstra_equals_fixed_point_positive_costs((w, h, cost, source) in positive_grid()) {
+        check_against_brute_force(w, h, cost, source)?;
+    }
+
+    #[test]
+    fn early_exit_agrees_on_target(
+        (w, h, cost, source) in prop_oneof![random_grid(), positive_grid()],
+        t in 0usize..144,
+        kind in prop_oneof![Just(QueueKind::Bucket), Just(QueueKind::Radix), Just(QueueKind::Binary)],
+    ) {
         let target = t % (w * h);
         let grid = CostGrid::new(w, h, cost).unwrap();
-        let mut d = Dijkstra::new();
+        let mut d = Dijkstra::with_queue(kind);
         let mut full = Vec::new();
         let mut part = Vec::new();
         d.potential(&grid, source, &mut full).unwrap();

@@ -1,0 +1,86 @@
+//! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on a
+//! 256 × 256 window, each with every queue side by side.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use models::dijkstra::{CostGrid, Dijkstra, QueueKind};
+use models::mapfile::{known_map_from_pgm, parse_map_yaml};
+use models::rng::Rng;
+
+const QUEUES: [(QueueKind, &str); 3] = [
+    (QueueKind::Bucket, "bucket"),
+    (QueueKind::Radix, "radix"),
+    (QueueKind::Binary, "binary"),
+];
+
+fn nav2_grid() -> CostGrid {
+    let dir = format!("{}/../tests/data/nav2_bench", env!("CARGO_MANIFEST_DIR"));
+    let yaml = std::fs::read_to_string(format!("{dir}/100by100_10.yaml")).expect("yaml");
+    let pgm = std::fs::read(format!("{dir}/100by100_10.pgm")).expect("pgm");
+    let yaml = parse_map_yaml(&yaml).expect("valid yaml");
+    let map = known_map_from_pgm(&pgm, &yaml).expect("valid pgm");
+    CostGrid::from_blocked(&map.blocked, 1.0).expect("valid costs")
+}
+
+/// The first free cell at or after (row, col) in row-major order.
+fn free_near(grid: &CostGrid, row: usize, col: usize) -> usize {
+    (row * grid.width() + col..grid.n_cells())
+        .find(|&i| grid.is_traversable(i))
+        .expect("a free cell")
+}
+
+fn potential_2000(c: &mut Criterion) {
+    let grid = nav2_grid();
+    let source = free_near(&grid, 1000, 1000);
+    let mut group = c.benchmark_group("potential_2000x2000");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(8));
+    group.warm_up_time(Duration::from_secs(2));
+    group.throughput(Throughput::Elements(grid.n_cells() as u64));
+    for (kind, name) in QUEUES {
+        let mut dijkstra = Dijkstra::with_queue(kind);
+        let mut out = Vec::new();
+        group.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| {
+                dijkstra
+                    .potential(&grid, black_box(source), &mut out)
+                    .unwrap();
+                black_box(out[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+fn va_vb_256(c: &mut Criterion) {
+    let mut rng = Rng::new(7);
+    let (w, h) = (256, 256);
+    let cost = (0..w * h)
+        .map(|_| if rng.chance(0.1) { f64::INFINITY } else { 1.0 })
+        .collect();
+    let grid = CostGrid::new(w, h, cost).expect("valid costs");
+    let a = free_near(&grid, 128, 20);
+    let b = free_near(&grid, 128, 235);
+    let mut group = c.benchmark_group("va_plus_vb_256x256");
+    group.throughput(Throughput::Elements(2 * grid.n_cells() as u64));
+    for (kind, name) in QUEUES {
+        let mut dijkstra = Dijkstra::with_queue(kind);
+        let (mut va, mut vb) = (Vec::new(), Vec::new());
+        let mut v = Vec::new();
+        group.bench_function(BenchmarkId::from_parameter(name), |bench| {
+            bench.iter(|| {
+                dijkstra.potential(&grid, black_box(a), &mut va).unwrap();
+                dijkstra.potential(&grid, black_box(b), &mut vb).unwrap();
+                v.clear();
+                v.extend(va.iter().zip(&vb).map(|(x, y)| x + y));
+                black_box(v[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, potential_2000, va_vb_256);
+criterion_main!(benches);
