@@ -8,7 +8,7 @@
 //! potential is the MovingAI octile distance.
 //!
 //! The potential is the fixed point of V(i,j) = min over neighbours (k,l) of
-//! [V(i,j), V(k,l) + c_kl]; it does not depend on how the queue breaks ties, so both queues of
+//! [V(i,j), V(k,l) + c_kl]; it does not depend on how the queue breaks ties, so all queues of
 //! [`QueueKind`] give bit-identical results.
 
 use std::cmp::Reverse;
