@@ -4,9 +4,11 @@
 //! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
 #![deny(missing_docs)]
 
+pub mod dijkstra;
 pub mod geom;
 pub mod grid;
 pub mod heading;
 pub mod odometry;
+pub mod mapfile;
 pub mod rng;
 pub mod window;
