@@ -74,7 +74,7 @@ pub fn edge_cost(c_a: f64, c_b: f64, diagonal: bool) -> f64 {
 ///
 /// Invariant: every cost is finite and ≥ 0, or `+inf` (not traversable); the padded half-cost
 /// array used by [`Dijkstra`] is built once here.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct CostGrid {
     width: usize,
     height: usize,
@@ -86,6 +86,35 @@ pub struct CostGrid {
 impl CostGrid {
     /// A grid from row-major costs; each must be finite and ≥ 0, or `f64::INFINITY`.
     pub fn new(width: usize, height: usize, cost: Vec<f64>) -> Result<Self, DijkstraError> {
+        let mut grid = CostGrid::default();
+        grid.cost = cost;
+        grid.fill_padded(width, height)?;
+        Ok(grid)
+    }
+
+    /// Replaces the grid's size and costs, reusing its buffers (no allocation once they are
+    /// large enough). On an error the grid is left empty.
+    pub fn reset(
+        &mut self,
+        width: usize,
+        height: usize,
+        cost: &[f64],
+    ) -> Result<(), DijkstraError> {
+        self.cost.clear();
+        self.cost.extend_from_slice(cost);
+        let r = self.fill_padded(width, height);
+        if r.is_err() {
+            self.width = 0;
+            self.height = 0;
+            self.cost.clear();
+            self.padded_half.clear();
+        }
+        r
+    }
+
+    /// Checks `self.cost` against the size and lays out the padded half-costs.
+    fn fill_padded(&mut self, width: usize, height: usize) -> Result<(), DijkstraError> {
+        let cost = &self.cost;
         let expected = width.checked_mul(height);
         if expected != Some(cost.len()) {
             return Err(DijkstraError::LengthMismatch {
@@ -109,19 +138,17 @@ impl CostGrid {
             });
         }
         let pw = width + 2;
-        let mut padded_half = vec![f64::INFINITY; padded_len];
+        self.padded_half.clear();
+        self.padded_half.resize(padded_len, f64::INFINITY);
         for (row, costs) in cost.chunks_exact(width.max(1)).enumerate().take(height) {
             let start = (row + 1) * pw + 1;
-            for (h, &c) in padded_half[start..start + width].iter_mut().zip(costs) {
+            for (h, &c) in self.padded_half[start..start + width].iter_mut().zip(costs) {
                 *h = c * 0.5;
             }
         }
-        Ok(CostGrid {
-            width,
-            height,
-            cost,
-            padded_half,
-        })
+        self.width = width;
+        self.height = height;
+        Ok(())
     }
 
     /// A grid where free cells cost `free_cost` and blocked cells are not traversable.

@@ -8,7 +8,7 @@ pub mod dijkstra;
 pub mod geom;
 pub mod grid;
 pub mod heading;
-pub mod odometry;
 pub mod mapfile;
+pub mod odometry;
 pub mod rng;
 pub mod window;
