@@ -6,4 +6,5 @@
 
 pub mod geom;
 pub mod grid;
+pub mod plant;
 pub mod rng;
