@@ -124,11 +124,32 @@ pub struct PlantState {
     speeds: WheelSpeeds,
     encoders: Encoders,
     sonar_rng: Rng,
+    /// Kept as bit patterns when serialized, so that NaN dropouts survive any format.
+    #[serde(with = "f64_bits")]
     ranges: Vec<f64>,
     ranges_fresh: bool,
     collided: bool,
     contact: bool,
     elapsed_s: f64,
+}
+
+/// Serializes a `Vec<f64>` as the values' IEEE-754 bit patterns.
+mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        v.iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<u64>>()
+            .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<u64>::deserialize(d)?
+            .into_iter()
+            .map(f64::from_bits)
+            .collect())
+    }
 }
 
 /// The simulated AGV in its world.
