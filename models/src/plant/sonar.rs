@@ -448,6 +448,46 @@ mod tests {
     }
 
     #[test]
+    fn exact_cone_agrees_with_a_dense_ray_fan() {
+        let world = crate::plant::world::World::clutter(2).unwrap();
+        let map = &world.map;
+        let s = map.placement.cell_size;
+        let mut rng = Rng::new(9);
+        let (half, max) = (0.13, 3.0);
+        for _ in 0..100 {
+            let apex = (rng.range(0.3, 5.7), rng.range(0.3, 7.7));
+            let axis = rng.range(-PI, PI);
+            let exact = cone_range(map, apex, axis, half, max);
+            // Every ray hit is a point inside the cone, so the fan is never closer than the
+            // exact answer, and with 1001 rays it is close to it.
+            let (w, h) = (map.blocked.width(), map.blocked.height());
+            let mut boxes = Vec::new();
+            for (r, c) in (0..h).flat_map(|r| (0..w).map(move |c| (r, c))) {
+                let (cx, cy) = map.cell_center(r, c);
+                let (x0, y0) = (cx - 0.5 * s - apex.0, cy - 0.5 * s - apex.1);
+                if map.blocked.data()[map.blocked.idx(r, c)] && x0.hypot(y0) < max + 2.0 * s {
+                    boxes.push((x0, y0));
+                }
+            }
+            let mut fan = max;
+            for k in 0..=1000 {
+                let (dy, dx) = (axis - half + 2.0 * half * k as f64 / 1000.0).sin_cos();
+                for &(x0, y0) in &boxes {
+                    fan = fan.min(ray_box(dx, dy, x0, x0 + s, y0, y0 + s));
+                }
+            }
+            assert!(
+                exact <= fan + 1e-9,
+                "{apex:?} {axis}: exact {exact} > fan {fan}"
+            );
+            assert!(
+                fan - exact < 0.01,
+                "{apex:?} {axis}: exact {exact}, fan {fan}"
+            );
+        }
+    }
+
+    #[test]
     fn default_ring_points_outwards() {
         let l = SonarLayout::default();
         assert_eq!(l.mounts.len(), 16);
