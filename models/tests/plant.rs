@@ -294,6 +294,10 @@ fn bad_inputs_are_errors_not_panics() {
     assert_eq!(p, before);
     let e = Plant::new(PlantConfig::default(), &world.map, Pose::new(0.1, 0.1, 0.0)).unwrap_err();
     assert!(matches!(e, PlantError::StartCollides { .. }));
+    let mut map = world.map.clone();
+    map.placement.cell_size = f64::NAN;
+    let e = Plant::new(PlantConfig::default(), &map, world.start).unwrap_err();
+    assert!(e.to_string().contains("map.cell_size"), "{e}");
     let mut bad = PlantConfig::default();
     bad.sonar.max_range = 0.0;
     let e = Plant::in_world(bad, &world).unwrap_err().to_string();

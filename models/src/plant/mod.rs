@@ -161,8 +161,8 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// A plant at rest at `start` in `map`; fails on a bad configuration or a start pose that is
-    /// not finite or collides.
+    /// A plant at rest at `start` in `map`; fails on a bad configuration, a map placement that is
+    /// not finite, or a start pose that is not finite or collides.
     pub fn new(config: PlantConfig, map: &KnownMap, start: Pose) -> Result<Plant, PlantError> {
         config.validate()?;
         for (what, v) in [
@@ -175,6 +175,24 @@ impl Plant {
                     what,
                     value: v,
                     reason: "must be finite",
+                });
+            }
+        }
+        let pl = map.placement;
+        for (what, v, ok) in [
+            (
+                "map.cell_size",
+                pl.cell_size,
+                pl.cell_size.is_finite() && pl.cell_size > 0.0,
+            ),
+            ("map.origin_x", pl.origin_x, pl.origin_x.is_finite()),
+            ("map.origin_y", pl.origin_y, pl.origin_y.is_finite()),
+        ] {
+            if !ok {
+                return Err(PlantError::InvalidInput {
+                    what,
+                    value: v,
+                    reason: "must be finite (and the cell size positive)",
                 });
             }
         }
