@@ -204,7 +204,7 @@ impl World {
         let keep_clear = 0.8;
         for _ in 0..ATTEMPTS {
             let mut b = Builder::walled(30, 40, 0.2);
-            for _ in 0..14 {
+            for _ in 0..22 {
                 let w = 1 + rng.below(4) as usize;
                 let h = 1 + rng.below(4) as usize;
                 let i = 1 + rng.below((29 - w) as u64) as usize;
@@ -406,7 +406,7 @@ mod tests {
         for name in BUILTIN_WORLDS {
             check_world(&World::builtin(name, 3).unwrap());
         }
-        for seed in 0..20 {
+        for seed in 0..50 {
             check_world(&World::clutter(seed).unwrap());
         }
         let paper = World::paper();
