@@ -352,6 +352,13 @@ fn snapshots_restore_bit_identically() {
     assert_eq!(trace(&mut p), first);
     let mut copy: Plant = serde_json::from_str(&whole).unwrap();
     assert_eq!(trace(&mut copy), first);
+    // A corrupt whole-plant snapshot is refused when read.
+    let corrupt = whole.replacen("\"cell_size\":0.2", "\"cell_size\":-0.2", 1);
+    assert_ne!(corrupt, whole);
+    let e = serde_json::from_str::<Plant>(&corrupt)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("map.cell_size"), "{e}");
     // A state for another sonar count is refused.
     let mut small = PlantConfig::default();
     small.sonar.mounts.truncate(4);

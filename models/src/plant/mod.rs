@@ -153,11 +153,34 @@ mod f64_bits {
 }
 
 /// The simulated AGV in its world.
+///
+/// Deserializing checks the configuration, the map placement and the state as [`Plant::new`]
+/// and [`Plant::restore`] do, so a corrupt snapshot is an error rather than a broken plant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "PlantParts")]
 pub struct Plant {
     config: PlantConfig,
     map: KnownMap,
     state: PlantState,
+}
+
+/// A plant as read, before its checks.
+#[derive(Deserialize)]
+struct PlantParts {
+    config: PlantConfig,
+    map: KnownMap,
+    state: PlantState,
+}
+
+impl TryFrom<PlantParts> for Plant {
+    type Error = PlantError;
+
+    fn try_from(parts: PlantParts) -> Result<Plant, PlantError> {
+        let start = parts.state.pose;
+        let mut plant = Plant::new(parts.config, &parts.map, start)?;
+        plant.restore(parts.state)?;
+        Ok(plant)
+    }
 }
 
 impl Plant {
