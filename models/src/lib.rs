@@ -10,5 +10,6 @@ pub mod grid;
 pub mod heading;
 pub mod mapfile;
 pub mod odometry;
+pub mod plant;
 pub mod rng;
 pub mod window;
