@@ -4,6 +4,8 @@
 //! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
 #![deny(missing_docs)]
 
+pub mod costmap;
 pub mod geom;
 pub mod grid;
+pub mod occupancy;
 pub mod rng;

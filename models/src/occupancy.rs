@@ -1,0 +1,771 @@
+//! Map memory from sonar: a log-odds occupancy grid (Elfes, Moravec) that grows as the robot explores.
+//!
+//! # Cells
+//! The world is cut into square cells of `cell_size` s; the cell (ix, iy) = (⌊x/s⌋, ⌊y/s⌋) covers
+//! x ∈ [ix·s, (ix+1)·s), y ∈ [iy·s, (iy+1)·s). Coordinates are global and may be negative; no
+//! world size is needed. The grid is a dense array with an origin offset; when a reading touches
+//! a cell outside it, the array is re-allocated with room to spare (at least [`GROW_CHUNK`] cells,
+//! or as much again as its current size, on each side that grew), so growth is amortised and
+//! earlier cells keep their values. Iteration is in a fixed order, so everything is
+//! deterministic.
+//!
+//! # Sensor model
+//! Each cell holds the log-odds l = ln(p / (1 − p)) of being occupied, 0 (p = ½) when unknown.
+//! A reading is a cone from (`origin_x`, `origin_y`) along `direction` with full width `fov`.
+//! A cell is in the cone when its centre is ahead of the sensor and within `fov/2` of the axis,
+//! or within half a cell of the axis (so narrow beams still see whole cells). With d the distance
+//! from the sensor to the cell centre and r the range:
+//! - an echo (`min_range ≤ r < max_range`): cells with |d − r| ≤ `hit_thickness`/2, and the cell
+//!   containing the echo point on the axis, gain `log_odds_hit`; cells with d < r −
+//!   `hit_thickness`/2 gain `log_odds_miss` (negative): the beam went through them;
+//! - no echo (r ≥ `max_range`): every cell of the cone with d ≤ `max_range` gains
+//!   `log_odds_miss`, none is marked;
+//! - invalid (r NaN, ±∞, negative or below `min_range`, or bad geometry): nothing changes and
+//!   [`OccupancyGrid::integrate`] returns an [`InvalidReading`] for the caller to report.
+//!
+//! Log-odds are clamped to [`log_odds_min`, `log_odds_max`] so that a cell that was seen for a
+//! long time can still be cleared by a few readings when the obstacle goes away. A cell is an
+//! obstacle when its log-odds exceed `occupied_threshold`. With the defaults one echo marks a
+//! cell, and a saturated cell is cleared again by five readings that pass through it.
+//!
+//! [`log_odds_min`]: OccupancyParams::log_odds_min
+//! [`log_odds_max`]: OccupancyParams::log_odds_max
+
+use crate::costmap::CellRect;
+use serde::{Deserialize, Serialize};
+
+/// Minimum number of cells added on a side when the grid grows.
+pub const GROW_CHUNK: i64 = 16;
+
+/// A bad occupancy parameter: which key, its value and what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid occupancy parameter {key} = {value}: {expected}")]
+pub struct OccupancyError {
+    /// The parameter's key.
+    pub key: &'static str,
+    /// The rejected value.
+    pub value: f64,
+    /// What the value must be.
+    pub expected: &'static str,
+}
+
+/// A sonar reading that was ignored, and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidReading {
+    /// The range is NaN, infinite or negative.
+    #[error("sonar range {range} is not a distance")]
+    Range {
+        /// The range in metres.
+        range: f64,
+    },
+    /// The range is below the sensor's minimum range.
+    #[error("sonar range {range} m is below the minimum range {min_range} m")]
+    BelowMinRange {
+        /// The range in metres.
+        range: f64,
+        /// The minimum range in metres.
+        min_range: f64,
+    },
+    /// A geometric field of the reading is out of range.
+    #[error("sonar reading field {field} = {value}: {expected}")]
+    Geometry {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// The cone would make the grid larger than `max_side_cells`.
+    #[error("sonar cone reaches cells {lo}..={hi}, beyond the grid limit of {max} cells a side")]
+    TooFar {
+        /// Lowest cell coordinate needed (column or row).
+        lo: f64,
+        /// Highest cell coordinate needed.
+        hi: f64,
+        /// The limit.
+        max: i64,
+    },
+}
+
+/// Occupancy grid parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OccupancyParams {
+    /// Edge of a square cell in metres, > 0. Default 0.2 m (the paper's grid).
+    pub cell_size: f64,
+    /// Log-odds added to a cell at the echo distance, > 0. Default 0.85 (p = 0.7).
+    pub log_odds_hit: f64,
+    /// Log-odds added to a cell the beam passed through, < 0. Default −0.4 (p = 0.4).
+    pub log_odds_miss: f64,
+    /// Lower clamp of the log-odds, < 0. Default −2.0.
+    pub log_odds_min: f64,
+    /// Upper clamp of the log-odds, > 0. Default 2.4 (three echoes saturate a cell).
+    pub log_odds_max: f64,
+    /// A cell is an obstacle when its log-odds exceed this; in [`log_odds_min`, `log_odds_max`).
+    /// Default 0.5 (p ≈ 0.62).
+    ///
+    /// [`log_odds_min`]: Self::log_odds_min
+    /// [`log_odds_max`]: Self::log_odds_max
+    pub occupied_threshold: f64,
+    /// Radial thickness of the band of cells marked at the echo distance, in metres, ≥ 0.
+    /// Default 0.2 m (one cell: centres within half a cell of the range).
+    pub hit_thickness: f64,
+    /// Largest number of cells the grid may span in x or in y, ≥ 1 (readings that would grow it
+    /// further are rejected). Default 4096 (819 m at 0.2 m cells, 64 MiB at most).
+    pub max_side_cells: i64,
+}
+
+impl Default for OccupancyParams {
+    fn default() -> Self {
+        OccupancyParams {
+            cell_size: 0.2,
+            log_odds_hit: 0.85,
+            log_odds_miss: -0.4,
+            log_odds_min: -2.0,
+            log_odds_max: 2.4,
+            occupied_threshold: 0.5,
+            hit_thickness: 0.2,
+            max_side_cells: 4096,
+        }
+    }
+}
+
+impl OccupancyParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), OccupancyError> {
+        let bad = |key, value, expected| {
+            Err(OccupancyError {
+                key,
+                value,
+                expected,
+            })
+        };
+        let p = self;
+        if !(p.cell_size.is_finite() && p.cell_size > 0.0) {
+            return bad("cell_size", p.cell_size, "must be finite and positive");
+        }
+        if !(p.log_odds_hit.is_finite() && p.log_odds_hit > 0.0) {
+            return bad(
+                "log_odds_hit",
+                p.log_odds_hit,
+                "must be finite and positive",
+            );
+        }
+        if !(p.log_odds_miss.is_finite() && p.log_odds_miss < 0.0) {
+            return bad(
+                "log_odds_miss",
+                p.log_odds_miss,
+                "must be finite and negative",
+            );
+        }
+        if !(p.log_odds_min.is_finite() && p.log_odds_min < 0.0) {
+            return bad(
+                "log_odds_min",
+                p.log_odds_min,
+                "must be finite and negative",
+            );
+        }
+        if !(p.log_odds_max.is_finite() && p.log_odds_max > 0.0) {
+            return bad(
+                "log_odds_max",
+                p.log_odds_max,
+                "must be finite and positive",
+            );
+        }
+        if !(p.occupied_threshold >= p.log_odds_min && p.occupied_threshold < p.log_odds_max) {
+            return bad(
+                "occupied_threshold",
+                p.occupied_threshold,
+                "must be in [log_odds_min, log_odds_max)",
+            );
+        }
+        if !(p.hit_thickness.is_finite() && p.hit_thickness >= 0.0) {
+            return bad(
+                "hit_thickness",
+                p.hit_thickness,
+                "must be finite and not negative",
+            );
+        }
+        if p.max_side_cells < 1 {
+            return bad(
+                "max_side_cells",
+                p.max_side_cells as f64,
+                "must be at least 1",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One sonar reading in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SonarReading {
+    /// World x of the transducer in metres.
+    pub origin_x: f64,
+    /// World y of the transducer in metres.
+    pub origin_y: f64,
+    /// Beam axis in the world frame, radians counter-clockwise from +x.
+    pub direction: f64,
+    /// Full beam width in radians, in (0, π).
+    pub fov: f64,
+    /// Measured range in metres; ≥ `max_range` means no echo.
+    pub range: f64,
+    /// Shortest range the sensor can measure, in metres.
+    pub min_range: f64,
+    /// Longest range the sensor can measure, in metres.
+    pub max_range: f64,
+}
+
+/// What a valid reading did to the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrated {
+    /// An echo: cells at the range were marked, cells before it cleared.
+    Echo,
+    /// No echo: the cone was cleared up to the maximum range.
+    NoEcho,
+}
+
+/// Inclusive bounds of a set of cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CellBounds {
+    /// Smallest column.
+    pub ix_min: i64,
+    /// Smallest row.
+    pub iy_min: i64,
+    /// Largest column.
+    pub ix_max: i64,
+    /// Largest row.
+    pub iy_max: i64,
+}
+
+/// A growing log-odds occupancy grid over global cell coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccupancyGrid {
+    params: OccupancyParams,
+    /// Global coordinates of local cell (0, 0).
+    ix0: i64,
+    iy0: i64,
+    width: i64,
+    height: i64,
+    /// Log-odds, row-major from the bottom row: local (x, y) at `y · width + x`.
+    cells: Vec<f32>,
+    touched: Option<CellBounds>,
+}
+
+impl OccupancyGrid {
+    /// An empty grid (every cell unknown).
+    pub fn new(params: OccupancyParams) -> Result<Self, OccupancyError> {
+        params.validate()?;
+        Ok(OccupancyGrid {
+            params,
+            ix0: 0,
+            iy0: 0,
+            width: 0,
+            height: 0,
+            cells: Vec::new(),
+            touched: None,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &OccupancyParams {
+        &self.params
+    }
+
+    /// The cell containing world point (x, y) (coordinates saturate for absurd inputs).
+    pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
+        let s = self.params.cell_size;
+        ((x / s).floor() as i64, (y / s).floor() as i64)
+    }
+
+    /// The world position of the centre of cell (ix, iy).
+    pub fn cell_center(&self, ix: i64, iy: i64) -> (f64, f64) {
+        let s = self.params.cell_size;
+        ((ix as f64 + 0.5) * s, (iy as f64 + 0.5) * s)
+    }
+
+    #[inline]
+    fn local_idx(&self, ix: i64, iy: i64) -> Option<usize> {
+        let x = ix.checked_sub(self.ix0)?;
+        let y = iy.checked_sub(self.iy0)?;
+        (x >= 0 && y >= 0 && x < self.width && y < self.height)
+            .then(|| (y * self.width + x) as usize)
+    }
+
+    /// The log-odds of cell (ix, iy); 0 for a cell never seen.
+    #[inline]
+    pub fn log_odds(&self, ix: i64, iy: i64) -> f64 {
+        self.local_idx(ix, iy).map_or(0.0, |i| self.cells[i] as f64)
+    }
+
+    /// True when the log-odds of (ix, iy) exceed the occupied threshold.
+    #[inline]
+    pub fn is_obstacle(&self, ix: i64, iy: i64) -> bool {
+        self.log_odds(ix, iy) > self.params.occupied_threshold
+    }
+
+    /// Inclusive bounds of the cells any reading has changed, or `None` before the first one.
+    pub fn bounds(&self) -> Option<CellBounds> {
+        self.touched
+    }
+
+    /// The obstacle cells inside `rect`, bottom row first, left to right.
+    pub fn obstacles_in(&self, rect: CellRect) -> impl Iterator<Item = (i64, i64)> + '_ {
+        let x_lo = rect.ix0.max(self.ix0);
+        let y_lo = rect.iy0.max(self.iy0);
+        let x_hi = rect
+            .ix0
+            .saturating_add(rect.width as i64)
+            .min(self.ix0 + self.width);
+        let y_hi = rect
+            .iy0
+            .saturating_add(rect.height as i64)
+            .min(self.iy0 + self.height);
+        (y_lo..y_hi)
+            .flat_map(move |iy| (x_lo..x_hi).map(move |ix| (ix, iy)))
+            .filter(|&(ix, iy)| self.is_obstacle(ix, iy))
+    }
+
+    fn check(r: &SonarReading) -> Result<(), InvalidReading> {
+        let geom = |field, value, expected| {
+            Err(InvalidReading::Geometry {
+                field,
+                value,
+                expected,
+            })
+        };
+        if !r.origin_x.is_finite() {
+            return geom("origin_x", r.origin_x, "must be finite");
+        }
+        if !r.origin_y.is_finite() {
+            return geom("origin_y", r.origin_y, "must be finite");
+        }
+        if !r.direction.is_finite() {
+            return geom("direction", r.direction, "must be finite");
+        }
+        if !(r.fov > 0.0 && r.fov < std::f64::consts::PI) {
+            return geom("fov", r.fov, "must be in (0, π)");
+        }
+        if !(r.min_range.is_finite() && r.min_range >= 0.0) {
+            return geom("min_range", r.min_range, "must be finite and not negative");
+        }
+        if !(r.max_range.is_finite() && r.max_range > r.min_range) {
+            return geom(
+                "max_range",
+                r.max_range,
+                "must be finite and above min_range",
+            );
+        }
+        if !(r.range.is_finite() && r.range >= 0.0) {
+            return Err(InvalidReading::Range { range: r.range });
+        }
+        if r.range < r.min_range {
+            return Err(InvalidReading::BelowMinRange {
+                range: r.range,
+                min_range: r.min_range,
+            });
+        }
+        Ok(())
+    }
+
+    /// Makes the array cover the inclusive cell box [x_lo, x_hi] × [y_lo, y_hi].
+    fn ensure(&mut self, x_lo: i64, y_lo: i64, x_hi: i64, y_hi: i64) {
+        let (old_x_hi, old_y_hi) = (self.ix0 + self.width - 1, self.iy0 + self.height - 1);
+        if self.width > 0
+            && x_lo >= self.ix0
+            && y_lo >= self.iy0
+            && x_hi <= old_x_hi
+            && y_hi <= old_y_hi
+        {
+            return;
+        }
+        let max = self.params.max_side_cells;
+        // One axis: the union of old and needed, plus slack on each side that grew, trimmed so
+        // that the side stays within the limit (the caller checked the needed part fits).
+        let axis = |lo: i64, hi: i64, old_lo: i64, old_n: i64| -> (i64, i64) {
+            let (u_lo, u_hi) = if old_n > 0 {
+                (lo.min(old_lo), hi.max(old_lo + old_n - 1))
+            } else {
+                (lo, hi)
+            };
+            let slack = GROW_CHUNK.max(old_n);
+            let mut s_lo = if old_n == 0 || lo < old_lo { slack } else { 0 };
+            let mut s_hi = if old_n == 0 || hi > old_lo + old_n - 1 {
+                slack
+            } else {
+                0
+            };
+            let mut excess = (u_hi - u_lo + 1 + s_lo + s_hi - max).max(0);
+            let take = excess.min(s_lo);
+            s_lo -= take;
+            excess -= take;
+            s_hi -= excess.min(s_hi);
+            (u_lo - s_lo, u_hi + s_hi - (u_lo - s_lo) + 1)
+        };
+        let (nx0, nw) = axis(x_lo, x_hi, self.ix0, self.width);
+        let (ny0, nh) = axis(y_lo, y_hi, self.iy0, self.height);
+        let mut cells = vec![0.0f32; (nw * nh) as usize];
+        for y in 0..self.height {
+            let src = (y * self.width) as usize;
+            let dst = ((y + self.iy0 - ny0) * nw + (self.ix0 - nx0)) as usize;
+            cells[dst..dst + self.width as usize]
+                .copy_from_slice(&self.cells[src..src + self.width as usize]);
+        }
+        self.cells = cells;
+        self.ix0 = nx0;
+        self.iy0 = ny0;
+        self.width = nw;
+        self.height = nh;
+    }
+
+    /// Adds one sonar reading (see the module docs for the model).
+    ///
+    /// An invalid reading changes nothing and is returned as the error, so the caller can
+    /// report it (once) and go on.
+    pub fn integrate(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
+        Self::check(r)?;
+        let p = &self.params;
+        let s = p.cell_size;
+        let echo = r.range < r.max_range;
+        let half_t = 0.5 * p.hit_thickness;
+        let reach = if echo { r.range + half_t } else { r.max_range };
+        let (sin, cos) = r.direction.sin_cos();
+        let tan_half = (0.5 * r.fov).tan();
+        let half_cell = 0.5 * s;
+
+        // Bounding box of the cone: the sensor, the two edge rays and the arc's extreme points
+        // that lie between them; padded by a cell for the half-cell axis band.
+        let (mut bx_lo, mut bx_hi) = (r.origin_x, r.origin_x);
+        let (mut by_lo, mut by_hi) = (r.origin_y, r.origin_y);
+        let mut add = |x: f64, y: f64| {
+            bx_lo = bx_lo.min(x);
+            bx_hi = bx_hi.max(x);
+            by_lo = by_lo.min(y);
+            by_hi = by_hi.max(y);
+        };
+        let half = 0.5 * r.fov;
+        for a in [r.direction - half, r.direction + half, r.direction] {
+            add(r.origin_x + reach * a.cos(), r.origin_y + reach * a.sin());
+        }
+        for k in 0..4 {
+            let axis_angle = k as f64 * std::f64::consts::FRAC_PI_2;
+            if crate::geom::wrap_angle(axis_angle - r.direction).abs() <= half {
+                add(
+                    r.origin_x + reach * axis_angle.cos(),
+                    r.origin_y + reach * axis_angle.sin(),
+                );
+            }
+        }
+        let lo_x = (bx_lo / s).floor() - 1.0;
+        let hi_x = (bx_hi / s).floor() + 1.0;
+        let lo_y = (by_lo / s).floor() - 1.0;
+        let hi_y = (by_hi / s).floor() + 1.0;
+        let max = p.max_side_cells;
+        let limit = i64::MAX as f64 / 4.0;
+        for (lo, hi) in [(lo_x, hi_x), (lo_y, hi_y)] {
+            if !(lo.abs() < limit && hi.abs() < limit && hi - lo + 1.0 <= max as f64) {
+                return Err(InvalidReading::TooFar { lo, hi, max });
+            }
+        }
+        let (x_lo, x_hi, y_lo, y_hi) = (lo_x as i64, hi_x as i64, lo_y as i64, hi_y as i64);
+        // The whole grid, old and new, must stay within the limit too.
+        if self.width > 0 {
+            let span_x = x_hi.max(self.ix0 + self.width - 1) - x_lo.min(self.ix0) + 1;
+            let span_y = y_hi.max(self.iy0 + self.height - 1) - y_lo.min(self.iy0) + 1;
+            if span_x > max || span_y > max {
+                let (lo, hi) = if span_x > max {
+                    (lo_x, hi_x)
+                } else {
+                    (lo_y, hi_y)
+                };
+                return Err(InvalidReading::TooFar { lo, hi, max });
+            }
+        }
+        self.ensure(x_lo, y_lo, x_hi, y_hi);
+
+        let p = &self.params;
+        let (hit, miss) = (p.log_odds_hit as f32, p.log_odds_miss as f32);
+        let (l_min, l_max) = (p.log_odds_min as f32, p.log_odds_max as f32);
+        let end_cell = if echo {
+            let (ex, ey) = (r.origin_x + r.range * cos, r.origin_y + r.range * sin);
+            Some(((ex / s).floor() as i64, (ey / s).floor() as i64))
+        } else {
+            None
+        };
+        let reach2 = reach * reach;
+        let free_limit = r.range - half_t;
+        let mut t = CellBounds {
+            ix_min: i64::MAX,
+            iy_min: i64::MAX,
+            ix_max: i64::MIN,
+            iy_max: i64::MIN,
+        };
+        for iy in y_lo..=y_hi {
+            let vy = (iy as f64 + 0.5) * s - r.origin_y;
+            let row = ((iy - self.iy0) * self.width) as usize;
+            for ix in x_lo..=x_hi {
+                let vx = (ix as f64 + 0.5) * s - r.origin_x;
+                let along = vx * cos + vy * sin;
+                let d2 = vx * vx + vy * vy;
+                let is_end = end_cell == Some((ix, iy));
+                if !is_end {
+                    if along <= 0.0 || d2 > reach2 {
+                        continue;
+                    }
+                    let lateral = (vy * cos - vx * sin).abs();
+                    if lateral > along * tan_half && lateral > half_cell {
+                        continue;
+                    }
+                }
+                let delta = if is_end {
+                    hit
+                } else if !echo {
+                    miss
+                } else {
+                    let d = d2.sqrt();
+                    if d < free_limit {
+                        miss
+                    } else if (d - r.range).abs() <= half_t {
+                        hit
+                    } else {
+                        continue;
+                    }
+                };
+                let c = &mut self.cells[row + (ix - self.ix0) as usize];
+                *c = (*c + delta).clamp(l_min, l_max);
+                t.ix_min = t.ix_min.min(ix);
+                t.ix_max = t.ix_max.max(ix);
+                t.iy_min = t.iy_min.min(iy);
+                t.iy_max = t.iy_max.max(iy);
+            }
+        }
+        if t.ix_min <= t.ix_max {
+            self.touched = Some(match self.touched {
+                None => t,
+                Some(b) => CellBounds {
+                    ix_min: b.ix_min.min(t.ix_min),
+                    iy_min: b.iy_min.min(t.iy_min),
+                    ix_max: b.ix_max.max(t.ix_max),
+                    iy_max: b.iy_max.max(t.iy_max),
+                },
+            });
+        }
+        Ok(if echo {
+            Integrated::Echo
+        } else {
+            Integrated::NoEcho
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn grid() -> OccupancyGrid {
+        OccupancyGrid::new(OccupancyParams::default()).unwrap()
+    }
+
+    fn reading(x: f64, y: f64, direction: f64, range: f64) -> SonarReading {
+        SonarReading {
+            origin_x: x,
+            origin_y: y,
+            direction,
+            fov: 0.35,
+            range,
+            min_range: 0.05,
+            max_range: 3.0,
+        }
+    }
+
+    fn all_cells(g: &OccupancyGrid) -> Vec<(i64, i64, f64)> {
+        let b = g.bounds().unwrap();
+        let mut v = Vec::new();
+        for iy in b.iy_min..=b.iy_max {
+            for ix in b.ix_min..=b.ix_max {
+                v.push((ix, iy, g.log_odds(ix, iy)));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_wall_seen_repeatedly_is_marked_and_the_space_before_it_cleared() {
+        let mut g = grid();
+        // A wall along x = 2.0 .. 2.2 (column 10), seen from (0.1, 1.1) looking east.
+        for _ in 0..3 {
+            assert_eq!(
+                g.integrate(&reading(0.1, 1.1, 0.0, 2.0)),
+                Ok(Integrated::Echo)
+            );
+        }
+        // The cells on the axis at the range: column 10 row 5 (centre 2.1, 1.1).
+        assert!(g.is_obstacle(10, 5));
+        assert!((g.log_odds(10, 5) - 2.4).abs() < 1e-6, "clamped at the max");
+        // The beam widens: at 2 m, ±0.35 m, so rows 4 and 6 are marked too.
+        assert!(g.is_obstacle(10, 4) && g.is_obstacle(10, 6));
+        assert!(!g.is_obstacle(10, 9));
+        // Cells in front are free, with negative log-odds.
+        for ix in 1..9 {
+            assert!(g.log_odds(ix, 5) < 0.0, "column {ix}");
+        }
+        // Behind the wall stays unknown.
+        assert_eq!(g.log_odds(12, 5), 0.0);
+        let rect = CellRect {
+            ix0: 0,
+            iy0: 0,
+            width: 20,
+            height: 20,
+        };
+        let obstacles: Vec<_> = g.obstacles_in(rect).collect();
+        assert!(obstacles.contains(&(10, 5)));
+        assert!(obstacles.iter().all(|&(ix, _)| ix == 10 || ix == 9));
+    }
+
+    #[test]
+    fn a_removed_obstacle_is_cleared_by_later_readings() {
+        let mut g = grid();
+        for _ in 0..10 {
+            g.integrate(&reading(0.1, 1.1, 0.0, 1.0)).unwrap();
+        }
+        assert!(g.is_obstacle(5, 5));
+        // The obstacle is gone: now the echo comes from 2.5 m.
+        let mut n = 0;
+        while g.is_obstacle(5, 5) {
+            g.integrate(&reading(0.1, 1.1, 0.0, 2.5)).unwrap();
+            n += 1;
+            assert!(n < 10, "not cleared after {n} readings");
+        }
+        assert_eq!(n, 5);
+        assert!(g.is_obstacle(13, 5));
+    }
+
+    #[test]
+    fn max_range_readings_mark_nothing_and_clear_the_cone() {
+        let mut g = grid();
+        for a in 0..16 {
+            let dir = a as f64 * PI / 8.0;
+            assert_eq!(
+                g.integrate(&reading(0.0, 0.0, dir, 3.0)),
+                Ok(Integrated::NoEcho)
+            );
+            assert_eq!(
+                g.integrate(&reading(0.0, 0.0, dir, 7.0)),
+                Ok(Integrated::NoEcho)
+            );
+        }
+        let cells = all_cells(&g);
+        assert!(cells.iter().all(|&(_, _, l)| l <= 0.0));
+        assert!(cells.iter().filter(|c| c.2 < 0.0).count() > 400);
+        // Nothing beyond max range was touched.
+        let b = g.bounds().unwrap();
+        assert!(b.ix_max <= 15 && b.ix_min >= -16 && b.iy_max <= 15 && b.iy_min >= -16);
+    }
+
+    #[test]
+    fn invalid_readings_are_ignored_and_reported() {
+        let mut g = grid();
+        let before = g.clone();
+        for (range, want) in [
+            (f64::NAN, "sonar range NaN is not a distance"),
+            (f64::INFINITY, "sonar range inf is not a distance"),
+            (f64::NEG_INFINITY, "sonar range -inf is not a distance"),
+            (-0.5, "sonar range -0.5 is not a distance"),
+            (0.01, "sonar range 0.01 m is below the minimum range 0.05 m"),
+        ] {
+            let e = g.integrate(&reading(0.0, 0.0, 0.0, range)).unwrap_err();
+            assert_eq!(e.to_string(), want);
+        }
+        let mut bad = reading(0.0, 0.0, 0.0, 1.0);
+        bad.fov = 0.0;
+        assert!(matches!(
+            g.integrate(&bad),
+            Err(InvalidReading::Geometry { field: "fov", .. })
+        ));
+        let far = reading(1e300, 0.0, 0.0, 1.0);
+        assert!(matches!(
+            g.integrate(&far),
+            Err(InvalidReading::TooFar { .. })
+        ));
+        assert_eq!(g, before);
+        assert_eq!(g.bounds(), None);
+    }
+
+    #[test]
+    fn growth_in_all_four_directions_keeps_earlier_cells() {
+        let mut g = grid();
+        let mut snapshot: Vec<(i64, i64, f64)> = Vec::new();
+        // Walk far east, north, west and south, looking outward, checking earlier cells survive.
+        let spots = [
+            (0.0, 0.0, 0.0),
+            (30.0, 0.0, 0.0),
+            (30.0, 40.0, PI / 2.0),
+            (-25.0, 40.0, PI),
+            (-25.0, -35.0, -PI / 2.0),
+            (-3.3, -7.1, -2.5),
+        ];
+        for (x, y, dir) in spots {
+            g.integrate(&reading(x, y, dir, 1.5)).unwrap();
+            for &(ix, iy, l) in &snapshot {
+                assert_eq!(g.log_odds(ix, iy), l, "cell ({ix},{iy}) changed");
+            }
+            // The cells seen so far (the cones do not overlap, so none is seen twice).
+            snapshot = all_cells(&g).into_iter().filter(|c| c.2 != 0.0).collect();
+        }
+        let b = g.bounds().unwrap();
+        assert!(b.ix_min < -125 && b.ix_max > 155 && b.iy_min < -180 && b.iy_max > 200);
+        // The echo at (−25, −36.5) of the fifth reading.
+        assert!(g.is_obstacle(-125, -183));
+        // The grid limit: a reading that would stretch the grid beyond it is refused.
+        let mut small = OccupancyGrid::new(OccupancyParams {
+            max_side_cells: 100,
+            ..OccupancyParams::default()
+        })
+        .unwrap();
+        small.integrate(&reading(0.0, 0.0, 0.0, 1.0)).unwrap();
+        assert!(small.integrate(&reading(15.0, 0.0, 0.0, 1.0)).is_ok());
+        assert!(matches!(
+            small.integrate(&reading(25.0, 0.0, 0.0, 1.0)),
+            Err(InvalidReading::TooFar { max: 100, .. })
+        ));
+        assert!(small.is_obstacle(5, 0) && small.is_obstacle(80, 0));
+    }
+
+    #[test]
+    fn narrow_beams_still_mark_the_echo_cell() {
+        let mut g = grid();
+        let mut r = reading(0.05, 0.05, 0.7, 0.9);
+        r.fov = 1e-4;
+        g.integrate(&r).unwrap();
+        let (ex, ey) = g.cell_of(0.05 + 0.9 * 0.7f64.cos(), 0.05 + 0.9 * 0.7f64.sin());
+        assert!(g.is_obstacle(ex, ey));
+    }
+
+    #[test]
+    fn bad_params_name_the_field() {
+        let p = OccupancyParams {
+            log_odds_miss: 0.3,
+            ..OccupancyParams::default()
+        };
+        assert_eq!(
+            OccupancyGrid::new(p).unwrap_err().to_string(),
+            "invalid occupancy parameter log_odds_miss = 0.3: must be finite and negative"
+        );
+        let p = OccupancyParams {
+            occupied_threshold: 3.0,
+            ..OccupancyParams::default()
+        };
+        assert_eq!(p.validate().unwrap_err().key, "occupied_threshold");
+        let text = toml::to_string(&OccupancyParams::default()).unwrap();
+        assert_eq!(
+            toml::from_str::<OccupancyParams>(&text).unwrap(),
+            OccupancyParams::default()
+        );
+        assert!(toml::from_str::<OccupancyParams>("cellsize = 1.0")
+            .unwrap_err()
+            .to_string()
+            .contains("cellsize"));
+    }
+}
