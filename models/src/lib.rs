@@ -5,6 +5,7 @@
 #![deny(missing_docs)]
 
 pub mod costmap;
+pub mod fuzzy;
 pub mod geom;
 pub mod grid;
 pub mod occupancy;
