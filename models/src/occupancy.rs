@@ -431,30 +431,31 @@ impl OccupancyGrid {
         let half_t = 0.5 * p.hit_thickness;
         let reach = if echo { r.range + half_t } else { r.max_range };
         let (sin, cos) = r.direction.sin_cos();
-        let tan_half = (0.5 * r.fov).tan();
+        let (sin_h, cos_h) = (0.5 * r.fov).sin_cos();
+        let tan_half = sin_h / cos_h;
+        // The edge rays at direction ± fov/2, by rotation rather than more trigonometry.
+        let (cl, sl) = (cos * cos_h - sin * sin_h, sin * cos_h + cos * sin_h);
+        let (cr, sr) = (cos * cos_h + sin * sin_h, sin * cos_h - cos * sin_h);
         let half_cell = 0.5 * s;
 
         // Bounding box of the cone: the sensor, the two edge rays and the arc's extreme points
         // that lie between them; padded by a cell for the half-cell axis band.
         let (mut bx_lo, mut bx_hi) = (r.origin_x, r.origin_x);
         let (mut by_lo, mut by_hi) = (r.origin_y, r.origin_y);
-        let mut add = |x: f64, y: f64| {
+        let mut add = |ux: f64, uy: f64| {
+            let (x, y) = (r.origin_x + reach * ux, r.origin_y + reach * uy);
             bx_lo = bx_lo.min(x);
             bx_hi = bx_hi.max(x);
             by_lo = by_lo.min(y);
             by_hi = by_hi.max(y);
         };
-        let half = 0.5 * r.fov;
-        for a in [r.direction - half, r.direction + half, r.direction] {
-            add(r.origin_x + reach * a.cos(), r.origin_y + reach * a.sin());
-        }
-        for k in 0..4 {
-            let axis_angle = k as f64 * std::f64::consts::FRAC_PI_2;
-            if crate::geom::wrap_angle(axis_angle - r.direction).abs() <= half {
-                add(
-                    r.origin_x + reach * axis_angle.cos(),
-                    r.origin_y + reach * axis_angle.sin(),
-                );
+        add(cl, sl);
+        add(cr, sr);
+        add(cos, sin);
+        for (ux, uy) in [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)] {
+            // A world axis within fov/2 of the beam axis.
+            if ux * cos + uy * sin >= cos_h {
+                add(ux, uy);
             }
         }
         let lo_x = (bx_lo / s).floor() - 1.0;
@@ -501,26 +502,61 @@ impl OccupancyGrid {
             ix_max: i64::MIN,
             iy_max: i64::MIN,
         };
+        // PERF: each row only scans the x span allowed by the cone's two edges (moved out by half
+        // a cell, which covers the axis band), the sensor's front and the reach circle; the exact
+        // test below then decides cell by cell.
+        // Half-planes a·vx + b·vy ≤ c.
+        let planes = [
+            (-sl, cl, half_cell),
+            (sr, -cr, half_cell),
+            (-cos, -sin, 0.0),
+        ];
+        let apply = |cells: &mut [f32], t: &mut CellBounds, ix: i64, iy: i64, delta: f32| {
+            let i = ((iy - self.iy0) * self.width + (ix - self.ix0)) as usize;
+            cells[i] = (cells[i] + delta).clamp(l_min, l_max);
+            t.ix_min = t.ix_min.min(ix);
+            t.ix_max = t.ix_max.max(ix);
+            t.iy_min = t.iy_min.min(iy);
+            t.iy_max = t.iy_max.max(iy);
+        };
         for iy in y_lo..=y_hi {
             let vy = (iy as f64 + 0.5) * s - r.origin_y;
-            let row = ((iy - self.iy0) * self.width) as usize;
-            for ix in x_lo..=x_hi {
+            let w2 = reach2 - vy * vy;
+            if w2 < 0.0 {
+                continue;
+            }
+            let (mut lo, mut hi) = (-w2.sqrt(), w2.sqrt());
+            for &(a, b, c) in &planes {
+                let rhs = c - b * vy;
+                if a > 0.0 {
+                    hi = hi.min(rhs / a);
+                } else if a < 0.0 {
+                    lo = lo.max(rhs / a);
+                } else if rhs < 0.0 {
+                    hi = lo - 1.0;
+                }
+            }
+            if lo > hi {
+                continue;
+            }
+            // One cell of margin each side against rounding; the exact test decides.
+            let ix_lo = x_lo.max(((r.origin_x + lo) / s - 0.5).ceil() as i64 - 1);
+            let ix_hi = x_hi.min(((r.origin_x + hi) / s - 0.5).floor() as i64 + 1);
+            for ix in ix_lo..=ix_hi {
+                if end_cell == Some((ix, iy)) {
+                    continue;
+                }
                 let vx = (ix as f64 + 0.5) * s - r.origin_x;
                 let along = vx * cos + vy * sin;
                 let d2 = vx * vx + vy * vy;
-                let is_end = end_cell == Some((ix, iy));
-                if !is_end {
-                    if along <= 0.0 || d2 > reach2 {
-                        continue;
-                    }
-                    let lateral = (vy * cos - vx * sin).abs();
-                    if lateral > along * tan_half && lateral > half_cell {
-                        continue;
-                    }
+                if along <= 0.0 || d2 > reach2 {
+                    continue;
                 }
-                let delta = if is_end {
-                    hit
-                } else if !echo {
+                let lateral = (vy * cos - vx * sin).abs();
+                if lateral > along * tan_half && lateral > half_cell {
+                    continue;
+                }
+                let delta = if !echo {
                     miss
                 } else {
                     let d = d2.sqrt();
@@ -532,13 +568,11 @@ impl OccupancyGrid {
                         continue;
                     }
                 };
-                let c = &mut self.cells[row + (ix - self.ix0) as usize];
-                *c = (*c + delta).clamp(l_min, l_max);
-                t.ix_min = t.ix_min.min(ix);
-                t.ix_max = t.ix_max.max(ix);
-                t.iy_min = t.iy_min.min(iy);
-                t.iy_max = t.iy_max.max(iy);
+                apply(&mut self.cells, &mut t, ix, iy, delta);
             }
+        }
+        if let Some((ix, iy)) = end_cell {
+            apply(&mut self.cells, &mut t, ix, iy, hit);
         }
         if t.ix_min <= t.ix_max {
             self.touched = Some(match self.touched {
@@ -731,6 +765,81 @@ mod tests {
             Err(InvalidReading::TooFar { max: 100, .. })
         ));
         assert!(small.is_obstacle(5, 0) && small.is_obstacle(80, 0));
+    }
+
+    /// The model of the module docs, cell by cell over a generous box: the log-odds change one
+    /// reading makes on a fresh grid.
+    fn reference_delta(p: &OccupancyParams, r: &SonarReading, ix: i64, iy: i64) -> f64 {
+        let s = p.cell_size;
+        let echo = r.range < r.max_range;
+        let (ex, ey) = (
+            r.origin_x + r.range * r.direction.cos(),
+            r.origin_y + r.range * r.direction.sin(),
+        );
+        if echo && ((ex / s).floor() as i64, (ey / s).floor() as i64) == (ix, iy) {
+            return p.log_odds_hit;
+        }
+        let (vx, vy) = (
+            (ix as f64 + 0.5) * s - r.origin_x,
+            (iy as f64 + 0.5) * s - r.origin_y,
+        );
+        let d = vx.hypot(vy);
+        let off_axis = crate::geom::wrap_angle(vy.atan2(vx) - r.direction).abs();
+        let lateral = d * off_axis.sin();
+        let ahead = off_axis < std::f64::consts::FRAC_PI_2;
+        if !(ahead && (off_axis <= 0.5 * r.fov || lateral <= 0.5 * s)) {
+            return 0.0;
+        }
+        let half_t = 0.5 * p.hit_thickness;
+        if !echo {
+            return if d <= r.max_range {
+                p.log_odds_miss
+            } else {
+                0.0
+            };
+        }
+        if d < r.range - half_t {
+            p.log_odds_miss
+        } else if (d - r.range).abs() <= half_t {
+            p.log_odds_hit
+        } else {
+            0.0
+        }
+    }
+
+    #[test]
+    fn integrate_matches_the_cell_by_cell_model() {
+        let p = OccupancyParams::default();
+        let mut rng = crate::rng::Rng::new(7);
+        let mut mismatches = 0;
+        let mut changed = 0;
+        for _ in 0..300 {
+            let r = SonarReading {
+                origin_x: rng.range(-3.0, 3.0),
+                origin_y: rng.range(-3.0, 3.0),
+                direction: rng.range(-4.0, 4.0),
+                fov: rng.range(0.01, 1.2),
+                range: rng.range(0.05, 3.5),
+                min_range: 0.05,
+                max_range: 3.0,
+            };
+            let mut g = grid();
+            g.integrate(&r).unwrap();
+            let (cx, cy) = g.cell_of(r.origin_x, r.origin_y);
+            for iy in cy - 20..=cy + 20 {
+                for ix in cx - 20..=cx + 20 {
+                    let want = reference_delta(&p, &r, ix, iy);
+                    let got = g.log_odds(ix, iy);
+                    changed += usize::from(got != 0.0);
+                    // Cells right on a boundary may fall either way between the two formulas.
+                    if (got - want as f32 as f64).abs() > 1e-6 {
+                        mismatches += 1;
+                    }
+                }
+            }
+        }
+        assert!(changed > 10_000, "{changed}");
+        assert!(mismatches <= 3, "{mismatches} cells differ from the model");
     }
 
     #[test]
