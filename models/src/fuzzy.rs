@@ -427,6 +427,8 @@ pub struct FuzzyController {
     xs: Vec<f64>,
     /// Output term degrees at the sample points, point-major: `k · output.n + t`.
     samples: Vec<f64>,
+    /// For each output term, the first and last sample index where its degree is not 0.
+    support: [(usize, usize); MAX_TERMS],
 }
 
 impl FuzzyController {
@@ -498,7 +500,17 @@ impl FuzzyController {
                 samples.push(membership(p, x));
             }
         }
+        let mut support = [(0, 0); MAX_TERMS];
+        for (t, sup) in support[..output.n].iter_mut().enumerate() {
+            let on = |k: &usize| samples[k * output.n + t] > 0.0;
+            // A term that no sample point sees never contributes: an empty range.
+            *sup = match ((0..n).find(on), (0..n).rev().find(on)) {
+                (Some(lo), Some(hi)) => (lo, hi),
+                _ => (1, 0),
+            };
+        }
         Ok(FuzzyController {
+            support,
             output_names: config.output.terms.iter().map(|t| t.name.clone()).collect(),
             phi,
             prev,
@@ -526,22 +538,31 @@ impl FuzzyController {
         }
         let mut active = [(0usize, 0.0f64); MAX_TERMS];
         let mut n_active = 0;
+        // PERF: only the sample points under an active term can carry weight.
+        let (mut k_lo, mut k_hi) = (usize::MAX, 0);
         for (t, &w) in clip[..self.output.n].iter().enumerate() {
-            if w > 0.0 {
+            let (lo, hi) = self.support[t];
+            if w > 0.0 && lo <= hi {
                 active[n_active] = (t, w);
                 n_active += 1;
+                k_lo = k_lo.min(lo);
+                k_hi = k_hi.max(hi);
             }
         }
         let active = &active[..n_active];
         let (mut num, mut den) = (0.0, 0.0);
         let n_out = self.output.n;
-        for (&x, degrees) in self.xs.iter().zip(self.samples.chunks_exact(n_out)) {
-            let mut m = 0.0f64;
-            for &(t, w) in active {
-                m = m.max(w.min(degrees[t]));
+        if n_active > 0 {
+            let xs = &self.xs[k_lo..=k_hi];
+            let samples = &self.samples[k_lo * n_out..(k_hi + 1) * n_out];
+            for (&x, degrees) in xs.iter().zip(samples.chunks_exact(n_out)) {
+                let mut m = 0.0f64;
+                for &(t, w) in active {
+                    m = m.max(w.min(degrees[t]));
+                }
+                num += x * m;
+                den += m;
             }
-            num += x * m;
-            den += m;
         }
         if den > 0.0 {
             num / den
