@@ -4,12 +4,12 @@
 //! [`Config::validate`] names the first bad value. `robot config` prints [`Config::to_toml`].
 
 use crate::costmap::CostParams;
-use crate::fuzzy::FuzzyConfig;
+use crate::fuzzy::FuzzyParams;
+pub use crate::plant::sonar::{SonarLayout as SonarParams, SonarMount};
 use crate::heading::HeadingParams;
 use crate::occupancy::OccupancyParams;
 use crate::window::WindowParams;
 use serde::{Deserialize, Serialize};
-use std::f64::consts::TAU;
 
 /// An error in a configuration document.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -52,60 +52,6 @@ impl Default for RobotParams {
             wheel_base: 0.4,
             radius: 0.2,
             max_wheel_speed: 0.5,
-        }
-    }
-}
-
-/// Where one sonar sits on the robot.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SonarMount {
-    /// Beam axis, counter-clockwise from the robot's x axis, in radians.
-    pub angle: f64,
-    /// Position in the robot frame (x forward), in metres.
-    pub x: f64,
-    /// Position in the robot frame (y left), in metres.
-    pub y: f64,
-}
-
-/// The sonar ring: beam shape, ranges and the mounting of each sonar (index = sonar id).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SonarParams {
-    /// Full beam width, in radians (default 0.26, about 15°).
-    pub fov: f64,
-    /// Shortest range a sonar reports, in metres (default 0.05).
-    pub min_range: f64,
-    /// Longest range; a reading at or beyond it means no echo, in metres (default 3.0).
-    pub max_range: f64,
-    /// One entry per sonar (default: 16 evenly spaced on the rim, sonar 0 facing forward).
-    pub mounts: Vec<SonarMount>,
-}
-
-impl SonarParams {
-    /// `n` sonars evenly spaced on a circle of `radius`, sonar 0 facing forward.
-    pub fn ring(n: usize, radius: f64) -> Vec<SonarMount> {
-        (0..n)
-            .map(|k| {
-                let angle = TAU * k as f64 / n as f64;
-                let angle = crate::geom::wrap_angle(angle);
-                SonarMount {
-                    angle,
-                    x: radius * angle.cos(),
-                    y: radius * angle.sin(),
-                }
-            })
-            .collect()
-    }
-}
-
-impl Default for SonarParams {
-    fn default() -> Self {
-        SonarParams {
-            fov: 0.26,
-            min_range: 0.05,
-            max_range: 3.0,
-            mounts: SonarParams::ring(16, 0.2),
         }
     }
 }
@@ -153,25 +99,6 @@ impl Default for TrapParams {
             stall_time: 3.0,
             replan_period: 0.5,
             plan_margin: 3,
-        }
-    }
-}
-
-/// The two fuzzy controllers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FuzzyParams {
-    /// Heading: φ and the previous Δω give Δω (Table I).
-    pub heading: FuzzyConfig,
-    /// Average speed: φ and the previous speed give the speed (Table II).
-    pub speed: FuzzyConfig,
-}
-
-impl Default for FuzzyParams {
-    fn default() -> Self {
-        FuzzyParams {
-            heading: FuzzyConfig::default_heading(),
-            speed: FuzzyConfig::default_speed(),
         }
     }
 }
@@ -259,17 +186,22 @@ impl Config {
         positive("traps.stall_time", t.stall_time)?;
         positive("traps.replan_period", t.replan_period)?;
         self.grid.validate().map_err(|e| inv(e.to_string()))?;
-        self.cost.validate().map_err(|e| inv(e.to_string()))?;
+        self.cost_params()
+            .validate()
+            .map_err(|e| inv(format!("cost: {e}")))?;
         self.window.validate().map_err(inv)?;
         self.heading.validate().map_err(inv)?;
         self.fuzzy
-            .heading
             .validate()
-            .map_err(|e| inv(format!("fuzzy.heading: {e}")))?;
-        self.fuzzy
-            .speed
-            .validate()
-            .map_err(|e| inv(format!("fuzzy.speed: {e}")))?;
+            .map_err(|(section, e)| inv(format!("fuzzy.{section}: {e}")))?;
         Ok(())
+    }
+
+    /// The cost-map parameters with the inflation radius taken from `robot.radius`.
+    pub fn cost_params(&self) -> CostParams {
+        CostParams {
+            robot_radius: self.robot.radius,
+            ..self.cost.clone()
+        }
     }
 }

@@ -186,7 +186,7 @@ mod tests {
 ///
 /// Global cell (ix, iy) covers x ∈ [ix·s, (ix+1)·s), y ∈ [iy·s, (iy+1)·s). Grids laid over a
 /// `CellRect` are row-major with row 0 at the bottom: index = (iy − iy0)·width + (ix − ix0).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct CellRect {
     /// Column of the left edge.
     pub ix0: i64,
@@ -207,17 +207,18 @@ impl CellRect {
     /// True when global cell (ix, iy) lies inside.
     #[inline]
     pub fn contains(&self, ix: i64, iy: i64) -> bool {
-        ix >= self.ix0
-            && iy >= self.iy0
-            && ix < self.ix0 + self.width as i64
-            && iy < self.iy0 + self.height as i64
+        self.idx(ix, iy).is_some()
     }
 
     /// Flat index of global cell (ix, iy), or `None` outside.
     #[inline]
     pub fn idx(&self, ix: i64, iy: i64) -> Option<usize> {
-        self.contains(ix, iy)
-            .then(|| (iy - self.iy0) as usize * self.width + (ix - self.ix0) as usize)
+        let dx = ix.checked_sub(self.ix0)?;
+        let dy = iy.checked_sub(self.iy0)?;
+        if dx < 0 || dy < 0 || dx as u64 >= self.width as u64 || dy as u64 >= self.height as u64 {
+            return None;
+        }
+        Some(dy as usize * self.width + dx as usize)
     }
 
     /// Global cell of a flat index.

@@ -4,12 +4,18 @@
 //! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
 #![deny(missing_docs)]
 
+pub mod config;
+pub mod costmap;
 pub mod dijkstra;
+pub mod fuzzy;
 pub mod geom;
 pub mod grid;
 pub mod heading;
 pub mod mapfile;
+pub mod navigator;
+pub mod occupancy;
 pub mod odometry;
 pub mod plant;
 pub mod rng;
+pub mod sim;
 pub mod window;

@@ -172,7 +172,7 @@ impl Memory {
 }
 
 /// Buffers reused from step to step; they hold nothing between steps.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 struct Scratch {
     dijkstra: Dijkstra,
     costs: Vec<f64>,
@@ -181,6 +181,13 @@ struct Scratch {
     vb: Vec<f64>,
     v: Vec<f64>,
     border: Vec<usize>,
+}
+
+impl Clone for Scratch {
+    /// Scratch holds nothing between steps, so a clone starts with empty buffers.
+    fn clone(&self) -> Self {
+        Scratch::default()
+    }
 }
 
 /// A navigator's complete state as plain data: restoring it continues bit for bit.
