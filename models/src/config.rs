@@ -103,6 +103,31 @@ impl Default for TrapParams {
     }
 }
 
+/// A speed limit from the sonar, beyond the paper: the average speed (not the turn) is capped
+/// as obstacles come close in front, so the robot can still turn in place next to a wall.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyParams {
+    /// Echoes nearer than this stop the forward motion, in metres (default 0.1).
+    pub stop_distance: f64,
+    /// Echoes farther than this do not limit the speed, in metres (default 0.6); in between the
+    /// cap grows linearly from 0 to `robot.max_wheel_speed`.
+    pub slow_distance: f64,
+    /// Sonars whose axis is within this angle of the robot's heading count as in front, in
+    /// radians (default 1.0, about 57°).
+    pub front_half_angle: f64,
+}
+
+impl Default for SafetyParams {
+    fn default() -> Self {
+        SafetyParams {
+            stop_distance: 0.1,
+            slow_distance: 0.6,
+            front_half_angle: 1.0,
+        }
+    }
+}
+
 /// The whole configuration of a navigator.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -127,6 +152,8 @@ pub struct Config {
     pub goal: GoalParams,
     /// Trap detection and fallback planning.
     pub traps: TrapParams,
+    /// Speed limit near obstacles.
+    pub safety: SafetyParams,
 }
 
 fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
@@ -185,6 +212,20 @@ impl Config {
         positive("traps.goal_blocked_time", t.goal_blocked_time)?;
         positive("traps.stall_time", t.stall_time)?;
         positive("traps.replan_period", t.replan_period)?;
+        let sa = &self.safety;
+        if !(sa.stop_distance.is_finite() && sa.stop_distance >= 0.0) {
+            return Err(inv(format!(
+                "safety.stop_distance must be non-negative (got {})",
+                sa.stop_distance
+            )));
+        }
+        if !(sa.slow_distance.is_finite() && sa.slow_distance > sa.stop_distance) {
+            return Err(inv(format!(
+                "safety.slow_distance must be greater than safety.stop_distance (got {})",
+                sa.slow_distance
+            )));
+        }
+        positive("safety.front_half_angle", sa.front_half_angle)?;
         self.grid.validate().map_err(|e| inv(e.to_string()))?;
         self.cost_params()
             .validate()

@@ -181,6 +181,10 @@ struct Scratch {
     vb: Vec<f64>,
     v: Vec<f64>,
     border: Vec<usize>,
+    /// The window of the last step that computed V.
+    window: Option<CellRect>,
+    /// Nearest valid echo in front this step, m (infinity when none).
+    front_clearance: f64,
 }
 
 impl Clone for Scratch {
@@ -253,6 +257,13 @@ impl Navigator {
         self.mem.state
     }
 
+    /// The window and its potential V = VA + VB from the last step that computed them (for
+    /// figures; row 0 at the bottom, see [`CellRect`]).
+    pub fn last_window(&self) -> Option<(CellRect, &[f64])> {
+        let rect = self.scratch.window?;
+        (self.scratch.v.len() == rect.n_cells()).then_some((rect, &self.scratch.v[..]))
+    }
+
     /// Simulated time accumulated from the `dt` of every step, in seconds.
     pub fn time(&self) -> f64 {
         self.mem.time
@@ -322,10 +333,18 @@ impl Navigator {
     fn integrate_sonar(&mut self, pose: &Pose, ranges: &[f64]) -> (u32, u64) {
         let sp = &self.config.sonar;
         let (mut invalid, mut newly) = (0u32, 0u64);
+        let mut front = f64::INFINITY;
         for (i, m) in sp.mounts.iter().enumerate() {
             let Some(&range) = ranges.get(i) else {
                 continue;
             };
+            if range.is_finite()
+                && range >= sp.min_range
+                && range < sp.max_range
+                && wrap_angle(m.angle).abs() <= self.config.safety.front_half_angle
+            {
+                front = front.min(range);
+            }
             let (ox, oy) = pose.transform_point(m.x, m.y);
             let reading = SonarReading {
                 origin_x: ox,
@@ -345,10 +364,12 @@ impl Navigator {
                 }
             }
         }
+        self.scratch.front_clearance = front;
         (invalid, newly)
     }
 
     fn stop(&mut self, state: NavState) -> NavOutputs {
+        self.scratch.window = None;
         self.mem.state = state;
         self.mem.prev_speed = 0.0;
         self.mem.prev_delta_omega = 0.0;
@@ -423,16 +444,19 @@ impl Navigator {
         } else {
             self.mem.goal_blocked_since = None;
         }
-        // Whole-map planning: the enclosed-goal check for every planner, the path for fallback.
+        // Periodically: is the goal enclosed by known obstacles? Is the fallback plan still good?
         if now - self.mem.last_plan_time >= t.replan_period {
-            let reachable = self.plan_whole_map(pose, goal);
-            if reachable {
+            self.mem.last_plan_time = now;
+            if self.goal_reachable(pose, goal) {
                 self.mem.enclosed_since = None;
             } else {
                 let since = *self.mem.enclosed_since.get_or_insert(now);
                 if now - since >= t.goal_blocked_time {
                     return Some(TrapReason::GoalEnclosed);
                 }
+            }
+            if self.mem.fallback && !self.plan_still_good(pose) {
+                self.plan_whole_map(pose, goal);
             }
         }
         // Progress: straight distance, or path potential in fallback mode.
@@ -441,7 +465,9 @@ impl Navigator {
         } else {
             dist
         };
-        if measure < self.mem.best_progress - t.progress_distance || !self.mem.best_progress.is_finite() {
+        if measure < self.mem.best_progress - t.progress_distance
+            || !self.mem.best_progress.is_finite()
+        {
             self.mem.best_progress = measure;
             self.mem.best_progress_time = now;
         }
@@ -449,7 +475,10 @@ impl Navigator {
         if stalled >= t.no_progress_time {
             return Some(TrapReason::NoProgress);
         }
-        if self.config.planner == PlannerKind::Fallback && !self.mem.fallback && stalled >= t.stall_time {
+        if self.config.planner == PlannerKind::Fallback
+            && !self.mem.fallback
+            && stalled >= t.stall_time
+        {
             self.enter_fallback(pose, goal);
         }
         None
@@ -464,16 +493,12 @@ impl Navigator {
         v.is_finite().then(|| v * s / self.config.cost.ck)
     }
 
-    /// Plans from the goal over the known map; returns whether the robot's cell can be reached.
-    ///
-    /// The plan is kept in fallback mode (for the local goal) and dropped otherwise.
-    fn plan_whole_map(&mut self, pose: &Pose, goal: (f64, f64)) -> bool {
-        self.mem.last_plan_time = self.mem.time;
-        let s = self.config.grid.cell_size;
-        let robot = cell_of_point(pose.x, pose.y, s);
-        let goal_cell = cell_of_point(goal.0, goal.1, s);
-        let mut rect = CellRect { ix0: robot.0, iy0: robot.1, width: 1, height: 1 }
-            .union(&CellRect { ix0: goal_cell.0, iy0: goal_cell.1, width: 1, height: 1 });
+    /// The rectangle of the known map (every cell the sonar touched), the robot and the goal,
+    /// grown by the planning margin plus the cost kernel's reach: unknown cells count as free and
+    /// the free ring around everything lets a path go round.
+    fn known_rect(&self, robot: (i64, i64), goal_cell: (i64, i64)) -> CellRect {
+        let one = |(ix, iy): (i64, i64)| CellRect { ix0: ix, iy0: iy, width: 1, height: 1 };
+        let mut rect = one(robot).union(&one(goal_cell));
         if let Some(b) = self.map.bounds() {
             rect = rect.union(&CellRect {
                 ix0: b.ix_min,
@@ -482,13 +507,89 @@ impl Navigator {
                 height: (b.iy_max - b.iy_min + 1) as usize,
             });
         }
-        let rect = rect.grown(self.config.traps.plan_margin.max(1) + self.kernel.radius_cells() as usize);
-        let map = &self.map;
-        let sc = &mut self.scratch;
-        self.kernel.fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
-        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1)) else {
+        rect.grown(self.config.traps.plan_margin.max(1) + self.kernel.radius_cells() as usize)
+    }
+
+    /// Whether a path over the known map joins the robot's cell to the goal's cell, moving
+    /// through any cell that is not an obstacle (no inflation: a gap too narrow for the robot is
+    /// the no-progress check's business, not an enclosure).
+    fn goal_reachable(&mut self, pose: &Pose, goal: (f64, f64)) -> bool {
+        let s = self.config.grid.cell_size;
+        let robot = cell_of_point(pose.x, pose.y, s);
+        let goal_cell = cell_of_point(goal.0, goal.1, s);
+        let rect = self.known_rect(robot, goal_cell);
+        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1))
+        else {
             return false;
         };
+        let map = &self.map;
+        let sc = &mut self.scratch;
+        sc.costs.clear();
+        sc.costs.extend((0..rect.n_cells()).map(|i| {
+            let (ix, iy) = rect.cell(i);
+            if map.is_obstacle(ix, iy) && i != ri && i != gi {
+                f64::INFINITY
+            } else {
+                1.0
+            }
+        }));
+        if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
+            return false;
+        }
+        sc.dijkstra
+            .potential_until(&sc.grid, gi, ri, &mut sc.vb)
+            .map(|v| v.is_finite())
+            .unwrap_or(false)
+    }
+
+    /// Whether the fallback plan can still be followed: the robot is inside it, and the descent
+    /// from the robot's cell to the goal crosses no cell that the current map makes impassable.
+    fn plan_still_good(&mut self, pose: &Pose) -> bool {
+        let Some(plan) = self.mem.plan.as_ref() else {
+            return false;
+        };
+        let s = self.config.grid.cell_size;
+        let robot = cell_of_point(pose.x, pose.y, s);
+        let Some(mut idx) = plan.rect.idx(robot.0, robot.1) else {
+            return false;
+        };
+        if !plan.potential[idx].is_finite() {
+            return false;
+        }
+        let map = &self.map;
+        let sc = &mut self.scratch;
+        self.kernel
+            .fill_costs(plan.rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        let mut first = true;
+        while plan.potential[idx] > 0.0 {
+            if !first && !sc.costs[idx].is_finite() {
+                return false;
+            }
+            first = false;
+            match descend(&plan.potential, &plan.rect, idx) {
+                Some(next) => idx = next,
+                None => return false,
+            }
+        }
+        true
+    }
+
+    /// Plans from the goal over the known map (unknown cells free) and keeps the plan for the
+    /// fallback mode's local goals.
+    fn plan_whole_map(&mut self, pose: &Pose, goal: (f64, f64)) {
+        let s = self.config.grid.cell_size;
+        let robot = cell_of_point(pose.x, pose.y, s);
+        let goal_cell = cell_of_point(goal.0, goal.1, s);
+        let rect = self.known_rect(robot, goal_cell);
+        self.mem.plan = None;
+        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1))
+        else {
+            return;
+        };
+        let map = &self.map;
+        let sc = &mut self.scratch;
+        self.kernel
+            .fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
         let ck = self.config.cost.ck;
         // The robot's own cell and the goal's cell are ground nodes even inside the inflation
         // (not inside an obstacle): the robot is there, and the goal counts within its tolerance.
@@ -498,21 +599,51 @@ impl Navigator {
             }
         }
         if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
-            return false;
+            return;
         }
-        let mut potential = std::mem::take(&mut sc.vb);
-        let reached = sc
-            .dijkstra
-            .potential(&sc.grid, gi, &mut potential)
-            .map(|_| potential[ri].is_finite())
-            .unwrap_or(false);
-        if self.mem.fallback {
+        let mut potential = Vec::new();
+        if sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok() {
             self.mem.plan = Some(GlobalPlan { rect, potential });
-        } else {
-            self.mem.plan = None;
-            self.scratch.vb = potential;
         }
-        reached
+    }
+
+    /// The fallback local goal: follow the plan's descent from the robot's cell while it stays in
+    /// the window, and take the last cell on it that the robot can reach in the window; when none
+    /// can, the reachable window cell with the lowest plan potential.
+    fn plan_local_goal(plan: &GlobalPlan, rect: &CellRect, robot: (i64, i64), va: &[f64]) -> Option<usize> {
+        let mut best = None;
+        if let Some(mut pi) = plan.rect.idx(robot.0, robot.1) {
+            loop {
+                let (ix, iy) = plan.rect.cell(pi);
+                let Some(wi) = rect.idx(ix, iy) else { break };
+                if va[wi].is_finite() {
+                    best = Some(wi);
+                }
+                if plan.potential[pi] <= 0.0 {
+                    break;
+                }
+                match descend(&plan.potential, &plan.rect, pi) {
+                    Some(next) => pi = next,
+                    None => break,
+                }
+            }
+        }
+        if best.is_some() {
+            return best;
+        }
+        let mut low: Option<(f64, usize)> = None;
+        for (idx, &a) in va.iter().enumerate() {
+            if !a.is_finite() {
+                continue;
+            }
+            let (ix, iy) = rect.cell(idx);
+            let Some(pi) = plan.rect.idx(ix, iy) else { continue };
+            let g = plan.potential[pi];
+            if g.is_finite() && low.is_none_or(|(bg, _)| g < bg) {
+                low = Some((g, idx));
+            }
+        }
+        low.map(|(_, i)| i)
     }
 
     /// The window step: costs, VA, local goal, VB, φ, fuzzy, wheels. `None` when no local goal
@@ -543,21 +674,7 @@ impl Navigator {
         sc.dijkstra.potential(&sc.grid, ri, &mut sc.va).ok()?;
         let va = &sc.va;
         let lg = match self.mem.plan.as_ref().filter(|_| self.mem.fallback) {
-            Some(plan) => {
-                let mut best: Option<(f64, usize)> = None;
-                for (idx, &a) in va.iter().enumerate() {
-                    if !a.is_finite() {
-                        continue;
-                    }
-                    let (ix, iy) = rect.cell(idx);
-                    let Some(pi) = plan.rect.idx(ix, iy) else { continue };
-                    let g = plan.potential[pi];
-                    if g.is_finite() && best.is_none_or(|(bg, _)| g < bg) {
-                        best = Some((g, idx));
-                    }
-                }
-                best.map(|(_, i)| i)
-            }
+            Some(plan) => Navigator::plan_local_goal(plan, &rect, robot, va),
             None => local_goal(
                 &rect,
                 (pose.x, pose.y),
@@ -570,6 +687,7 @@ impl Navigator {
         sc.dijkstra.potential(&sc.grid, lg, &mut sc.vb).ok()?;
         sc.v.clear();
         sc.v.extend(sc.va.iter().zip(&sc.vb).map(|(a, b)| a + b));
+        sc.window = Some(rect);
         let (lix, liy) = rect.cell(lg);
         let lgp = cell_center(lix, liy, s);
         let goal_bearing = wrap_angle((lgp.1 - pose.y).atan2(lgp.0 - pose.x) - pose.theta);
@@ -579,7 +697,14 @@ impl Navigator {
             min_potential_direction(pose, &sc.v, &rect, s, goal_bearing, &self.config.heading)?
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
-        let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed);
+        let sa = &self.config.safety;
+        let cap = self.config.robot.max_wheel_speed
+            * ((sc.front_clearance - sa.stop_distance) / (sa.slow_distance - sa.stop_distance))
+                .clamp(0.0, 1.0);
+        let speed = self
+            .speed_ctl
+            .evaluate(phi, self.mem.prev_speed)
+            .min(cap);
         self.mem.prev_delta_omega = dw;
         self.mem.prev_speed = speed;
         let (left, right) = mix(speed, dw, self.config.robot.max_wheel_speed);
@@ -597,6 +722,21 @@ impl Navigator {
             invalid_pose: false,
         })
     }
+}
+
+/// The neighbour of `idx` with the lowest potential, when it is lower than `idx`'s (fixed
+/// neighbour order breaks ties).
+fn descend(potential: &[f64], rect: &CellRect, idx: usize) -> Option<usize> {
+    let (ix, iy) = rect.cell(idx);
+    let mut best = (potential[idx], None);
+    for (dx, dy) in [(1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1)] {
+        if let Some(n) = rect.idx(ix + dx, iy + dy) {
+            if potential[n] < best.0 {
+                best = (potential[n], Some(n));
+            }
+        }
+    }
+    best.1
 }
 
 /// left = speed − Δω, right = speed + Δω, limited to ±`max` keeping the turn: the average speed

@@ -63,7 +63,7 @@ pub enum SimError {
 }
 
 /// What one control step did, for logs and figures.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct StepRecord<'a> {
     /// Simulated time at the end of the step, s.
     pub t: f64,
@@ -75,6 +75,8 @@ pub struct StepRecord<'a> {
     pub nav: NavOutputs,
     /// The sonar ranges the navigator saw.
     pub ranges: &'a [f64],
+    /// The navigator after the step (its map, its last window).
+    pub navigator: &'a Navigator,
 }
 
 /// How a run ended, with its measures.
@@ -138,14 +140,15 @@ pub fn clearance(map: &KnownMap, x: f64, y: f64, limit: f64) -> f64 {
 
 /// Runs the closed loop on `world` from its start to its goal.
 ///
-/// `on_step` sees every control step (for logs, figures and progress).
+/// `on_step` sees every control step (for logs, figures and progress). Returns the outcome and
+/// the navigator as it ended (its map memory, for figures).
 pub fn run(
     world: &World,
     nav_config: &Config,
     plant_config: &PlantConfig,
     params: &SimParams,
     mut on_step: impl FnMut(&StepRecord<'_>),
-) -> Result<SimOutcome, SimError> {
+) -> Result<(SimOutcome, Navigator), SimError> {
     if !(params.control_rate_hz.is_finite() && params.control_rate_hz > 0.0) {
         return Err(SimError::Params(format!(
             "control_rate_hz must be positive (got {})",
@@ -216,6 +219,7 @@ pub fn run(
             believed_pose: believed,
             nav: nav_out,
             ranges: &ranges,
+            navigator: &nav,
         });
         if plant.collided() {
             out.collided = true;
@@ -239,7 +243,7 @@ pub fn run(
     out.final_goal_distance_m = end.distance_to(gx, gy);
     let b = odo.pose();
     out.final_odometry_error_m = end.distance_to(b.x, b.y);
-    Ok(out)
+    Ok((out, nav))
 }
 
 /// A trap reason's short name, as in logs and JSON.

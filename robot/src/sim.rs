@@ -116,7 +116,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         Some(p) => {
             let f = std::fs::File::create(p).with_context(|| format!("cannot create log file {}", p.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,state,fallback")?;
+            writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,local_goal_x,local_goal_y,state,fallback")?;
             Some(w)
         }
         None => None,
@@ -136,9 +136,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let mut believed = Vec::new();
     let mut echoes = Vec::new();
     let mut log_err: Option<std::io::Error> = None;
-    let mut window_capture: Option<(Vec<f64>, models::grid::CellRect)> = None;
-    let mut snapshot_nav = None;
+    let mut window_capture: Option<(models::grid::CellRect, Vec<f64>, Pose)> = None;
+    let plot_step = args.plot_step;
     let cfg_for_plot = cfg.clone();
+    let params_rate = params.control_rate_hz;
     let on_step = |rec: &StepRecord<'_>| {
         let tenth = (rec.t * 10.0) as u64;
         if tenth != bar.position() {
@@ -151,7 +152,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             let n = &rec.nav;
             if let Err(e) = writeln!(
                 w,
-                "{:.3},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{:.3},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 rec.t,
                 p.x,
                 p.y,
@@ -164,6 +165,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
                 n.phi,
                 n.delta_omega,
                 n.speed,
+                n.local_goal.map_or(f64::NAN, |g| g.0),
+                n.local_goal.map_or(f64::NAN, |g| g.1),
                 state_name(n.state),
                 n.fallback as u8
             ) {
@@ -182,9 +185,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
                 }
             }
         }
-        let _ = (&mut window_capture, &mut snapshot_nav);
+        if want_plot && window_capture.is_none() && plot_step.is_none_or(|k| (rec.t * params_rate).round() as u64 >= k) {
+            if let Some((rect, v)) = rec.navigator.last_window() {
+                window_capture = Some((rect, v.to_vec(), rec.believed_pose));
+            }
+        }
     };
-    let outcome = models::sim::run(&world, &cfg, &plant, &params, on_step)?;
+    let (outcome, nav) = models::sim::run(&world, &cfg, &plant, &params, on_step)?;
     bar.finish_and_clear();
     if let Some(mut w) = log {
         w.flush().context("writing the log file")?;
@@ -211,7 +218,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         );
     }
     if let Some(dir) = &args.plot {
-        sim_figures(dir, &world, &cfg, &traj, &believed, &echoes, args)?;
+        sim_figures(dir, &world, &nav, &traj, &believed, &echoes, window_capture.as_ref())?;
         if !args.json {
             println!("figures: {}", dir.display());
         }
@@ -233,66 +240,34 @@ pub fn state_name(s: models::navigator::NavState) -> &'static str {
 fn sim_figures(
     dir: &std::path::Path,
     world: &models::plant::world::World,
-    cfg: &Config,
+    nav: &models::navigator::Navigator,
     traj: &[(f64, f64)],
     believed: &[(f64, f64)],
     echoes: &[(f64, f64)],
-    _args: &SimArgs,
+    window: Option<&(models::grid::CellRect, Vec<f64>, Pose)>,
 ) -> Result<()> {
     use plotters::style::RGBColor;
+    let cfg = nav.config();
     let map = &world.map;
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let extent = map.extent();
-    // The cost map the robot built from its echoes, resampled on the world's grid.
-    let mut occ = models::occupancy::OccupancyGrid::new(cfg.grid.clone()).context("map memory")?;
-    let fov = cfg.sonar.fov;
-    let _ = fov;
     let s = cfg.grid.cell_size;
-    for &(x, y) in echoes {
-        let (ix, iy) = occ.cell_of(x, y);
-        let _ = (ix, iy);
-    }
-    let _ = &mut occ;
+    // The cost map the robot built from its sonar, over the world's extent.
     let kernel = CostKernel::new(&cfg.cost_params(), s).context("cost kernel")?;
-    let echo_cells: std::collections::BTreeSet<(i64, i64)> =
-        echoes.iter().map(|&(x, y)| models::grid::cell_of_point(x, y, s)).collect();
     let (x0, y0, x1, y1) = extent;
     let rect = models::grid::CellRect {
         ix0: (x0 / s).floor() as i64,
         iy0: (y0 / s).floor() as i64,
-        width: ((x1 - x0) / s).ceil() as usize,
-        height: ((y1 - y0) / s).ceil() as usize,
+        width: (((x1 - x0) / s).ceil() as usize).max(1),
+        height: (((y1 - y0) / s).ceil() as usize).max(1),
     };
+    let occ = nav.map();
     let mut costs = Vec::new();
-    kernel.fill_costs(rect, |ix, iy| echo_cells.contains(&(ix, iy)), &mut costs);
-    // Flip to row 0 at the top for drawing, and cap the plateau for the colour scale.
-    let cap = cfg.cost.ck + cfg.cost.bell_amplitude;
-    let mut top_down = vec![0.0; costs.len()];
-    for r in 0..rect.height {
-        for c in 0..rect.width {
-            let v = costs[r * rect.width + c];
-            top_down[(rect.height - 1 - r) * rect.width + c] = if v.is_finite() { v } else { cap * 1.2 };
-        }
-    }
-    let cext = (
-        rect.ix0 as f64 * s,
-        rect.iy0 as f64 * s,
-        (rect.ix0 + rect.width as i64) as f64 * s,
-        (rect.iy0 + rect.height as i64) as f64 * s,
-    );
+    kernel.fill_costs(rect, |ix, iy| occ.is_obstacle(ix, iy), &mut costs);
+    let top_down = flip_rows(&costs, rect.width, rect.height, cfg.cost.ck + cfg.cost.bell_amplitude);
+    let cext = rect_extent(&rect, s);
     let obstacles: Vec<(f64, f64)> =
         (0..w * h).filter(|&i| map.blocked.data()[i]).map(|i| map.cell_center(i / w, i % w)).collect();
-    let series = |with_believed: bool| {
-        let mut v = vec![
-            plot::Series { label: "obstacles (true map)".into(), color: RGBColor(90, 90, 90), points: obstacles.clone(), dots: Some(3) },
-            plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 4000), dots: Some(1) },
-            plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
-        ];
-        if with_believed {
-            v.push(plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None });
-        }
-        v
-    };
     let start = Some((world.start.x, world.start.y));
     let goal = Some(world.goal);
     plot::write(
@@ -302,8 +277,13 @@ fn sim_figures(
             title: format!("{}: trajectory, sonar echoes and cost contours", world.name),
             extent,
             raster: None,
-            contours: plot::contours(rect.width, rect.height, &top_down, cext, 6),
-            series: series(true),
+            contours: plot::contours(rect.width, rect.height, &top_down, cext, 5),
+            series: vec![
+                plot::Series { label: "obstacles (true map)".into(), color: RGBColor(150, 150, 150), points: obstacles, dots: Some(3) },
+                plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 5000), dots: Some(1) },
+                plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
+                plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None },
+            ],
             start,
             goal,
         },
@@ -312,7 +292,7 @@ fn sim_figures(
         dir,
         "costmap",
         &plot::Figure {
-            title: format!("{}: cost map built from the sonar", world.name),
+            title: format!("{}: final cost map from the sonar", world.name),
             extent: cext,
             raster: Some(plot::Raster { width: rect.width, height: rect.height, values: &top_down, label: "cost" }),
             contours: vec![],
@@ -321,8 +301,46 @@ fn sim_figures(
             goal,
         },
     )?;
-    let _ = _args;
+    if let Some((wrect, v, pose)) = window {
+        let top = flip_rows(v, wrect.width, wrect.height, f64::INFINITY);
+        let wext = rect_extent(wrect, s);
+        plot::write(
+            dir,
+            "window_potential",
+            &plot::Figure {
+                title: "Window potential V = VA + VB (black: not traversable)".into(),
+                extent: wext,
+                raster: Some(plot::Raster { width: wrect.width, height: wrect.height, values: &top, label: "potential" }),
+                contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
+                series: vec![],
+                start: Some((pose.x, pose.y)),
+                goal: None,
+            },
+        )?;
+    }
     Ok(())
+}
+
+/// A buffer laid over a `CellRect` (row 0 at the bottom) as rows from the top; non-finite cells
+/// become `non_finite`.
+fn flip_rows(v: &[f64], width: usize, height: usize, non_finite: f64) -> Vec<f64> {
+    let mut out = vec![0.0; v.len()];
+    for r in 0..height {
+        for c in 0..width {
+            let x = v[r * width + c];
+            out[(height - 1 - r) * width + c] = if x.is_finite() { x } else { non_finite };
+        }
+    }
+    out
+}
+
+fn rect_extent(rect: &models::grid::CellRect, s: f64) -> (f64, f64, f64, f64) {
+    (
+        rect.ix0 as f64 * s,
+        rect.iy0 as f64 * s,
+        (rect.ix0 + rect.width as i64) as f64 * s,
+        (rect.iy0 + rect.height as i64) as f64 * s,
+    )
 }
 
 fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
