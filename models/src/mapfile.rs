@@ -254,6 +254,19 @@ pub struct ScenarioRow {
     pub goal_y: usize,
     /// Optimal octile length.
     pub optimal_length: f64,
+    /// Decimals the file prints the length with.
+    pub length_decimals: u32,
+}
+
+impl ScenarioRow {
+    /// Whether a computed length matches the expected one: within 1e-6 relative, or within half
+    /// a unit of the last decimal the file prints, whichever is wider (some files print 3.41421
+    /// for 2 + √2, which is 1.04e-6 relative off).
+    pub fn matches(&self, length: f64) -> bool {
+        let printed = 0.5 * 10f64.powi(-(self.length_decimals as i32)) * (1.0 + 1e-9);
+        let tolerance = (1e-6 * self.optimal_length.abs()).max(printed);
+        (length - self.optimal_length).abs() <= tolerance
+    }
 }
 
 /// A MovingAI `.scen` file (`version 1`, then 9 tab-separated fields per line).
@@ -338,6 +351,10 @@ pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
             goal_x,
             goal_y,
             optimal_length,
+            length_decimals: f[8]
+                .trim()
+                .split_once('.')
+                .map_or(0, |(_, frac)| frac.len() as u32),
         });
     }
     Ok(rows)

@@ -13,7 +13,8 @@ use std::process::ExitCode;
 /// Arguments of `robot plan`.
 #[derive(clap::Args, Debug)]
 pub struct PlanArgs {
-    /// Map file: MovingAI .map or map_server .yaml.
+    /// Map file (MovingAI .map or map_server .yaml), or a built-in world's name (paper,
+    /// u-trap, corridor, clutter), whose start and goal are then the defaults.
     #[arg(long)]
     map: PathBuf,
     /// Start position X,Y in metres (world frame).
@@ -50,12 +51,31 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         }
         return run_scen(args, scen);
     }
-    let (Some(start), Some(goal)) = (&args.start, &args.goal) else {
-        bail!("robot plan needs --start X,Y and --goal X,Y (or --scen FILE --octile)");
+    let builtin = args
+        .map
+        .to_str()
+        .filter(|n| models::plant::world::BUILTIN_WORLDS.contains(n))
+        .map(|n| models::plant::world::World::builtin(n, 1))
+        .transpose()?;
+    let point = |arg: &Option<String>, what: &str, default: Option<(f64, f64)>| -> Result<Vec<f64>> {
+        match (arg, default) {
+            (Some(s), _) => {
+                let v = parse_point(s, what)?;
+                if v.len() != 2 {
+                    bail!("{what} takes X,Y (got {s:?})");
+                }
+                Ok(v)
+            }
+            (None, Some(d)) => Ok(vec![d.0, d.1]),
+            (None, None) => bail!("robot plan needs --start X,Y and --goal X,Y (or --scen FILE --octile)"),
+        }
     };
-    let start = parse_point(start, "--start")?;
-    let goal = parse_point(goal, "--goal")?;
-    let map = load_map(&args.map, args.cell_size)?;
+    let start = point(&args.start, "--start", builtin.as_ref().map(|w| (w.start.x, w.start.y)))?;
+    let goal = point(&args.goal, "--goal", builtin.as_ref().map(|w| w.goal))?;
+    let map = match builtin {
+        Some(w) => w.map,
+        None => load_map(&args.map, args.cell_size)?,
+    };
     let cfg = crate::load_config(args.config.as_deref())?;
     let costs = if args.octile {
         map.blocked.data().iter().map(|&b| if b { f64::INFINITY } else { 1.0 }).collect()
@@ -126,7 +146,7 @@ fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
         let s = r.start_y * w + r.start_x;
         let g = r.goal_y * w + r.goal_x;
         let len = dij.potential_until(&grid, s, g, &mut pot)?;
-        let ok = (len - r.optimal_length).abs() <= 1e-6 * r.optimal_length.abs().max(1.0);
+        let ok = r.matches(len);
         if !ok {
             bad += 1;
         }
@@ -136,7 +156,10 @@ fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
         );
     }
     if bad > 0 {
-        eprintln!("{bad} of {} scenarios differ from the expected length by more than 1e-6 relative", rows.len());
+        eprintln!(
+            "{bad} of {} scenarios differ from the expected length (by more than 1e-6 relative and half a unit of its last printed decimal)",
+            rows.len()
+        );
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
@@ -168,6 +191,7 @@ fn plan_figures(
             title: "Cost map with Gaussian bells on the obstacles".into(),
             extent,
             raster: Some(plot::Raster { width: w, height: h, values: costs, label: "cost" }),
+            obstacles: vec![],
             contours: vec![],
             series: vec![],
             start,
@@ -181,6 +205,7 @@ fn plan_figures(
             title: "Potential surface V = VA + VB".into(),
             extent,
             raster: Some(plot::Raster { width: w, height: h, values: &v, label: "potential" }),
+            obstacles: vec![],
             contours: vec![],
             series: vec![path_series()],
             start,
@@ -194,6 +219,7 @@ fn plan_figures(
             title: "Contour lines of VA and the optimum trajectory".into(),
             extent,
             raster: None,
+            obstacles: plot::obstacle_cells(map),
             contours: plot::contours(w, h, va, extent, 24),
             series: vec![path_series()],
             start,

@@ -51,6 +51,8 @@ pub struct Figure<'a> {
     pub extent: (f64, f64, f64, f64),
     /// Background field.
     pub raster: Option<Raster<'a>>,
+    /// Obstacle cells as rectangles (lower-left, upper-right), drawn in light grey.
+    pub obstacles: Vec<[(f64, f64); 2]>,
     /// Contour line segments, drawn in grey.
     pub contours: Vec<((f64, f64), (f64, f64))>,
     /// Lines and dots with legend entries.
@@ -162,6 +164,14 @@ where
         }))
         .map_err(e)?;
     }
+    if !fig.obstacles.is_empty() {
+        let grey = RGBColor(185, 185, 185);
+        chart
+            .draw_series(fig.obstacles.iter().map(|r| Rectangle::new(*r, grey.filled())))
+            .map_err(e)?
+            .label("obstacle")
+            .legend(move |(x, y)| Rectangle::new([(x + 4, y - 5), (x + 14, y + 5)], grey.filled()));
+    }
     if !fig.contours.is_empty() {
         chart
             .draw_series(
@@ -209,11 +219,34 @@ where
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
+        .position(legend_corner(fig))
         .draw()
         .map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
+}
+
+/// The corner of the plot farthest from the start and goal markers, for the legend.
+fn legend_corner(fig: &Figure<'_>) -> SeriesLabelPosition {
+    let (x0, y0, x1, y1) = fig.extent;
+    let corners = [
+        ((x1, y1), SeriesLabelPosition::UpperRight),
+        ((x0, y1), SeriesLabelPosition::UpperLeft),
+        ((x1, y0), SeriesLabelPosition::LowerRight),
+        ((x0, y0), SeriesLabelPosition::LowerLeft),
+    ];
+    let marks: Vec<(f64, f64)> = fig.start.iter().chain(fig.goal.iter()).copied().collect();
+    let mut best = (f64::NEG_INFINITY, SeriesLabelPosition::UpperRight);
+    for (c, pos) in corners {
+        let d = marks
+            .iter()
+            .map(|m| (m.0 - c.0).hypot(m.1 - c.1))
+            .fold(f64::INFINITY, f64::min);
+        if d > best.0 {
+            best = (d, pos);
+        }
+    }
+    best.1
 }
 
 /// Writes `fig` to `dir/name.png` and `dir/name.svg`.
@@ -237,6 +270,19 @@ pub fn write(dir: &Path, name: &str, fig: &Figure<'_>) -> Result<()> {
         draw(&root, fig).with_context(|| format!("writing {}", svg.display()))?;
     }
     Ok(())
+}
+
+/// The blocked cells of a known map as rectangles.
+pub fn obstacle_cells(map: &models::grid::KnownMap) -> Vec<[(f64, f64); 2]> {
+    let (w, h) = (map.blocked.width(), map.blocked.height());
+    let s = map.placement.cell_size;
+    (0..w * h)
+        .filter(|&i| map.blocked.data()[i])
+        .map(|i| {
+            let (cx, cy) = map.cell_center(i / w, i % w);
+            [(cx - 0.5 * s, cy - 0.5 * s), (cx + 0.5 * s, cy + 0.5 * s)]
+        })
+        .collect()
 }
 
 /// Contour segments of a field (row 0 at the top) at `n_levels` evenly spaced levels, by

@@ -249,7 +249,6 @@ fn sim_figures(
     use plotters::style::RGBColor;
     let cfg = nav.config();
     let map = &world.map;
-    let (w, h) = (map.blocked.width(), map.blocked.height());
     let extent = map.extent();
     let s = cfg.grid.cell_size;
     // The cost map the robot built from its sonar, over the world's extent.
@@ -266,8 +265,6 @@ fn sim_figures(
     kernel.fill_costs(rect, |ix, iy| occ.is_obstacle(ix, iy), &mut costs);
     let top_down = flip_rows(&costs, rect.width, rect.height, cfg.cost.ck + cfg.cost.bell_amplitude);
     let cext = rect_extent(&rect, s);
-    let obstacles: Vec<(f64, f64)> =
-        (0..w * h).filter(|&i| map.blocked.data()[i]).map(|i| map.cell_center(i / w, i % w)).collect();
     let start = Some((world.start.x, world.start.y));
     let goal = Some(world.goal);
     plot::write(
@@ -277,9 +274,9 @@ fn sim_figures(
             title: format!("{}: trajectory, sonar echoes and cost contours", world.name),
             extent,
             raster: None,
+            obstacles: plot::obstacle_cells(map),
             contours: plot::contours(rect.width, rect.height, &top_down, cext, 5),
             series: vec![
-                plot::Series { label: "obstacles (true map)".into(), color: RGBColor(150, 150, 150), points: obstacles, dots: Some(3) },
                 plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 5000), dots: Some(1) },
                 plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
                 plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None },
@@ -295,6 +292,7 @@ fn sim_figures(
             title: format!("{}: final cost map from the sonar", world.name),
             extent: cext,
             raster: Some(plot::Raster { width: rect.width, height: rect.height, values: &top_down, label: "cost" }),
+            obstacles: vec![],
             contours: vec![],
             series: vec![plot::Series { label: "trajectory".into(), color: RGBColor(255, 255, 255), points: traj.to_vec(), dots: None }],
             start,
@@ -311,7 +309,8 @@ fn sim_figures(
                 title: "Window potential V = VA + VB (black: not traversable)".into(),
                 extent: wext,
                 raster: Some(plot::Raster { width: wrect.width, height: wrect.height, values: &top, label: "potential" }),
-                contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
+                obstacles: vec![],
+            contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
                 series: vec![],
                 start: Some((pose.x, pose.y)),
                 goal: None,
