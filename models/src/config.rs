@@ -5,9 +5,9 @@
 
 use crate::costmap::CostParams;
 use crate::fuzzy::FuzzyParams;
-pub use crate::plant::sonar::{SonarLayout as SonarParams, SonarMount};
 use crate::heading::HeadingParams;
 use crate::occupancy::OccupancyParams;
+pub use crate::plant::sonar::{SonarLayout as SonarParams, SonarMount};
 use crate::window::WindowParams;
 use serde::{Deserialize, Serialize};
 
@@ -160,7 +160,9 @@ fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError::Invalid(format!("{name} must be positive (got {v})")))
+        Err(ConfigError::Invalid(format!(
+            "{name} must be positive (got {v})"
+        )))
     }
 }
 

@@ -497,7 +497,12 @@ impl Navigator {
     /// grown by the planning margin plus the cost kernel's reach: unknown cells count as free and
     /// the free ring around everything lets a path go round.
     fn known_rect(&self, robot: (i64, i64), goal_cell: (i64, i64)) -> CellRect {
-        let one = |(ix, iy): (i64, i64)| CellRect { ix0: ix, iy0: iy, width: 1, height: 1 };
+        let one = |(ix, iy): (i64, i64)| CellRect {
+            ix0: ix,
+            iy0: iy,
+            width: 1,
+            height: 1,
+        };
         let mut rect = one(robot).union(&one(goal_cell));
         if let Some(b) = self.map.bounds() {
             rect = rect.union(&CellRect {
@@ -518,8 +523,10 @@ impl Navigator {
         let robot = cell_of_point(pose.x, pose.y, s);
         let goal_cell = cell_of_point(goal.0, goal.1, s);
         let rect = self.known_rect(robot, goal_cell);
-        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1))
-        else {
+        let (Some(gi), Some(ri)) = (
+            rect.idx(goal_cell.0, goal_cell.1),
+            rect.idx(robot.0, robot.1),
+        ) else {
             return false;
         };
         let map = &self.map;
@@ -582,8 +589,10 @@ impl Navigator {
         let goal_cell = cell_of_point(goal.0, goal.1, s);
         let rect = self.known_rect(robot, goal_cell);
         self.mem.plan = None;
-        let (Some(gi), Some(ri)) = (rect.idx(goal_cell.0, goal_cell.1), rect.idx(robot.0, robot.1))
-        else {
+        let (Some(gi), Some(ri)) = (
+            rect.idx(goal_cell.0, goal_cell.1),
+            rect.idx(robot.0, robot.1),
+        ) else {
             return;
         };
         let map = &self.map;
@@ -610,7 +619,12 @@ impl Navigator {
     /// The fallback local goal: follow the plan's descent from the robot's cell while it stays in
     /// the window, and take the last cell on it that the robot can reach in the window; when none
     /// can, the reachable window cell with the lowest plan potential.
-    fn plan_local_goal(plan: &GlobalPlan, rect: &CellRect, robot: (i64, i64), va: &[f64]) -> Option<usize> {
+    fn plan_local_goal(
+        plan: &GlobalPlan,
+        rect: &CellRect,
+        robot: (i64, i64),
+        va: &[f64],
+    ) -> Option<usize> {
         let mut best = None;
         if let Some(mut pi) = plan.rect.idx(robot.0, robot.1) {
             loop {
@@ -637,7 +651,9 @@ impl Navigator {
                 continue;
             }
             let (ix, iy) = rect.cell(idx);
-            let Some(pi) = plan.rect.idx(ix, iy) else { continue };
+            let Some(pi) = plan.rect.idx(ix, iy) else {
+                continue;
+            };
             let g = plan.potential[pi];
             if g.is_finite() && low.is_none_or(|(bg, _)| g < bg) {
                 low = Some((g, idx));
@@ -651,14 +667,19 @@ impl Navigator {
     fn drive(&mut self, pose: &Pose, goal: (f64, f64)) -> Option<NavOutputs> {
         let s = self.config.grid.cell_size;
         let bearing = (goal.1 - pose.y).atan2(goal.0 - pose.x);
-        let facing = Facing::choose(self.mem.facing, bearing, self.config.window.facing_hysteresis);
+        let facing = Facing::choose(
+            self.mem.facing,
+            bearing,
+            self.config.window.facing_hysteresis,
+        );
         self.mem.facing = Some(facing);
         let robot = cell_of_point(pose.x, pose.y, s);
         let rect = window_rect(robot, facing, &self.config.window);
         let ri = rect.idx(robot.0, robot.1)?;
         let map = &self.map;
         let sc = &mut self.scratch;
-        self.kernel.fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        self.kernel
+            .fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
         if !sc.costs[ri].is_finite() {
             // The robot is inside an inflation (a close echo): let it leave through inflated cells
             // at a high cost; obstacle cells stay impassable.
@@ -701,10 +722,7 @@ impl Navigator {
         let cap = self.config.robot.max_wheel_speed
             * ((sc.front_clearance - sa.stop_distance) / (sa.slow_distance - sa.stop_distance))
                 .clamp(0.0, 1.0);
-        let speed = self
-            .speed_ctl
-            .evaluate(phi, self.mem.prev_speed)
-            .min(cap);
+        let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed).min(cap);
         self.mem.prev_delta_omega = dw;
         self.mem.prev_speed = speed;
         let (left, right) = mix(speed, dw, self.config.robot.max_wheel_speed);
@@ -729,7 +747,16 @@ impl Navigator {
 fn descend(potential: &[f64], rect: &CellRect, idx: usize) -> Option<usize> {
     let (ix, iy) = rect.cell(idx);
     let mut best = (potential[idx], None);
-    for (dx, dy) in [(1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1)] {
+    for (dx, dy) in [
+        (1, 0),
+        (0, 1),
+        (-1, 0),
+        (0, -1),
+        (1, 1),
+        (-1, 1),
+        (-1, -1),
+        (1, -1),
+    ] {
         if let Some(n) = rect.idx(ix + dx, iy + dy) {
             if potential[n] < best.0 {
                 best = (potential[n], Some(n));

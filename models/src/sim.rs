@@ -157,14 +157,24 @@ pub fn run(
     }
     let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
     if !(limit.is_finite() && limit > 0.0) {
-        return Err(SimError::Params(format!("time limit must be positive (got {limit})")));
+        return Err(SimError::Params(format!(
+            "time limit must be positive (got {limit})"
+        )));
     }
     let (x0, y0, x1, y1) = world.map.extent();
     let (gx, gy) = world.goal;
     if !(gx >= x0 && gx <= x1 && gy >= y0 && gy <= y1) {
-        return Err(SimError::GoalOutside { x: gx, y: gy, x0, y0, x1, y1 });
+        return Err(SimError::GoalOutside {
+            x: gx,
+            y: gy,
+            x0,
+            y0,
+            x1,
+            y1,
+        });
     }
-    let mut nav = Navigator::new(nav_config.clone()).map_err(|e| SimError::Navigator(e.to_string()))?;
+    let mut nav =
+        Navigator::new(nav_config.clone()).map_err(|e| SimError::Navigator(e.to_string()))?;
     let mut plant =
         Plant::in_world(plant_config.clone(), world).map_err(|e| SimError::Plant(e.to_string()))?;
     let mut odo = Odometry::new(world.start, nav_config.robot.wheel_base);

@@ -57,20 +57,27 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         .filter(|n| models::plant::world::BUILTIN_WORLDS.contains(n))
         .map(|n| models::plant::world::World::builtin(n, 1))
         .transpose()?;
-    let point = |arg: &Option<String>, what: &str, default: Option<(f64, f64)>| -> Result<Vec<f64>> {
-        match (arg, default) {
-            (Some(s), _) => {
-                let v = parse_point(s, what)?;
-                if v.len() != 2 {
-                    bail!("{what} takes X,Y (got {s:?})");
+    let point =
+        |arg: &Option<String>, what: &str, default: Option<(f64, f64)>| -> Result<Vec<f64>> {
+            match (arg, default) {
+                (Some(s), _) => {
+                    let v = parse_point(s, what)?;
+                    if v.len() != 2 {
+                        bail!("{what} takes X,Y (got {s:?})");
+                    }
+                    Ok(v)
                 }
-                Ok(v)
+                (None, Some(d)) => Ok(vec![d.0, d.1]),
+                (None, None) => {
+                    bail!("robot plan needs --start X,Y and --goal X,Y (or --scen FILE --octile)")
+                }
             }
-            (None, Some(d)) => Ok(vec![d.0, d.1]),
-            (None, None) => bail!("robot plan needs --start X,Y and --goal X,Y (or --scen FILE --octile)"),
-        }
-    };
-    let start = point(&args.start, "--start", builtin.as_ref().map(|w| (w.start.x, w.start.y)))?;
+        };
+    let start = point(
+        &args.start,
+        "--start",
+        builtin.as_ref().map(|w| (w.start.x, w.start.y)),
+    )?;
     let goal = point(&args.goal, "--goal", builtin.as_ref().map(|w| w.goal))?;
     let map = match builtin {
         Some(w) => w.map,
@@ -78,7 +85,11 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     };
     let cfg = crate::load_config(args.config.as_deref())?;
     let costs = if args.octile {
-        map.blocked.data().iter().map(|&b| if b { f64::INFINITY } else { 1.0 }).collect()
+        map.blocked
+            .data()
+            .iter()
+            .map(|&b| if b { f64::INFINITY } else { 1.0 })
+            .collect()
     } else {
         fill_costs_known_map(&map, &cfg.cost_params()).context("building the cost map")?
     };
@@ -87,7 +98,10 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let cell = |p: &[f64], what: &str| -> Result<usize> {
         let (r, c) = map.cell_of(p[0], p[1]).with_context(|| {
             let (x0, y0, x1, y1) = map.extent();
-            format!("{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])", p[0], p[1])
+            format!(
+                "{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])",
+                p[0], p[1]
+            )
         })?;
         let idx = map.blocked.idx(r, c);
         if !grid.is_traversable(idx) {
@@ -95,7 +109,11 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
                 "{what} ({}, {}) is {} (cell row {r}, column {c})",
                 p[0],
                 p[1],
-                if map.blocked.data()[idx] { "inside an obstacle" } else { "too close to an obstacle for the robot radius" }
+                if map.blocked.data()[idx] {
+                    "inside an obstacle"
+                } else {
+                    "too close to an obstacle for the robot radius"
+                }
             );
         }
         Ok(idx)
@@ -113,7 +131,12 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let path = descend_path(&grid, &vb, si).context("following the potential")?;
     let cells = path_length(&grid, &path).context("measuring the path")?;
     let s = map.placement.cell_size;
-    println!("path length: {:.4} m ({:.4} cells, {} nodes)", cells * s, cells, path.len());
+    println!(
+        "path length: {:.4} m ({:.4} cells, {} nodes)",
+        cells * s,
+        cells,
+        path.len()
+    );
     println!("path cost: {:.4}", va[gi]);
     if let Some(dir) = &args.plot {
         plan_figures(dir, &map, &costs, &va, &vb, &path)?;
@@ -125,10 +148,12 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
 fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.map)
         .with_context(|| format!("cannot read map file {}", args.map.display()))?;
-    let map = parse_movingai_map(&text, 1.0).with_context(|| format!("in map file {}", args.map.display()))?;
-    let stext =
-        std::fs::read_to_string(scen).with_context(|| format!("cannot read scenario file {}", scen.display()))?;
-    let rows = parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
+    let map = parse_movingai_map(&text, 1.0)
+        .with_context(|| format!("in map file {}", args.map.display()))?;
+    let stext = std::fs::read_to_string(scen)
+        .with_context(|| format!("cannot read scenario file {}", scen.display()))?;
+    let rows =
+        parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
     let grid = CostGrid::from_blocked(&map.blocked, 1.0)?;
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let mut dij = Dijkstra::new();
@@ -175,7 +200,10 @@ fn plan_figures(
 ) -> Result<()> {
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let extent = map.extent();
-    let pts: Vec<(f64, f64)> = path.iter().map(|&i| map.cell_center(i / w, i % w)).collect();
+    let pts: Vec<(f64, f64)> = path
+        .iter()
+        .map(|&i| map.cell_center(i / w, i % w))
+        .collect();
     let v: Vec<f64> = va.iter().zip(vb).map(|(a, b)| a + b).collect();
     let path_series = || plot::Series {
         label: "minimum-cost path".into(),
@@ -190,7 +218,12 @@ fn plan_figures(
         &plot::Figure {
             title: "Cost map with Gaussian bells on the obstacles".into(),
             extent,
-            raster: Some(plot::Raster { width: w, height: h, values: costs, label: "cost" }),
+            raster: Some(plot::Raster {
+                width: w,
+                height: h,
+                values: costs,
+                label: "cost",
+            }),
             obstacles: vec![],
             contours: vec![],
             series: vec![],
@@ -204,7 +237,12 @@ fn plan_figures(
         &plot::Figure {
             title: "Potential surface V = VA + VB".into(),
             extent,
-            raster: Some(plot::Raster { width: w, height: h, values: &v, label: "potential" }),
+            raster: Some(plot::Raster {
+                width: w,
+                height: h,
+                values: &v,
+                label: "potential",
+            }),
             obstacles: vec![],
             contours: vec![],
             series: vec![path_series()],

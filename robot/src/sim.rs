@@ -109,12 +109,16 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         world.goal = (v[0], v[1]);
     }
     let plant = plant_for(&cfg, args.noise, args.seed);
-    let params = SimParams { control_rate_hz: args.rate, time_limit_s: args.time_limit };
+    let params = SimParams {
+        control_rate_hz: args.rate,
+        time_limit_s: args.time_limit,
+    };
     let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
 
     let mut log = match &args.log {
         Some(p) => {
-            let f = std::fs::File::create(p).with_context(|| format!("cannot create log file {}", p.display()))?;
+            let f = std::fs::File::create(p)
+                .with_context(|| format!("cannot create log file {}", p.display()))?;
             let mut w = std::io::BufWriter::new(f);
             writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,local_goal_x,local_goal_y,state,fallback")?;
             Some(w)
@@ -124,7 +128,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let bar = if args.json {
         ProgressBar::hidden()
     } else {
-        let b = ProgressBar::with_draw_target(Some((limit * 10.0).ceil() as u64), ProgressDrawTarget::stderr());
+        let b = ProgressBar::with_draw_target(
+            Some((limit * 10.0).ceil() as u64),
+            ProgressDrawTarget::stderr(),
+        );
         b.set_style(
             ProgressStyle::with_template("{spinner} simulated {msg} [{bar:30}] {elapsed}")
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -178,14 +185,20 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             believed.push((rec.believed_pose.x, rec.believed_pose.y));
             // Echoes: readings below max range, placed along the beam axis.
             for (m, &r) in cfg_for_plot.sonar.mounts.iter().zip(rec.ranges) {
-                if r.is_finite() && r < cfg_for_plot.sonar.max_range && r >= cfg_for_plot.sonar.min_range {
+                if r.is_finite()
+                    && r < cfg_for_plot.sonar.max_range
+                    && r >= cfg_for_plot.sonar.min_range
+                {
                     let (ox, oy) = rec.believed_pose.transform_point(m.x, m.y);
                     let a = rec.believed_pose.theta + m.angle;
                     echoes.push((ox + r * a.cos(), oy + r * a.sin()));
                 }
             }
         }
-        if want_plot && window_capture.is_none() && plot_step.is_none_or(|k| (rec.t * params_rate).round() as u64 >= k) {
+        if want_plot
+            && window_capture.is_none()
+            && plot_step.is_none_or(|k| (rec.t * params_rate).round() as u64 >= k)
+        {
             if let Some((rect, v)) = rec.navigator.last_window() {
                 window_capture = Some((rect, v.to_vec(), rec.believed_pose));
             }
@@ -207,23 +220,44 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         } else if outcome.collided {
             "collided".to_string()
         } else if outcome.trapped {
-            format!("trapped ({})", outcome.trap_reason.as_deref().unwrap_or("?"))
+            format!(
+                "trapped ({})",
+                outcome.trap_reason.as_deref().unwrap_or("?")
+            )
         } else {
             "time limit passed".to_string()
         };
-        println!("world {}: {verdict} after {:.2} s ({} steps)", outcome.world, outcome.time_s, outcome.steps);
+        println!(
+            "world {}: {verdict} after {:.2} s ({} steps)",
+            outcome.world, outcome.time_s, outcome.steps
+        );
         println!(
             "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
-            outcome.path_length_m, outcome.min_clearance_m, outcome.total_turn_rad, outcome.final_odometry_error_m
+            outcome.path_length_m,
+            outcome.min_clearance_m,
+            outcome.total_turn_rad,
+            outcome.final_odometry_error_m
         );
     }
     if let Some(dir) = &args.plot {
-        sim_figures(dir, &world, &nav, &traj, &believed, &echoes, window_capture.as_ref())?;
+        sim_figures(
+            dir,
+            &world,
+            &nav,
+            &traj,
+            &believed,
+            &echoes,
+            window_capture.as_ref(),
+        )?;
         if !args.json {
             println!("figures: {}", dir.display());
         }
     }
-    Ok(if outcome.reached { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if outcome.reached {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// The short name of a navigator state, as in the log.
@@ -263,7 +297,12 @@ fn sim_figures(
     let occ = nav.map();
     let mut costs = Vec::new();
     kernel.fill_costs(rect, |ix, iy| occ.is_obstacle(ix, iy), &mut costs);
-    let top_down = flip_rows(&costs, rect.width, rect.height, cfg.cost.ck + cfg.cost.bell_amplitude);
+    let top_down = flip_rows(
+        &costs,
+        rect.width,
+        rect.height,
+        cfg.cost.ck + cfg.cost.bell_amplitude,
+    );
     let cext = rect_extent(&rect, s);
     let start = Some((world.start.x, world.start.y));
     let goal = Some(world.goal);
@@ -277,9 +316,24 @@ fn sim_figures(
             obstacles: plot::obstacle_cells(map),
             contours: plot::contours(rect.width, rect.height, &top_down, cext, 5),
             series: vec![
-                plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 5000), dots: Some(1) },
-                plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
-                plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None },
+                plot::Series {
+                    label: "sonar echoes".into(),
+                    color: RGBColor(0, 0, 0),
+                    points: thin(echoes, 5000),
+                    dots: Some(1),
+                },
+                plot::Series {
+                    label: "trajectory (true)".into(),
+                    color: RGBColor(220, 30, 30),
+                    points: traj.to_vec(),
+                    dots: None,
+                },
+                plot::Series {
+                    label: "trajectory (dead reckoning)".into(),
+                    color: RGBColor(30, 90, 220),
+                    points: believed.to_vec(),
+                    dots: None,
+                },
             ],
             start,
             goal,
@@ -291,10 +345,20 @@ fn sim_figures(
         &plot::Figure {
             title: format!("{}: final cost map from the sonar", world.name),
             extent: cext,
-            raster: Some(plot::Raster { width: rect.width, height: rect.height, values: &top_down, label: "cost" }),
+            raster: Some(plot::Raster {
+                width: rect.width,
+                height: rect.height,
+                values: &top_down,
+                label: "cost",
+            }),
             obstacles: vec![],
             contours: vec![],
-            series: vec![plot::Series { label: "trajectory".into(), color: RGBColor(255, 255, 255), points: traj.to_vec(), dots: None }],
+            series: vec![plot::Series {
+                label: "trajectory".into(),
+                color: RGBColor(255, 255, 255),
+                points: traj.to_vec(),
+                dots: None,
+            }],
             start,
             goal,
         },
@@ -308,9 +372,14 @@ fn sim_figures(
             &plot::Figure {
                 title: "Window potential V = VA + VB (black: not traversable)".into(),
                 extent: wext,
-                raster: Some(plot::Raster { width: wrect.width, height: wrect.height, values: &top, label: "potential" }),
+                raster: Some(plot::Raster {
+                    width: wrect.width,
+                    height: wrect.height,
+                    values: &top,
+                    label: "potential",
+                }),
                 obstacles: vec![],
-            contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
+                contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
                 series: vec![],
                 start: Some((pose.x, pose.y)),
                 goal: None,

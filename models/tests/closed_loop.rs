@@ -1,0 +1,131 @@
+//! The closed loop in simulation: the worlds a newcomer runs, the traps, determinism.
+
+use models::config::{Config, PlannerKind};
+use models::plant::world::World;
+use models::plant::PlantConfig;
+use models::sim::{run, SimOutcome, SimParams};
+
+/// The plant that matches the navigator's geometry and sonar ring.
+fn plant_for(cfg: &Config) -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p
+}
+
+fn sim(world: &World, planner: PlannerKind) -> SimOutcome {
+    let cfg = Config {
+        planner,
+        ..Config::default()
+    };
+    let (out, _) = run(world, &cfg, &plant_for(&cfg), &SimParams::default(), |_| {}).unwrap();
+    out
+}
+
+fn assert_reached(out: &SimOutcome) {
+    assert!(
+        out.reached && !out.collided,
+        "{}: reached {} collided {} trapped {:?} after {:.1} s, {:.2} m from the goal",
+        out.world,
+        out.reached,
+        out.collided,
+        out.trap_reason,
+        out.time_s,
+        out.final_goal_distance_m
+    );
+}
+
+#[test]
+fn paper_world_is_reached() {
+    let out = sim(&World::builtin("paper", 0).unwrap(), PlannerKind::Fallback);
+    assert_reached(&out);
+    assert!(out.min_clearance_m > 0.0);
+}
+
+#[test]
+fn corridor_with_doorway_is_reached() {
+    assert_reached(&sim(
+        &World::builtin("corridor", 0).unwrap(),
+        PlannerKind::Fallback,
+    ));
+}
+
+#[test]
+fn twenty_clutter_worlds_are_reached() {
+    let mut failed = Vec::new();
+    for seed in 1..=20 {
+        let out = sim(&World::clutter(seed).unwrap(), PlannerKind::Fallback);
+        if !(out.reached && !out.collided) {
+            failed.push((seed, out.collided, out.trap_reason.clone()));
+        }
+    }
+    assert!(
+        failed.is_empty(),
+        "clutter seeds that failed (seed, collided, trap): {failed:?}"
+    );
+}
+
+#[test]
+fn u_trap_needs_the_fallback() {
+    let world = World::builtin("u-trap", 0).unwrap();
+    assert_reached(&sim(&world, PlannerKind::Fallback));
+    let out = sim(&world, PlannerKind::Paper);
+    assert!(out.trapped && !out.collided && !out.timed_out, "{out:?}");
+    assert_eq!(out.trap_reason.as_deref(), Some("no_progress"));
+}
+
+#[test]
+fn goal_inside_an_obstacle_ends_trapped_in_time() {
+    let mut world = World::builtin("paper", 0).unwrap();
+    // The centre of a blocked cell of the inner obstacles.
+    let m = &world.map;
+    let (w, h) = (m.blocked.width(), m.blocked.height());
+    let inner = (0..w * h)
+        .filter(|&i| m.blocked.data()[i])
+        .map(|i| (i / w, i % w))
+        .find(|&(r, c)| {
+            r > 3 && c > 3 && r < h - 4 && c < w - 4 && {
+                // Surrounded by blocked cells: well inside an obstacle.
+                (0..9).all(|k| m.blocked.get(r + k / 3 - 1, c + k % 3 - 1) == Some(&true))
+            }
+        })
+        .expect("the paper world has a thick obstacle");
+    world.goal = m.cell_center(inner.0, inner.1);
+    let out = sim(&world, PlannerKind::Fallback);
+    assert!(out.trapped && !out.collided, "{out:?}");
+    assert!(out.time_s < world.time_limit_s);
+}
+
+#[test]
+fn same_seed_same_run() {
+    let world = World::clutter(7).unwrap();
+    let cfg = Config::default();
+    let mut plant = plant_for(&cfg);
+    plant.noise.seed = 11;
+    plant.noise.encoder.noise_per_sqrt_m = 0.002;
+    plant.noise.sonar.range_std = 0.02;
+    plant.noise.sonar.dropout_probability = 0.02;
+    let record = || {
+        let mut log = Vec::new();
+        let (out, _) = run(&world, &cfg, &plant, &SimParams::default(), |r| {
+            log.push([
+                r.true_pose.x.to_bits(),
+                r.believed_pose.y.to_bits(),
+                r.nav.left.to_bits(),
+                r.nav.right.to_bits(),
+            ]);
+        })
+        .unwrap();
+        (out, log)
+    };
+    let (a, la) = record();
+    let (b, lb) = record();
+    assert_eq!(la, lb);
+    assert_eq!(a, b);
+    assert!(
+        a.final_odometry_error_m > 0.0,
+        "the encoder noise made dead reckoning drift"
+    );
+}

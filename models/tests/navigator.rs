@@ -1,0 +1,271 @@
+//! The navigator as a user relies on it: configuration, bad input, determinism, snapshots, traps.
+
+use models::config::{Config, ConfigError, PlannerKind};
+use models::geom::Pose;
+use models::navigator::{mix, NavInputs, NavOutputs, NavState, Navigator, TrapReason};
+
+fn no_echo(cfg: &Config) -> Vec<f64> {
+    vec![cfg.sonar.max_range; cfg.sonar.mounts.len()]
+}
+
+fn step(nav: &mut Navigator, pose: Pose, goal: (f64, f64), ranges: &[f64]) -> NavOutputs {
+    nav.step(
+        &NavInputs {
+            pose,
+            goal: Some(goal),
+            ranges,
+        },
+        0.02,
+    )
+}
+
+#[test]
+fn default_config_round_trips_through_toml() {
+    let cfg = Config::default();
+    let text = cfg.to_toml();
+    let back = Config::from_toml(&text).expect("printed configuration parses");
+    assert_eq!(back, cfg);
+    assert!(
+        text.contains("[window]") && text.contains("width = 13") && text.contains("height = 8")
+    );
+    assert!(text.contains("mounts"), "the sonar layout is printed");
+}
+
+#[test]
+fn partial_config_keeps_defaults() {
+    let cfg = Config::from_toml("planner = \"paper\"\n[window]\nwidth = 21\n").unwrap();
+    assert_eq!(cfg.planner, PlannerKind::Paper);
+    assert_eq!(cfg.window.width, 21);
+    assert_eq!(cfg.window.height, 8);
+    assert_eq!(cfg.robot, Config::default().robot);
+}
+
+#[test]
+fn config_errors_name_the_key() {
+    let cases = [
+        ("[robot]\nwheel_bas = 0.4\n", "wheel_bas"),
+        ("[window]\nrobot_behind = 9\n", "window.robot_behind"),
+        ("[robot]\nradius = -1.0\n", "robot.radius"),
+        ("[cost]\nrobot_radius = 0.3\n", "robot_radius"),
+        ("planner = \"astar\"\n", "astar"),
+        ("[traps]\nstall_time = 0\n", "traps.stall_time"),
+        ("[heading]\nn_samples = 1\n", "heading.n_samples"),
+    ];
+    for (text, key) in cases {
+        let err = Config::from_toml(text).expect_err(text);
+        let msg = err.to_string();
+        assert!(msg.contains(key), "{text:?}: {msg}");
+        assert!(matches!(
+            err,
+            ConfigError::Parse(_) | ConfigError::Invalid(_)
+        ));
+    }
+}
+
+#[test]
+fn invalid_ranges_are_ignored_and_reported_once() {
+    let cfg = Config::default();
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let mut ranges = no_echo(&cfg);
+    ranges[0] = f64::NAN;
+    ranges[3] = -1.0;
+    ranges[5] = f64::INFINITY;
+    ranges[7] = f64::NEG_INFINITY;
+    let pose = Pose::new(1.0, 1.0, 0.0);
+    let out = step(&mut nav, pose, (5.0, 1.0), &ranges);
+    assert_eq!(out.invalid_readings, 4);
+    assert_eq!(out.newly_invalid, (1 << 0) | (1 << 3) | (1 << 5) | (1 << 7));
+    assert!(out.left.is_finite() && out.right.is_finite());
+    assert!(
+        nav.map().bounds().is_some(),
+        "the valid readings were integrated"
+    );
+    let out = step(&mut nav, pose, (5.0, 1.0), &ranges);
+    assert_eq!(out.invalid_readings, 4);
+    assert_eq!(out.newly_invalid, 0, "each sonar is reported once");
+    // The invalid readings marked nothing: the same as a navigator that never saw them.
+    let mut clean = Navigator::new(cfg.clone()).unwrap();
+    let mut valid = no_echo(&cfg);
+    for i in [0, 3, 5, 7] {
+        valid[i] = f64::NAN;
+    }
+    step(&mut clean, pose, (5.0, 1.0), &valid);
+    step(&mut clean, pose, (5.0, 1.0), &valid);
+    assert_eq!(clean.map(), nav.map());
+}
+
+#[test]
+fn non_finite_pose_stops_the_wheels() {
+    let cfg = Config::default();
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let ranges = no_echo(&cfg);
+    let moving = step(&mut nav, Pose::new(1.0, 1.0, 0.0), (5.0, 1.0), &ranges);
+    assert!(moving.left > 0.0 || moving.right > 0.0, "{moving:?}");
+    for bad in [
+        Pose::new(f64::NAN, 1.0, 0.0),
+        Pose::new(1.0, 1.0, f64::INFINITY),
+    ] {
+        let out = step(&mut nav, bad, (5.0, 1.0), &ranges);
+        assert!(out.invalid_pose);
+        assert_eq!((out.left, out.right), (0.0, 0.0));
+    }
+    let out = nav.step(
+        &NavInputs {
+            pose: Pose::new(1.0, 1.0, 0.0),
+            goal: Some((f64::NAN, 0.0)),
+            ranges: &ranges,
+        },
+        0.02,
+    );
+    assert_eq!(out.state, NavState::Idle);
+    assert_eq!((out.left, out.right), (0.0, 0.0));
+}
+
+#[test]
+fn drives_toward_a_goal_on_either_side() {
+    let cfg = Config::default();
+    let ranges = no_echo(&cfg);
+    let pose = Pose::new(1.0, 1.0, 0.0);
+    for (goal, left_turn) in [
+        ((1.0, 5.0), true),
+        ((1.0, -3.0), false),
+        ((5.0, 3.0), true),
+        ((5.0, -1.0), false),
+    ] {
+        let mut nav = Navigator::new(cfg.clone()).unwrap();
+        let out = step(&mut nav, pose, goal, &ranges);
+        assert_eq!(out.state, NavState::Navigating);
+        assert_eq!(out.phi > 0.0, left_turn, "goal {goal:?}: phi {}", out.phi);
+        assert_eq!(out.right > out.left, left_turn, "goal {goal:?}: {out:?}");
+        assert!(out.local_goal.is_some());
+    }
+    // Straight ahead: no turn.
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let out = step(&mut nav, Pose::new(0.1, 0.1, 0.0), (8.1, 0.1), &ranges);
+    assert_eq!(out.phi, 0.0);
+    assert_eq!(out.left, out.right);
+    assert!(out.speed > 0.0);
+}
+
+#[test]
+fn reached_stops_and_stays_until_the_goal_changes() {
+    let cfg = Config::default();
+    let ranges = no_echo(&cfg);
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let out = step(&mut nav, Pose::new(1.0, 1.0, 0.0), (1.1, 1.05), &ranges);
+    assert_eq!(out.state, NavState::Reached);
+    assert_eq!((out.left, out.right), (0.0, 0.0));
+    let out = step(&mut nav, Pose::new(2.0, 1.0, 0.0), (1.1, 1.05), &ranges);
+    assert_eq!(out.state, NavState::Reached);
+    let out = step(&mut nav, Pose::new(2.0, 1.0, 0.0), (4.0, 1.0), &ranges);
+    assert_eq!(out.state, NavState::Navigating);
+}
+
+/// A scripted run: the robot turning on the spot with changing echoes, a goal change midway.
+fn scripted(nav: &mut Navigator, from: usize, to: usize) -> Vec<NavOutputs> {
+    let n = nav.config().sonar.mounts.len();
+    (from..to)
+        .map(|k| {
+            let t = k as f64 * 0.02;
+            let pose = Pose::new(
+                1.0 + 0.01 * k as f64,
+                1.0 + 0.004 * k as f64,
+                0.3 * (t * 0.7).sin(),
+            );
+            let ranges: Vec<f64> = (0..n)
+                .map(|i| 0.4 + ((i * 7 + k) % 23) as f64 * 0.12)
+                .collect();
+            let goal = if k < 150 { (6.0, 2.0) } else { (0.0, 5.0) };
+            nav.step(
+                &NavInputs {
+                    pose,
+                    goal: Some(goal),
+                    ranges: &ranges,
+                },
+                0.02,
+            )
+        })
+        .collect()
+}
+
+fn bits(v: &[NavOutputs]) -> Vec<[u64; 4]> {
+    v.iter()
+        .map(|o| {
+            [
+                o.left.to_bits(),
+                o.right.to_bits(),
+                o.phi.to_bits(),
+                o.speed.to_bits(),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn same_inputs_same_outputs_bit_for_bit() {
+    let mut a = Navigator::new(Config::default()).unwrap();
+    let mut b = Navigator::new(Config::default()).unwrap();
+    let ra = scripted(&mut a, 0, 300);
+    let rb = scripted(&mut b, 0, 300);
+    assert_eq!(bits(&ra), bits(&rb));
+    assert_eq!(ra, rb);
+    assert!(
+        ra.iter().any(|o| o.left != o.right),
+        "the script exercises turns"
+    );
+}
+
+#[test]
+fn snapshot_restored_elsewhere_continues_identically() {
+    let mut a = Navigator::new(Config::default()).unwrap();
+    scripted(&mut a, 0, 120);
+    let json = serde_json::to_string(&a.snapshot()).unwrap();
+    let clone = a.clone();
+    let rest_a = scripted(&mut a, 120, 300);
+    let mut b = Navigator::restore(serde_json::from_str(&json).unwrap()).unwrap();
+    let rest_b = scripted(&mut b, 120, 300);
+    assert_eq!(bits(&rest_a), bits(&rest_b));
+    let mut c = clone;
+    assert_eq!(bits(&scripted(&mut c, 120, 300)), bits(&rest_a));
+    // Reset forgets everything.
+    b.reset();
+    let mut fresh = Navigator::new(Config::default()).unwrap();
+    assert_eq!(
+        bits(&scripted(&mut b, 0, 50)),
+        bits(&scripted(&mut fresh, 0, 50))
+    );
+}
+
+#[test]
+fn goal_inside_a_seen_obstacle_is_a_trap() {
+    let cfg = Config::default();
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    // A wall 1 m ahead seen by the front sonar, with the goal in it.
+    let mut ranges = no_echo(&cfg);
+    ranges[0] = 1.0 - 0.2;
+    let pose = Pose::new(1.1, 1.1, 0.0);
+    let goal = (2.1, 1.1);
+    let mut last = None;
+    for _ in 0..200 {
+        let out = step(&mut nav, pose, goal, &ranges);
+        last = Some(out.state);
+        if matches!(out.state, NavState::Trapped(_)) {
+            assert_eq!((out.left, out.right), (0.0, 0.0));
+            break;
+        }
+    }
+    assert_eq!(last, Some(NavState::Trapped(TrapReason::GoalBlocked)));
+}
+
+#[test]
+fn mix_keeps_the_turn() {
+    let close =
+        |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12;
+    assert!(close(mix(0.3, 0.1, 0.5), (0.2, 0.4)));
+    // Too fast: the average gives way, the difference stays.
+    let (l, r) = mix(0.5, 0.2, 0.5);
+    assert!((r - l - 0.4).abs() < 1e-12 && r <= 0.5 + 1e-12, "{l} {r}");
+    // Even the turn alone is too much: clamp it.
+    assert!(close(mix(0.3, 0.9, 0.5), (-0.5, 0.5)));
+    assert!(close(mix(0.0, -0.2, 0.5), (0.2, -0.2)));
+}
