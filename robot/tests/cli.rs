@@ -1,0 +1,165 @@
+//! The `robot` binary as a user types it: exit codes, messages that name what was wrong, files.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn robot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_robot"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .expect("robot runs")
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("agvnav-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn text(o: &Output) -> (String, String) {
+    (String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+}
+
+#[test]
+fn config_prints_defaults_that_parse_back() {
+    let o = robot(&["config"]);
+    assert!(o.status.success());
+    let (out, _) = text(&o);
+    let cfg = models::config::Config::from_toml(&out).expect("printed configuration parses");
+    assert_eq!(cfg, models::config::Config::default());
+}
+
+#[test]
+fn config_errors_name_file_and_key() {
+    let dir = scratch("cfg");
+    let f = dir.join("bad.toml");
+    std::fs::write(&f, "[window]\nwidht = 13\n").unwrap();
+    let o = robot(&["config", "--config", f.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let (_, err) = text(&o);
+    assert!(err.contains("bad.toml") && err.contains("widht"), "{err}");
+    let o = robot(&["config", "--config", dir.join("missing.toml").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("missing.toml"));
+}
+
+#[test]
+fn plan_movingai_scenarios_match() {
+    let o = robot(&[
+        "plan",
+        "--map",
+        "tests/data/movingai/arena.map",
+        "--scen",
+        "tests/data/movingai/arena.map.scen",
+        "--octile",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let mut lines = out.lines();
+    assert_eq!(lines.next(), Some("index,start_x,start_y,goal_x,goal_y,expected,length"));
+    assert_eq!(lines.count(), 160);
+}
+
+#[test]
+fn plan_on_the_paper_world_writes_figures() {
+    let dir = scratch("plan");
+    let o = robot(&["plan", "--map", "paper", "--plot", dir.to_str().unwrap()]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("path length:") && out.contains("path cost:"), "{out}");
+    for f in ["costmap", "potential", "contours"] {
+        for ext in ["png", "svg"] {
+            let p = dir.join(format!("{f}.{ext}"));
+            assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+        }
+    }
+}
+
+#[test]
+fn plan_errors_name_what_was_wrong() {
+    let dir = scratch("planbad");
+    let bad = dir.join("bad.map");
+    std::fs::write(&bad, "type octile\nheight 2\nwidth 3\nmap\n...\n.x.\n").unwrap();
+    let o = robot(&["plan", "--map", bad.to_str().unwrap(), "--start", "0.1,0.1", "--goal", "0.5,0.1"]);
+    assert!(!o.status.success());
+    let (_, err) = text(&o);
+    assert!(err.contains("bad.map") && err.contains("line 6"), "{err}");
+    let o = robot(&["plan", "--map", "paper", "--start", "50,50"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("outside the map"));
+    let o = robot(&["plan", "--map", "paper", "--start", "0.1,0.1"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("obstacle"), "{}", text(&o).1);
+}
+
+#[test]
+fn sim_paper_reaches_and_reports_json() {
+    let o = robot(&["sim", "--json"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    for key in ["reached", "trapped", "collided", "time_s", "path_length_m", "min_clearance_m", "total_turn_rad", "steps"] {
+        assert!(v.get(key).is_some(), "missing {key}: {out}");
+    }
+    assert_eq!(v["reached"], true);
+    assert_eq!(v["collided"], false);
+}
+
+#[test]
+fn sim_logs_are_identical_across_runs_and_figures_are_written() {
+    let dir = scratch("sim");
+    let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
+    let figs = dir.join("figs");
+    for (log, plot) in [(&a, Some(&figs)), (&b, None)] {
+        let mut args = vec!["sim", "--world", "clutter", "--seed", "3", "--noise", "--log", log.to_str().unwrap()];
+        if let Some(p) = plot {
+            args.extend(["--plot", p.to_str().unwrap()]);
+        }
+        let o = robot(&args);
+        assert!(o.status.code().is_some(), "{:?}", text(&o));
+    }
+    let (ta, tb) = (std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap());
+    assert!(ta.lines().count() > 10);
+    assert!(ta.starts_with("t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi"));
+    assert_eq!(ta, tb);
+    for f in ["trajectory.png", "trajectory.svg", "costmap.png", "window_potential.png"] {
+        assert!(figs.join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn sim_errors_name_what_was_wrong() {
+    let dir = scratch("simbad");
+    let o = robot(&["sim", "--world", "nowhere"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("paper"), "lists the built-in worlds: {}", text(&o).1);
+    let bad = dir.join("world_9_arena.txt");
+    std::fs::write(&bad, "####\n#..x\n").unwrap();
+    let o = robot(&["sim", "--world", bad.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("world_9_arena.txt"), "{}", text(&o).1);
+    let o = robot(&["sim", "--start", "0.1,0.1"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.to_lowercase().contains("collid") || text(&o).1.contains("obstacle"), "{}", text(&o).1);
+    let o = robot(&["sim", "--goal", "40,3"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("outside the map"), "{}", text(&o).1);
+    let o = robot(&["sim", "--planner", "astar"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("astar"));
+}
+
+#[test]
+fn sim_barn_arena_file() {
+    let o = robot(&["sim", "--world", "tests/data/barn/world_0_arena.txt", "--json"]);
+    let (out, err) = text(&o);
+    assert!(o.status.code().is_some(), "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
+    assert_eq!(v["world"], "world_0_arena");
+}
