@@ -1,1 +1,73 @@
-fn main() {}
+//! Benchmarks of the whole navigator step and of the closed loop in simulation.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use models::config::Config;
+use models::geom::Pose;
+use models::navigator::{NavInputs, Navigator};
+use models::plant::world::World;
+use models::plant::{Plant, PlantConfig};
+use models::sim::{run, SimParams};
+use std::hint::black_box;
+
+fn plant_for(cfg: &Config) -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p
+}
+
+/// Steady-state navigator steps on the paper world: the sonar readings and poses of a recorded
+/// run, fed to a navigator that has already seen the first 400 steps.
+fn navigator_step(c: &mut Criterion) {
+    let world = World::builtin("paper", 0).unwrap();
+    let cfg = Config::default();
+    let mut plant = Plant::in_world(plant_for(&cfg), &world).unwrap();
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let mut frames: Vec<(Pose, Vec<f64>)> = Vec::new();
+    for _ in 0..900 {
+        let ranges = plant.sonar_ranges().to_vec();
+        let pose = plant.true_pose();
+        let out = nav.step(&NavInputs { pose, goal: Some(world.goal), ranges: &ranges }, 0.02);
+        plant.step(out.left, out.right, 0.02).unwrap();
+        frames.push((pose, ranges));
+    }
+    let mut warm = Navigator::new(cfg).unwrap();
+    for (pose, ranges) in &frames[..400] {
+        warm.step(&NavInputs { pose: *pose, goal: Some(world.goal), ranges }, 0.02);
+    }
+    let mut g = c.benchmark_group("navigator");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("step 13x8 window, 16 sonars", |b| {
+        b.iter_batched_ref(
+            || (warm.clone(), 400usize),
+            |(nav, k)| {
+                let (pose, ranges) = &frames[*k];
+                *k = if *k + 1 < frames.len() { *k + 1 } else { 400 };
+                black_box(nav.step(&NavInputs { pose: *pose, goal: Some(world.goal), ranges }, 0.02))
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
+/// The `paper` world from start to goal at 50 Hz; throughput in simulated seconds.
+fn closed_loop(c: &mut Criterion) {
+    let world = World::builtin("paper", 0).unwrap();
+    let cfg = Config::default();
+    let plant = plant_for(&cfg);
+    let (out, _) = run(&world, &cfg, &plant, &SimParams::default(), |_| {}).unwrap();
+    let mut g = c.benchmark_group("closed loop");
+    g.sample_size(10);
+    // Elements are simulated milliseconds: elements/s ÷ 1000 = simulated seconds per wall second.
+    g.throughput(Throughput::Elements((out.time_s * 1000.0).round() as u64));
+    g.bench_function("paper world at 50 Hz (elements = simulated ms)", |b| {
+        b.iter(|| black_box(run(&world, &cfg, &plant, &SimParams::default(), |_| {}).unwrap()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, navigator_step, closed_loop);
+criterion_main!(benches);
