@@ -1,5 +1,5 @@
-//! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on a
-//! 256 × 256 window, each with every queue side by side.
+//! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on
+//! 256 × 256 windows (uniform and bell-shaped costs), each with every queue side by side.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -54,32 +54,88 @@ fn potential_2000(c: &mut Criterion) {
     group.finish();
 }
 
-fn va_vb_256(c: &mut Criterion) {
-    let mut rng = Rng::new(7);
+/// 256 × 256 with 10 % random obstacles (`Rng::new(7)`); free cells cost 1, or with `bells`
+/// 1 + 5 × the highest of 12 Gaussian bells (`Rng::new(8)`, σ 12–40 cells), so costs vary
+/// smoothly in [1, 6].
+fn window_256(bells: bool) -> CostGrid {
+    let (mut rng, mut bell_rng) = (Rng::new(7), Rng::new(8));
     let (w, h) = (256, 256);
-    let cost = (0..w * h)
-        .map(|_| if rng.chance(0.1) { f64::INFINITY } else { 1.0 })
+    let centres: Vec<(f64, f64, f64)> = (0..12)
+        .map(|_| {
+            (
+                bell_rng.range(0.0, 256.0),
+                bell_rng.range(0.0, 256.0),
+                bell_rng.range(12.0, 40.0),
+            )
+        })
         .collect();
-    let grid = CostGrid::new(w, h, cost).expect("valid costs");
-    let a = free_near(&grid, 128, 20);
-    let b = free_near(&grid, 128, 235);
-    let mut group = c.benchmark_group("va_plus_vb_256x256");
+    let cost = (0..w * h)
+        .map(|i| {
+            if rng.chance(0.1) {
+                return f64::INFINITY;
+            }
+            if !bells {
+                return 1.0;
+            }
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let bell = centres
+                .iter()
+                .map(|&(cx, cy, s)| (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s)).exp())
+                .fold(0.0, f64::max);
+            1.0 + 5.0 * bell
+        })
+        .collect();
+    CostGrid::new(w, h, cost).expect("valid costs")
+}
+
+fn va_vb_group(c: &mut Criterion, group_name: &str, grid: &CostGrid) {
+    let a = free_near(grid, 128, 20);
+    let b = free_near(grid, 128, 235);
+    let mut group = c.benchmark_group(group_name);
     group.throughput(Throughput::Elements(2 * grid.n_cells() as u64));
+    let mut v = Vec::new();
     for (kind, name) in QUEUES {
         let mut dijkstra = Dijkstra::with_queue(kind);
         let (mut va, mut vb) = (Vec::new(), Vec::new());
-        let mut v = Vec::new();
         group.bench_function(BenchmarkId::from_parameter(name), |bench| {
             bench.iter(|| {
-                dijkstra.potential(&grid, black_box(a), &mut va).unwrap();
-                dijkstra.potential(&grid, black_box(b), &mut vb).unwrap();
+                dijkstra.potential(grid, black_box(a), &mut va).unwrap();
+                dijkstra.potential(grid, black_box(b), &mut vb).unwrap();
                 v.clear();
                 v.extend(va.iter().zip(&vb).map(|(x, y)| x + y));
                 black_box(v[0])
             })
         });
     }
+    // Opt-in: VA and VB on two threads (bit-identical results), reported separately.
+    let (mut first, mut second) = (Dijkstra::new(), Dijkstra::new());
+    let (mut va, mut vb) = (Vec::new(), Vec::new());
+    group.bench_function(
+        BenchmarkId::from_parameter("bucket_pair_2threads"),
+        |bench| {
+            bench.iter(|| {
+                first
+                    .potentials_pair(
+                        &mut second,
+                        grid,
+                        black_box(a),
+                        black_box(b),
+                        &mut va,
+                        &mut vb,
+                    )
+                    .unwrap();
+                v.clear();
+                v.extend(va.iter().zip(&vb).map(|(x, y)| x + y));
+                black_box(v[0])
+            })
+        },
+    );
     group.finish();
+}
+
+fn va_vb_256(c: &mut Criterion) {
+    va_vb_group(c, "va_plus_vb_256x256", &window_256(false));
+    va_vb_group(c, "va_plus_vb_256x256_bells", &window_256(true));
 }
 
 criterion_group!(benches, potential_2000, va_vb_256);

@@ -81,13 +81,22 @@ pub struct CostGrid {
     cost: Vec<f64>,
     /// `cost / 2` on a grid with one extra row and column of `+inf` on every side.
     padded_half: Vec<f64>,
+    /// Per padded cell, bit i set when move `MOVES[i]` out of it is legal (both ends
+    /// traversable, and for a diagonal both orthogonal cells it passes); 0 on blocked cells.
+    moves: Vec<u8>,
+    /// Smallest traversable cost (`+inf` when there is none).
+    lo: f64,
+    /// Largest traversable cost (0 when there is none).
+    hi: f64,
 }
 
 impl CostGrid {
     /// A grid from row-major costs; each must be finite and ≥ 0, or `f64::INFINITY`.
     pub fn new(width: usize, height: usize, cost: Vec<f64>) -> Result<Self, DijkstraError> {
-        let mut grid = CostGrid::default();
-        grid.cost = cost;
+        let mut grid = CostGrid {
+            cost,
+            ..CostGrid::default()
+        };
         grid.fill_padded(width, height)?;
         Ok(grid)
     }
@@ -108,6 +117,9 @@ impl CostGrid {
             self.height = 0;
             self.cost.clear();
             self.padded_half.clear();
+            self.moves.clear();
+            self.lo = f64::INFINITY;
+            self.hi = 0.0;
         }
         r
     }
@@ -146,6 +158,39 @@ impl CostGrid {
                 *h = c * 0.5;
             }
         }
+        // PERF: the corner rule and blocked neighbours are folded into one byte per cell here,
+        // once per grid, so the bucket queue's inner loop selects moves without branching on
+        // neighbour costs.
+        let half = &self.padded_half;
+        self.moves.clear();
+        self.moves.resize(padded_len, 0);
+        for row in 1..=height {
+            for col in 1..=width {
+                let p = row * pw + col;
+                if half[p] == f64::INFINITY {
+                    continue;
+                }
+                let free = |q: usize| half[q] < f64::INFINITY;
+                let mut m = 0u8;
+                for (bit, mv) in MOVES.iter().enumerate() {
+                    let q = offset(p, mv.dr, mv.dc, pw);
+                    let legal = free(q)
+                        && (!mv.diagonal
+                            || (free(offset(p, mv.dr, 0, pw)) && free(offset(p, 0, mv.dc, pw))));
+                    m |= (legal as u8) << bit;
+                }
+                self.moves[p] = m;
+            }
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for &c in &self.cost {
+            if c < f64::INFINITY {
+                lo = lo.min(c);
+                hi = hi.max(c);
+            }
+        }
+        self.lo = lo;
+        self.hi = hi;
         self.width = width;
         self.height = height;
         Ok(())
@@ -370,7 +415,7 @@ pub const MAX_BUCKET_COST_RATIO: f64 = 1024.0;
 /// Dial's buckets over real keys: bucket k holds keys in [k·δ, (k+1)·δ), δ below every edge cost.
 #[derive(Debug, Default)]
 struct BucketQueue {
-    buckets: Vec<Vec<u32>>,
+    ring: Ring,
     fallback: RadixHeap,
 }
 
@@ -458,6 +503,35 @@ impl Dijkstra {
         Ok(v)
     }
 
+    /// VA and VB at once: the potential from `a` into `va` with this solver, and from `b` into
+    /// `vb` with `other` on a second thread (`std::thread::scope`).
+    ///
+    /// Opt-in concurrency: each potential is computed by its own solver exactly as
+    /// [`Dijkstra::potential`] would, so the results are bit-identical to the two calls in
+    /// sequence and do not depend on thread timing. Spawning a thread costs some tens of µs, so
+    /// this pays off only on grids large enough and when a second core is free.
+    #[allow(clippy::too_many_arguments)]
+    pub fn potentials_pair(
+        &mut self,
+        other: &mut Dijkstra,
+        grid: &CostGrid,
+        a: usize,
+        b: usize,
+        va: &mut Vec<f64>,
+        vb: &mut Vec<f64>,
+    ) -> Result<(), DijkstraError> {
+        check_cell(grid, a)?;
+        check_cell(grid, b)?;
+        std::thread::scope(|s| {
+            let second = s.spawn(|| other.potential(grid, b, vb));
+            let first = self.potential(grid, a, va);
+            let second = second
+                .join()
+                .unwrap_or_else(|e| std::panic::resume_unwind(e));
+            first.and(second)
+        })
+    }
+
     fn run(
         &mut self,
         grid: &CostGrid,
@@ -476,12 +550,34 @@ impl Dijkstra {
             dist[src] = 0.0;
             let pw = grid.width + 2;
             match &mut self.queue {
-                Queue::Bucket(q) => match bucket_width(grid) {
-                    Some((delta, n_buckets)) => {
-                        run_buckets(&mut q.buckets, delta, n_buckets, half, dist, src, stop, pw)
+                Queue::Bucket(q) => {
+                    let moves = &grid.moves[..];
+                    match bucket_width(grid) {
+                        Some((delta, n)) if grid.lo == grid.hi => run_buckets::<true>(
+                            &mut q.ring,
+                            delta,
+                            n,
+                            half,
+                            moves,
+                            dist,
+                            src,
+                            stop,
+                            pw,
+                        ),
+                        Some((delta, n)) => run_buckets::<false>(
+                            &mut q.ring,
+                            delta,
+                            n,
+                            half,
+                            moves,
+                            dist,
+                            src,
+                            stop,
+                            pw,
+                        ),
+                        None => run_radix(&mut q.fallback, half, dist, src, stop, pw),
                     }
-                    None => run_radix(&mut q.fallback, half, dist, src, stop, pw),
-                },
+                }
                 Queue::Radix(q) => run_radix(q, half, dist, src, stop, pw),
                 Queue::Binary(q) => {
                     q.clear();
@@ -532,16 +628,10 @@ fn run_radix(
     }
 }
 
-/// The bucket width δ and the number of buckets in the ring, or `None` when buckets do not fit
-/// (a zero cost, or costs spread wider than [`MAX_BUCKET_COST_RATIO`]).
+/// The bucket width δ and the number of buckets in the ring (a power of two), or `None` when
+/// buckets do not fit (a zero cost, or costs spread wider than [`MAX_BUCKET_COST_RATIO`]).
 fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for &c in &grid.cost {
-        if c < f64::INFINITY {
-            lo = lo.min(c);
-            hi = hi.max(c);
-        }
-    }
+    let (lo, hi) = (grid.lo, grid.hi);
     if !(lo > 0.0 && hi <= lo * MAX_BUCKET_COST_RATIO) {
         return None;
     }
@@ -549,59 +639,141 @@ fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
     // relaxed key out of its parent's bucket despite rounding in `key / δ`.
     let delta = lo * (1.0 - 1e-6);
     let max_edge = SQRT_2 * hi;
-    Some((delta, (max_edge / delta).ceil() as usize + 2))
+    // PERF: a power of two, so the ring slot is `k & mask` rather than a division.
+    Some((
+        delta,
+        ((max_edge / delta).ceil() as usize + 2).next_power_of_two(),
+    ))
 }
 
-/// Dijkstra with Dial's buckets of width `delta` (below every edge cost).
+/// The ring of Dial's buckets; every bucket keeps spare capacity ≥ 1 (see [`ring_push`]).
+#[derive(Debug, Default)]
+struct Ring {
+    buckets: Vec<Vec<u32>>,
+    /// Stands in for the bucket being settled, so that slot too has spare capacity.
+    spare: Vec<u32>,
+}
+
+/// Writes `v` after the end of `bucket` and keeps it there only when `keep`.
+///
+/// PERF: a branch-free conditional push: the write always happens, only the length depends on
+/// `keep`. The capacity check after it is almost never taken, so it predicts well.
+#[inline(always)]
+fn ring_push(bucket: &mut Vec<u32>, v: u32, keep: bool) {
+    let len = bucket.len();
+    debug_assert!(bucket.capacity() > len);
+    // SAFETY: every ring bucket has spare capacity ≥ 1 (checked below after each push, and
+    // set up by `run_buckets`), so `len` is in bounds of the allocation; `set_len` only ever
+    // covers the element just written.
+    unsafe {
+        bucket.as_mut_ptr().add(len).write(v);
+        bucket.set_len(len + keep as usize);
+    }
+    if bucket.len() == bucket.capacity() {
+        bucket.reserve(bucket.len().max(16));
+    }
+}
+
+/// Dijkstra with Dial's buckets of width `delta` (below every edge cost), in a ring of
+/// `n_ring` (a power of two) buckets: bucket k lives in slot `k & (n_ring - 1)`.
 ///
 /// A cell in the lowest non-empty bucket cannot be improved: anything still to be settled is
 /// at least that bucket's lower bound, and one more edge adds more than a bucket width. So each
 /// bucket is settled in any order; the result is the same fixed point as with a heap.
+///
+/// With `UNIFORM`, every traversable cell has half cost `uniform_half`, and edge costs are the
+/// two constants `h + h` and `√2 (h + h)`: the same values as computed from the half costs.
 #[allow(clippy::too_many_arguments)]
-fn run_buckets(
-    buckets: &mut Vec<Vec<u32>>,
+fn run_buckets<const UNIFORM: bool>(
+    ring: &mut Ring,
     delta: f64,
-    n_buckets: usize,
+    n_ring: usize,
     half: &[f64],
+    moves: &[u8],
     dist: &mut [f64],
     src: usize,
     stop: usize,
     pw: usize,
 ) {
+    debug_assert!(n_ring.is_power_of_two());
+    debug_assert_eq!(moves.len(), dist.len());
+    let mask = n_ring - 1;
     let inv = 1.0 / delta;
-    let bucket_of = |key: f64| (key * inv) as usize;
-    if buckets.len() < n_buckets {
-        buckets.resize_with(n_buckets, Vec::new);
+    // Saturates: +inf (unreached) maps to usize::MAX, above every real bucket.
+    let bucket_of = |key: f64| (key * inv) as i64 as usize;
+    let Ring { buckets, spare } = ring;
+    if buckets.len() != n_ring {
+        buckets.resize_with(n_ring, Vec::new);
     }
-    for b in buckets.iter_mut() {
+    for b in buckets.iter_mut().chain(std::iter::once(&mut *spare)) {
         b.clear();
+        b.reserve(16);
     }
+    let h = half[src];
+    let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
     buckets[0].push(src as u32);
     let mut pending = 1usize;
     let mut k = 0usize;
+    let offsets: [isize; 8] = [
+        -(pw as isize),
+        pw as isize,
+        -1,
+        1,
+        -(pw as isize) - 1,
+        -(pw as isize) + 1,
+        pw as isize - 1,
+        pw as isize + 1,
+    ];
     while pending > 0 {
-        let slot = k % n_buckets;
-        let mut cur = std::mem::take(&mut buckets[slot]);
+        let slot = k & mask;
+        let cur = std::mem::replace(&mut buckets[slot], std::mem::take(spare));
         pending -= cur.len();
         for &u in &cur {
             let u = u as usize;
-            // Stale: the cell was improved into an earlier bucket and settled there.
-            if bucket_of(dist[u]) != k {
+            let d = dist[u];
+            // Stale: the cell was improved into an earlier bucket and settled there. PERF: a
+            // cell is pushed only when it changes bucket, so a bucket never holds it twice and
+            // there is no separate settled flag.
+            if bucket_of(d) != k {
                 continue;
             }
             if u == stop {
-                buckets[slot] = cur;
+                *spare = std::mem::replace(&mut buckets[slot], cur);
                 return;
             }
-            relax(half, dist, u, pw, |key, v| {
-                let b = bucket_of(f64::from_bits(key));
-                debug_assert!(b > k && b < k + n_buckets);
-                buckets[b % n_buckets].push(v);
-                pending += 1;
-            });
+            let m = moves[u];
+            let hu = half[u];
+            for (bit, &off) in offsets.iter().enumerate() {
+                let v = u.wrapping_add_signed(off);
+                let diagonal = bit >= 4;
+                let w = if UNIFORM {
+                    if diagonal {
+                        w_diag
+                    } else {
+                        w_orth
+                    }
+                } else if diagonal {
+                    SQRT_2 * (hu + half[v])
+                } else {
+                    hu + half[v]
+                };
+                let nd = d + w;
+                let old = dist[v];
+                let legal = (m >> bit) & 1 != 0;
+                // PERF: no branch on the neighbour: an illegal move (blocked, off the grid or
+                // cutting a corner) only masks the selects; padding keeps `v` in bounds.
+                dist[v] = if legal & (nd < old) { nd } else { old };
+                let b = bucket_of(nd);
+                let keep = legal & (b < bucket_of(old));
+                debug_assert!(!keep || (b > k && b < k + n_ring));
+                ring_push(&mut buckets[b & mask], v as u32, keep);
+                pending += keep as usize;
+            }
         }
+        debug_assert!(buckets[slot].is_empty());
+        let mut cur = cur;
         cur.clear();
-        buckets[slot] = cur;
+        *spare = std::mem::replace(&mut buckets[slot], cur);
         k += 1;
     }
 }

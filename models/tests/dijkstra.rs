@@ -220,3 +220,22 @@ fn va_plus_vb_band_contains_an_optimal_path() {
         }
     }
 }
+
+#[test]
+fn potentials_pair_is_bit_identical_to_sequential() {
+    for seed in 0..5 {
+        let grid = window(seed);
+        let (a, b) = (grid.width() + 1, grid.n_cells() - grid.width() - 2);
+        let mut d = Dijkstra::new();
+        let (mut va, mut vb) = (Vec::new(), Vec::new());
+        d.potential(&grid, a, &mut va).unwrap();
+        d.potential(&grid, b, &mut vb).unwrap();
+        let (mut pa, mut pb) = (Vec::new(), Vec::new());
+        let mut other = Dijkstra::with_queue(QueueKind::Binary);
+        d.potentials_pair(&mut other, &grid, a, b, &mut pa, &mut pb)
+            .unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&pa), bits(&va), "seed {seed}");
+        assert_eq!(bits(&pb), bits(&vb), "seed {seed}");
+    }
+}
