@@ -646,6 +646,9 @@ fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
     ))
 }
 
+/// Bucket index given to unreached (+inf) keys; above every bucket of a real key.
+const BUCKET_LIMIT: f64 = (1u64 << 62) as f64;
+
 /// The ring of Dial's buckets; every bucket keeps spare capacity ≥ 1 (see [`ring_push`]).
 #[derive(Debug, Default)]
 struct Ring {
@@ -699,8 +702,16 @@ fn run_buckets<const UNIFORM: bool>(
     debug_assert_eq!(moves.len(), dist.len());
     let mask = n_ring - 1;
     let inv = 1.0 / delta;
-    // Saturates: +inf (unreached) maps to usize::MAX, above every real bucket.
-    let bucket_of = |key: f64| (key * inv) as i64 as usize;
+    // PERF: clamp, then an unchecked conversion (one `minsd` and one `cvttsd2si`) instead of
+    // Rust's saturating cast with its NaN and range fix-ups. +inf (unreached) maps to 2^62,
+    // above every real bucket.
+    let bucket_of = |key: f64| {
+        let x = (key * inv).min(BUCKET_LIMIT);
+        debug_assert!(x >= 0.0);
+        // SAFETY: keys are 0, sums of finite non-negative edge costs, or +inf, never NaN or
+        // negative, so `x` is in [0, 2^62] and fits an i64.
+        unsafe { x.to_int_unchecked::<i64>() as usize }
+    };
     let Ring { buckets, spare } = ring;
     if buckets.len() != n_ring {
         buckets.resize_with(n_ring, Vec::new);

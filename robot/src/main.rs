@@ -13,7 +13,11 @@ use std::process::ExitCode;
 
 /// agvnav's robot binary.
 #[derive(Parser, Debug)]
-#[command(name = "robot", version, about = "agvnav: navigation of a differential-drive AGV in unknown places")]
+#[command(
+    name = "robot",
+    version,
+    about = "agvnav: navigation of a differential-drive AGV in unknown places"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

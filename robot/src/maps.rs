@@ -8,21 +8,33 @@ use std::path::Path;
 
 /// Loads a MovingAI `.map` (cells of `cell_size` m) or a map_server `.yaml` (with its image).
 pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "map" => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read map file {}", path.display()))?;
-            parse_movingai_map(&text, cell_size).with_context(|| format!("in map file {}", path.display()))
+            parse_movingai_map(&text, cell_size)
+                .with_context(|| format!("in map file {}", path.display()))
         }
         "yaml" | "yml" => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read map file {}", path.display()))?;
-            let yaml = parse_map_yaml(&text).with_context(|| format!("in map file {}", path.display()))?;
+            let yaml =
+                parse_map_yaml(&text).with_context(|| format!("in map file {}", path.display()))?;
             let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
-            let bytes = std::fs::read(&image)
-                .with_context(|| format!("cannot read map image {} (named by {})", image.display(), path.display()))?;
-            known_map_from_pgm(&bytes, &yaml).with_context(|| format!("in map image {}", image.display()))
+            let bytes = std::fs::read(&image).with_context(|| {
+                format!(
+                    "cannot read map image {} (named by {})",
+                    image.display(),
+                    path.display()
+                )
+            })?;
+            known_map_from_pgm(&bytes, &yaml)
+                .with_context(|| format!("in map image {}", image.display()))
         }
         _ => bail!(
             "map file {} has an unknown type: expected a MovingAI .map or a map_server .yaml",
@@ -44,11 +56,16 @@ pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
             models::plant::world::BUILTIN_WORLDS.join(", ")
         );
     }
-    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world").to_string();
+    let name = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("world")
+        .to_string();
     if spec.ends_with(".txt") {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read world file {}", path.display()))?;
-        return World::from_barn_arena(&name, &text).with_context(|| format!("in world file {}", path.display()));
+        return World::from_barn_arena(&name, &text)
+            .with_context(|| format!("in world file {}", path.display()));
     }
     let map = load_map(path, cell_size)?;
     // Start and goal come from the command line; until then, the map's centre.

@@ -58,7 +58,11 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let map = load_map(&args.map, args.cell_size)?;
     let cfg = crate::load_config(args.config.as_deref())?;
     let costs = if args.octile {
-        map.blocked.data().iter().map(|&b| if b { f64::INFINITY } else { 1.0 }).collect()
+        map.blocked
+            .data()
+            .iter()
+            .map(|&b| if b { f64::INFINITY } else { 1.0 })
+            .collect()
     } else {
         fill_costs_known_map(&map, &cfg.cost_params()).context("building the cost map")?
     };
@@ -67,7 +71,10 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let cell = |p: &[f64], what: &str| -> Result<usize> {
         let (r, c) = map.cell_of(p[0], p[1]).with_context(|| {
             let (x0, y0, x1, y1) = map.extent();
-            format!("{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])", p[0], p[1])
+            format!(
+                "{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])",
+                p[0], p[1]
+            )
         })?;
         let idx = map.blocked.idx(r, c);
         if !grid.is_traversable(idx) {
@@ -75,7 +82,11 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
                 "{what} ({}, {}) is {} (cell row {r}, column {c})",
                 p[0],
                 p[1],
-                if map.blocked.data()[idx] { "inside an obstacle" } else { "too close to an obstacle for the robot radius" }
+                if map.blocked.data()[idx] {
+                    "inside an obstacle"
+                } else {
+                    "too close to an obstacle for the robot radius"
+                }
             );
         }
         Ok(idx)
@@ -93,7 +104,12 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let path = descend_path(&grid, &vb, si).context("following the potential")?;
     let cells = path_length(&grid, &path).context("measuring the path")?;
     let s = map.placement.cell_size;
-    println!("path length: {:.4} m ({:.4} cells, {} nodes)", cells * s, cells, path.len());
+    println!(
+        "path length: {:.4} m ({:.4} cells, {} nodes)",
+        cells * s,
+        cells,
+        path.len()
+    );
     println!("path cost: {:.4}", va[gi]);
     if let Some(dir) = &args.plot {
         plan_figures(dir, &map, &costs, &va, &vb, &path)?;
@@ -105,10 +121,12 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
 fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.map)
         .with_context(|| format!("cannot read map file {}", args.map.display()))?;
-    let map = parse_movingai_map(&text, 1.0).with_context(|| format!("in map file {}", args.map.display()))?;
-    let stext =
-        std::fs::read_to_string(scen).with_context(|| format!("cannot read scenario file {}", scen.display()))?;
-    let rows = parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
+    let map = parse_movingai_map(&text, 1.0)
+        .with_context(|| format!("in map file {}", args.map.display()))?;
+    let stext = std::fs::read_to_string(scen)
+        .with_context(|| format!("cannot read scenario file {}", scen.display()))?;
+    let rows =
+        parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
     let grid = CostGrid::from_blocked(&map.blocked, 1.0)?;
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let mut dij = Dijkstra::new();
@@ -136,7 +154,10 @@ fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
         );
     }
     if bad > 0 {
-        eprintln!("{bad} of {} scenarios differ from the expected length by more than 1e-6 relative", rows.len());
+        eprintln!(
+            "{bad} of {} scenarios differ from the expected length by more than 1e-6 relative",
+            rows.len()
+        );
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
@@ -152,7 +173,10 @@ fn plan_figures(
 ) -> Result<()> {
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let extent = map.extent();
-    let pts: Vec<(f64, f64)> = path.iter().map(|&i| map.cell_center(i / w, i % w)).collect();
+    let pts: Vec<(f64, f64)> = path
+        .iter()
+        .map(|&i| map.cell_center(i / w, i % w))
+        .collect();
     let v: Vec<f64> = va.iter().zip(vb).map(|(a, b)| a + b).collect();
     let path_series = || plot::Series {
         label: "minimum-cost path".into(),
@@ -167,7 +191,12 @@ fn plan_figures(
         &plot::Figure {
             title: "Cost map with Gaussian bells on the obstacles".into(),
             extent,
-            raster: Some(plot::Raster { width: w, height: h, values: costs, label: "cost" }),
+            raster: Some(plot::Raster {
+                width: w,
+                height: h,
+                values: costs,
+                label: "cost",
+            }),
             contours: vec![],
             series: vec![],
             start,
@@ -180,7 +209,12 @@ fn plan_figures(
         &plot::Figure {
             title: "Potential surface V = VA + VB".into(),
             extent,
-            raster: Some(plot::Raster { width: w, height: h, values: &v, label: "potential" }),
+            raster: Some(plot::Raster {
+                width: w,
+                height: h,
+                values: &v,
+                label: "potential",
+            }),
             contours: vec![],
             series: vec![path_series()],
             start,

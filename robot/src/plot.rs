@@ -132,7 +132,11 @@ where
             .draw_series((0..r.width * r.height).map(|i| {
                 let (row, col) = (i / r.width, i % r.width);
                 let v = r.values[i];
-                let color = if v.is_finite() { colormap((v - lo) / (hi - lo)) } else { BLACK };
+                let color = if v.is_finite() {
+                    colormap((v - lo) / (hi - lo))
+                } else {
+                    BLACK
+                };
                 let xa = x0 + col as f64 * cw;
                 let ya = y1 - (row + 1) as f64 * ch;
                 Rectangle::new([(xa, ya), (xa + cw, ya + ch)], color.filled())
@@ -158,17 +162,18 @@ where
         bar.draw_series((0..n).map(|k| {
             let a = lo + (hi - lo) * k as f64 / n as f64;
             let b = lo + (hi - lo) * (k + 1) as f64 / n as f64;
-            Rectangle::new([(0.0, a), (1.0, b)], colormap((k as f64 + 0.5) / n as f64).filled())
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                colormap((k as f64 + 0.5) / n as f64).filled(),
+            )
         }))
         .map_err(e)?;
     }
     if !fig.contours.is_empty() {
         chart
-            .draw_series(
-                fig.contours
-                    .iter()
-                    .map(|&(a, b)| PathElement::new(vec![a, b], RGBColor(120, 120, 120).stroke_width(1))),
-            )
+            .draw_series(fig.contours.iter().map(|&(a, b)| {
+                PathElement::new(vec![a, b], RGBColor(120, 120, 120).stroke_width(1))
+            }))
             .map_err(e)?;
     }
     for s in &fig.series {
@@ -183,16 +188,25 @@ where
             }
             None => {
                 chart
-                    .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+                    .draw_series(LineSeries::new(
+                        s.points.iter().copied(),
+                        color.stroke_width(2),
+                    ))
                     .map_err(e)?
                     .label(&s.label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
             }
         }
     }
     if let Some(p) = fig.start {
         chart
-            .draw_series(std::iter::once(TriangleMarker::new(p, 9, RGBColor(0, 160, 0).filled())))
+            .draw_series(std::iter::once(TriangleMarker::new(
+                p,
+                9,
+                RGBColor(0, 160, 0).filled(),
+            )))
             .map_err(e)?
             .label("start")
             .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, RGBColor(0, 160, 0).filled()));
@@ -219,7 +233,8 @@ where
 /// Writes `fig` to `dir/name.png` and `dir/name.svg`.
 pub fn write(dir: &Path, name: &str, fig: &Figure<'_>) -> Result<()> {
     register_font();
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create figure directory {}", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create figure directory {}", dir.display()))?;
     let (x0, y0, x1, y1) = fig.extent;
     let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
     let extra = if fig.raster.is_some() { 110 } else { 0 };
@@ -275,7 +290,10 @@ pub fn contours(
                         let t = (level - a) / (b - a);
                         let (ra, ca) = corners[i];
                         let (rb, cb) = corners[j];
-                        pts.push(centre(r as f64 + ra + t * (rb - ra), c as f64 + ca + t * (cb - ca)));
+                        pts.push(centre(
+                            r as f64 + ra + t * (rb - ra),
+                            c as f64 + ca + t * (cb - ca),
+                        ));
                     }
                 }
                 if pts.len() >= 2 {

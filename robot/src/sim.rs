@@ -109,12 +109,16 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         world.goal = (v[0], v[1]);
     }
     let plant = plant_for(&cfg, args.noise, args.seed);
-    let params = SimParams { control_rate_hz: args.rate, time_limit_s: args.time_limit };
+    let params = SimParams {
+        control_rate_hz: args.rate,
+        time_limit_s: args.time_limit,
+    };
     let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
 
     let mut log = match &args.log {
         Some(p) => {
-            let f = std::fs::File::create(p).with_context(|| format!("cannot create log file {}", p.display()))?;
+            let f = std::fs::File::create(p)
+                .with_context(|| format!("cannot create log file {}", p.display()))?;
             let mut w = std::io::BufWriter::new(f);
             writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,state,fallback")?;
             Some(w)
@@ -124,7 +128,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let bar = if args.json {
         ProgressBar::hidden()
     } else {
-        let b = ProgressBar::with_draw_target(Some((limit * 10.0).ceil() as u64), ProgressDrawTarget::stderr());
+        let b = ProgressBar::with_draw_target(
+            Some((limit * 10.0).ceil() as u64),
+            ProgressDrawTarget::stderr(),
+        );
         b.set_style(
             ProgressStyle::with_template("{spinner} simulated {msg} [{bar:30}] {elapsed}")
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -175,7 +182,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             believed.push((rec.believed_pose.x, rec.believed_pose.y));
             // Echoes: readings below max range, placed along the beam axis.
             for (m, &r) in cfg_for_plot.sonar.mounts.iter().zip(rec.ranges) {
-                if r.is_finite() && r < cfg_for_plot.sonar.max_range && r >= cfg_for_plot.sonar.min_range {
+                if r.is_finite()
+                    && r < cfg_for_plot.sonar.max_range
+                    && r >= cfg_for_plot.sonar.min_range
+                {
                     let (ox, oy) = rec.believed_pose.transform_point(m.x, m.y);
                     let a = rec.believed_pose.theta + m.angle;
                     echoes.push((ox + r * a.cos(), oy + r * a.sin()));
@@ -200,14 +210,23 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         } else if outcome.collided {
             "collided".to_string()
         } else if outcome.trapped {
-            format!("trapped ({})", outcome.trap_reason.as_deref().unwrap_or("?"))
+            format!(
+                "trapped ({})",
+                outcome.trap_reason.as_deref().unwrap_or("?")
+            )
         } else {
             "time limit passed".to_string()
         };
-        println!("world {}: {verdict} after {:.2} s ({} steps)", outcome.world, outcome.time_s, outcome.steps);
+        println!(
+            "world {}: {verdict} after {:.2} s ({} steps)",
+            outcome.world, outcome.time_s, outcome.steps
+        );
         println!(
             "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
-            outcome.path_length_m, outcome.min_clearance_m, outcome.total_turn_rad, outcome.final_odometry_error_m
+            outcome.path_length_m,
+            outcome.min_clearance_m,
+            outcome.total_turn_rad,
+            outcome.final_odometry_error_m
         );
     }
     if let Some(dir) = &args.plot {
@@ -216,7 +235,11 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             println!("figures: {}", dir.display());
         }
     }
-    Ok(if outcome.reached { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if outcome.reached {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// The short name of a navigator state, as in the log.
@@ -254,8 +277,10 @@ fn sim_figures(
     }
     let _ = &mut occ;
     let kernel = CostKernel::new(&cfg.cost_params(), s).context("cost kernel")?;
-    let echo_cells: std::collections::BTreeSet<(i64, i64)> =
-        echoes.iter().map(|&(x, y)| models::grid::cell_of_point(x, y, s)).collect();
+    let echo_cells: std::collections::BTreeSet<(i64, i64)> = echoes
+        .iter()
+        .map(|&(x, y)| models::grid::cell_of_point(x, y, s))
+        .collect();
     let (x0, y0, x1, y1) = extent;
     let rect = models::grid::CellRect {
         ix0: (x0 / s).floor() as i64,
@@ -271,7 +296,8 @@ fn sim_figures(
     for r in 0..rect.height {
         for c in 0..rect.width {
             let v = costs[r * rect.width + c];
-            top_down[(rect.height - 1 - r) * rect.width + c] = if v.is_finite() { v } else { cap * 1.2 };
+            top_down[(rect.height - 1 - r) * rect.width + c] =
+                if v.is_finite() { v } else { cap * 1.2 };
         }
     }
     let cext = (
@@ -280,16 +306,38 @@ fn sim_figures(
         (rect.ix0 + rect.width as i64) as f64 * s,
         (rect.iy0 + rect.height as i64) as f64 * s,
     );
-    let obstacles: Vec<(f64, f64)> =
-        (0..w * h).filter(|&i| map.blocked.data()[i]).map(|i| map.cell_center(i / w, i % w)).collect();
+    let obstacles: Vec<(f64, f64)> = (0..w * h)
+        .filter(|&i| map.blocked.data()[i])
+        .map(|i| map.cell_center(i / w, i % w))
+        .collect();
     let series = |with_believed: bool| {
         let mut v = vec![
-            plot::Series { label: "obstacles (true map)".into(), color: RGBColor(90, 90, 90), points: obstacles.clone(), dots: Some(3) },
-            plot::Series { label: "sonar echoes".into(), color: RGBColor(0, 0, 0), points: thin(echoes, 4000), dots: Some(1) },
-            plot::Series { label: "trajectory (true)".into(), color: RGBColor(220, 30, 30), points: traj.to_vec(), dots: None },
+            plot::Series {
+                label: "obstacles (true map)".into(),
+                color: RGBColor(90, 90, 90),
+                points: obstacles.clone(),
+                dots: Some(3),
+            },
+            plot::Series {
+                label: "sonar echoes".into(),
+                color: RGBColor(0, 0, 0),
+                points: thin(echoes, 4000),
+                dots: Some(1),
+            },
+            plot::Series {
+                label: "trajectory (true)".into(),
+                color: RGBColor(220, 30, 30),
+                points: traj.to_vec(),
+                dots: None,
+            },
         ];
         if with_believed {
-            v.push(plot::Series { label: "trajectory (dead reckoning)".into(), color: RGBColor(30, 90, 220), points: believed.to_vec(), dots: None });
+            v.push(plot::Series {
+                label: "trajectory (dead reckoning)".into(),
+                color: RGBColor(30, 90, 220),
+                points: believed.to_vec(),
+                dots: None,
+            });
         }
         v
     };
@@ -314,9 +362,19 @@ fn sim_figures(
         &plot::Figure {
             title: format!("{}: cost map built from the sonar", world.name),
             extent: cext,
-            raster: Some(plot::Raster { width: rect.width, height: rect.height, values: &top_down, label: "cost" }),
+            raster: Some(plot::Raster {
+                width: rect.width,
+                height: rect.height,
+                values: &top_down,
+                label: "cost",
+            }),
             contours: vec![],
-            series: vec![plot::Series { label: "trajectory".into(), color: RGBColor(255, 255, 255), points: traj.to_vec(), dots: None }],
+            series: vec![plot::Series {
+                label: "trajectory".into(),
+                color: RGBColor(255, 255, 255),
+                points: traj.to_vec(),
+                dots: None,
+            }],
             start,
             goal,
         },
