@@ -29,13 +29,27 @@ fn navigator_step(c: &mut Criterion) {
     for _ in 0..900 {
         let ranges = plant.sonar_ranges().to_vec();
         let pose = plant.true_pose();
-        let out = nav.step(&NavInputs { pose, goal: Some(world.goal), ranges: &ranges }, 0.02);
+        let out = nav.step(
+            &NavInputs {
+                pose,
+                goal: Some(world.goal),
+                ranges: &ranges,
+            },
+            0.02,
+        );
         plant.step(out.left, out.right, 0.02).unwrap();
         frames.push((pose, ranges));
     }
     let mut warm = Navigator::new(cfg).unwrap();
     for (pose, ranges) in &frames[..400] {
-        warm.step(&NavInputs { pose: *pose, goal: Some(world.goal), ranges }, 0.02);
+        warm.step(
+            &NavInputs {
+                pose: *pose,
+                goal: Some(world.goal),
+                ranges,
+            },
+            0.02,
+        );
     }
     let mut g = c.benchmark_group("navigator");
     g.throughput(Throughput::Elements(1));
@@ -45,7 +59,14 @@ fn navigator_step(c: &mut Criterion) {
             |(nav, k)| {
                 let (pose, ranges) = &frames[*k];
                 *k = if *k + 1 < frames.len() { *k + 1 } else { 400 };
-                black_box(nav.step(&NavInputs { pose: *pose, goal: Some(world.goal), ranges }, 0.02))
+                black_box(nav.step(
+                    &NavInputs {
+                        pose: *pose,
+                        goal: Some(world.goal),
+                        ranges,
+                    },
+                    0.02,
+                ))
             },
             criterion::BatchSize::LargeInput,
         )

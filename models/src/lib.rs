@@ -3,6 +3,7 @@
 //! Nothing in this crate does I/O, reads a clock, or knows of MAVLink, FMI or tokio: time comes in
 //! as `dt`, randomness as a seed, files as text or bytes that the caller has read.
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
 pub mod config;
 pub mod costmap;
