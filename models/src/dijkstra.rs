@@ -86,8 +86,10 @@ pub struct CostGrid {
 impl CostGrid {
     /// A grid from row-major costs; each must be finite and ≥ 0, or `f64::INFINITY`.
     pub fn new(width: usize, height: usize, cost: Vec<f64>) -> Result<Self, DijkstraError> {
-        let mut grid = CostGrid::default();
-        grid.cost = cost;
+        let mut grid = CostGrid {
+            cost,
+            ..CostGrid::default()
+        };
         grid.fill_padded(width, height)?;
         Ok(grid)
     }
