@@ -15,9 +15,19 @@
 //! A cell is in the cone when its centre is ahead of the sensor and within `fov/2` of the axis,
 //! or within half a cell of the axis (so narrow beams still see whole cells). With d the distance
 //! from the sensor to the cell centre and r the range:
-//! - an echo (`min_range ≤ r < max_range`): cells with |d − r| ≤ `hit_thickness`/2, and the cell
-//!   containing the echo point on the axis, gain `log_odds_hit`; cells with d < r −
-//!   `hit_thickness`/2 gain `log_odds_miss` (negative): the beam went through them;
+//! - an echo (`min_range ≤ r < max_range`): the echo came from somewhere on the arc of cells with
+//!   |d − r| ≤ `hit_thickness`/2, so (after Moravec and Elfes) the evidence is spread over it
+//!   rather than given whole to every arc cell. A cell of the arc at angle θ from the axis gains
+//!   `h · w(θ)`, with the angular weight w(θ) = max(0, 1 − (tan θ / tan(fov/2))²) (1 on the
+//!   axis, 0 at the cone's edges) and the per-reading share h = `log_odds_hit` / max(1,
+//!   [`ARC_WEIGHT`] · r · fov / `cell_size`): the arc is r · fov / `cell_size` cells long and the
+//!   weights average about ⅔ over it, so a long arc gives each cell less. The cell containing
+//!   the echo point on the axis gains h (so narrow beams still mark a cell). One reading of a
+//!   wide arc thus marks at most its middle, never its edges; an obstacle seen from several
+//!   poses gathers evidence where their arcs overlap, and the arc cells where nothing is are
+//!   cleared by other beams passing through them. Cells with d < r − `hit_thickness`/2 gain
+//!   `log_odds_miss` (negative), across the whole cone: the nearest obstacle in the cone is at r,
+//!   so the beam went through them;
 //! - no echo (r ≥ `max_range`): every cell of the cone with d ≤ `max_range` gains
 //!   `log_odds_miss`, none is marked;
 //! - invalid (r NaN, ±∞, negative or below `min_range`, or bad geometry): nothing changes and
@@ -25,14 +35,22 @@
 //!
 //! Log-odds are clamped to [`log_odds_min`, `log_odds_max`] so that a cell that was seen for a
 //! long time can still be cleared by a few readings when the obstacle goes away. A cell is an
-//! obstacle when its log-odds exceed `occupied_threshold`. With the defaults one echo marks a
-//! cell, and a saturated cell is cleared again by five readings that pass through it.
+//! obstacle when its log-odds exceed `occupied_threshold`. With the defaults (hit 1.5, miss
+//! −0.5, clamps [−2, 1.5], threshold 0.5, hit band one cell thick) one echo marks the axis cell
+//! at any range up to 3 m with a 15° beam (and, below about 1.1 m, its neighbours within 0.8 ·
+//! fov/2 of the axis), two or three echoes mark a wall over most of the arc, a saturated cell is cleared
+//! by two readings that pass through it, and a cell at the edge of the cone is only marked
+//! when other readings, from elsewhere, see it nearer their axis.
 //!
 //! [`log_odds_min`]: OccupancyParams::log_odds_min
 //! [`log_odds_max`]: OccupancyParams::log_odds_max
 
 use crate::costmap::CellRect;
 use serde::{Deserialize, Serialize};
+
+/// The share of the arc's cells that its hit evidence is spread over: the mean of the angular
+/// weight 1 − (tan θ / tan(fov/2))² across the beam is about ⅔.
+pub const ARC_WEIGHT: f64 = 2.0 / 3.0;
 
 /// Minimum number of cells added on a side when the grid grows.
 pub const GROW_CHUNK: i64 = 16;
@@ -94,13 +112,16 @@ pub enum InvalidReading {
 pub struct OccupancyParams {
     /// Edge of a square cell in metres, > 0. Default 0.2 m (the paper's grid).
     pub cell_size: f64,
-    /// Log-odds added to a cell at the echo distance, > 0. Default 0.85 (p = 0.7).
+    /// Hit evidence of one echo, > 0: the log-odds added to the cell on the beam axis at the
+    /// echo distance when the arc is at most 1 / [`ARC_WEIGHT`] cells long, less on longer arcs
+    /// and off the axis (see the module docs). Default 1.5.
     pub log_odds_hit: f64,
-    /// Log-odds added to a cell the beam passed through, < 0. Default −0.4 (p = 0.4).
+    /// Log-odds added to a cell the beam passed through, < 0. Default −0.5 (p ≈ 0.38).
     pub log_odds_miss: f64,
     /// Lower clamp of the log-odds, < 0. Default −2.0.
     pub log_odds_min: f64,
-    /// Upper clamp of the log-odds, > 0. Default 2.4 (three echoes saturate a cell).
+    /// Upper clamp of the log-odds, > 0. Default 1.5 (two readings through a saturated cell
+    /// clear it).
     pub log_odds_max: f64,
     /// A cell is an obstacle when its log-odds exceed this; in [`log_odds_min`, `log_odds_max`).
     /// Default 0.5 (p ≈ 0.62).
@@ -120,10 +141,10 @@ impl Default for OccupancyParams {
     fn default() -> Self {
         OccupancyParams {
             cell_size: 0.2,
-            log_odds_hit: 0.85,
-            log_odds_miss: -0.4,
+            log_odds_hit: 1.5,
+            log_odds_miss: -0.5,
             log_odds_min: -2.0,
-            log_odds_max: 2.4,
+            log_odds_max: 1.5,
             occupied_threshold: 0.5,
             hit_thickness: 0.2,
             max_side_cells: 4096,
@@ -486,8 +507,12 @@ impl OccupancyGrid {
         self.ensure(x_lo, y_lo, x_hi, y_hi);
 
         let p = &self.params;
-        let (hit, miss) = (p.log_odds_hit as f32, p.log_odds_miss as f32);
+        let miss = p.log_odds_miss as f32;
         let (l_min, l_max) = (p.log_odds_min as f32, p.log_odds_max as f32);
+        // The hit evidence of the reading, spread over the arc: a cell at angle θ from the axis
+        // gets `hit_axis · w(θ)` (see the module docs).
+        let hit_axis = p.log_odds_hit / (ARC_WEIGHT * r.range * r.fov / s).max(1.0);
+        let inv_tan2 = 1.0 / (tan_half * tan_half);
         let end_cell = if echo {
             let (ex, ey) = (r.origin_x + r.range * cos, r.origin_y + r.range * sin);
             Some(((ex / s).floor() as i64, (ey / s).floor() as i64))
@@ -495,7 +520,16 @@ impl OccupancyGrid {
             None
         };
         let reach2 = reach * reach;
+        // Squared distance limits: free before `free2`, in the hit band within [band_lo2, reach2].
         let free_limit = r.range - half_t;
+        let free2 = if !echo {
+            f64::INFINITY
+        } else if free_limit > 0.0 {
+            free_limit * free_limit
+        } else {
+            -1.0
+        };
+        let band_lo2 = if echo { free2.max(0.0) } else { f64::INFINITY };
         let mut t = CellBounds {
             ix_min: i64::MAX,
             iy_min: i64::MAX,
@@ -504,21 +538,17 @@ impl OccupancyGrid {
         };
         // PERF: each row only scans the x span allowed by the cone's two edges (moved out by half
         // a cell, which covers the axis band), the sensor's front and the reach circle; the exact
-        // test below then decides cell by cell.
+        // test below then decides cell by cell, with squared distances (no square root), and the
+        // touched bounds are updated once a row.
         // Half-planes a·vx + b·vy ≤ c.
         let planes = [
             (-sl, cl, half_cell),
             (sr, -cr, half_cell),
             (-cos, -sin, 0.0),
         ];
-        let apply = |cells: &mut [f32], t: &mut CellBounds, ix: i64, iy: i64, delta: f32| {
-            let i = ((iy - self.iy0) * self.width + (ix - self.ix0)) as usize;
-            cells[i] = (cells[i] + delta).clamp(l_min, l_max);
-            t.ix_min = t.ix_min.min(ix);
-            t.ix_max = t.ix_max.max(ix);
-            t.iy_min = t.iy_min.min(iy);
-            t.iy_max = t.iy_max.max(iy);
-        };
+        let width = self.width;
+        let (ix0, iy0) = (self.ix0, self.iy0);
+        let cells = &mut self.cells;
         for iy in y_lo..=y_hi {
             let vy = (iy as f64 + 0.5) * s - r.origin_y;
             let w2 = reach2 - vy * vy;
@@ -542,37 +572,56 @@ impl OccupancyGrid {
             // One cell of margin each side against rounding; the exact test decides.
             let ix_lo = x_lo.max(((r.origin_x + lo) / s - 0.5).ceil() as i64 - 1);
             let ix_hi = x_hi.min(((r.origin_x + hi) / s - 0.5).floor() as i64 + 1);
+            let row = ((iy - iy0) * width - ix0) as usize;
+            let vy2 = vy * vy;
+            let (vy_c, vy_s) = (vy * cos, vy * sin);
+            let (mut row_lo, mut row_hi) = (i64::MAX, i64::MIN);
             for ix in ix_lo..=ix_hi {
                 if end_cell == Some((ix, iy)) {
                     continue;
                 }
                 let vx = (ix as f64 + 0.5) * s - r.origin_x;
-                let along = vx * cos + vy * sin;
-                let d2 = vx * vx + vy * vy;
+                let along = vx * cos + vy_s;
+                let d2 = vx * vx + vy2;
                 if along <= 0.0 || d2 > reach2 {
                     continue;
                 }
-                let lateral = (vy * cos - vx * sin).abs();
-                if lateral > along * tan_half && lateral > half_cell {
+                let lateral = (vy_c - vx * sin).abs();
+                let edge = along * tan_half;
+                if lateral > edge && lateral > half_cell {
                     continue;
                 }
-                let delta = if !echo {
+                let delta = if d2 < free2 {
                     miss
-                } else {
-                    let d = d2.sqrt();
-                    if d < free_limit {
-                        miss
-                    } else if (d - r.range).abs() <= half_t {
-                        hit
-                    } else {
+                } else if d2 >= band_lo2 {
+                    let q = lateral / along;
+                    let w = 1.0 - q * q * inv_tan2;
+                    if w <= 0.0 {
                         continue;
                     }
+                    (hit_axis * w) as f32
+                } else {
+                    continue;
                 };
-                apply(&mut self.cells, &mut t, ix, iy, delta);
+                let c = &mut cells[row.wrapping_add(ix as usize)];
+                *c = (*c + delta).clamp(l_min, l_max);
+                row_lo = row_lo.min(ix);
+                row_hi = row_hi.max(ix);
+            }
+            if row_lo <= row_hi {
+                t.ix_min = t.ix_min.min(row_lo);
+                t.ix_max = t.ix_max.max(row_hi);
+                t.iy_min = t.iy_min.min(iy);
+                t.iy_max = t.iy_max.max(iy);
             }
         }
         if let Some((ix, iy)) = end_cell {
-            apply(&mut self.cells, &mut t, ix, iy, hit);
+            let i = ((iy - iy0) * width + (ix - ix0)) as usize;
+            cells[i] = (cells[i] + hit_axis as f32).clamp(l_min, l_max);
+            t.ix_min = t.ix_min.min(ix);
+            t.ix_max = t.ix_max.max(ix);
+            t.iy_min = t.iy_min.min(iy);
+            t.iy_max = t.iy_max.max(iy);
         }
         if t.ix_min <= t.ix_max {
             self.touched = Some(match self.touched {
@@ -637,7 +686,7 @@ mod tests {
         }
         // The cells on the axis at the range: column 10 row 5 (centre 2.1, 1.1).
         assert!(g.is_obstacle(10, 5));
-        assert!((g.log_odds(10, 5) - 2.4).abs() < 1e-6, "clamped at the max");
+        assert!((g.log_odds(10, 5) - 1.5).abs() < 1e-6, "clamped at the max");
         // The beam widens: at 2 m, ±0.35 m, so rows 4 and 6 are marked too.
         assert!(g.is_obstacle(10, 4) && g.is_obstacle(10, 6));
         assert!(!g.is_obstacle(10, 9));
@@ -672,7 +721,7 @@ mod tests {
             n += 1;
             assert!(n < 10, "not cleared after {n} readings");
         }
-        assert_eq!(n, 5);
+        assert_eq!(n, 2);
         assert!(g.is_obstacle(13, 5));
     }
 
@@ -776,8 +825,9 @@ mod tests {
             r.origin_x + r.range * r.direction.cos(),
             r.origin_y + r.range * r.direction.sin(),
         );
+        let hit_axis = p.log_odds_hit / (ARC_WEIGHT * r.range * r.fov / s).max(1.0);
         if echo && ((ex / s).floor() as i64, (ey / s).floor() as i64) == (ix, iy) {
-            return p.log_odds_hit;
+            return hit_axis;
         }
         let (vx, vy) = (
             (ix as f64 + 0.5) * s - r.origin_x,
@@ -801,7 +851,8 @@ mod tests {
         if d < r.range - half_t {
             p.log_odds_miss
         } else if (d - r.range).abs() <= half_t {
-            p.log_odds_hit
+            let q = off_axis.tan() / (0.5 * r.fov).tan();
+            hit_axis * (1.0 - q * q).max(0.0)
         } else {
             0.0
         }
@@ -840,6 +891,60 @@ mod tests {
         }
         assert!(changed > 10_000, "{changed}");
         assert!(mismatches <= 3, "{mismatches} cells differ from the model");
+    }
+
+    #[test]
+    fn a_single_oblique_reading_does_not_mark_the_edges_of_a_wide_arc() {
+        let mut g = grid();
+        // 2.5 m at 20°: the arc is about 4.4 cells long.
+        g.integrate(&reading(0.1, 1.1, 0.35, 2.5)).unwrap();
+        let cells = all_cells(&g);
+        let evidence = cells.iter().filter(|c| c.2 > 0.0).count();
+        let marked: Vec<_> = cells.iter().filter(|c| c.2 > 0.5).collect();
+        assert!(
+            evidence >= 3,
+            "the evidence is spread over the arc: {evidence}"
+        );
+        assert!(marked.len() <= 1, "{marked:?}");
+        // The cells at the arc's ends, about fov/2 off the axis, hold little evidence.
+        for a in [0.35 - 0.16, 0.35 + 0.16] {
+            let (ix, iy) = g.cell_of(0.1 + 2.5 * f64::cos(a), 1.1 + 2.5 * f64::sin(a));
+            assert!(!g.is_obstacle(ix, iy), "({ix},{iy})");
+            assert!(
+                g.log_odds(ix, iy) < 0.25,
+                "({ix},{iy}) {}",
+                g.log_odds(ix, iy)
+            );
+        }
+    }
+
+    #[test]
+    fn two_readings_from_different_poses_mark_the_point_both_see() {
+        let wide = |x: f64, y: f64, dir: f64| SonarReading {
+            fov: 0.5,
+            ..reading(x, y, dir, 2.5)
+        };
+        // Both beams have their echo at (2.1, 1.1), the centre of cell (10, 5).
+        let (px, py) = (2.1, 1.1);
+        let a = wide(px - 2.5, py, 0.0);
+        let b = wide(px - 2.5 * f64::cos(1.2), py - 2.5 * f64::sin(1.2), 1.2);
+        for r in [a, b] {
+            let mut g = grid();
+            g.integrate(&r).unwrap();
+            assert!(g.log_odds(10, 5) > 0.0 && !g.is_obstacle(10, 5));
+        }
+        let mut g = grid();
+        g.integrate(&a).unwrap();
+        g.integrate(&b).unwrap();
+        assert!(g.is_obstacle(10, 5));
+        // Where only one arc lies, nothing is marked.
+        let rect = CellRect {
+            ix0: -20,
+            iy0: -20,
+            width: 40,
+            height: 40,
+        };
+        assert_eq!(g.obstacles_in(rect).collect::<Vec<_>>(), vec![(10, 5)]);
     }
 
     #[test]
