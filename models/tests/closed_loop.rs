@@ -53,7 +53,6 @@ fn corridor_with_doorway_is_reached() {
 }
 
 #[test]
-#[ignore = "known failure, issue 3 open: 10 of the 20 seeds end trapped (no progress) in pockets of false obstacles; run with --ignored"]
 fn twenty_clutter_worlds_are_reached() {
     let mut failed = Vec::new();
     for seed in 1..=20 {

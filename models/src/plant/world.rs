@@ -17,6 +17,11 @@ pub const BUILTIN_WORLDS: [&str; 4] = ["paper", "u-trap", "corridor", "clutter"]
 /// Robot radius the built-in worlds are checked against, m.
 pub const DESIGN_ROBOT_RADIUS: f64 = 0.2;
 
+/// Clearance beyond the design robot radius that `clutter` keeps along at least one route, m:
+/// its passages are at least 2 × (0.2 + 0.1) m + half a cell wide, a gap that a ring of 15°
+/// sonars resolves from a metre away. Tighter passages are what the BARN arenas test.
+pub const CLUTTER_MARGIN: f64 = 0.1;
+
 /// What went wrong building or reading a world.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum WorldError {
@@ -222,7 +227,12 @@ impl World {
                 b.cells(i, i + w, j, j + h);
             }
             let map = b.map();
-            if is_reachable(&map, (start.x, start.y), goal, DESIGN_ROBOT_RADIUS) {
+            if is_reachable(
+                &map,
+                (start.x, start.y),
+                goal,
+                DESIGN_ROBOT_RADIUS + CLUTTER_MARGIN,
+            ) {
                 return Ok(World {
                     name: "clutter".into(),
                     map,
