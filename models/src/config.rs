@@ -129,7 +129,7 @@ impl Default for SafetyParams {
 }
 
 /// The whole configuration of a navigator.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// `fallback` (default) or `paper`.
@@ -154,6 +154,29 @@ pub struct Config {
     pub traps: TrapParams,
     /// Speed limit near obstacles.
     pub safety: SafetyParams,
+    /// Echoes farther than this mark no obstacle, only clear the cone in front of them, in
+    /// metres (default 1.2): a 15° beam's arc is a cell wide there, so farther echoes would
+    /// paint obstacles a cell beside the real ones and close gaps the robot can pass.
+    pub sonar_marking_range: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            planner: PlannerKind::default(),
+            robot: RobotParams::default(),
+            sonar: SonarParams::default(),
+            grid: OccupancyParams::default(),
+            cost: CostParams::default(),
+            window: WindowParams::default(),
+            heading: HeadingParams::default(),
+            fuzzy: FuzzyParams::default(),
+            goal: GoalParams::default(),
+            traps: TrapParams::default(),
+            safety: SafetyParams::default(),
+            sonar_marking_range: 1.2,
+        }
+    }
 }
 
 fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
@@ -208,6 +231,7 @@ impl Config {
             }
         }
         positive("goal.tolerance", self.goal.tolerance)?;
+        positive("sonar_marking_range", self.sonar_marking_range)?;
         let t = &self.traps;
         positive("traps.no_progress_time", t.no_progress_time)?;
         positive("traps.progress_distance", t.progress_distance)?;

@@ -128,6 +128,10 @@ impl NavOutputs {
 struct GlobalPlan {
     rect: CellRect,
     potential: Vec<f64>,
+    /// The path the robot follows: the descent from its cell at planning time to the goal,
+    /// as global cells. Following this fixed path (rather than descending again from wherever
+    /// the robot is) keeps it from flipping between two routes of nearly equal cost.
+    path: Vec<(i64, i64)>,
 }
 
 /// Everything that carries from one step to the next, apart from the map.
@@ -346,6 +350,15 @@ impl Navigator {
                 front = front.min(range);
             }
             let (ox, oy) = pose.transform_point(m.x, m.y);
+            // An echo beyond the marking range only clears the cone in front of it: far away,
+            // a wide beam cannot say where across its arc the obstacle is.
+            let mark = self.config.sonar_marking_range;
+            let (range, max_range) = if range.is_finite() && range > mark && range < sp.max_range {
+                let clear_to = (range - 0.5 * self.config.grid.hit_thickness).max(sp.min_range);
+                (clear_to, clear_to)
+            } else {
+                (range, sp.max_range)
+            };
             let reading = SonarReading {
                 origin_x: ox,
                 origin_y: oy,
@@ -353,7 +366,7 @@ impl Navigator {
                 fov: sp.fov,
                 range,
                 min_range: sp.min_range,
-                max_range: sp.max_range,
+                max_range,
             };
             if self.map.integrate(&reading).is_err() {
                 invalid += 1;
@@ -549,36 +562,35 @@ impl Navigator {
             .unwrap_or(false)
     }
 
-    /// Whether the fallback plan can still be followed: the robot is inside it, and the descent
-    /// from the robot's cell to the goal crosses no cell that the current map makes impassable.
+    /// Whether the fallback plan can still be followed: part of its path lies near the robot,
+    /// and no cell of the path from there on has become impassable on the current map.
     fn plan_still_good(&mut self, pose: &Pose) -> bool {
         let Some(plan) = self.mem.plan.as_ref() else {
             return false;
         };
         let s = self.config.grid.cell_size;
         let robot = cell_of_point(pose.x, pose.y, s);
-        let Some(mut idx) = plan.rect.idx(robot.0, robot.1) else {
+        let reach = (self.config.window.width.max(self.config.window.height) / 2) as i64;
+        let Some(from) = plan
+            .path
+            .iter()
+            .rposition(|&(ix, iy)| (ix - robot.0).abs() <= reach && (iy - robot.1).abs() <= reach)
+        else {
             return false;
         };
-        if !plan.potential[idx].is_finite() {
-            return false;
-        }
         let map = &self.map;
         let sc = &mut self.scratch;
         self.kernel
             .fill_costs(plan.rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
-        let mut first = true;
-        while plan.potential[idx] > 0.0 {
-            if !first && !sc.costs[idx].is_finite() {
-                return false;
-            }
-            first = false;
-            match descend(&plan.potential, &plan.rect, idx) {
-                Some(next) => idx = next,
-                None => return false,
-            }
-        }
-        true
+        let goal_end = plan.path.len().saturating_sub(1);
+        plan.path[from..].iter().enumerate().all(|(k, &(ix, iy))| {
+            // The goal's own cell may sit in an inflation (it is reached within tolerance).
+            from + k == goal_end
+                || plan
+                    .rect
+                    .idx(ix, iy)
+                    .is_some_and(|i| sc.costs[i].is_finite())
+        })
     }
 
     /// Plans from the goal over the known map (unknown cells free) and keeps the plan for the
@@ -611,39 +623,37 @@ impl Navigator {
             return;
         }
         let mut potential = Vec::new();
-        if sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok() {
-            self.mem.plan = Some(GlobalPlan { rect, potential });
-        }
-    }
-
-    /// The fallback local goal: follow the plan's descent from the robot's cell while it stays in
-    /// the window, and take the last cell on it that the robot can reach in the window; when none
-    /// can, the reachable window cell with the lowest plan potential.
-    fn plan_local_goal(
-        plan: &GlobalPlan,
-        rect: &CellRect,
-        robot: (i64, i64),
-        va: &[f64],
-    ) -> Option<usize> {
-        let mut best = None;
-        if let Some(mut pi) = plan.rect.idx(robot.0, robot.1) {
-            loop {
-                let (ix, iy) = plan.rect.cell(pi);
-                let Some(wi) = rect.idx(ix, iy) else { break };
-                if va[wi].is_finite() {
-                    best = Some(wi);
-                }
-                if plan.potential[pi] <= 0.0 {
-                    break;
-                }
-                match descend(&plan.potential, &plan.rect, pi) {
-                    Some(next) => pi = next,
+        if sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok() && potential[ri].is_finite()
+        {
+            let mut path = vec![robot];
+            let mut idx = ri;
+            while potential[idx] > 0.0 {
+                match descend(&potential, &rect, idx) {
+                    Some(next) => {
+                        idx = next;
+                        path.push(rect.cell(idx));
+                    }
                     None => break,
                 }
             }
+            self.mem.plan = Some(GlobalPlan {
+                rect,
+                potential,
+                path,
+            });
         }
-        if best.is_some() {
-            return best;
+    }
+
+    /// The fallback local goal: the farthest cell of the plan's path that lies in the window
+    /// and that the robot can reach there; when none can, the reachable window cell with the
+    /// lowest plan potential.
+    fn plan_local_goal(plan: &GlobalPlan, rect: &CellRect, va: &[f64]) -> Option<usize> {
+        let on_path = plan.path.iter().rev().find_map(|&(ix, iy)| {
+            let wi = rect.idx(ix, iy)?;
+            va[wi].is_finite().then_some(wi)
+        });
+        if on_path.is_some() {
+            return on_path;
         }
         let mut low: Option<(f64, usize)> = None;
         for (idx, &a) in va.iter().enumerate() {
@@ -695,7 +705,7 @@ impl Navigator {
         sc.dijkstra.potential(&sc.grid, ri, &mut sc.va).ok()?;
         let va = &sc.va;
         let lg = match self.mem.plan.as_ref().filter(|_| self.mem.fallback) {
-            Some(plan) => Navigator::plan_local_goal(plan, &rect, robot, va),
+            Some(plan) => Navigator::plan_local_goal(plan, &rect, va),
             None => local_goal(
                 &rect,
                 (pose.x, pose.y),

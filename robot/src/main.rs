@@ -1,5 +1,26 @@
 //! `robot`: plan on a known map, simulate the AGV in a world, print the configuration.
 
+/// Prints a line to standard output, like `println!`, but a closed pipe (`robot plan … | head`)
+/// ends the program quietly with status 141 (as a shell reports SIGPIPE) instead of a panic.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::out_line(format_args!($($arg)*))
+    };
+}
+
+/// The function behind [`outln!`].
+pub fn out_line(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if out
+        .write_fmt(args)
+        .and_then(|_| out.write_all(b"\n"))
+        .is_err()
+    {
+        std::process::exit(141);
+    }
+}
+
 mod maps;
 mod plan;
 mod plot;
@@ -53,7 +74,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Config { config } => load_config(config.as_deref()).map(|c| {
-            print!("{}", c.to_toml());
+            outln!("{}", c.to_toml().trim_end());
             ExitCode::SUCCESS
         }),
     };

@@ -125,22 +125,22 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     dij.potential(&grid, si, &mut va)?;
     dij.potential(&grid, gi, &mut vb)?;
     if !va[gi].is_finite() {
-        println!("no path: the goal cannot be reached from the start");
+        outln!("no path: the goal cannot be reached from the start");
         return Ok(ExitCode::from(1));
     }
     let path = descend_path(&grid, &vb, si).context("following the potential")?;
     let cells = path_length(&grid, &path).context("measuring the path")?;
     let s = map.placement.cell_size;
-    println!(
+    outln!(
         "path length: {:.4} m ({:.4} cells, {} nodes)",
         cells * s,
         cells,
         path.len()
     );
-    println!("path cost: {:.4}", va[gi]);
+    outln!("path cost: {:.4}", va[gi]);
     if let Some(dir) = &args.plot {
         plan_figures(dir, &map, &costs, &va, &vb, &path)?;
-        println!("figures: {}", dir.display());
+        outln!("figures: {}", dir.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -159,7 +159,7 @@ fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
     let mut dij = Dijkstra::new();
     let mut pot = Vec::new();
     let mut bad = 0usize;
-    println!("index,start_x,start_y,goal_x,goal_y,expected,length");
+    outln!("index,start_x,start_y,goal_x,goal_y,expected,length");
     for (i, r) in rows.iter().enumerate() {
         if r.start_x >= w || r.goal_x >= w || r.start_y >= h || r.goal_y >= h {
             bail!(
@@ -175,9 +175,14 @@ fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
         if !ok {
             bad += 1;
         }
-        println!(
+        outln!(
             "{i},{},{},{},{},{:.8},{:.8}",
-            r.start_x, r.start_y, r.goal_x, r.goal_y, r.optimal_length, len
+            r.start_x,
+            r.start_y,
+            r.goal_x,
+            r.goal_y,
+            r.optimal_length,
+            len
         );
     }
     if bad > 0 {

@@ -213,7 +213,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         return Err(e).context("writing the log file");
     }
     if args.json {
-        println!("{}", serde_json::to_string(&outcome)?);
+        outln!("{}", serde_json::to_string(&outcome)?);
     } else {
         let verdict = if outcome.reached {
             "reached the goal".to_string()
@@ -227,11 +227,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         } else {
             "time limit passed".to_string()
         };
-        println!(
+        outln!(
             "world {}: {verdict} after {:.2} s ({} steps)",
-            outcome.world, outcome.time_s, outcome.steps
+            outcome.world,
+            outcome.time_s,
+            outcome.steps
         );
-        println!(
+        outln!(
             "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
             outcome.path_length_m,
             outcome.min_clearance_m,
@@ -250,7 +252,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             window_capture.as_ref(),
         )?;
         if !args.json {
-            println!("figures: {}", dir.display());
+            outln!("figures: {}", dir.display());
         }
     }
     Ok(if outcome.reached {

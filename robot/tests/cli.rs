@@ -230,3 +230,33 @@ fn sim_barn_arena_file() {
         serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
     assert_eq!(v["world"], "world_0_arena");
 }
+
+#[test]
+fn closed_output_pipe_is_no_crash() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_robot"))
+        .args([
+            "plan",
+            "--map",
+            "tests/data/movingai/random512-25-0.map",
+            "--scen",
+            "tests/data/movingai/random512-25-0.map.scen",
+            "--octile",
+        ])
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.starts_with("index,"));
+    // The reader is gone: the rest of the output meets a closed pipe.
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(141));
+}
