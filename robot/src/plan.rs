@@ -234,6 +234,7 @@ fn plan_figures(
             series: vec![],
             start,
             goal,
+            marker_labels: ("start", "goal"),
         },
     )?;
     plot::write(
@@ -253,6 +254,7 @@ fn plan_figures(
             series: vec![path_series()],
             start,
             goal,
+            marker_labels: ("start", "goal"),
         },
     )?;
     plot::write(
@@ -267,6 +269,7 @@ fn plan_figures(
             series: vec![path_series()],
             start,
             goal,
+            marker_labels: ("start", "goal"),
         },
     )?;
     Ok(())

@@ -57,10 +57,12 @@ pub struct Figure<'a> {
     pub contours: Vec<((f64, f64), (f64, f64))>,
     /// Lines and dots with legend entries.
     pub series: Vec<Series>,
-    /// Start and goal markers.
+    /// Start marker.
     pub start: Option<(f64, f64)>,
     /// Goal marker.
     pub goal: Option<(f64, f64)>,
+    /// Legend texts of the start and goal markers.
+    pub marker_labels: (&'static str, &'static str),
 }
 
 /// A viridis-like colour for t in [0, 1].
@@ -222,14 +224,14 @@ where
                 RGBColor(0, 160, 0).filled(),
             )))
             .map_err(e)?
-            .label("start")
+            .label(fig.marker_labels.0)
             .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, RGBColor(0, 160, 0).filled()));
     }
     if let Some(p) = fig.goal {
         chart
             .draw_series(std::iter::once(Cross::new(p, 9, RED.stroke_width(3))))
             .map_err(e)?
-            .label("goal")
+            .label(fig.marker_labels.1)
             .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(2)));
     }
     chart

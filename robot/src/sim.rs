@@ -143,7 +143,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let mut believed = Vec::new();
     let mut echoes = Vec::new();
     let mut log_err: Option<std::io::Error> = None;
-    let mut window_capture: Option<(models::grid::CellRect, Vec<f64>, Pose)> = None;
+    let mut window_capture: Option<WindowCapture> = None;
     let plot_step = args.plot_step;
     let cfg_for_plot = cfg.clone();
     let params_rate = params.control_rate_hz;
@@ -200,7 +200,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             && plot_step.is_none_or(|k| (rec.t * params_rate).round() as u64 >= k)
         {
             if let Some((rect, v)) = rec.navigator.last_window() {
-                window_capture = Some((rect, v.to_vec(), rec.believed_pose));
+                window_capture = Some((rect, v.to_vec(), rec.believed_pose, rec.nav.local_goal));
             }
         }
     };
@@ -262,6 +262,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     })
 }
 
+/// The window, its potential, the robot's pose and the local goal at the plotted step.
+type WindowCapture = (models::grid::CellRect, Vec<f64>, Pose, Option<(f64, f64)>);
+
 /// The short name of a navigator state, as in the log.
 pub fn state_name(s: models::navigator::NavState) -> &'static str {
     use models::navigator::NavState::*;
@@ -280,7 +283,7 @@ fn sim_figures(
     traj: &[(f64, f64)],
     believed: &[(f64, f64)],
     echoes: &[(f64, f64)],
-    window: Option<&(models::grid::CellRect, Vec<f64>, Pose)>,
+    window: Option<&WindowCapture>,
 ) -> Result<()> {
     use plotters::style::RGBColor;
     let cfg = nav.config();
@@ -339,6 +342,7 @@ fn sim_figures(
             ],
             start,
             goal,
+            marker_labels: ("start", "goal"),
         },
     )?;
     plot::write(
@@ -363,9 +367,10 @@ fn sim_figures(
             }],
             start,
             goal,
+            marker_labels: ("start", "goal"),
         },
     )?;
-    if let Some((wrect, v, pose)) = window {
+    if let Some((wrect, v, pose, local_goal)) = window {
         let top = flip_rows(v, wrect.width, wrect.height, f64::INFINITY);
         let wext = rect_extent(wrect, s);
         plot::write(
@@ -384,7 +389,8 @@ fn sim_figures(
                 contours: plot::contours(wrect.width, wrect.height, &top, wext, 10),
                 series: vec![],
                 start: Some((pose.x, pose.y)),
-                goal: None,
+                goal: *local_goal,
+                marker_labels: ("robot", "local goal"),
             },
         )?;
     }
