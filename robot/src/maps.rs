@@ -64,8 +64,13 @@ pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
     if spec.ends_with(".txt") {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read world file {}", path.display()))?;
-        return World::from_barn_arena(&name, &text)
-            .with_context(|| format!("in world file {}", path.display()));
+        let mut world = World::from_barn_arena(&name, &text)
+            .with_context(|| format!("in world file {}", path.display()))?;
+        let meta = path.with_file_name("arena_meta.json");
+        if meta.exists() {
+            apply_barn_meta(&mut world, &meta)?;
+        }
+        return Ok(world);
     }
     let map = load_map(path, cell_size)?;
     // Start and goal come from the command line; until then, the map's centre.
@@ -79,6 +84,37 @@ pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
         goal_radius: 0.2,
         time_limit_s: 600.0,
     })
+}
+
+/// Takes the start, goal, success radius and time limit of a BARN arena from its
+/// `arena_meta.json`.
+fn apply_barn_meta(world: &mut World, meta: &Path) -> Result<()> {
+    #[derive(serde::Deserialize)]
+    struct Meta {
+        start_world: [f64; 3],
+        goal_world: [f64; 2],
+        success_radius_m: f64,
+        time_limit_s: f64,
+    }
+    let text =
+        std::fs::read_to_string(meta).with_context(|| format!("cannot read {}", meta.display()))?;
+    let m: Meta = serde_json::from_str(&text).with_context(|| format!("in {}", meta.display()))?;
+    let finite = m
+        .start_world
+        .iter()
+        .chain(&m.goal_world)
+        .all(|v| v.is_finite());
+    if !finite || !(m.success_radius_m > 0.0) || !(m.time_limit_s > 0.0) {
+        bail!(
+            "{}: start, goal, success radius and time limit must be finite and positive",
+            meta.display()
+        );
+    }
+    world.start = models::geom::Pose::new(m.start_world[0], m.start_world[1], m.start_world[2]);
+    world.goal = (m.goal_world[0], m.goal_world[1]);
+    world.goal_radius = m.success_radius_m;
+    world.time_limit_s = m.time_limit_s;
+    Ok(())
 }
 
 /// Parses "X,Y" or "X,Y,THETA".
