@@ -93,6 +93,17 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             other => bail!("--planner {other:?} is not a planner: use fallback or paper"),
         };
     }
+    if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
+        bail!("--cell-size must be positive (got {})", args.cell_size);
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 10_000.0) {
+        bail!("--rate must be in (0, 10000] Hz (got {})", args.rate);
+    }
+    if let Some(t) = args.time_limit {
+        if !(t.is_finite() && t > 0.0 && t <= 86_400.0) {
+            bail!("--time-limit must be in (0, 86400] s (got {t})");
+        }
+    }
     let mut world = load_world(&args.world, args.seed, args.cell_size)?;
     if let Some(s) = &args.start {
         let v = parse_point(s, "--start")?;
