@@ -5,18 +5,9 @@ use models::config::Config;
 use models::geom::Pose;
 use models::navigator::{NavInputs, Navigator};
 use models::plant::world::World;
-use models::plant::{Plant, PlantConfig};
-use models::sim::{run, SimParams};
+use models::plant::Plant;
+use models::sim::{plant_for, run, SimParams};
 use std::hint::black_box;
-
-fn plant_for(cfg: &Config) -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
-    p
-}
 
 /// Steady-state navigator steps on the paper world: the sonar readings and poses of a recorded
 /// run, fed to a navigator that has already seen the first 400 steps.

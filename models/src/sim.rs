@@ -110,6 +110,17 @@ pub struct SimOutcome {
     pub final_odometry_error_m: f64,
 }
 
+/// The plant that matches a navigator configuration: the same wheel base, top speed, radius
+/// and sonar ring, exact sensors (no noise).
+pub fn plant_for(cfg: &Config) -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p
+}
+
 /// Distance from (x, y) to the nearest blocked cell's square, searched within `limit` metres
 /// (returns `limit` when none is nearer).
 pub fn clearance(map: &KnownMap, x: f64, y: f64, limit: f64) -> f64 {

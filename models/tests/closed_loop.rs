@@ -2,18 +2,7 @@
 
 use models::config::{Config, PlannerKind};
 use models::plant::world::World;
-use models::plant::PlantConfig;
-use models::sim::{run, SimOutcome, SimParams};
-
-/// The plant that matches the navigator's geometry and sonar ring.
-fn plant_for(cfg: &Config) -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
-    p
-}
+use models::sim::{plant_for, run, SimOutcome, SimParams};
 
 fn sim(world: &World, planner: PlannerKind) -> SimOutcome {
     let cfg = Config {

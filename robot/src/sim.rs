@@ -64,11 +64,7 @@ pub struct SimArgs {
 
 /// The plant that matches a navigator configuration: same geometry, same sonar ring.
 pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
+    let mut p = models::sim::plant_for(cfg);
     p.noise.seed = seed;
     if noise {
         p.noise.encoder.noise_per_sqrt_m = 0.002;
