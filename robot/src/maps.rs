@@ -104,6 +104,7 @@ fn apply_barn_meta(world: &mut World, meta: &Path) -> Result<()> {
         .iter()
         .chain(&m.goal_world)
         .all(|v| v.is_finite());
+    let positive = |v: f64| v.is_finite() && v > 0.0;
     if !finite || !positive(m.success_radius_m) || !positive(m.time_limit_s) {
         bail!(
             "{}: start, goal, success radius and time limit must be finite and positive",
