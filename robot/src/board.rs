@@ -1,0 +1,187 @@
+//! The virtual motor-and-sonar board: the plant model behind the same MAVLink messages as the
+//! real board, as a sans-I/O state machine (messages and time in, messages out).
+//!
+//! Every cycle (50 Hz by default) it steps the plant with the last wheel command and sends one
+//! DISTANCE_SENSOR per sonar then WHEEL_DISTANCE; a HEARTBEAT goes out at 1 Hz. Like the real
+//! board it stops the motors when no command came for 0.5 s.
+
+use crate::vehicle::{BOARD_COMPONENT, SYSTEM_ID};
+use mavlink::dialects::common::*;
+use models::plant::Plant;
+use std::collections::VecDeque;
+
+/// The board's command watchdog, s.
+pub const WATCHDOG_S: f64 = 0.5;
+
+/// The virtual board.
+#[derive(Debug)]
+pub struct VirtualBoard {
+    plant: Plant,
+    max_wheel_speed: f64,
+    period: f64,
+    next_cycle: f64,
+    next_heartbeat: f64,
+    command: Option<(f64, f64, f64)>,
+    silent_until: f64,
+    outbox: VecDeque<MavMessage>,
+    cycles: u64,
+    watchdog_stops: u64,
+}
+
+impl VirtualBoard {
+    /// A board around `plant`, sending a cycle every `1 / rate_hz` s from `now` on.
+    pub fn new(plant: Plant, rate_hz: f64, now: f64) -> Self {
+        VirtualBoard {
+            max_wheel_speed: plant.config().kinematics.max_wheel_speed,
+            plant,
+            period: 1.0 / rate_hz,
+            next_cycle: now,
+            next_heartbeat: now,
+            command: None,
+            silent_until: f64::NEG_INFINITY,
+            outbox: VecDeque::new(),
+            cycles: 0,
+            watchdog_stops: 0,
+        }
+    }
+
+    /// The plant (true pose, collisions).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// Cycles run so far.
+    pub fn cycles(&self) -> u64 {
+        self.cycles
+    }
+
+    /// Cycles in which the watchdog held the motors.
+    pub fn watchdog_stops(&self) -> u64 {
+        self.watchdog_stops
+    }
+
+    /// The wheel speeds commanded now (m/s), after the watchdog.
+    pub fn commanded(&self, now: f64) -> (f64, f64) {
+        match self.command {
+            Some((t, l, r)) if now - t <= WATCHDOG_S => (l, r),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// Makes the board send nothing until `until` (a fault for tests); the plant keeps moving.
+    pub fn go_silent(&mut self, until: f64) {
+        self.silent_until = until;
+    }
+
+    /// Takes a message from the robot.
+    pub fn handle_message(&mut self, now: f64, msg: &MavMessage) {
+        if let MavMessage::SET_ACTUATOR_CONTROL_TARGET(c) = msg {
+            if c.group_mlx != 0 {
+                return;
+            }
+            let f = |v: f32| {
+                let v = v as f64;
+                if v.is_finite() {
+                    v.clamp(-1.0, 1.0)
+                } else {
+                    0.0
+                }
+            };
+            let m = self.max_wheel_speed;
+            self.command = Some((now, f(c.controls[0]) * m, f(c.controls[1]) * m));
+        }
+    }
+
+    /// When `handle_timeout` should next be called.
+    pub fn poll_timeout(&self) -> f64 {
+        self.next_cycle.min(self.next_heartbeat)
+    }
+
+    /// The next message to send.
+    pub fn poll_transmit(&mut self) -> Option<MavMessage> {
+        self.outbox.pop_front()
+    }
+
+    /// Runs the cycles due by `now`.
+    pub fn handle_timeout(&mut self, now: f64) {
+        let silent = now < self.silent_until;
+        if now >= self.next_heartbeat {
+            self.next_heartbeat += 1.0;
+            if self.next_heartbeat <= now {
+                self.next_heartbeat = now + 1.0;
+            }
+            if !silent {
+                self.outbox.push_back(MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                    custom_mode: 0,
+                    mavtype: MavType::MAV_TYPE_GENERIC,
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                    base_mode: MavModeFlag::empty(),
+                    system_status: MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                }));
+            }
+        }
+        // At most a few cycles catch up at once; a board that fell far behind skips ahead.
+        let mut n = 0;
+        while now >= self.next_cycle && n < 5 {
+            self.cycle(self.next_cycle, silent);
+            self.next_cycle += self.period;
+            n += 1;
+        }
+        if now >= self.next_cycle {
+            self.next_cycle = now + self.period;
+        }
+    }
+
+    fn cycle(&mut self, t: f64, silent: bool) {
+        let (l, r) = self.commanded(t);
+        if self.command.is_some() && (l, r) == (0.0, 0.0) && self.plant.wheel_speeds().left != 0.0
+        {
+            self.watchdog_stops += 1;
+        }
+        // The plant refuses only non-finite commands, which `handle_message` never stores.
+        let _ = self.plant.step(l, r, self.period);
+        self.cycles += 1;
+        if silent {
+            return;
+        }
+        let ms = (t.max(0.0) * 1000.0) as u32;
+        let sonar = self.plant.config().sonar.clone();
+        let ranges = self.plant.sonar_ranges().to_vec();
+        let min_cm = (sonar.min_range * 100.0).round() as u16;
+        let max_cm = (sonar.max_range * 100.0).round() as u16;
+        for (id, &r) in ranges.iter().enumerate() {
+            let cm = if !r.is_finite() || r < 0.0 {
+                0 // an invalid reading: below min_distance
+            } else if r >= sonar.max_range {
+                max_cm.saturating_add(1)
+            } else {
+                ((r * 100.0).round() as u16).clamp(min_cm, max_cm)
+            };
+            self.outbox
+                .push_back(MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA {
+                    time_boot_ms: ms,
+                    min_distance: min_cm,
+                    max_distance: max_cm,
+                    current_distance: cm,
+                    mavtype: MavDistanceSensor::MAV_DISTANCE_SENSOR_ULTRASOUND,
+                    id: id as u8,
+                    orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
+                    covariance: 0,
+                }));
+        }
+        let (dl, dr) = self.plant.wheel_distances();
+        let mut distance = [0.0; 16];
+        distance[0] = dl;
+        distance[1] = dr;
+        self.outbox
+            .push_back(MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
+                time_usec: (t.max(0.0) * 1e6) as u64,
+                distance,
+                count: 2,
+            }));
+    }
+}
+
+/// The board's sender ids.
+pub const BOARD_IDS: (u8, u8) = (SYSTEM_ID, BOARD_COMPONENT);

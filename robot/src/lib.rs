@@ -1,0 +1,11 @@
+//! The robot's MAVLink runtime: the vehicle core (sans-I/O), the virtual board, framing and
+//! signing, and the thin tokio driver that moves bytes between them, the serial board and the
+//! ground link.
+#![deny(missing_docs)]
+
+pub mod board;
+pub mod codec;
+pub mod frames;
+pub mod loopback;
+pub mod params;
+pub mod vehicle;

@@ -1,0 +1,141 @@
+//! The runtime's settings: the `[runtime]` table of the configuration file (rates, timeouts,
+//! failsafe action, mission limits, start pose, geodetic origin), every key with a default.
+
+use serde::{Deserialize, Serialize};
+
+/// What the robot does when the ground station's heartbeat stops in GUIDED or AUTO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GroundLossAction {
+    /// Switch to HOLD (wheels stopped) and resume the mode when the heartbeat returns.
+    #[default]
+    Hold,
+    /// Carry on.
+    Continue,
+}
+
+/// The `[runtime]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeParams {
+    /// Navigator steps per second, at most (default 50); the board's readings pace the steps.
+    pub control_rate_hz: f64,
+    /// Board readings (DISTANCE_SENSOR, WHEEL_DISTANCE) older than this stop the wheels, s
+    /// (default 0.5).
+    pub board_timeout_s: f64,
+    /// A board heartbeat older than this stops the wheels, s (default 2).
+    pub board_heartbeat_timeout_s: f64,
+    /// A ground heartbeat older than this triggers `ground_loss_action` in GUIDED or AUTO, s
+    /// (default 5).
+    pub ground_timeout_s: f64,
+    /// `hold` (default) or `continue`.
+    pub ground_loss_action: GroundLossAction,
+    /// MANUAL_CONTROL input older than this stops the wheels in MANUAL, s (default 0.5).
+    pub manual_timeout_s: f64,
+    /// Time to wait for each mission item during an upload, s (default 1.5).
+    pub mission_item_timeout_s: f64,
+    /// Requests of one mission item before the upload is abandoned (default 5).
+    pub mission_retries: u32,
+    /// Most waypoints a mission holds (default 500).
+    pub mission_max_items: u16,
+    /// Rate of LOCAL_POSITION_NED, ATTITUDE and NAV_CONTROLLER_OUTPUT, Hz (default 4).
+    pub telemetry_rate_hz: f64,
+    /// Start pose of dead reckoning in the world frame: x, y (m), θ (rad) (default 0, 0, 0).
+    pub start: [f64; 3],
+    /// Latitude and longitude of the world frame's origin, for missions in global frames and
+    /// HOME_POSITION, degrees (default 0, 0).
+    pub origin: [f64; 2],
+}
+
+impl Default for RuntimeParams {
+    fn default() -> Self {
+        RuntimeParams {
+            control_rate_hz: 50.0,
+            board_timeout_s: 0.5,
+            board_heartbeat_timeout_s: 2.0,
+            ground_timeout_s: 5.0,
+            ground_loss_action: GroundLossAction::Hold,
+            manual_timeout_s: 0.5,
+            mission_item_timeout_s: 1.5,
+            mission_retries: 5,
+            mission_max_items: 500,
+            telemetry_rate_hz: 4.0,
+            start: [0.0, 0.0, 0.0],
+            origin: [0.0, 0.0],
+        }
+    }
+}
+
+impl RuntimeParams {
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("runtime.{name} must be positive (got {v})"))
+            }
+        };
+        pos("control_rate_hz", self.control_rate_hz)?;
+        pos("board_timeout_s", self.board_timeout_s)?;
+        pos("board_heartbeat_timeout_s", self.board_heartbeat_timeout_s)?;
+        pos("ground_timeout_s", self.ground_timeout_s)?;
+        pos("manual_timeout_s", self.manual_timeout_s)?;
+        pos("mission_item_timeout_s", self.mission_item_timeout_s)?;
+        pos("telemetry_rate_hz", self.telemetry_rate_hz)?;
+        if self.mission_retries == 0 {
+            return Err("runtime.mission_retries must be at least 1".into());
+        }
+        if self.start.iter().chain(&self.origin).any(|v| !v.is_finite()) {
+            return Err("runtime.start and runtime.origin must be finite".into());
+        }
+        if self.origin[0].abs() > 89.0 || self.origin[1].abs() > 180.0 {
+            return Err(format!(
+                "runtime.origin must be a latitude in [-89, 89] and a longitude in [-180, 180] (got {:?})",
+                self.origin
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Splits a configuration document into the navigator's configuration and the `[runtime]`
+/// table; unknown keys in either are an error that names them.
+pub fn parse_config(text: &str) -> Result<(models::config::Config, RuntimeParams), String> {
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let runtime = match table.remove("runtime") {
+        Some(v) => {
+            let rt: RuntimeParams = v.try_into().map_err(|e| format!("in [runtime]: {e}"))?;
+            rt.validate()?;
+            rt
+        }
+        None => RuntimeParams::default(),
+    };
+    let rest = toml::to_string(&table).map_err(|e| e.to_string())?;
+    let cfg = models::config::Config::from_toml(&rest).map_err(|e| e.to_string())?;
+    Ok((cfg, runtime))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runtime_table_is_optional_and_checked() {
+        let (cfg, rt) = parse_config("").expect("empty");
+        assert_eq!(rt, RuntimeParams::default());
+        assert_eq!(cfg, models::config::Config::default());
+        let (_, rt) = parse_config(
+            "[runtime]\nground_timeout_s = 2.5\nground_loss_action = \"continue\"\n[goal]\ntolerance = 0.3\n",
+        )
+        .expect("parses");
+        assert_eq!(rt.ground_timeout_s, 2.5);
+        assert_eq!(rt.ground_loss_action, GroundLossAction::Continue);
+        let e = parse_config("[runtime]\nbogus = 1\n").unwrap_err();
+        assert!(e.contains("bogus"), "{e}");
+        let e = parse_config("[runtime]\nboard_timeout_s = -1\n").unwrap_err();
+        assert!(e.contains("board_timeout_s"), "{e}");
+        let e = parse_config("[robot]\nwheelbase = 1\n").unwrap_err();
+        assert!(e.contains("wheelbase"), "{e}");
+    }
+}

@@ -1,0 +1,1182 @@
+//! The vehicle core: the robot's MAVLink behaviour as a sans-I/O state machine.
+//!
+//! Messages from the board and the ground come in through `handle_board` and `handle_ground`,
+//! the passing of time through `handle_timeout`, all with `now` (seconds on a monotonic clock)
+//! passed in; the messages to send come out of `poll_transmit`, and `poll_timeout` says when the
+//! core next wants `handle_timeout`. Nothing here reads a clock or touches a port, so tests drive
+//! it by plain calls in virtual time.
+//!
+//! A control step runs when a WHEEL_DISTANCE arrives (the board sends it last in each of its
+//! cycles), at most at the control rate: dead reckoning, then the navigator with the sonar
+//! readings of that cycle, then SET_ACTUATOR_CONTROL_TARGET. When the board's readings or its
+//! heartbeat stop, `handle_timeout` commands zero speed at the control rate until they return.
+
+// MAVProxy and pymavlink still send SET_MODE, MISSION_ITEM and MISSION_REQUEST, and ask with the
+// older commands: the robot answers them, deprecated or not.
+#![allow(deprecated)]
+
+use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
+use crate::params::{GroundLossAction, RuntimeParams};
+use mavlink::dialects::common::*;
+use mavlink::Message;
+use models::config::Config;
+use models::geom::Pose;
+use models::navigator::{NavInputs, NavOutputs, NavState, Navigator};
+use models::odometry::Odometry;
+use std::collections::VecDeque;
+
+/// The robot's system id (board and robot share it).
+pub const SYSTEM_ID: u8 = 1;
+/// The robot's component id.
+pub const ROBOT_COMPONENT: u8 = 1;
+/// The board's component id.
+pub const BOARD_COMPONENT: u8 = 158;
+const COMMAND_LONG_ID: u32 = 76;
+
+/// Driving modes, with ArduPilot Rover's custom_mode numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Wheels from MANUAL_CONTROL.
+    Manual,
+    /// Wheels stopped.
+    Hold,
+    /// The uploaded mission.
+    Auto,
+    /// The goal from SET_POSITION_TARGET_LOCAL_NED.
+    Guided,
+}
+
+impl Mode {
+    /// ArduPilot Rover's number for the mode.
+    pub fn custom_mode(self) -> u32 {
+        match self {
+            Mode::Manual => 0,
+            Mode::Hold => 4,
+            Mode::Auto => 10,
+            Mode::Guided => 15,
+        }
+    }
+    /// The mode of an ArduPilot Rover number.
+    pub fn from_custom(n: u32) -> Option<Mode> {
+        match n {
+            0 => Some(Mode::Manual),
+            4 => Some(Mode::Hold),
+            10 => Some(Mode::Auto),
+            15 => Some(Mode::Guided),
+            _ => None,
+        }
+    }
+    /// The mode's name, as ground stations show it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Manual => "MANUAL",
+            Mode::Hold => "HOLD",
+            Mode::Auto => "AUTO",
+            Mode::Guided => "GUIDED",
+        }
+    }
+}
+
+/// Which link a message goes out on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    /// The motor-and-sonar board (serial).
+    Board,
+    /// The ground station.
+    Ground,
+}
+
+/// What a message to send holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Body {
+    /// A common-dialect message.
+    Msg(MavMessage),
+    /// A payload already serialised (a COMMAND_ACK for a command id outside the dialect).
+    Raw {
+        /// Message id.
+        msg_id: u32,
+        /// Payload bytes.
+        payload: Vec<u8>,
+    },
+}
+
+/// A message to send.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transmit {
+    /// The link.
+    pub dest: Dest,
+    /// The message.
+    pub body: Body,
+}
+
+/// Counters for SYS_STATUS, logs and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Control steps run.
+    pub steps: u64,
+    /// Board messages taken.
+    pub board_messages: u64,
+    /// Ground messages taken.
+    pub ground_messages: u64,
+    /// Times the board failsafe stopped the wheels.
+    pub board_failsafes: u64,
+    /// Times the ground failsafe acted.
+    pub ground_failsafes: u64,
+    /// Link errors reported by the driver (bad frames, refused signatures).
+    pub link_errors: u64,
+    /// DISTANCE_SENSOR readings with an id outside the sonar layout.
+    pub unknown_sonar_ids: u64,
+}
+
+#[derive(Debug, Clone)]
+struct Upload {
+    from: (u8, u8),
+    count: u16,
+    items: Vec<(f64, f64)>,
+    deadline: f64,
+    tries_left: u32,
+}
+
+/// The vehicle core.
+#[derive(Debug)]
+pub struct Vehicle {
+    cfg: Config,
+    rt: RuntimeParams,
+    origin: GeoOrigin,
+    nav: Navigator,
+    odo: Odometry,
+    ranges: Vec<f64>,
+    range_time: Vec<f64>,
+    last_wheel: Option<f64>,
+    last_sonar: Option<f64>,
+    last_board_hb: Option<f64>,
+    board_ok: bool,
+    mode: Mode,
+    armed: bool,
+    guided_goal: Option<(f64, f64)>,
+    mission: Vec<(f64, f64)>,
+    mission_seq: usize,
+    upload: Option<Upload>,
+    announced: bool,
+    last_ground_hb: Option<f64>,
+    ground_clock_start: f64,
+    ground_lost: bool,
+    resume_mode: Option<Mode>,
+    manual: Option<(f64, f64, f64)>,
+    last_step: Option<f64>,
+    last_cmd: Option<f64>,
+    last_nav: Option<NavOutputs>,
+    velocity: (f64, f64, f64),
+    prev_pose: Option<(f64, Pose)>,
+    next_heartbeat: f64,
+    next_telemetry: f64,
+    next_slow: f64,
+    outbox: VecDeque<Transmit>,
+    stats: Stats,
+}
+
+fn text(severity: MavSeverity, s: &str) -> MavMessage {
+    let mut t = [0u8; 50];
+    let b = s.as_bytes();
+    let n = b.len().min(50);
+    t[..n].copy_from_slice(&b[..n]);
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: t.into(),
+    })
+}
+
+fn finite_or(v: f64, d: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        d
+    }
+}
+
+impl Vehicle {
+    /// A vehicle at `now`, disarmed in HOLD, waiting for its board.
+    pub fn new(cfg: Config, rt: RuntimeParams, now: f64) -> Result<Vehicle, String> {
+        rt.validate()?;
+        let nav = Navigator::new(cfg.clone()).map_err(|e| e.to_string())?;
+        let start = Pose::new(rt.start[0], rt.start[1], rt.start[2]);
+        let n = cfg.sonar.mounts.len();
+        Ok(Vehicle {
+            odo: Odometry::new(start, cfg.robot.wheel_base),
+            origin: GeoOrigin {
+                lat_deg: rt.origin[0],
+                lon_deg: rt.origin[1],
+            },
+            nav,
+            ranges: vec![f64::NAN; n],
+            range_time: vec![f64::NEG_INFINITY; n],
+            last_wheel: None,
+            last_sonar: None,
+            last_board_hb: None,
+            board_ok: false,
+            mode: Mode::Hold,
+            armed: false,
+            guided_goal: None,
+            mission: Vec::new(),
+            mission_seq: 0,
+            upload: None,
+            announced: false,
+            last_ground_hb: None,
+            ground_clock_start: now,
+            ground_lost: false,
+            resume_mode: None,
+            manual: None,
+            last_step: None,
+            last_cmd: None,
+            last_nav: None,
+            velocity: (0.0, 0.0, 0.0),
+            prev_pose: None,
+            next_heartbeat: now,
+            next_telemetry: now,
+            next_slow: now,
+            outbox: VecDeque::new(),
+            stats: Stats::default(),
+            cfg,
+            rt,
+        })
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    /// Whether the robot is armed.
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+    /// The believed pose (dead reckoning), world frame.
+    pub fn pose(&self) -> Pose {
+        self.odo.pose()
+    }
+    /// The goal being driven to, world frame.
+    pub fn goal(&self) -> Option<(f64, f64)> {
+        match self.mode {
+            Mode::Guided => self.guided_goal,
+            Mode::Auto => self.mission.get(self.mission_seq).copied(),
+            _ => None,
+        }
+    }
+    /// The uploaded mission, world frame.
+    pub fn mission(&self) -> &[(f64, f64)] {
+        &self.mission
+    }
+    /// The board's readings and heartbeat are fresh.
+    pub fn board_ok(&self) -> bool {
+        self.board_ok
+    }
+    /// The ground failsafe is active.
+    pub fn ground_lost(&self) -> bool {
+        self.ground_lost
+    }
+    /// The navigator's outputs of the last control step.
+    pub fn last_nav(&self) -> Option<&NavOutputs> {
+        self.last_nav.as_ref()
+    }
+    /// Counters.
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+    /// Adds link errors found by the driver (bad frames, refused signatures) to SYS_STATUS.
+    pub fn add_link_errors(&mut self, n: u64) {
+        self.stats.link_errors += n;
+    }
+
+    /// The next message to send.
+    pub fn poll_transmit(&mut self) -> Option<Transmit> {
+        self.outbox.pop_front()
+    }
+
+    /// When `handle_timeout` should next be called.
+    pub fn poll_timeout(&self) -> f64 {
+        let period = 1.0 / self.rt.control_rate_hz;
+        let mut t = self.next_heartbeat.min(self.next_telemetry).min(self.next_slow);
+        // The failsafe checks and the zero commands run at the control rate.
+        t = t.min(self.last_cmd.map_or(f64::NEG_INFINITY, |c| c + 1.5 * period));
+        if let (true, Some(w)) = (self.board_ok, self.last_wheel) {
+            // Just past the deadline, so that the check sees the readings as stale.
+            t = t.min(w + self.rt.board_timeout_s + 1e-6);
+        }
+        if let Some(u) = &self.upload {
+            t = t.min(u.deadline);
+        }
+        t
+    }
+
+    fn send(&mut self, dest: Dest, msg: MavMessage) {
+        self.outbox.push_back(Transmit {
+            dest,
+            body: Body::Msg(msg),
+        });
+    }
+
+    fn say(&mut self, severity: MavSeverity, s: &str) {
+        self.send(Dest::Ground, text(severity, s));
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if mode != self.mode {
+            self.mode = mode;
+            self.announced = false;
+            self.resume_mode = None;
+            self.send_heartbeat(Dest::Ground);
+        }
+    }
+
+    // ----- board -----
+
+    /// Takes a message from the board link (frames from other senders are ignored).
+    pub fn handle_board(&mut self, now: f64, sys: u8, comp: u8, msg: &MavMessage) {
+        if sys != SYSTEM_ID || comp != BOARD_COMPONENT {
+            return;
+        }
+        self.stats.board_messages += 1;
+        match msg {
+            MavMessage::HEARTBEAT(_) => {
+                self.last_board_hb = Some(now);
+                self.check_board(now);
+            }
+            MavMessage::DISTANCE_SENSOR(d) => {
+                let id = d.id as usize;
+                if id >= self.ranges.len() {
+                    self.stats.unknown_sonar_ids += 1;
+                    return;
+                }
+                // cm → m; max_distance + 1 or more = no echo, read as the configured max range.
+                // A reading under min_distance is invalid (ignored and counted by the navigator).
+                let r = if d.current_distance as u32 > d.max_distance as u32 {
+                    self.cfg.sonar.max_range
+                } else if d.current_distance < d.min_distance {
+                    f64::NAN
+                } else {
+                    d.current_distance as f64 / 100.0
+                };
+                self.ranges[id] = r;
+                self.range_time[id] = now;
+                self.last_sonar = Some(now);
+            }
+            MavMessage::WHEEL_DISTANCE(w) => {
+                if w.count < 2 {
+                    return;
+                }
+                self.last_wheel = Some(now);
+                self.odo.update(w.distance[0], w.distance[1]);
+                self.check_board(now);
+                let period = 1.0 / self.rt.control_rate_hz;
+                if self.last_step.is_none_or(|t| now - t >= 0.5 * period) {
+                    self.control_step(now);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn readings_fresh(&self, now: f64) -> bool {
+        let to = self.rt.board_timeout_s;
+        let hb = self
+            .last_board_hb
+            .is_some_and(|t| now - t <= self.rt.board_heartbeat_timeout_s);
+        let wheel = self.last_wheel.is_some_and(|t| now - t <= to);
+        let sonar = self.ranges.is_empty() || self.last_sonar.is_some_and(|t| now - t <= to);
+        hb && wheel && sonar
+    }
+
+    fn check_board(&mut self, now: f64) {
+        let ok = self.readings_fresh(now);
+        if ok && !self.board_ok {
+            self.board_ok = true;
+            self.say(MavSeverity::MAV_SEVERITY_NOTICE, "board readings back: wheels resume");
+        } else if !ok && self.board_ok {
+            self.board_ok = false;
+            self.stats.board_failsafes += 1;
+            self.say(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                "failsafe: board silent, wheels stopped",
+            );
+            self.command_wheels(now, 0.0, 0.0);
+        }
+    }
+
+    fn command_wheels(&mut self, now: f64, left: f64, right: f64) {
+        let max = self.cfg.robot.max_wheel_speed;
+        let f = |v: f64| finite_or(v / max, 0.0).clamp(-1.0, 1.0) as f32;
+        let mut controls = [0.0f32; 8];
+        controls[0] = f(left);
+        controls[1] = f(right);
+        self.last_cmd = Some(now);
+        self.send(
+            Dest::Board,
+            MavMessage::SET_ACTUATOR_CONTROL_TARGET(SET_ACTUATOR_CONTROL_TARGET_DATA {
+                time_usec: (now.max(0.0) * 1e6) as u64,
+                controls,
+                group_mlx: 0,
+                target_system: SYSTEM_ID,
+                target_component: BOARD_COMPONENT,
+            }),
+        );
+    }
+
+    fn control_step(&mut self, now: f64) {
+        let period = 1.0 / self.rt.control_rate_hz;
+        let dt = self
+            .last_step
+            .map_or(period, |t| (now - t).clamp(1e-3, 0.1));
+        self.last_step = Some(now);
+        self.stats.steps += 1;
+        // Readings older than the board timeout are not used.
+        for (r, &t) in self.ranges.iter_mut().zip(&self.range_time) {
+            if now - t > self.rt.board_timeout_s {
+                *r = f64::NAN;
+            }
+        }
+        let pose = self.odo.pose();
+        if let Some((t0, p0)) = self.prev_pose {
+            let h = now - t0;
+            if h > 0.0 {
+                self.velocity = (
+                    (pose.x - p0.x) / h,
+                    (pose.y - p0.y) / h,
+                    wrap(pose.theta - p0.theta) / h,
+                );
+            }
+        }
+        self.prev_pose = Some((now, pose));
+        let (mut left, mut right) = (0.0, 0.0);
+        let goal = self.goal();
+        let driving = self.armed && self.board_ok && goal.is_some();
+        if driving {
+            let out = self.nav.step(
+                &NavInputs {
+                    pose,
+                    goal,
+                    ranges: &self.ranges,
+                },
+                dt,
+            );
+            if out.newly_invalid != 0 {
+                for k in 0..64 {
+                    if out.newly_invalid & (1 << k) != 0 {
+                        self.say(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            &format!("sonar {k}: invalid reading, ignored"),
+                        );
+                    }
+                }
+            }
+            left = out.left;
+            right = out.right;
+            self.last_nav = Some(out);
+            self.after_step(out);
+        } else if self.mode == Mode::Manual && self.armed && self.board_ok {
+            if let Some((t, x, r)) = self.manual {
+                if now - t <= self.rt.manual_timeout_s {
+                    let max = self.cfg.robot.max_wheel_speed;
+                    left = ((x + r).clamp(-1.0, 1.0)) * max;
+                    right = ((x - r).clamp(-1.0, 1.0)) * max;
+                }
+            }
+        }
+        if !self.board_ok {
+            left = 0.0;
+            right = 0.0;
+        }
+        self.command_wheels(now, left, right);
+    }
+
+    fn after_step(&mut self, out: NavOutputs) {
+        match out.state {
+            NavState::Reached if !self.announced => {
+                self.announced = true;
+                if self.mode == Mode::Auto {
+                    let seq = self.mission_seq;
+                    self.send(
+                        Dest::Ground,
+                        MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA {
+                            seq: seq as u16,
+                        }),
+                    );
+                    self.say(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("reached waypoint {seq}"),
+                    );
+                    if seq + 1 < self.mission.len() {
+                        self.mission_seq += 1;
+                        self.announced = false;
+                        self.send_mission_current();
+                    } else {
+                        self.say(MavSeverity::MAV_SEVERITY_INFO, "mission complete");
+                        self.set_mode(Mode::Hold);
+                    }
+                } else {
+                    self.say(MavSeverity::MAV_SEVERITY_INFO, "goal reached");
+                }
+            }
+            NavState::Trapped(reason) => {
+                self.say(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("trapped: {}", reason.describe()),
+                );
+                self.guided_goal = None;
+                self.set_mode(Mode::Hold);
+            }
+            _ => {}
+        }
+    }
+
+    // ----- time -----
+
+    /// Lets time pass: failsafes, zero commands while stopped, retries, telemetry.
+    pub fn handle_timeout(&mut self, now: f64) {
+        self.check_board(now);
+        let period = 1.0 / self.rt.control_rate_hz;
+        // Without control steps (board silent, or not yet heard) the wheels get zero commands.
+        if self.last_cmd.is_none_or(|c| now - c >= 1.5 * period - 1e-9) {
+            self.command_wheels(now, 0.0, 0.0);
+        }
+        self.check_ground(now);
+        self.check_upload(now);
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + 1.0;
+            self.send_heartbeat(Dest::Ground);
+            self.send_heartbeat(Dest::Board);
+        }
+        if now >= self.next_slow {
+            self.next_slow = now + 1.0;
+            self.send_sys_status();
+            self.send_mission_current();
+        }
+        if now >= self.next_telemetry {
+            self.next_telemetry = now + 1.0 / self.rt.telemetry_rate_hz;
+            self.send_telemetry(now);
+        }
+    }
+
+    fn check_ground(&mut self, now: f64) {
+        if !matches!(self.mode, Mode::Guided | Mode::Auto)
+            || self.rt.ground_loss_action == GroundLossAction::Continue
+            || self.ground_lost
+        {
+            return;
+        }
+        let heard = self
+            .last_ground_hb
+            .unwrap_or(f64::NEG_INFINITY)
+            .max(self.ground_clock_start);
+        if now - heard > self.rt.ground_timeout_s {
+            let m = self.mode;
+            self.stats.ground_failsafes += 1;
+            self.set_mode(Mode::Hold);
+            self.ground_lost = true;
+            self.resume_mode = Some(m);
+            self.say(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                &format!("failsafe: ground link lost, holding ({} paused)", m.name()),
+            );
+        }
+    }
+
+    fn check_upload(&mut self, now: f64) {
+        let Some(u) = &mut self.upload else {
+            return;
+        };
+        if now < u.deadline {
+            return;
+        }
+        if u.tries_left == 0 {
+            let from = u.from;
+            self.upload = None;
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "mission upload timed out: kept the old mission",
+            );
+            return;
+        }
+        u.tries_left -= 1;
+        u.deadline = now + self.rt.mission_item_timeout_s;
+        let (from, seq) = (u.from, u.items.len() as u16);
+        self.request_item(from, seq);
+    }
+
+    fn send_heartbeat(&mut self, dest: Dest) {
+        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        let status = if !self.board_ok && self.armed {
+            MavState::MAV_STATE_CRITICAL
+        } else if self.armed {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        };
+        self.send(
+            dest,
+            MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: self.mode.custom_mode(),
+                mavtype: MavType::MAV_TYPE_GROUND_ROVER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+                base_mode: base,
+                system_status: status,
+                mavlink_version: 3,
+            }),
+        );
+    }
+
+    fn send_sys_status(&mut self) {
+        let s = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        let health = if self.board_ok {
+            s
+        } else {
+            MavSysStatusSensor::empty()
+        };
+        self.send(
+            Dest::Ground,
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: s,
+                onboard_control_sensors_enabled: s,
+                onboard_control_sensors_health: health,
+                load: 0,
+                voltage_battery: u16::MAX,
+                current_battery: -1,
+                drop_rate_comm: 0,
+                errors_comm: self.stats.link_errors.min(u16::MAX as u64) as u16,
+                errors_count1: self.stats.board_failsafes.min(u16::MAX as u64) as u16,
+                errors_count2: self.stats.ground_failsafes.min(u16::MAX as u64) as u16,
+                errors_count3: self.stats.unknown_sonar_ids.min(u16::MAX as u64) as u16,
+                errors_count4: 0,
+                battery_remaining: -1,
+            }),
+        );
+    }
+
+    fn send_mission_current(&mut self) {
+        self.send(
+            Dest::Ground,
+            MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                seq: self.mission_seq as u16,
+            }),
+        );
+    }
+
+    fn send_telemetry(&mut self, now: f64) {
+        let p = self.odo.pose();
+        let ms = (now.max(0.0) * 1000.0) as u32;
+        let (n, e) = enu_to_ned(p.x, p.y);
+        let (vn, ve) = enu_to_ned(self.velocity.0, self.velocity.1);
+        self.send(
+            Dest::Ground,
+            MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: ms,
+                x: n as f32,
+                y: e as f32,
+                z: 0.0,
+                vx: vn as f32,
+                vy: ve as f32,
+                vz: 0.0,
+            }),
+        );
+        self.send(
+            Dest::Ground,
+            MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: ms,
+                roll: 0.0,
+                pitch: 0.0,
+                yaw: theta_to_yaw(p.theta) as f32,
+                rollspeed: 0.0,
+                pitchspeed: 0.0,
+                yawspeed: -self.velocity.2 as f32,
+            }),
+        );
+        let (dist, bearing) = match self.goal() {
+            Some((gx, gy)) => {
+                let b = theta_to_yaw((gy - p.y).atan2(gx - p.x));
+                ((gx - p.x).hypot(gy - p.y), b)
+            }
+            None => (0.0, theta_to_yaw(p.theta)),
+        };
+        let nav_bearing = match self.last_nav {
+            Some(o) if self.goal().is_some() => theta_to_yaw(p.theta + o.phi),
+            _ => theta_to_yaw(p.theta),
+        };
+        let deg = |a: f64| finite_or(a.to_degrees().round(), 0.0) as i16;
+        self.send(
+            Dest::Ground,
+            MavMessage::NAV_CONTROLLER_OUTPUT(NAV_CONTROLLER_OUTPUT_DATA {
+                nav_roll: 0.0,
+                nav_pitch: 0.0,
+                alt_error: 0.0,
+                aspd_error: 0.0,
+                xtrack_error: 0.0,
+                nav_bearing: deg(nav_bearing),
+                target_bearing: deg(bearing),
+                wp_dist: finite_or(dist.round(), 0.0).clamp(0.0, 65535.0) as u16,
+            }),
+        );
+    }
+
+    fn send_home(&mut self) {
+        let (lat, lon) = self.origin.to_geo(self.rt.start[0], self.rt.start[1]);
+        let (n, e) = enu_to_ned(self.rt.start[0], self.rt.start[1]);
+        let yaw = theta_to_yaw(self.rt.start[2]);
+        self.send(
+            Dest::Ground,
+            MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                latitude: (lat * 1e7).round() as i32,
+                longitude: (lon * 1e7).round() as i32,
+                altitude: 0,
+                x: n as f32,
+                y: e as f32,
+                z: 0.0,
+                q: [
+                    (yaw / 2.0).cos() as f32,
+                    0.0,
+                    0.0,
+                    (yaw / 2.0).sin() as f32,
+                ],
+                approach_x: 0.0,
+                approach_y: 0.0,
+                approach_z: 0.0,
+            }),
+        );
+    }
+
+    // ----- ground -----
+
+    /// Takes a message from the ground link.
+    pub fn handle_ground(&mut self, now: f64, sys: u8, comp: u8, msg: &MavMessage) {
+        self.stats.ground_messages += 1;
+        if let Some(t) = msg.target_system_id() {
+            if t != 0 && t != SYSTEM_ID {
+                return;
+            }
+        }
+        match msg {
+            MavMessage::HEARTBEAT(_) => {
+                self.last_ground_hb = Some(now);
+                if self.ground_lost {
+                    self.ground_lost = false;
+                    match self.resume_mode.take() {
+                        Some(m) if self.mode == Mode::Hold => {
+                            self.set_mode(m);
+                            self.say(
+                                MavSeverity::MAV_SEVERITY_NOTICE,
+                                &format!("ground link back: {} resumed", m.name()),
+                            );
+                        }
+                        _ => self.say(MavSeverity::MAV_SEVERITY_NOTICE, "ground link back"),
+                    }
+                }
+            }
+            MavMessage::COMMAND_LONG(c) => self.command(now, sys, comp, c),
+            MavMessage::SET_MODE(m) => {
+                if let Some(mode) = Mode::from_custom(m.custom_mode) {
+                    self.set_mode(mode);
+                    self.ground_clock_start = now;
+                }
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target(now, t),
+            MavMessage::MANUAL_CONTROL(m) => {
+                self.manual = Some((now, m.x as f64 / 1000.0, m.r as f64 / 1000.0));
+            }
+            MavMessage::MISSION_COUNT(c) => self.mission_count(now, sys, comp, c.count),
+            MavMessage::MISSION_ITEM_INT(i) => {
+                let xy = match i.frame {
+                    MavFrame::MAV_FRAME_LOCAL_NED => {
+                        Some(ned_to_enu(i.x as f64 / 1e4, i.y as f64 / 1e4))
+                    }
+                    f if is_global(f) => Some(self.origin.to_world(i.x as f64 / 1e7, i.y as f64 / 1e7)),
+                    _ => None,
+                };
+                self.mission_item(now, sys, comp, i.seq, i.command, xy);
+            }
+            MavMessage::MISSION_ITEM(i) => {
+                let xy = match i.frame {
+                    MavFrame::MAV_FRAME_LOCAL_NED => Some(ned_to_enu(i.x as f64, i.y as f64)),
+                    f if is_global(f) => Some(self.origin.to_world(i.x as f64, i.y as f64)),
+                    _ => None,
+                };
+                self.mission_item(now, sys, comp, i.seq, i.command, xy);
+            }
+            MavMessage::MISSION_REQUEST_LIST(_) => {
+                self.send(
+                    Dest::Ground,
+                    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                        count: self.mission.len() as u16,
+                        target_system: sys,
+                        target_component: comp,
+                    }),
+                );
+            }
+            MavMessage::MISSION_REQUEST_INT(r) => self.send_item(sys, comp, r.seq, true),
+            MavMessage::MISSION_REQUEST(r) => self.send_item(sys, comp, r.seq, false),
+            MavMessage::MISSION_CLEAR_ALL(_) => {
+                self.mission.clear();
+                self.mission_seq = 0;
+                if self.mode == Mode::Auto {
+                    self.set_mode(Mode::Hold);
+                }
+                self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_ACCEPTED);
+            }
+            MavMessage::MISSION_SET_CURRENT(s) => {
+                if (s.seq as usize) < self.mission.len() {
+                    self.mission_seq = s.seq as usize;
+                    self.announced = false;
+                }
+                self.send_mission_current();
+            }
+            _ => {}
+        }
+    }
+
+    /// Takes a ground frame that the dialect could not decode: a COMMAND_LONG with a command id
+    /// outside the common enum is still answered (UNSUPPORTED).
+    pub fn handle_ground_undecoded(&mut self, _now: f64, sys: u8, comp: u8, msg_id: u32, payload: &[u8]) {
+        if msg_id != COMMAND_LONG_ID {
+            return;
+        }
+        let mut p = [0u8; 33];
+        let n = payload.len().min(33);
+        p[..n].copy_from_slice(&payload[..n]);
+        if p[30] != 0 && p[30] != SYSTEM_ID {
+            return;
+        }
+        // COMMAND_ACK: command u16, result u8, then the extension fields target system and
+        // component (progress and result_param2 stay zero).
+        let mut ack = vec![p[28], p[29], MavResult::MAV_RESULT_UNSUPPORTED as u8, 0, 0, 0, 0, 0];
+        ack.extend_from_slice(&[sys, comp]);
+        self.outbox.push_back(Transmit {
+            dest: Dest::Ground,
+            body: Body::Raw {
+                msg_id: 77,
+                payload: ack,
+            },
+        });
+    }
+
+    fn ack(&mut self, command: MavCmd, result: MavResult) {
+        self.send(
+            Dest::Ground,
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result }),
+        );
+    }
+
+    fn command(&mut self, now: f64, _sys: u8, _comp: u8, c: &COMMAND_LONG_DATA) {
+        use MavResult::*;
+        let result = match c.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if c.param1 == 1.0 {
+                    if self.board_ok || c.param2 == 21196.0 {
+                        if !self.armed {
+                            self.armed = true;
+                            self.say(MavSeverity::MAV_SEVERITY_INFO, "armed");
+                        }
+                        MAV_RESULT_ACCEPTED
+                    } else {
+                        self.say(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            "arming refused: no board readings",
+                        );
+                        MAV_RESULT_TEMPORARILY_REJECTED
+                    }
+                } else if c.param1 == 0.0 {
+                    if self.armed {
+                        self.armed = false;
+                        self.say(MavSeverity::MAV_SEVERITY_INFO, "disarmed");
+                    }
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let custom = (c.param1 as u32) & 1 != 0;
+                match Mode::from_custom(c.param2 as u32) {
+                    Some(m) if custom && c.param2.fract() == 0.0 => {
+                        self.set_mode(m);
+                        self.ground_clock_start = now;
+                        MAV_RESULT_ACCEPTED
+                    }
+                    _ => MAV_RESULT_DENIED,
+                }
+            }
+            MavCmd::MAV_CMD_MISSION_START => {
+                if self.mission.is_empty() {
+                    MAV_RESULT_DENIED
+                } else {
+                    self.set_mode(Mode::Auto);
+                    self.ground_clock_start = now;
+                    MAV_RESULT_ACCEPTED
+                }
+            }
+            MavCmd::MAV_CMD_GET_HOME_POSITION => {
+                self.send_home();
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                self.send_version();
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => match c.param1 as u32 {
+                242 => {
+                    self.send_home();
+                    MAV_RESULT_ACCEPTED
+                }
+                148 => {
+                    self.send_version();
+                    MAV_RESULT_ACCEPTED
+                }
+                0 => {
+                    self.send_heartbeat(Dest::Ground);
+                    MAV_RESULT_ACCEPTED
+                }
+                _ => MAV_RESULT_UNSUPPORTED,
+            },
+            _ => MAV_RESULT_UNSUPPORTED,
+        };
+        self.ack(c.command, result);
+    }
+
+    fn send_version(&mut self) {
+        self.send(
+            Dest::Ground,
+            MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+                capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                    | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                    | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                    | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                uid: 0,
+                flight_sw_version: 0x0001_0000,
+                middleware_sw_version: 0,
+                os_sw_version: 0,
+                board_version: 0,
+                vendor_id: 0,
+                product_id: 0,
+                flight_custom_version: [0; 8],
+                middleware_custom_version: [0; 8],
+                os_custom_version: [0; 8],
+            }),
+        );
+    }
+
+    fn position_target(&mut self, _now: f64, t: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
+        let mask = t.type_mask.bits();
+        // Position only: x and y used, velocities and accelerations ignored.
+        let position_only = mask & 0b11 == 0 && mask & 0b1_1111_1000 == 0b1_1111_1000;
+        if t.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || !position_only {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: only LOCAL_NED positions (type_mask 3576)",
+            );
+            return;
+        }
+        if self.mode != Mode::Guided {
+            self.say(MavSeverity::MAV_SEVERITY_WARNING, "target ignored: not in GUIDED");
+            return;
+        }
+        let (x, y) = ned_to_enu(t.x as f64, t.y as f64);
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
+        if self.guided_goal != Some((x, y)) {
+            self.guided_goal = Some((x, y));
+            self.announced = false;
+            self.say(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("goal {x:.2} {y:.2}"),
+            );
+        }
+        self.send(
+            Dest::Ground,
+            MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms: t.time_boot_ms,
+                x: t.x,
+                y: t.y,
+                z: 0.0,
+                vx: 0.0,
+                vy: 0.0,
+                vz: 0.0,
+                afx: 0.0,
+                afy: 0.0,
+                afz: 0.0,
+                yaw: 0.0,
+                yaw_rate: 0.0,
+                type_mask: t.type_mask,
+                coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            }),
+        );
+    }
+
+    // ----- mission protocol -----
+
+    fn mission_ack(&mut self, to: (u8, u8), r: MavMissionResult) {
+        self.send(
+            Dest::Ground,
+            MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: to.0,
+                target_component: to.1,
+                mavtype: r,
+            }),
+        );
+    }
+
+    fn request_item(&mut self, to: (u8, u8), seq: u16) {
+        self.send(
+            Dest::Ground,
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: to.0,
+                target_component: to.1,
+            }),
+        );
+    }
+
+    fn mission_count(&mut self, now: f64, sys: u8, comp: u8, count: u16) {
+        if count == 0 {
+            self.upload = None;
+            self.mission.clear();
+            self.mission_seq = 0;
+            if self.mode == Mode::Auto {
+                self.set_mode(Mode::Hold);
+            }
+            self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_ACCEPTED);
+            return;
+        }
+        if count > self.rt.mission_max_items {
+            self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_NO_SPACE);
+            return;
+        }
+        self.upload = Some(Upload {
+            from: (sys, comp),
+            count,
+            items: Vec::with_capacity(count as usize),
+            deadline: now + self.rt.mission_item_timeout_s,
+            tries_left: self.rt.mission_retries - 1,
+        });
+        self.request_item((sys, comp), 0);
+    }
+
+    fn mission_item(
+        &mut self,
+        now: f64,
+        sys: u8,
+        comp: u8,
+        seq: u16,
+        command: MavCmd,
+        xy: Option<(f64, f64)>,
+    ) {
+        let Some(u) = &mut self.upload else {
+            return;
+        };
+        if u.from != (sys, comp) {
+            return;
+        }
+        let expected = u.items.len() as u16;
+        if seq != expected {
+            // A duplicate or an item out of order: ask again for the one missing.
+            let from = u.from;
+            self.request_item(from, expected);
+            return;
+        }
+        let from = u.from;
+        let fail = if command != MavCmd::MAV_CMD_NAV_WAYPOINT {
+            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
+        } else if xy.is_none_or(|(x, y)| !(x.is_finite() && y.is_finite())) {
+            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
+        } else {
+            None
+        };
+        if let Some(r) = fail {
+            self.upload = None;
+            self.mission_ack(from, r);
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("mission item {seq} refused: only NAV_WAYPOINT in LOCAL_NED or global frames"),
+            );
+            return;
+        }
+        let Some((x, y)) = xy else { return };
+        u.items.push((x, y));
+        u.deadline = now + self.rt.mission_item_timeout_s;
+        u.tries_left = self.rt.mission_retries - 1;
+        if u.items.len() == u.count as usize {
+            let items = std::mem::take(&mut u.items);
+            self.upload = None;
+            let n = items.len();
+            self.mission = items;
+            self.mission_seq = 0;
+            self.announced = false;
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
+            self.say(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("mission of {n} waypoints received"),
+            );
+            self.send_mission_current();
+        } else {
+            self.request_item(from, expected + 1);
+        }
+    }
+
+    fn send_item(&mut self, sys: u8, comp: u8, seq: u16, int: bool) {
+        let Some(&(x, y)) = self.mission.get(seq as usize) else {
+            self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_INVALID_SEQUENCE);
+            return;
+        };
+        let (n, e) = enu_to_ned(x, y);
+        let current = (seq as usize == self.mission_seq) as u8;
+        let msg = if int {
+            MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                param1: 0.0,
+                param2: 0.0,
+                param3: 0.0,
+                param4: 0.0,
+                x: (n * 1e4).round() as i32,
+                y: (e * 1e4).round() as i32,
+                z: 0.0,
+                seq,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                target_system: sys,
+                target_component: comp,
+                frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                current,
+                autocontinue: 1,
+            })
+        } else {
+            MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+                param1: 0.0,
+                param2: 0.0,
+                param3: 0.0,
+                param4: 0.0,
+                x: n as f32,
+                y: e as f32,
+                z: 0.0,
+                seq,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                target_system: sys,
+                target_component: comp,
+                frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                current,
+                autocontinue: 1,
+            })
+        };
+        self.send(Dest::Ground, msg);
+    }
+}
+
+#[allow(deprecated)]
+fn is_global(f: MavFrame) -> bool {
+    matches!(
+        f,
+        MavFrame::MAV_FRAME_GLOBAL
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_INT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+    )
+}
