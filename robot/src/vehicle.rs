@@ -296,10 +296,23 @@ impl Vehicle {
         let period = 1.0 / self.rt.control_rate_hz;
         let mut t = self.next_heartbeat.min(self.next_telemetry).min(self.next_slow);
         // The failsafe checks and the zero commands run at the control rate.
-        t = t.min(self.last_cmd.map_or(f64::NEG_INFINITY, |c| c + 1.5 * period));
+        // While steps run, the next check is when one would be overdue; otherwise the zero
+        // commands go out at the control rate.
+        let overdue = match (self.board_ok, self.last_step) {
+            (true, Some(s)) => s + 1.5 * period,
+            _ => f64::NEG_INFINITY,
+        };
+        t = t.min(
+            self.last_cmd
+                .map_or(f64::NEG_INFINITY, |c| c + period)
+                .max(overdue),
+        );
         if let (true, Some(w)) = (self.board_ok, self.last_wheel) {
             // Just past the deadline, so that the check sees the readings as stale.
             t = t.min(w + self.rt.board_timeout_s + 1e-6);
+        }
+        if let Some(heard) = self.ground_deadline_base() {
+            t = t.min(heard + self.rt.ground_timeout_s + 1e-6);
         }
         if let Some(u) = &self.upload {
             t = t.min(u.deadline);
@@ -534,7 +547,9 @@ impl Vehicle {
         self.check_board(now);
         let period = 1.0 / self.rt.control_rate_hz;
         // Without control steps (board silent, or not yet heard) the wheels get zero commands.
-        if self.last_cmd.is_none_or(|c| now - c >= 1.5 * period - 1e-9) {
+        let stepping =
+            self.board_ok && self.last_step.is_some_and(|s| now - s < 1.5 * period - 1e-9);
+        if !stepping && self.last_cmd.is_none_or(|c| now - c >= period - 1e-9) {
             self.command_wheels(now, 0.0, 0.0);
         }
         self.check_ground(now);
@@ -555,17 +570,25 @@ impl Vehicle {
         }
     }
 
-    fn check_ground(&mut self, now: f64) {
+    /// The time the ground timeout counts from, when the ground failsafe is armed.
+    fn ground_deadline_base(&self) -> Option<f64> {
         if !matches!(self.mode, Mode::Guided | Mode::Auto)
             || self.rt.ground_loss_action == GroundLossAction::Continue
             || self.ground_lost
         {
-            return;
+            return None;
         }
-        let heard = self
-            .last_ground_hb
-            .unwrap_or(f64::NEG_INFINITY)
-            .max(self.ground_clock_start);
+        Some(
+            self.last_ground_hb
+                .unwrap_or(f64::NEG_INFINITY)
+                .max(self.ground_clock_start),
+        )
+    }
+
+    fn check_ground(&mut self, now: f64) {
+        let Some(heard) = self.ground_deadline_base() else {
+            return;
+        };
         if now - heard > self.rt.ground_timeout_s {
             let m = self.mode;
             self.stats.ground_failsafes += 1;

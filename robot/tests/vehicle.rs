@@ -1,0 +1,509 @@
+//! The vehicle core in virtual time, coupled to the virtual board through the MAVLink codec:
+//! goals, missions, commands, failsafes, traps, garbage on the line, and the same wheel commands
+//! as the navigator fed the same readings directly.
+
+use mavlink::dialects::common::*;
+use models::config::{Config, PlannerKind};
+use models::navigator::{NavInputs, Navigator};
+use models::odometry::Odometry;
+use models::plant::world::World;
+use models::plant::Plant;
+use robot::board::VirtualBoard;
+use robot::codec::Decoder;
+use robot::frames::enu_to_ned;
+use robot::loopback::Loopback;
+use robot::params::RuntimeParams;
+use robot::vehicle::{Mode, Vehicle};
+
+fn plant_config(cfg: &Config) -> models::plant::PlantConfig {
+    let mut p = models::plant::PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p
+}
+
+fn setup(world: &str, cfg: Config) -> (Loopback, World) {
+    let w = World::builtin(world, 1).expect("world");
+    let rt = RuntimeParams {
+        start: [w.start.x, w.start.y, w.start.theta],
+        ..RuntimeParams::default()
+    };
+    let plant = Plant::in_world(plant_config(&cfg), &w).expect("plant");
+    let v = Vehicle::new(cfg, rt, 0.0).expect("vehicle");
+    let b = VirtualBoard::new(plant, 50.0, 0.0);
+    (Loopback::new(v, b, 0.0), w)
+}
+
+fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p1,
+        param2: p2,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+fn target(x: f64, y: f64) -> MavMessage {
+    let (n, e) = enu_to_ned(x, y);
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: n as f32,
+        y: e as f32,
+        z: 0.0,
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(3576),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+fn texts(lb: &Loopback) -> Vec<String> {
+    lb.ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn acks(lb: &Loopback) -> Vec<(MavCmd, MavResult)> {
+    lb.ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn has_text(lb: &Loopback, s: &str) -> bool {
+    texts(lb).iter().any(|t| t.contains(s))
+}
+
+/// Board up, then GUIDED, armed, goal sent; a ground heartbeat every second while running.
+fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&target(goal.0, goal.1));
+}
+
+fn run_with_heartbeats(lb: &mut Loopback, until: f64, stop: impl Fn(&Loopback) -> bool) {
+    while lb.now < until && !stop(lb) {
+        let t = (lb.now + 1.0).min(until);
+        lb.run_until(t, &stop);
+        lb.send_ground(&heartbeat());
+    }
+}
+
+#[test]
+fn guided_goal_in_the_paper_world_is_reached() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    assert_eq!(
+        acks(&lb),
+        vec![
+            (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+            (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED)
+        ]
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    let g = lb.vehicle.goal().expect("a goal");
+    assert!((g.0 - w.goal.0).abs() < 1e-5 && (g.1 - w.goal.1).abs() < 1e-5);
+    run_with_heartbeats(&mut lb, 120.0, |lb| has_text(lb, "goal reached"));
+    assert!(has_text(&lb, "goal reached"), "texts: {:?}", texts(&lb));
+    let p = lb.board.plant().true_pose();
+    let d = p.distance_to(w.goal.0, w.goal.1);
+    assert!(d < 0.5, "true pose {p:?} is {d} m from the goal");
+    assert!(!lb.board.plant().collided());
+    // Telemetry went out at its rates.
+    let count = |f: fn(&MavMessage) -> bool| lb.ground_rx.iter().filter(|(_, m)| f(m)).count();
+    let secs = lb.now.floor() as usize;
+    assert!(count(|m| matches!(m, MavMessage::HEARTBEAT(_))) >= secs);
+    assert!(count(|m| matches!(m, MavMessage::SYS_STATUS(_))) >= secs);
+    assert!(count(|m| matches!(m, MavMessage::MISSION_CURRENT(_))) >= secs);
+    assert!(count(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_))) >= 3 * secs);
+    assert!(count(|m| matches!(m, MavMessage::ATTITUDE(_))) >= 3 * secs);
+    assert!(count(|m| matches!(m, MavMessage::NAV_CONTROLLER_OUTPUT(_))) >= 3 * secs);
+    // Stopped at the goal, the last LOCAL_POSITION_NED is the believed pose in NED.
+    lb.run_until(lb.now + 1.0, |_| false);
+    let Some(MavMessage::LOCAL_POSITION_NED(lp)) = lb
+        .ground_rx
+        .iter()
+        .rev()
+        .map(|(_, m)| m)
+        .find(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_)))
+    else {
+        panic!("no LOCAL_POSITION_NED");
+    };
+    let b = lb.vehicle.pose();
+    assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
+    // No wheel command left the control range.
+    assert!(lb.commands.iter().all(|c| c.1.abs() <= 1.0 && c.2.abs() <= 1.0));
+}
+
+#[test]
+fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&target(w.goal.0, w.goal.1));
+    assert!(has_text(&lb, "not in GUIDED"));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    lb.send_ground(&target(w.goal.0, w.goal.1));
+    lb.send_ground(&heartbeat());
+    lb.run_until(3.0, |_| false);
+    // Not armed: every command is zero and the robot has not moved.
+    assert!(lb.commands.iter().all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(lb.board.plant().true_pose().distance_to(w.start.x, w.start.y) < 1e-9);
+}
+
+#[test]
+fn every_command_long_is_answered() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&command(MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 99.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 242.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_MISSION_START, 0.0, 0.0));
+    assert_eq!(
+        acks(&lb),
+        vec![
+            (MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_UNSUPPORTED),
+            (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_DENIED),
+            (MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_ACCEPTED),
+            (MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_DENIED),
+        ]
+    );
+    assert!(lb
+        .ground_rx
+        .iter()
+        .any(|(_, m)| matches!(m, MavMessage::HOME_POSITION(_))));
+    // A command id outside the common dialect still gets its COMMAND_ACK (UNSUPPORTED).
+    lb.vehicle
+        .handle_ground_undecoded(lb.now, 255, 190, 76, &[0; 28].iter().chain(&[0x39, 0xa4, 1, 1]).copied().collect::<Vec<u8>>());
+    let raw = lb.vehicle.poll_transmit().expect("an ack");
+    match raw.body {
+        robot::vehicle::Body::Raw { msg_id, payload } => {
+            assert_eq!(msg_id, 77);
+            assert_eq!(&payload[..3], &[0x39, 0xa4, 3]);
+        }
+        other => panic!("not a raw ack: {other:?}"),
+    }
+}
+
+fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
+    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: points.len() as u16,
+        target_system: 1,
+        target_component: 1,
+    }));
+    let mut served = 0;
+    for _ in 0..(points.len() * 3) {
+        let req = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+            MavMessage::MISSION_REQUEST_INT(r) => Some(r.clone()),
+            _ => None,
+        });
+        let Some(r) = req else { break };
+        if r.seq as usize >= points.len() || served > r.seq as usize {
+            break;
+        }
+        assert_eq!((r.target_system, r.target_component), (255, 190));
+        let (x, y) = points[r.seq as usize];
+        let (n, e) = enu_to_ned(x, y);
+        lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: 0.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            x: (n * 1e4).round() as i32,
+            y: (e * 1e4).round() as i32,
+            z: 0.0,
+            seq: r.seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            current: 0,
+            autocontinue: 1,
+        }));
+        served = r.seq as usize + 1;
+    }
+}
+
+#[test]
+fn a_mission_of_three_waypoints_reaches_each() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let s = w.start;
+    let pts = [(s.x + 1.0, s.y), (s.x + 1.0, s.y + 1.0), (s.x + 2.0, s.y + 1.0)];
+    upload(&mut lb, &pts);
+    assert!(lb.ground_rx.iter().any(|(_, m)| matches!(m,
+        MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
+            && a.target_system == 255 && a.target_component == 190)));
+    assert_eq!(lb.vehicle.mission().len(), 3);
+    assert!((lb.vehicle.mission()[1].1 - pts[1].1).abs() < 1e-3);
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
+    let reached: Vec<u16> = lb
+        .ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reached, vec![0, 1, 2]);
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(pts[2].0, pts[2].1) < 0.5, "{p:?}");
+    // The mission downloads back as it was sent.
+    lb.send_ground(&MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }));
+    assert!(matches!(lb.ground_rx.last(), Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 3));
+}
+
+#[test]
+fn mission_upload_retries_then_gives_up() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 2,
+        target_system: 1,
+        target_component: 1,
+    }));
+    lb.run_until(20.0, |_| false);
+    let requests: Vec<(f64, u16)> = lb
+        .ground_rx
+        .iter()
+        .filter_map(|(t, m)| match m {
+            MavMessage::MISSION_REQUEST_INT(r) => Some((*t, r.seq)),
+            _ => None,
+        })
+        .collect();
+    let rt = RuntimeParams::default();
+    assert_eq!(requests.len(), rt.mission_retries as usize);
+    assert!(requests.iter().all(|r| r.1 == 0));
+    for pair in requests.windows(2) {
+        assert!((pair[1].0 - pair[0].0 - rt.mission_item_timeout_s).abs() < 0.05);
+    }
+    assert!(lb.ground_rx.iter().any(|(_, m)| matches!(m,
+        MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_OPERATION_CANCELLED)));
+    assert!(has_text(&lb, "mission upload timed out"));
+    assert!(lb.vehicle.mission().is_empty());
+}
+
+#[test]
+fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 4.0, |_| false);
+    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    let lost = lb.now;
+    lb.board.go_silent(lost + 2.0);
+    run_with_heartbeats(&mut lb, lost + 2.0, |_| false);
+    let after: Vec<_> = lb.commands.iter().filter(|c| c.0 >= lost + 0.5 + 1e-3).collect();
+    assert!(!after.is_empty());
+    assert!(after.iter().filter(|c| c.0 < lost + 2.0).all(|c| c.1 == 0.0 && c.2 == 0.0));
+    // Zero commands keep coming at the control rate while the board is silent.
+    let zeros = after.iter().filter(|c| c.0 < lost + 2.0).count();
+    assert!(zeros >= 60, "{zeros} zero commands in 1.5 s");
+    assert!(has_text(&lb, "failsafe: board silent"));
+    assert!(!lb.vehicle.board_ok() || lb.now >= lost + 2.0);
+    run_with_heartbeats(&mut lb, lost + 4.0, |_| false);
+    assert!(lb.vehicle.board_ok());
+    assert!(has_text(&lb, "board readings back"));
+    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert_eq!(lb.vehicle.stats().board_failsafes, 1);
+}
+
+#[test]
+fn ground_silence_holds_and_the_heartbeat_resumes() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 2.0, |_| false);
+    let last_hb = lb.now;
+    lb.run_until(last_hb + 4.9, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided, "{:?} at {}", texts(&lb), lb.now);
+    lb.run_until(last_hb + 5.2, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(has_text(&lb, "ground link lost"));
+    lb.run_until(last_hb + 6.0, |_| false);
+    assert!(lb.commands.iter().rev().take(20).all(|c| c.1 == 0.0 && c.2 == 0.0));
+    lb.send_ground(&heartbeat());
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert!(has_text(&lb, "GUIDED resumed"));
+    run_with_heartbeats(&mut lb, last_hb + 8.0, |_| false);
+    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+}
+
+#[test]
+fn ground_silence_with_continue_carries_on() {
+    let w = World::builtin("paper", 1).expect("world");
+    let cfg = Config::default();
+    let rt = RuntimeParams {
+        start: [w.start.x, w.start.y, w.start.theta],
+        ground_loss_action: robot::params::GroundLossAction::Continue,
+        ..RuntimeParams::default()
+    };
+    let plant = Plant::in_world(plant_config(&cfg), &w).expect("plant");
+    let v = Vehicle::new(cfg, rt, 0.0).expect("vehicle");
+    let mut lb = Loopback::new(v, VirtualBoard::new(plant, 50.0, 0.0), 0.0);
+    guided_to(&mut lb, w.goal);
+    lb.run_until(8.0, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+}
+
+#[test]
+fn a_trap_holds_with_a_statustext_and_no_item_reached() {
+    let cfg = Config {
+        planner: PlannerKind::Paper,
+        ..Config::default()
+    };
+    let (mut lb, w) = setup("u-trap", cfg);
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    upload(&mut lb, &[w.goal]);
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    run_with_heartbeats(&mut lb, 200.0, |lb| has_text(lb, "trapped"));
+    assert!(has_text(&lb, "trapped"), "{:?}", texts(&lb));
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(!lb
+        .ground_rx
+        .iter()
+        .any(|(_, m)| matches!(m, MavMessage::MISSION_ITEM_REACHED(_))));
+    lb.run_until(lb.now + 1.0, |_| false);
+    assert!(lb.commands.iter().rev().take(20).all(|c| c.1 == 0.0 && c.2 == 0.0));
+}
+
+#[test]
+fn garbage_on_the_board_line_is_survived_and_counted() {
+    let (mut lb, w) = setup("paper", Config::default());
+    let mut rng = models::rng::Rng::new(7);
+    let mut n = 0u64;
+    lb.fault = Some(Box::new(move |_t, bytes: Vec<u8>| {
+        n += 1;
+        let mut out = Vec::new();
+        // Random bytes, a corrupted copy and a truncated copy of the cycle, then the cycle.
+        for _ in 0..(rng.next_u64() % 64) {
+            out.push((rng.next_u64() & 0xff) as u8);
+        }
+        if n % 3 == 0 && bytes.len() > 40 {
+            let mut bad = bytes[..40].to_vec();
+            bad[20] ^= 0xa5;
+            out.extend(bad);
+            out.extend(&bytes[..17]);
+        }
+        if n % 50 == 0 {
+            // A burst: a second's worth of line at 115200 baud.
+            for _ in 0..11_520 {
+                out.push((rng.next_u64() & 0xff) as u8);
+            }
+        }
+        out.extend(bytes);
+        out
+    }));
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 120.0, |lb| has_text(lb, "goal reached"));
+    assert!(has_text(&lb, "goal reached"));
+    let st = lb.board_decoder().stats();
+    assert!(st.bad_frames > 100 && st.bytes_skipped > 100_000, "{st:?}");
+    // No valid frame was lost: every board frame sent arrived.
+    assert_eq!(st.frames as usize, lb.board_stream.len());
+}
+
+#[test]
+fn a_replayed_board_stream_gives_the_navigators_wheel_commands() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    lb.send_ground(&target(w.goal.0, w.goal.1));
+    run_with_heartbeats(&mut lb, 10.0, |_| false);
+    // The navigator fed the recorded readings directly, stepped at each WHEEL_DISTANCE.
+    let cfg = Config::default();
+    let mut nav = Navigator::new(cfg.clone()).expect("navigator");
+    let mut odo = Odometry::new(w.start, cfg.robot.wheel_base);
+    let mut ranges = vec![f64::NAN; cfg.sonar.mounts.len()];
+    let mut dec = Decoder::new();
+    let mut last: Option<f64> = None;
+    let mut expected = Vec::new();
+    for (t, bytes) in &lb.board_stream {
+        dec.push(bytes);
+        while let Some(f) = dec.next_frame() {
+            match f.message().expect("decodes") {
+                MavMessage::DISTANCE_SENSOR(d) => {
+                    ranges[d.id as usize] = if d.current_distance > d.max_distance {
+                        cfg.sonar.max_range
+                    } else {
+                        d.current_distance as f64 / 100.0
+                    }
+                }
+                MavMessage::WHEEL_DISTANCE(wd) => {
+                    odo.update(wd.distance[0], wd.distance[1]);
+                    let dt = last.map_or(0.02, |l| (t - l).clamp(1e-3, 0.1));
+                    last = Some(*t);
+                    let out = nav.step(
+                        &NavInputs {
+                            pose: odo.pose(),
+                            goal: Some(w.goal),
+                            ranges: &ranges,
+                        },
+                        dt,
+                    );
+                    let m = cfg.robot.max_wheel_speed;
+                    expected.push((
+                        *t,
+                        (out.left / m).clamp(-1.0, 1.0) as f32,
+                        (out.right / m).clamp(-1.0, 1.0) as f32,
+                    ));
+                }
+                _ => {}
+            }
+        }
+    }
+    // The runtime's commands at the same instants (the zero commands of idle ticks aside).
+    let got: Vec<_> = lb
+        .commands
+        .iter()
+        .filter(|c| expected.iter().any(|e| e.0 == c.0))
+        .copied()
+        .collect();
+    assert!(expected.len() > 400);
+    assert_eq!(got, expected);
+    assert!(expected.iter().any(|e| e.1 != 0.0));
+}
