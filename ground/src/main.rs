@@ -1,8 +1,609 @@
-//! `ground`: the ground station (sends goals, shows telemetry) — it comes with the MAVLink link.
+//! `ground`: the ground station: sends goals and missions to the robot and shows its telemetry,
+//! over the same framing, signing and links as the robot (robot's library).
+//!
+//! Exit status: 0 done (goal reached, mission complete, command accepted), 2 bad usage or
+//! input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot refused,
+//! 6 the timeout passed.
 
+#![allow(deprecated)] // MISSION_REQUEST (float) still comes from older peers.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use mavlink::dialects::common::*;
+use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
+use robot::conn::{Conn, Link};
+use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
+use robot::vehicle::{Mode, ROBOT_COMPONENT, SYSTEM_ID};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::{Duration, Instant, SystemTime};
+
+#[derive(Parser, Debug)]
+#[command(name = "ground", version, about = "agvnav ground station")]
+struct Cli {
+    /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
+    #[arg(long, default_value = "udpin:0.0.0.0:14550")]
+    link: String,
+    /// MAVLink 2 signing key file (64 hex digits, or a passphrase).
+    #[arg(long)]
+    signing_key: Option<PathBuf>,
+    /// Seconds to wait for the robot's first heartbeat.
+    #[arg(long, default_value_t = 10.0)]
+    connect_timeout: f64,
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Switch to GUIDED, arm and drive to X Y (world frame, metres).
+    Goto {
+        /// Goal x (east), m.
+        x: f64,
+        /// Goal y (north), m.
+        y: f64,
+        /// Exit once the robot accepted the goal.
+        #[arg(long)]
+        no_wait: bool,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 300.0)]
+        timeout: f64,
+    },
+    /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
+    Mission {
+        /// The waypoint file.
+        file: PathBuf,
+        /// Exit once the mission is uploaded and started.
+        #[arg(long)]
+        no_wait: bool,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 600.0)]
+        timeout: f64,
+    },
+    /// Print telemetry as it arrives.
+    Watch {
+        /// One JSON object a line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Switch to HOLD.
+    Stop,
+}
+
+struct Failure(u8, String);
+
+fn fail<T>(code: u8, msg: impl Into<String>) -> std::result::Result<T, Failure> {
+    Err(Failure(code, msg.into()))
+}
+
+struct Station {
+    link: Link,
+    enc: Encoder,
+    dec: Decoder,
+    verifier: Option<Verifier>,
+    buf: Vec<u8>,
+    next_hb: Instant,
+    robot: Option<(u8, u8)>,
+    mode: Option<u32>,
+    refused: u64,
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+impl Station {
+    async fn send(&mut self, msg: &MavMessage) {
+        let bytes = self.enc.encode(msg, signing_timestamp(unix_now()));
+        let _ = self.link.send(&bytes).await;
+    }
+
+    async fn heartbeat_if_due(&mut self) {
+        if Instant::now() >= self.next_hb {
+            self.next_hb = Instant::now() + Duration::from_secs(1);
+            self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_GCS,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }))
+            .await;
+        }
+    }
+
+    /// The next message from the robot, or `None` at `deadline`; keeps the heartbeat going.
+    async fn next(&mut self, deadline: Instant) -> Option<MavMessage> {
+        loop {
+            while let Some(f) = self.dec.next_frame() {
+                if let Some(v) = &mut self.verifier {
+                    if v.check(&f).is_err() {
+                        self.refused += 1;
+                        continue;
+                    }
+                }
+                if f.sys() != SYSTEM_ID || f.comp() != ROBOT_COMPONENT {
+                    continue;
+                }
+                if let Ok(m) = f.message() {
+                    if let MavMessage::HEARTBEAT(h) = &m {
+                        self.robot = Some((f.sys(), f.comp()));
+                        self.mode = Some(h.custom_mode);
+                    }
+                    return Some(m);
+                }
+            }
+            self.heartbeat_if_due().await;
+            let wake = deadline.min(self.next_hb);
+            if Instant::now() >= deadline {
+                return None;
+            }
+            tokio::select! {
+                r = self.link.recv(&mut self.buf) => {
+                    if let Ok(n) = r {
+                        let chunk = self.buf[..n].to_vec();
+                        self.dec.push(&chunk);
+                    }
+                }
+                _ = tokio::time::sleep_until(wake.into()) => {}
+            }
+        }
+    }
+
+    async fn connect(&mut self, timeout: f64, what: &str) -> std::result::Result<(), Failure> {
+        let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+        while self.robot.is_none() {
+            if self.next(deadline).await.is_none() {
+                let extra = if self.refused > 0 {
+                    format!(
+                        " ({} frames failed the signature check: is the key right?)",
+                        self.refused
+                    )
+                } else {
+                    String::new()
+                };
+                return fail(
+                    4,
+                    format!("no heartbeat from the robot on {what} within {timeout} s{extra}"),
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends a COMMAND_LONG until its COMMAND_ACK comes (3 tries, 1 s each).
+    async fn command(&mut self, cmd: MavCmd, p1: f32, p2: f32) -> std::result::Result<(), Failure> {
+        for _ in 0..3 {
+            self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                param1: p1,
+                param2: p2,
+                param3: 0.0,
+                param4: 0.0,
+                param5: 0.0,
+                param6: 0.0,
+                param7: 0.0,
+                command: cmd,
+                target_system: SYSTEM_ID,
+                target_component: ROBOT_COMPONENT,
+                confirmation: 0,
+            }))
+            .await;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while let Some(m) = self.next(deadline).await {
+                if let MavMessage::COMMAND_ACK(a) = m {
+                    if a.command == cmd {
+                        if a.result == MavResult::MAV_RESULT_ACCEPTED {
+                            return Ok(());
+                        }
+                        return fail(5, format!("the robot refused {cmd:?}: {:?}", a.result));
+                    }
+                }
+            }
+        }
+        fail(4, format!("the robot did not answer {cmd:?} (3 tries)"))
+    }
+
+    async fn set_mode(&mut self, m: Mode) -> std::result::Result<(), Failure> {
+        self.command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, m.custom_mode() as f32)
+            .await
+    }
+}
+
+fn text_of(m: &MavMessage) -> Option<String> {
+    match m {
+        MavMessage::STATUSTEXT(t) => Some(
+            t.text
+                .to_str()
+                .unwrap_or("")
+                .trim_end_matches('\0')
+                .to_string(),
+        ),
+        _ => None,
+    }
+}
+
+/// Follows the robot until `done` says so; reports progress on stderr once a second.
+async fn follow(
+    st: &mut Station,
+    timeout: f64,
+    goal: Option<(f64, f64)>,
+    mut done: impl FnMut(&MavMessage) -> bool,
+) -> std::result::Result<(), Failure> {
+    let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+    let mut last_print = Instant::now();
+    let mut last_heard = Instant::now();
+    let mut pos = None;
+    loop {
+        let soon = (Instant::now() + Duration::from_secs(1)).min(deadline);
+        let Some(m) = st.next(soon).await else {
+            if Instant::now() >= deadline {
+                return fail(6, format!("timeout: {timeout} s passed"));
+            }
+            if last_heard.elapsed() > Duration::from_secs(5) {
+                eprintln!(
+                    "no word from the robot for {:.0} s",
+                    last_heard.elapsed().as_secs_f64()
+                );
+            }
+            continue;
+        };
+        last_heard = Instant::now();
+        if let MavMessage::LOCAL_POSITION_NED(p) = &m {
+            pos = Some(ned_to_enu(p.x as f64, p.y as f64));
+        }
+        if let Some(t) = text_of(&m) {
+            eprintln!("robot: {t}");
+            if t.starts_with("trapped") {
+                return fail(3, t);
+            }
+        }
+        if done(&m) {
+            return Ok(());
+        }
+        if last_print.elapsed() >= Duration::from_secs(1) {
+            last_print = Instant::now();
+            let mode = st
+                .mode
+                .and_then(Mode::from_custom)
+                .map_or("?", |m| m.name());
+            match (pos, goal) {
+                (Some((x, y)), Some((gx, gy))) => eprintln!(
+                    "at {x:.2} {y:.2}, {:.2} m to go, {mode}",
+                    (gx - x).hypot(gy - y)
+                ),
+                (Some((x, y)), None) => eprintln!("at {x:.2} {y:.2}, {mode}"),
+                _ => {}
+            }
+        }
+    }
+}
+
+fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
+    let mut items = Vec::new();
+    let mut lines = text.lines().enumerate().peekable();
+    let wpl = lines
+        .peek()
+        .is_some_and(|(_, l)| l.trim().starts_with("QGC WPL"));
+    if wpl {
+        lines.next();
+    }
+    for (i, line) in lines {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let num = |k: usize| -> Result<f64> {
+            f.get(k)
+                .and_then(|s| s.parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+                .with_context(|| format!("line {}: field {} is not a number: {l:?}", i + 1, k + 1))
+        };
+        let seq = items.len() as u16;
+        let (frame, x, y) = if wpl {
+            if f.len() < 12 {
+                bail!("line {}: a QGC WPL line has 12 fields: {l:?}", i + 1);
+            }
+            if num(3)? as u32 != 16 {
+                bail!("line {}: only NAV_WAYPOINT (16) items are supported", i + 1);
+            }
+            match num(2)? as u32 {
+                1 => (
+                    MavFrame::MAV_FRAME_LOCAL_NED,
+                    (num(8)? * 1e4).round() as i32,
+                    (num(9)? * 1e4).round() as i32,
+                ),
+                0 | 3 => (
+                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                    (num(8)? * 1e7).round() as i32,
+                    (num(9)? * 1e7).round() as i32,
+                ),
+                other => bail!(
+                    "line {}: frame {other} is not supported (1 local NED, 0 or 3 global)",
+                    i + 1
+                ),
+            }
+        } else {
+            if f.len() != 2 {
+                bail!(
+                    "line {}: expected `x y` (metres, world frame): {l:?}",
+                    i + 1
+                );
+            }
+            let (n, e) = enu_to_ned(num(0)?, num(1)?);
+            (
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                (n * 1e4).round() as i32,
+                (e * 1e4).round() as i32,
+            )
+        };
+        items.push(MISSION_ITEM_INT_DATA {
+            param1: 0.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            x,
+            y,
+            z: 0.0,
+            seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: SYSTEM_ID,
+            target_component: ROBOT_COMPONENT,
+            frame,
+            current: (seq == 0) as u8,
+            autocontinue: 1,
+        });
+    }
+    if items.is_empty() {
+        bail!("the mission file has no waypoints");
+    }
+    Ok(items)
+}
+
+async fn upload(
+    st: &mut Station,
+    items: &[MISSION_ITEM_INT_DATA],
+) -> std::result::Result<(), Failure> {
+    for attempt in 0..3 {
+        if attempt > 0 {
+            eprintln!("no answer to the mission upload; trying again");
+        }
+        st.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: SYSTEM_ID,
+            target_component: ROBOT_COMPONENT,
+        }))
+        .await;
+        let mut deadline = Instant::now() + Duration::from_secs(3);
+        while let Some(m) = st.next(deadline).await {
+            let seq = match &m {
+                MavMessage::MISSION_REQUEST_INT(r) => r.seq,
+                MavMessage::MISSION_REQUEST(r) => r.seq,
+                MavMessage::MISSION_ACK(a) => {
+                    if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED {
+                        eprintln!("mission of {} waypoints uploaded", items.len());
+                        return Ok(());
+                    }
+                    return fail(5, format!("the robot refused the mission: {:?}", a.mavtype));
+                }
+                _ => continue,
+            };
+            let Some(item) = items.get(seq as usize) else {
+                return fail(
+                    5,
+                    format!("the robot asked for item {seq} of {}", items.len()),
+                );
+            };
+            st.send(&MavMessage::MISSION_ITEM_INT(item.clone())).await;
+            deadline = Instant::now() + Duration::from_secs(3);
+        }
+    }
+    fail(4, "the robot did not answer the mission upload (3 tries)")
+}
+
+async fn run(cli: Cli) -> std::result::Result<(), Failure> {
+    let conn: Conn = cli.link.parse().or_else(|e: String| fail(2, e))?;
+    let link = Link::open(&conn)
+        .await
+        .or_else(|e| fail(2, format!("cannot open {}: {e}", cli.link)))?;
+    let mut enc = Encoder::new(255, 190);
+    let mut verifier = None;
+    if let Some(p) = &cli.signing_key {
+        let key = robot_key(p).or_else(|e| fail(2, format!("{e:#}")))?;
+        enc = enc.with_signing(key.clone(), 0);
+        verifier = Some(Verifier::new(key, signing_timestamp(unix_now())));
+    }
+    let mut st = Station {
+        link,
+        enc,
+        dec: Decoder::new(),
+        verifier,
+        buf: vec![0u8; 65536],
+        next_hb: Instant::now(),
+        robot: None,
+        mode: None,
+        refused: 0,
+    };
+    st.connect(cli.connect_timeout, &cli.link).await?;
+    match cli.command {
+        Cmd::Goto {
+            x,
+            y,
+            no_wait,
+            timeout,
+        } => {
+            if !(x.is_finite() && y.is_finite()) {
+                return fail(2, "the goal must be finite");
+            }
+            st.set_mode(Mode::Guided).await?;
+            st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
+                .await?;
+            let (n, e) = enu_to_ned(x, y);
+            let target =
+                MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+                    time_boot_ms: 0,
+                    x: n as f32,
+                    y: e as f32,
+                    z: 0.0,
+                    vx: 0.0,
+                    vy: 0.0,
+                    vz: 0.0,
+                    afx: 0.0,
+                    afy: 0.0,
+                    afz: 0.0,
+                    yaw: 0.0,
+                    yaw_rate: 0.0,
+                    type_mask: PositionTargetTypemask::from_bits_truncate(3576),
+                    target_system: SYSTEM_ID,
+                    target_component: ROBOT_COMPONENT,
+                    coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                });
+            let mut accepted = false;
+            for _ in 0..3 {
+                st.send(&target).await;
+                let deadline = Instant::now() + Duration::from_secs(1);
+                while let Some(m) = st.next(deadline).await {
+                    if matches!(m, MavMessage::POSITION_TARGET_LOCAL_NED(_)) {
+                        accepted = true;
+                        break;
+                    }
+                }
+                if accepted {
+                    break;
+                }
+            }
+            if !accepted {
+                return fail(4, "the robot did not confirm the goal (3 tries)");
+            }
+            eprintln!("goal {x} {y} accepted");
+            if no_wait {
+                return Ok(());
+            }
+            follow(&mut st, timeout, Some((x, y)), |m| {
+                text_of(m).is_some_and(|t| t.starts_with("goal reached"))
+            })
+            .await?;
+            println!("reached {x} {y}");
+            Ok(())
+        }
+        Cmd::Mission {
+            file,
+            no_wait,
+            timeout,
+        } => {
+            let text = std::fs::read_to_string(&file)
+                .or_else(|e| fail(2, format!("cannot read {}: {e}", file.display())))?;
+            let items =
+                parse_mission(&text).or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
+            upload(&mut st, &items).await?;
+            st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
+                .await?;
+            st.set_mode(Mode::Auto).await?;
+            if no_wait {
+                return Ok(());
+            }
+            let last = items.len() as u16 - 1;
+            follow(&mut st, timeout, None, |m| {
+                if let MavMessage::MISSION_ITEM_REACHED(r) = m {
+                    eprintln!("reached waypoint {}", r.seq);
+                    return r.seq == last;
+                }
+                false
+            })
+            .await?;
+            println!("mission complete");
+            Ok(())
+        }
+        Cmd::Stop => {
+            st.set_mode(Mode::Hold).await?;
+            println!("holding");
+            Ok(())
+        }
+        Cmd::Watch { json } => loop {
+            let deadline = Instant::now() + Duration::from_secs(3600);
+            if let Some(m) = st.next(deadline).await {
+                print_telemetry(&m, json);
+            }
+        },
+    }
+}
+
+fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
+    let text = std::fs::read_to_string(p)
+        .with_context(|| format!("cannot read signing key file {}", p.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if std::fs::metadata(p).is_ok_and(|m| m.permissions().mode() & 0o077 != 0) {
+            eprintln!(
+                "warning: signing key file {} is readable by others (chmod 600 it)",
+                p.display()
+            );
+        }
+    }
+    robot::codec::SigningKey::from_text(&text)
+        .with_context(|| format!("signing key file {} is empty", p.display()))
+}
+
+fn print_telemetry(m: &MavMessage, json: bool) {
+    use serde_json::json;
+    let v = match m {
+        MavMessage::HEARTBEAT(h) => json!({
+            "type": "HEARTBEAT",
+            "mode": Mode::from_custom(h.custom_mode).map_or("?", |m| m.name()),
+            "armed": h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+        }),
+        MavMessage::LOCAL_POSITION_NED(p) => {
+            let (x, y) = ned_to_enu(p.x as f64, p.y as f64);
+            let (vx, vy) = ned_to_enu(p.vx as f64, p.vy as f64);
+            json!({"type": "LOCAL_POSITION_NED", "x": x, "y": y, "vx": vx, "vy": vy})
+        }
+        MavMessage::ATTITUDE(a) => json!({"type": "ATTITUDE", "theta": yaw_to_theta(a.yaw as f64)}),
+        MavMessage::NAV_CONTROLLER_OUTPUT(n) => json!({
+            "type": "NAV_CONTROLLER_OUTPUT", "wp_dist": n.wp_dist,
+            "nav_bearing": n.nav_bearing, "target_bearing": n.target_bearing,
+        }),
+        MavMessage::STATUSTEXT(_) => json!({"type": "STATUSTEXT", "text": text_of(m)}),
+        MavMessage::MISSION_CURRENT(c) => json!({"type": "MISSION_CURRENT", "seq": c.seq}),
+        MavMessage::MISSION_ITEM_REACHED(r) => {
+            json!({"type": "MISSION_ITEM_REACHED", "seq": r.seq})
+        }
+        MavMessage::SYS_STATUS(s) => json!({
+            "type": "SYS_STATUS", "errors_comm": s.errors_comm,
+            "board_failsafes": s.errors_count1, "ground_failsafes": s.errors_count2,
+        }),
+        other => json!({"type": other.message_name()}),
+    };
+    if json {
+        println!("{v}");
+    } else {
+        println!("{}", v.to_string().replace(['{', '}', '"'], ""));
+    }
+}
+
+use mavlink::Message;
 
 fn main() -> ExitCode {
-    eprintln!("ground: the ground station comes with the MAVLink runtime and has no commands yet");
-    ExitCode::from(2)
+    let cli = Cli::parse();
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match rt.block_on(run(cli)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure(code, msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(code)
+        }
+    }
 }

@@ -135,8 +135,7 @@ impl VirtualBoard {
 
     fn cycle(&mut self, t: f64, silent: bool) {
         let (l, r) = self.commanded(t);
-        if self.command.is_some() && (l, r) == (0.0, 0.0) && self.plant.wheel_speeds().left != 0.0
-        {
+        if self.command.is_some() && (l, r) == (0.0, 0.0) && self.plant.wheel_speeds().left != 0.0 {
             self.watchdog_stops += 1;
         }
         // The plant refuses only non-finite commands, which `handle_message` never stores.

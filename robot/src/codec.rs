@@ -399,8 +399,8 @@ mod tests {
         assert_eq!(
             bytes,
             [
-                0xfd, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00, 0x0f, 0x00, 0x00,
-                0x00, 0x0a, 0x00, 0x01, 0x04, 0x03, 0xb9, 0x5a
+                0xfd, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00, 0x0f, 0x00, 0x00, 0x00,
+                0x0a, 0x00, 0x01, 0x04, 0x03, 0xb9, 0x5a
             ]
         );
     }
@@ -415,7 +415,11 @@ mod tests {
         for split in 0..=stream.len() {
             let (a, b) = stream.split_at(split);
             let (msgs, stats) = decode_all(&[a, b]);
-            assert_eq!(msgs, vec![heartbeat(), wheel(1.5), heartbeat()], "split {split}");
+            assert_eq!(
+                msgs,
+                vec![heartbeat(), wheel(1.5), heartbeat()],
+                "split {split}"
+            );
             assert_eq!(stats.bad_frames, 0);
         }
         // Byte by byte.

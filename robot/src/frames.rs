@@ -83,16 +83,19 @@ mod tests {
     #[test]
     fn headings_match_the_compass() {
         let cases = [
-            (0.0, FRAC_PI_2),         // facing east: yaw 90°
-            (FRAC_PI_2, 0.0),         // facing north: yaw 0
-            (PI, -FRAC_PI_2),         // facing west: yaw −90°
-            (-FRAC_PI_2, PI),         // facing south: yaw 180°
-            (3.0 * FRAC_PI_2, PI),    // the same, unwrapped
+            (0.0, FRAC_PI_2),      // facing east: yaw 90°
+            (FRAC_PI_2, 0.0),      // facing north: yaw 0
+            (PI, -FRAC_PI_2),      // facing west: yaw −90°
+            (-FRAC_PI_2, PI),      // facing south: yaw 180°
+            (3.0 * FRAC_PI_2, PI), // the same, unwrapped
             (FRAC_PI_2 / 2.0, FRAC_PI_2 / 2.0),
         ];
         for (theta, yaw) in cases {
             let got = theta_to_yaw(theta);
-            assert!((wrap(got - yaw)).abs() < 1e-12, "θ {theta}: yaw {got}, want {yaw}");
+            assert!(
+                (wrap(got - yaw)).abs() < 1e-12,
+                "θ {theta}: yaw {got}, want {yaw}"
+            );
             assert!((-PI..=PI).contains(&got));
             let back = yaw_to_theta(got);
             assert!(wrap(back - theta).abs() < 1e-12);

@@ -5,7 +5,10 @@
 
 pub mod board;
 pub mod codec;
+pub mod conn;
 pub mod frames;
 pub mod loopback;
 pub mod params;
+pub mod pty;
+pub mod runtime;
 pub mod vehicle;

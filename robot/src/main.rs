@@ -1,6 +1,7 @@
 //! `robot`: plan on a known map, simulate the AGV in a world, print the configuration.
 
 mod maps;
+mod mav;
 mod plan;
 mod plot;
 mod sim;
@@ -29,6 +30,10 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Run the robot in a simulated world until it reaches the goal, is trapped or collides.
     Sim(sim::SimArgs),
+    /// Drive the AGV: the navigator on the serial board, goals and telemetry over the ground link.
+    Run(mav::RunArgs),
+    /// The virtual motor-and-sonar board (the plant behind MAVLink) on a pseudo-terminal.
+    Board(mav::BoardArgs),
     /// Print the effective configuration as TOML (the defaults when no file is given).
     Config {
         /// Configuration file (TOML).
@@ -44,6 +49,14 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
     };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read configuration file {}", path.display()))?;
+    let has_runtime = toml::from_str::<toml::Table>(&text).is_ok_and(|t| t.contains_key("runtime"));
+    if has_runtime {
+        // The [runtime] table belongs to the robot runtime; the navigator takes the rest.
+        return robot::params::parse_config(&text)
+            .map(|(c, _)| c)
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("in configuration file {}", path.display()));
+    }
     Config::from_toml(&text).with_context(|| format!("in configuration file {}", path.display()))
 }
 
@@ -52,6 +65,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Plan(args) => plan::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Run(args) => mav::run(&args),
+        Command::Board(args) => mav::board(&args),
         Command::Config { config } => load_config(config.as_deref()).map(|c| {
             print!("{}", c.to_toml());
             ExitCode::SUCCESS

@@ -86,7 +86,12 @@ impl RuntimeParams {
         if self.mission_retries == 0 {
             return Err("runtime.mission_retries must be at least 1".into());
         }
-        if self.start.iter().chain(&self.origin).any(|v| !v.is_finite()) {
+        if self
+            .start
+            .iter()
+            .chain(&self.origin)
+            .any(|v| !v.is_finite())
+        {
             return Err("runtime.start and runtime.origin must be finite".into());
         }
         if self.origin[0].abs() > 89.0 || self.origin[1].abs() > 180.0 {

@@ -60,6 +60,13 @@ pub struct SimArgs {
     /// Write a CSV log of every control step here.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Run the robot runtime against the virtual board through the MAVLink codec, in real
+    /// time, with this ground link (udpout:127.0.0.1:14550, ...): goals come from the ground.
+    #[arg(long)]
+    ground: Option<String>,
+    /// Signing key file for the ground link (with --ground).
+    #[arg(long)]
+    signing_key: Option<PathBuf>,
 }
 
 /// The plant that matches a navigator configuration: same geometry, same sonar ring.
@@ -107,6 +114,24 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             bail!("--goal takes X,Y (got {g:?})");
         }
         world.goal = (v[0], v[1]);
+    }
+    if let Some(ground) = &args.ground {
+        let (_, rt) = crate::mav::load_all(args.config.as_deref())?;
+        let rt = robot::params::RuntimeParams {
+            control_rate_hz: args.rate,
+            ..rt
+        };
+        return crate::mav::sim_ground(crate::mav::SimGround {
+            world: &world,
+            cfg,
+            rt,
+            ground: ground.clone(),
+            key: args.signing_key.clone(),
+            noise: args.noise,
+            seed: args.seed,
+            duration: args.time_limit,
+            json: args.json,
+        });
     }
     let plant = plant_for(&cfg, args.noise, args.seed);
     let params = SimParams {

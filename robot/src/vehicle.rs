@@ -294,7 +294,10 @@ impl Vehicle {
     /// When `handle_timeout` should next be called.
     pub fn poll_timeout(&self) -> f64 {
         let period = 1.0 / self.rt.control_rate_hz;
-        let mut t = self.next_heartbeat.min(self.next_telemetry).min(self.next_slow);
+        let mut t = self
+            .next_heartbeat
+            .min(self.next_telemetry)
+            .min(self.next_slow);
         // The failsafe checks and the zero commands run at the control rate.
         // While steps run, the next check is when one would be overdue; otherwise the zero
         // commands go out at the control rate.
@@ -402,7 +405,10 @@ impl Vehicle {
         let ok = self.readings_fresh(now);
         if ok && !self.board_ok {
             self.board_ok = true;
-            self.say(MavSeverity::MAV_SEVERITY_NOTICE, "board readings back: wheels resume");
+            self.say(
+                MavSeverity::MAV_SEVERITY_NOTICE,
+                "board readings back: wheels resume",
+            );
         } else if !ok && self.board_ok {
             self.board_ok = false;
             self.stats.board_failsafes += 1;
@@ -547,8 +553,10 @@ impl Vehicle {
         self.check_board(now);
         let period = 1.0 / self.rt.control_rate_hz;
         // Without control steps (board silent, or not yet heard) the wheels get zero commands.
-        let stepping =
-            self.board_ok && self.last_step.is_some_and(|s| now - s < 1.5 * period - 1e-9);
+        let stepping = self.board_ok
+            && self
+                .last_step
+                .is_some_and(|s| now - s < 1.5 * period - 1e-9);
         if !stepping && self.last_cmd.is_none_or(|c| now - c >= period - 1e-9) {
             self.command_wheels(now, 0.0, 0.0);
         }
@@ -756,12 +764,7 @@ impl Vehicle {
                 x: n as f32,
                 y: e as f32,
                 z: 0.0,
-                q: [
-                    (yaw / 2.0).cos() as f32,
-                    0.0,
-                    0.0,
-                    (yaw / 2.0).sin() as f32,
-                ],
+                q: [(yaw / 2.0).cos() as f32, 0.0, 0.0, (yaw / 2.0).sin() as f32],
                 approach_x: 0.0,
                 approach_y: 0.0,
                 approach_z: 0.0,
@@ -813,7 +816,9 @@ impl Vehicle {
                     MavFrame::MAV_FRAME_LOCAL_NED => {
                         Some(ned_to_enu(i.x as f64 / 1e4, i.y as f64 / 1e4))
                     }
-                    f if is_global(f) => Some(self.origin.to_world(i.x as f64 / 1e7, i.y as f64 / 1e7)),
+                    f if is_global(f) => {
+                        Some(self.origin.to_world(i.x as f64 / 1e7, i.y as f64 / 1e7))
+                    }
                     _ => None,
                 };
                 self.mission_item(now, sys, comp, i.seq, i.command, xy);
@@ -859,7 +864,14 @@ impl Vehicle {
 
     /// Takes a ground frame that the dialect could not decode: a COMMAND_LONG with a command id
     /// outside the common enum is still answered (UNSUPPORTED).
-    pub fn handle_ground_undecoded(&mut self, _now: f64, sys: u8, comp: u8, msg_id: u32, payload: &[u8]) {
+    pub fn handle_ground_undecoded(
+        &mut self,
+        _now: f64,
+        sys: u8,
+        comp: u8,
+        msg_id: u32,
+        payload: &[u8],
+    ) {
         if msg_id != COMMAND_LONG_ID {
             return;
         }
@@ -871,7 +883,16 @@ impl Vehicle {
         }
         // COMMAND_ACK: command u16, result u8, then the extension fields target system and
         // component (progress and result_param2 stay zero).
-        let mut ack = vec![p[28], p[29], MavResult::MAV_RESULT_UNSUPPORTED as u8, 0, 0, 0, 0, 0];
+        let mut ack = vec![
+            p[28],
+            p[29],
+            MavResult::MAV_RESULT_UNSUPPORTED as u8,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ];
         ack.extend_from_slice(&[sys, comp]);
         self.outbox.push_back(Transmit {
             dest: Dest::Ground,
@@ -999,7 +1020,10 @@ impl Vehicle {
             return;
         }
         if self.mode != Mode::Guided {
-            self.say(MavSeverity::MAV_SEVERITY_WARNING, "target ignored: not in GUIDED");
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: not in GUIDED",
+            );
             return;
         }
         let (x, y) = ned_to_enu(t.x as f64, t.y as f64);
@@ -1119,7 +1143,9 @@ impl Vehicle {
             self.mission_ack(from, r);
             self.say(
                 MavSeverity::MAV_SEVERITY_WARNING,
-                &format!("mission item {seq} refused: only NAV_WAYPOINT in LOCAL_NED or global frames"),
+                &format!(
+                    "mission item {seq} refused: only NAV_WAYPOINT in LOCAL_NED or global frames"
+                ),
             );
             return;
         }

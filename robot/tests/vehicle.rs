@@ -134,7 +134,10 @@ fn guided_goal_in_the_paper_world_is_reached() {
         acks(&lb),
         vec![
             (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
-            (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_ACCEPTED)
+            (
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                MavResult::MAV_RESULT_ACCEPTED
+            )
         ]
     );
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
@@ -169,7 +172,10 @@ fn guided_goal_in_the_paper_world_is_reached() {
     let b = lb.vehicle.pose();
     assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
     // No wheel command left the control range.
-    assert!(lb.commands.iter().all(|c| c.1.abs() <= 1.0 && c.2.abs() <= 1.0));
+    assert!(lb
+        .commands
+        .iter()
+        .all(|c| c.1.abs() <= 1.0 && c.2.abs() <= 1.0));
 }
 
 #[test]
@@ -184,7 +190,13 @@ fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
     lb.run_until(3.0, |_| false);
     // Not armed: every command is zero and the robot has not moved.
     assert!(lb.commands.iter().all(|c| c.1 == 0.0 && c.2 == 0.0));
-    assert!(lb.board.plant().true_pose().distance_to(w.start.x, w.start.y) < 1e-9);
+    assert!(
+        lb.board
+            .plant()
+            .true_pose()
+            .distance_to(w.start.x, w.start.y)
+            < 1e-9
+    );
 }
 
 #[test]
@@ -198,9 +210,15 @@ fn every_command_long_is_answered() {
     assert_eq!(
         acks(&lb),
         vec![
-            (MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_UNSUPPORTED),
+            (
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                MavResult::MAV_RESULT_UNSUPPORTED
+            ),
             (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_DENIED),
-            (MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_ACCEPTED),
+            (
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavResult::MAV_RESULT_ACCEPTED
+            ),
             (MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_DENIED),
         ]
     );
@@ -209,8 +227,17 @@ fn every_command_long_is_answered() {
         .iter()
         .any(|(_, m)| matches!(m, MavMessage::HOME_POSITION(_))));
     // A command id outside the common dialect still gets its COMMAND_ACK (UNSUPPORTED).
-    lb.vehicle
-        .handle_ground_undecoded(lb.now, 255, 190, 76, &[0; 28].iter().chain(&[0x39, 0xa4, 1, 1]).copied().collect::<Vec<u8>>());
+    lb.vehicle.handle_ground_undecoded(
+        lb.now,
+        255,
+        190,
+        76,
+        &[0; 28]
+            .iter()
+            .chain(&[0x39, 0xa4, 1, 1])
+            .copied()
+            .collect::<Vec<u8>>(),
+    );
     let raw = lb.vehicle.poll_transmit().expect("an ack");
     match raw.body {
         robot::vehicle::Body::Raw { msg_id, payload } => {
@@ -266,7 +293,11 @@ fn a_mission_of_three_waypoints_reaches_each() {
     lb.run_until(0.2, |_| false);
     lb.send_ground(&heartbeat());
     let s = w.start;
-    let pts = [(s.x + 1.0, s.y), (s.x + 1.0, s.y + 1.0), (s.x + 2.0, s.y + 1.0)];
+    let pts = [
+        (s.x + 1.0, s.y),
+        (s.x + 1.0, s.y + 1.0),
+        (s.x + 2.0, s.y + 1.0),
+    ];
     upload(&mut lb, &pts);
     assert!(lb.ground_rx.iter().any(|(_, m)| matches!(m,
         MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
@@ -289,10 +320,12 @@ fn a_mission_of_three_waypoints_reaches_each() {
     let p = lb.board.plant().true_pose();
     assert!(p.distance_to(pts[2].0, pts[2].1) < 0.5, "{p:?}");
     // The mission downloads back as it was sent.
-    lb.send_ground(&MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-        target_system: 1,
-        target_component: 1,
-    }));
+    lb.send_ground(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        },
+    ));
     assert!(matches!(lb.ground_rx.last(), Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 3));
 }
 
@@ -331,13 +364,25 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
     run_with_heartbeats(&mut lb, 4.0, |_| false);
-    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(10)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0));
     let lost = lb.now;
     lb.board.go_silent(lost + 2.0);
     run_with_heartbeats(&mut lb, lost + 2.0, |_| false);
-    let after: Vec<_> = lb.commands.iter().filter(|c| c.0 >= lost + 0.5 + 1e-3).collect();
+    let after: Vec<_> = lb
+        .commands
+        .iter()
+        .filter(|c| c.0 >= lost + 0.5 + 1e-3)
+        .collect();
     assert!(!after.is_empty());
-    assert!(after.iter().filter(|c| c.0 < lost + 2.0).all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(after
+        .iter()
+        .filter(|c| c.0 < lost + 2.0)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0));
     // Zero commands keep coming at the control rate while the board is silent.
     let zeros = after.iter().filter(|c| c.0 < lost + 2.0).count();
     assert!(zeros >= 60, "{zeros} zero commands in 1.5 s");
@@ -346,7 +391,12 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     run_with_heartbeats(&mut lb, lost + 4.0, |_| false);
     assert!(lb.vehicle.board_ok());
     assert!(has_text(&lb, "board readings back"));
-    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(10)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0));
     assert_eq!(lb.vehicle.stats().board_failsafes, 1);
 }
 
@@ -357,17 +407,33 @@ fn ground_silence_holds_and_the_heartbeat_resumes() {
     run_with_heartbeats(&mut lb, 2.0, |_| false);
     let last_hb = lb.now;
     lb.run_until(last_hb + 4.9, |_| false);
-    assert_eq!(lb.vehicle.mode(), Mode::Guided, "{:?} at {}", texts(&lb), lb.now);
+    assert_eq!(
+        lb.vehicle.mode(),
+        Mode::Guided,
+        "{:?} at {}",
+        texts(&lb),
+        lb.now
+    );
     lb.run_until(last_hb + 5.2, |_| false);
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
     assert!(has_text(&lb, "ground link lost"));
     lb.run_until(last_hb + 6.0, |_| false);
-    assert!(lb.commands.iter().rev().take(20).all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(20)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0));
     lb.send_ground(&heartbeat());
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
     assert!(has_text(&lb, "GUIDED resumed"));
     run_with_heartbeats(&mut lb, last_hb + 8.0, |_| false);
-    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(10)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0));
 }
 
 #[test]
@@ -385,7 +451,12 @@ fn ground_silence_with_continue_carries_on() {
     guided_to(&mut lb, w.goal);
     lb.run_until(8.0, |_| false);
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
-    assert!(lb.commands.iter().rev().take(10).any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(10)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0));
 }
 
 #[test]
@@ -408,7 +479,12 @@ fn a_trap_holds_with_a_statustext_and_no_item_reached() {
         .iter()
         .any(|(_, m)| matches!(m, MavMessage::MISSION_ITEM_REACHED(_))));
     lb.run_until(lb.now + 1.0, |_| false);
-    assert!(lb.commands.iter().rev().take(20).all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(20)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0));
 }
 
 #[test]

@@ -1,0 +1,245 @@
+//! `robot run` (the AGV on its serial board and ground link) and `robot board` (the virtual
+//! board on a pseudo-terminal), and the `--ground` mode of `robot sim`.
+
+use anyhow::{bail, Context, Result};
+use robot::board::VirtualBoard;
+use robot::codec::SigningKey;
+use robot::conn::Conn;
+use robot::params::RuntimeParams;
+use robot::runtime::{run_board, BoardSource, RunOptions};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `robot run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The board's serial port: serial:PATH:BAUD.
+    #[arg(long)]
+    board: String,
+    /// The ground link: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR or serial:PATH:BAUD.
+    #[arg(long, default_value = "udpout:127.0.0.1:14550")]
+    ground: String,
+    /// Configuration file (TOML, with an optional [runtime] table).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// MAVLink 2 signing key file for the ground link (64 hex digits, or a passphrase).
+    #[arg(long)]
+    signing_key: Option<PathBuf>,
+    /// Log every frame both ways to this .tlog file.
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until interrupted).
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+/// Arguments of `robot board`.
+#[derive(clap::Args, Debug)]
+pub struct BoardArgs {
+    /// Expose the board on a new pseudo-terminal and print its path.
+    #[arg(long)]
+    pty: bool,
+    /// A built-in world or a world file.
+    #[arg(long, default_value = "paper")]
+    world: String,
+    /// Seed of the world and the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulate sensor noise.
+    #[arg(long)]
+    noise: bool,
+    /// Configuration file (robot geometry and sonar layout).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Board cycle rate, Hz.
+    #[arg(long, default_value_t = 50.0)]
+    rate: f64,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+/// Reads a key file; warns when others may read it.
+pub fn load_key(path: &Path) -> Result<SigningKey> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read signing key file {}", path.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(m) = std::fs::metadata(path) {
+            if m.permissions().mode() & 0o077 != 0 {
+                eprintln!(
+                    "warning: signing key file {} is readable by others (chmod 600 it)",
+                    path.display()
+                );
+            }
+        }
+    }
+    SigningKey::from_text(&text)
+        .with_context(|| format!("signing key file {} is empty", path.display()))
+}
+
+/// The configuration and runtime settings from a file, or the defaults.
+pub fn load_all(path: Option<&Path>) -> Result<(models::config::Config, RuntimeParams)> {
+    match path {
+        None => Ok((models::config::Config::default(), RuntimeParams::default())),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read configuration file {}", p.display()))?;
+            robot::params::parse_config(&text)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("in configuration file {}", p.display()))
+        }
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+/// Runs `robot run`.
+pub fn run(args: &RunArgs) -> Result<ExitCode> {
+    let (cfg, rt) = load_all(args.config.as_deref())?;
+    let board: Conn = args.board.parse().map_err(anyhow::Error::msg)?;
+    if !matches!(board, Conn::Serial(..)) {
+        bail!("--board takes serial:PATH:BAUD (got {:?})", args.board);
+    }
+    let ground: Conn = args.ground.parse().map_err(anyhow::Error::msg)?;
+    let key = args.signing_key.as_deref().map(load_key).transpose()?;
+    let s = runtime()?.block_on(robot::runtime::run(RunOptions {
+        cfg,
+        rt,
+        board: BoardSource::Conn(board),
+        ground,
+        key,
+        tlog: args.tlog.clone(),
+        duration: args.duration,
+    }))?;
+    eprintln!(
+        "robot: {} control steps, {} bad frames, {} refused ground frames, board reopened {} times",
+        s.steps, s.bad_frames, s.refused, s.reopens
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn make_board(
+    world: &models::plant::world::World,
+    cfg: &models::config::Config,
+    noise: bool,
+    seed: u64,
+    rate: f64,
+) -> Result<VirtualBoard> {
+    let pc = crate::sim::plant_for(cfg, noise, seed);
+    let plant = models::plant::Plant::in_world(pc, world).context("plant")?;
+    Ok(VirtualBoard::new(plant, rate, 0.0))
+}
+
+/// Runs `robot board`.
+pub fn board(args: &BoardArgs) -> Result<ExitCode> {
+    if !args.pty {
+        bail!("robot board needs --pty (the board is exposed on a pseudo-terminal)");
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        bail!("--rate must be positive");
+    }
+    let (cfg, _) = load_all(args.config.as_deref())?;
+    let world = crate::maps::load_world(&args.world, args.seed, 0.2)?;
+    let b = make_board(&world, &cfg, args.noise, args.seed, args.rate)?;
+    let rt = runtime()?;
+    let end = rt.block_on(async {
+        let pty = robot::pty::PtyMaster::open().context("cannot open a pseudo-terminal")?;
+        println!("{}", pty.path());
+        use std::io::Write;
+        std::io::stdout().flush().ok();
+        run_board(b, pty, args.duration).await
+    })?;
+    let p = end.plant().true_pose();
+    eprintln!(
+        "board: {} cycles, true pose {:.3} {:.3} {:.3}, collided {}",
+        end.cycles(),
+        p.x,
+        p.y,
+        p.theta,
+        end.plant().collided()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `robot sim --ground CONN`: the runtime and the virtual board in one process, joined by an
+/// in-memory byte stream through the MAVLink codec, in real time; goals come from the ground.
+pub struct SimGround<'a> {
+    /// The world.
+    pub world: &'a models::plant::world::World,
+    /// Navigator configuration.
+    pub cfg: models::config::Config,
+    /// Runtime settings.
+    pub rt: RuntimeParams,
+    /// Ground link.
+    pub ground: String,
+    /// Signing key file.
+    pub key: Option<PathBuf>,
+    /// Noise and seed of the plant.
+    pub noise: bool,
+    /// Seed.
+    pub seed: u64,
+    /// Stop after this many seconds.
+    pub duration: Option<f64>,
+    /// Print JSON instead of a summary.
+    pub json: bool,
+}
+
+/// Runs `robot sim --ground`.
+pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
+    let ground: Conn = s.ground.parse().map_err(anyhow::Error::msg)?;
+    let key = s.key.as_deref().map(load_key).transpose()?;
+    let mut rt = s.rt;
+    rt.start = [s.world.start.x, s.world.start.y, s.world.start.theta];
+    let board = make_board(s.world, &s.cfg, s.noise, s.seed, rt.control_rate_hz)?;
+    let (a, b) = tokio::io::duplex(1 << 16);
+    let runtime = runtime()?;
+    let (summary, board) = runtime.block_on(async {
+        let board_task = tokio::spawn(async move { run_board(board, b, None).await });
+        let r = robot::runtime::run(RunOptions {
+            cfg: s.cfg,
+            rt,
+            board: BoardSource::Stream(Box::new(a)),
+            ground,
+            key,
+            tlog: None,
+            duration: s.duration,
+        })
+        .await;
+        // Dropping the robot's end closes the stream and ends the board.
+        let board = board_task.await.context("board task")??;
+        Ok::<_, anyhow::Error>((r?, board))
+    })?;
+    let p = board.plant().true_pose();
+    let (gx, gy) = s.world.goal;
+    if s.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "world": s.world.name,
+                "true_x": p.x, "true_y": p.y, "true_theta": p.theta,
+                "collided": board.plant().collided(),
+                "steps": summary.steps,
+                "bad_frames": summary.bad_frames,
+                "refused_frames": summary.refused,
+                "world_goal_distance_m": p.distance_to(gx, gy),
+            })
+        );
+    } else {
+        println!(
+            "world {}: stopped after {} control steps at ({:.2}, {:.2}), collided {}",
+            s.world.name,
+            summary.steps,
+            p.x,
+            p.y,
+            board.plant().collided()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,339 @@
+//! The thin tokio driver: moves bytes between the board, the ground link and the sans-I/O
+//! vehicle core, with one closed event enum and one `select!`. It reads both links all the
+//! time (each chunk is decoded and handed to the core at once, so the core never acts on stale
+//! buffered data), reopens a board port that went away, checks ground signatures, and logs
+//! every frame both ways to a .tlog when asked.
+
+use crate::board::VirtualBoard;
+use crate::codec::{signing_timestamp, Decoder, Encoder, Frame, SigningKey, Verifier};
+use crate::conn::{Conn, Link};
+use crate::params::RuntimeParams;
+use crate::vehicle::{Body, Dest, Vehicle, BOARD_COMPONENT, ROBOT_COMPONENT, SYSTEM_ID};
+use anyhow::{Context, Result};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant, SystemTime};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+
+/// A byte stream to the board.
+pub trait BoardIo: AsyncRead + AsyncWrite + Unpin + Send {}
+impl<T: AsyncRead + AsyncWrite + Unpin + Send> BoardIo for T {}
+
+/// Where the board is.
+pub enum BoardSource {
+    /// A serial port (`serial:PATH:BAUD`), reopened when it goes away.
+    Conn(Conn),
+    /// An in-process stream (the virtual board).
+    Stream(Box<dyn BoardIo>),
+}
+
+/// What `robot run` needs.
+pub struct RunOptions {
+    /// Navigator configuration.
+    pub cfg: models::config::Config,
+    /// Runtime settings.
+    pub rt: RuntimeParams,
+    /// The board.
+    pub board: BoardSource,
+    /// The ground link.
+    pub ground: Conn,
+    /// Signing key for the ground link.
+    pub key: Option<SigningKey>,
+    /// Write a .tlog here.
+    pub tlog: Option<PathBuf>,
+    /// Stop after this many seconds (for tests and simulations).
+    pub duration: Option<f64>,
+}
+
+/// Counters at the end of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Frames with bad checksums or unknown ids, both links.
+    pub bad_frames: u64,
+    /// Ground frames refused by the signature check.
+    pub refused: u64,
+    /// Times the board port was reopened.
+    pub reopens: u64,
+    /// Control steps.
+    pub steps: u64,
+}
+
+enum Event {
+    Board(std::io::Result<usize>),
+    Ground(std::io::Result<usize>),
+    Timeout,
+    Reopen,
+    Stop,
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+struct Tlog(Option<std::io::BufWriter<std::fs::File>>);
+
+impl Tlog {
+    fn frame(&mut self, bytes: &[u8]) {
+        if let Some(w) = &mut self.0 {
+            let us = (unix_now() * 1e6) as u64;
+            if w.write_all(&us.to_be_bytes())
+                .and_then(|_| w.write_all(bytes))
+                .is_err()
+            {
+                eprintln!("robot: cannot write the tlog any more; logging stops");
+                self.0 = None;
+            }
+        }
+    }
+    fn flush(&mut self) {
+        if let Some(w) = &mut self.0 {
+            let _ = w.flush();
+        }
+    }
+}
+
+async fn open_board(conn: &Conn) -> Option<Box<dyn BoardIo>> {
+    match Link::open(conn).await {
+        Ok(Link::Serial(p)) => Some(Box::new(p)),
+        Ok(_) => None,
+        Err(_) => None,
+    }
+}
+
+async fn read_board(
+    board: &mut Option<Box<dyn BoardIo>>,
+    buf: &mut [u8],
+) -> std::io::Result<usize> {
+    match board {
+        Some(b) => b.read(buf).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Runs the robot until Ctrl-C or `duration`.
+pub async fn run(opts: RunOptions) -> Result<RunSummary> {
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    let mut vehicle = Vehicle::new(opts.cfg, opts.rt, 0.0).map_err(anyhow::Error::msg)?;
+    let board_conn = match &opts.board {
+        BoardSource::Conn(c) => {
+            if !matches!(c, Conn::Serial(..)) {
+                anyhow::bail!("--board must be a serial connection (serial:PATH:BAUD)");
+            }
+            Some(c.clone())
+        }
+        BoardSource::Stream(_) => None,
+    };
+    let mut board: Option<Box<dyn BoardIo>> = match opts.board {
+        BoardSource::Stream(s) => Some(s),
+        BoardSource::Conn(c) => {
+            let b = open_board(&c).await;
+            if b.is_none() {
+                eprintln!("robot: board port not open yet; retrying every 0.5 s");
+            }
+            b
+        }
+    };
+    let mut ground = Link::open(&opts.ground)
+        .await
+        .with_context(|| format!("cannot open the ground link {:?}", opts.ground))?;
+    let ground_is_stream = matches!(ground, Link::TcpOut(_) | Link::Serial(_));
+    let mut tlog = Tlog(match &opts.tlog {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None => None,
+    });
+    let mut board_enc = Encoder::new(SYSTEM_ID, ROBOT_COMPONENT);
+    let mut ground_enc = Encoder::new(SYSTEM_ID, ROBOT_COMPONENT);
+    let mut verifier = None;
+    if let Some(k) = opts.key {
+        ground_enc = ground_enc.with_signing(k.clone(), 0);
+        verifier = Some(Verifier::new(k, signing_timestamp(unix_now())));
+    }
+    let mut board_dec = Decoder::new();
+    let mut ground_dec = Decoder::new();
+    let mut summary = RunSummary::default();
+    let mut bbuf = vec![0u8; 4096];
+    let mut gbuf = vec![0u8; 65536];
+    let mut reopen = tokio::time::interval(Duration::from_millis(500));
+    let end = opts
+        .duration
+        .map(|d| t0 + Duration::from_secs_f64(d.max(0.0)));
+    let ctrl_c = tokio::signal::ctrl_c();
+    tokio::pin!(ctrl_c);
+    loop {
+        let wake = t0 + Duration::from_secs_f64(vehicle.poll_timeout().max(now() + 2e-4));
+        let wake = end.map_or(wake, |e| wake.min(e));
+        let event = tokio::select! {
+            r = read_board(&mut board, &mut bbuf) => Event::Board(r),
+            r = ground.recv(&mut gbuf) => Event::Ground(r),
+            _ = tokio::time::sleep_until(wake.into()) => Event::Timeout,
+            _ = reopen.tick(), if board.is_none() && board_conn.is_some() => Event::Reopen,
+            _ = &mut ctrl_c => Event::Stop,
+        };
+        let t = now();
+        match event {
+            Event::Stop => break,
+            Event::Board(Ok(n)) if n > 0 => {
+                board_dec.push(&bbuf[..n]);
+                while let Some(f) = board_dec.next_frame() {
+                    tlog.frame(f.bytes());
+                    if let Ok(m) = f.message() {
+                        vehicle.handle_board(t, f.sys(), f.comp(), &m);
+                    }
+                }
+            }
+            Event::Board(_) => {
+                // End of stream or an error: the port went away.
+                board = None;
+                if board_conn.is_none() {
+                    eprintln!("robot: the board stream closed");
+                } else {
+                    eprintln!("robot: board port lost; reopening");
+                }
+            }
+            Event::Reopen => {
+                if let Some(c) = &board_conn {
+                    if let Some(b) = open_board(c).await {
+                        board = Some(b);
+                        summary.reopens += 1;
+                        board_dec = Decoder::new();
+                        eprintln!("robot: board port open");
+                    }
+                }
+            }
+            Event::Ground(Ok(0)) if ground_is_stream => {
+                anyhow::bail!("the ground link closed");
+            }
+            Event::Ground(Ok(n)) => {
+                ground_dec.push(&gbuf[..n]);
+                while let Some(f) = ground_dec.next_frame() {
+                    tlog.frame(f.bytes());
+                    if !accept(&mut verifier, &f) {
+                        summary.refused += 1;
+                        vehicle.add_link_errors(1);
+                        continue;
+                    }
+                    match f.message() {
+                        Ok(m) => vehicle.handle_ground(t, f.sys(), f.comp(), &m),
+                        Err(_) => vehicle.handle_ground_undecoded(
+                            t,
+                            f.sys(),
+                            f.comp(),
+                            f.msg_id(),
+                            f.payload(),
+                        ),
+                    }
+                }
+            }
+            Event::Ground(Err(e)) => {
+                // UDP reports a peer's closed port as an error on the next receive; carry on.
+                if ground_is_stream {
+                    return Err(e).context("ground link");
+                }
+            }
+            Event::Timeout => {
+                if end.is_some_and(|e| Instant::now() >= e) {
+                    break;
+                }
+                vehicle.handle_timeout(t);
+                tlog.flush();
+            }
+        }
+        let bad = board_dec.stats().bad_frames + ground_dec.stats().bad_frames;
+        if bad > summary.bad_frames {
+            vehicle.add_link_errors(bad - summary.bad_frames);
+            summary.bad_frames = bad;
+        }
+        // Send what the core handed out, wheel commands first in line as they came.
+        let ts = signing_timestamp(unix_now());
+        while let Some(tx) = vehicle.poll_transmit() {
+            let enc = match tx.dest {
+                Dest::Board => &mut board_enc,
+                Dest::Ground => &mut ground_enc,
+            };
+            let bytes = match &tx.body {
+                Body::Msg(m) => enc.encode(m, ts),
+                Body::Raw { msg_id, payload } => enc.encode_raw(*msg_id, payload, ts),
+            };
+            tlog.frame(&bytes);
+            match tx.dest {
+                Dest::Board => {
+                    if let Some(b) = &mut board {
+                        if b.write_all(&bytes).await.is_err() {
+                            board = None;
+                            eprintln!("robot: board port lost; reopening");
+                        }
+                    }
+                }
+                Dest::Ground => {
+                    // A ground link that cannot take a frame loses it; the next one follows.
+                    let _ = ground.send(&bytes).await;
+                }
+            }
+        }
+    }
+    tlog.flush();
+    summary.steps = vehicle.stats().steps;
+    Ok(summary)
+}
+
+fn accept(verifier: &mut Option<Verifier>, f: &Frame) -> bool {
+    match verifier {
+        Some(v) => v.check(f).is_ok(),
+        None => true,
+    }
+}
+
+/// Runs the virtual board on a byte stream in real time until the stream fails or `duration`
+/// passes.
+pub async fn run_board<S: AsyncRead + AsyncWrite + Unpin>(
+    mut board: VirtualBoard,
+    mut io: S,
+    duration: Option<f64>,
+) -> Result<VirtualBoard> {
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    let mut enc = Encoder::new(SYSTEM_ID, BOARD_COMPONENT);
+    let mut dec = Decoder::new();
+    let mut buf = vec![0u8; 4096];
+    let end = duration.map(|d| t0 + Duration::from_secs_f64(d.max(0.0)));
+    loop {
+        let wake = t0 + Duration::from_secs_f64(board.poll_timeout().max(now()));
+        let wake = end.map_or(wake, |e| wake.min(e));
+        tokio::select! {
+            r = io.read(&mut buf) => {
+                let n = r.context("board line")?;
+                if n == 0 {
+                    break;
+                }
+                dec.push(&buf[..n]);
+                let t = now();
+                while let Some(f) = dec.next_frame() {
+                    if let Ok(m) = f.message() {
+                        board.handle_message(t, &m);
+                    }
+                }
+            }
+            _ = tokio::time::sleep_until(wake.into()) => {
+                if end.is_some_and(|e| Instant::now() >= e) {
+                    break;
+                }
+                board.handle_timeout(now());
+            }
+        }
+        let mut out = Vec::new();
+        while let Some(m) = board.poll_transmit() {
+            out.extend(enc.encode(&m, 0));
+        }
+        if !out.is_empty() {
+            // Nobody reading the line: the bytes are lost, as on a real serial line.
+            let _ = tokio::time::timeout(Duration::from_millis(50), io.write_all(&out)).await;
+        }
+    }
+    Ok(board)
+}
