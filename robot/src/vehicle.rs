@@ -87,6 +87,8 @@ pub enum Dest {
 }
 
 /// What a message to send holds.
+// Messages are the common case and are sent at once; boxing them would cost an allocation each.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Body {
     /// A common-dialect message.

@@ -499,13 +499,13 @@ fn garbage_on_the_board_line_is_survived_and_counted() {
         for _ in 0..(rng.next_u64() % 64) {
             out.push((rng.next_u64() & 0xff) as u8);
         }
-        if n % 3 == 0 && bytes.len() > 40 {
+        if n.is_multiple_of(3) && bytes.len() > 40 {
             let mut bad = bytes[..40].to_vec();
             bad[20] ^= 0xa5;
             out.extend(bad);
             out.extend(&bytes[..17]);
         }
-        if n % 50 == 0 {
+        if n.is_multiple_of(50) {
             // A burst: a second's worth of line at 115200 baud.
             for _ in 0..11_520 {
                 out.push((rng.next_u64() & 0xff) as u8);
