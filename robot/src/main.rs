@@ -22,6 +22,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 }
 
 mod maps;
+mod mav;
 mod plan;
 mod plot;
 mod sim;
@@ -50,6 +51,10 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Run the robot in a simulated world until it reaches the goal, is trapped or collides.
     Sim(sim::SimArgs),
+    /// Drive the AGV: the navigator on the serial board, goals and telemetry over the ground link.
+    Run(mav::RunArgs),
+    /// The virtual motor-and-sonar board (the plant behind MAVLink) on a pseudo-terminal.
+    Board(mav::BoardArgs),
     /// Print the effective configuration as TOML (the defaults when no file is given).
     Config {
         /// Configuration file (TOML).
@@ -65,6 +70,14 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
     };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read configuration file {}", path.display()))?;
+    let has_runtime = toml::from_str::<toml::Table>(&text).is_ok_and(|t| t.contains_key("runtime"));
+    if has_runtime {
+        // The [runtime] table belongs to the robot runtime; the navigator takes the rest.
+        return robot::params::parse_config(&text)
+            .map(|(c, _)| c)
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("in configuration file {}", path.display()));
+    }
     Config::from_toml(&text).with_context(|| format!("in configuration file {}", path.display()))
 }
 
@@ -73,6 +86,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Plan(args) => plan::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Run(args) => mav::run(&args),
+        Command::Board(args) => mav::board(&args),
         Command::Config { config } => load_config(config.as_deref()).map(|c| {
             outln!("{}", c.to_toml().trim_end());
             ExitCode::SUCCESS
