@@ -2,9 +2,10 @@
 //!
 //! V = VA + VB is sampled at `n_samples` points evenly spread over the half circle of radius
 //! `lookahead` in front of the robot (angles −90° … +90° from its axis), by bilinear interpolation
-//! between the four cell centres around each point. A point whose four cells are not all inside
-//! the window with a finite potential is not a candidate (the arc never steers through an
-//! obstacle's inflation). φ is the angle of the smallest sample.
+//! between the four cell centres around each point. Beside impassable cells the interpolation runs
+//! over the passable corners only (so a passage one cell wide is seen from the arc); a point with
+//! no passable corner, or outside the window, is not a candidate. φ is the angle of the smallest
+//! sample.
 //!
 //! **Ties.** On an 8-connected grid many paths have the same cost, so the minimum is often a band
 //! of equal values. Samples within `tie_tolerance` (relative) of the minimum all count as minimal,
@@ -65,8 +66,8 @@ impl HeadingParams {
     }
 }
 
-/// Bilinear interpolation of a potential laid over `rect` at world point (x, y); `None` when
-/// any of the four surrounding cell centres is outside the rectangle or has infinite potential.
+/// Bilinear interpolation of a potential laid over `rect` at world point (x, y), over the
+/// corners with a finite potential; `None` outside the rectangle or when no corner is finite.
 pub fn bilinear(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f64> {
     let u = x / s - 0.5 - rect.ix0 as f64;
     let w = y / s - 0.5 - rect.iy0 as f64;
@@ -84,10 +85,27 @@ pub fn bilinear(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f6
     }
     let at = |c: usize, r: usize| v[r * rect.width + c];
     let (v00, v10, v01, v11) = (at(i, j), at(i1, j), at(i, j1), at(i1, j1));
-    if !(v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite()) {
-        return None;
+    if v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite() {
+        return Some(
+            (v00 * (1.0 - fx) + v10 * fx) * (1.0 - fy) + (v01 * (1.0 - fx) + v11 * fx) * fy,
+        );
     }
-    Some((v00 * (1.0 - fx) + v10 * fx) * (1.0 - fy) + (v01 * (1.0 - fx) + v11 * fx) * fy)
+    // Beside an impassable cell: interpolate over the passable corners only, so that a
+    // passage one cell wide is still seen from the arc.
+    let corners = [
+        (v00, (1.0 - fx) * (1.0 - fy)),
+        (v10, fx * (1.0 - fy)),
+        (v01, (1.0 - fx) * fy),
+        (v11, fx * fy),
+    ];
+    let (mut sum, mut weight) = (0.0, 0.0);
+    for (val, w) in corners {
+        if val.is_finite() && w > 0.0 {
+            sum += val * w;
+            weight += w;
+        }
+    }
+    (weight > 0.0).then(|| sum / weight)
 }
 
 /// φ, the angle from the robot's axis to the direction of minimum potential (rule in the module
@@ -198,8 +216,17 @@ mod tests {
         let got = bilinear(&v, &r, S, 3.25 * S, 4.75 * S).unwrap();
         assert!((got - (2.75 * 2.0 + 4.25)).abs() < 1e-12);
         assert_eq!(bilinear(&v, &r, S, -0.1, 0.5), None);
+        // An impassable corner drops out: the others are weighted as before, renormalised.
         let mut w = v.clone();
         w[4 * 13 + 3] = f64::INFINITY;
+        let got = bilinear(&w, &r, S, 3.25 * S, 4.75 * S).unwrap();
+        // Corners (column, row): (2, 4) = 8, (2, 5) = 9 and (3, 5) = 11 stay; (3, 4) is blocked.
+        let (a, b, c) = ((8.0, 0.25 * 0.75), (9.0, 0.25 * 0.25), (11.0, 0.75 * 0.25));
+        let want = (a.0 * a.1 + b.0 * b.1 + c.0 * c.1) / (a.1 + b.1 + c.1);
+        assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        for k in [4 * 13 + 2, 5 * 13 + 2, 5 * 13 + 3] {
+            w[k] = f64::INFINITY;
+        }
         assert_eq!(bilinear(&w, &r, S, 3.25 * S, 4.75 * S), None);
     }
 
