@@ -1,0 +1,793 @@
+//! A safe FMU instance: the FMI 2.0 Co-Simulation state machine over one model, with its
+//! values, its logger and its saved states. The FFI shell only converts arguments and calls in.
+
+use crate::runtime::{Runtime, RuntimeState, Values};
+use crate::spec::{Causality, ModelSpec, VarType, LOG_CATEGORIES};
+use models::config::Config;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// fmi2Status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(i32)]
+pub enum Status {
+    /// fmi2OK.
+    Ok = 0,
+    /// fmi2Warning.
+    Warning = 1,
+    /// fmi2Discard.
+    Discard = 2,
+    /// fmi2Error.
+    Error = 3,
+    /// fmi2Fatal.
+    Fatal = 4,
+}
+
+/// The states of the FMI 2.0 Co-Simulation state machine that an instance can be in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Fsm {
+    /// After fmi2Instantiate or fmi2Reset.
+    Instantiated,
+    /// Between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
+    InitializationMode,
+    /// Ready for the next fmi2DoStep.
+    StepComplete,
+    /// A step failed; outputs may be read.
+    StepFailed,
+    /// After fmi2Terminate.
+    Terminated,
+    /// After a call returned fmi2Error: only reading, state restore, reset and free remain.
+    Error,
+    /// After fmi2Fatal: only free remains.
+    Fatal,
+}
+
+impl Fsm {
+    fn bit(self) -> u32 {
+        1 << self as u32
+    }
+}
+
+const INST: u32 = 1 << Fsm::Instantiated as u32;
+const INIT: u32 = 1 << Fsm::InitializationMode as u32;
+const DONE: u32 = 1 << Fsm::StepComplete as u32;
+const FAIL: u32 = 1 << Fsm::StepFailed as u32;
+const TERM: u32 = 1 << Fsm::Terminated as u32;
+const ERR: u32 = 1 << Fsm::Error as u32;
+
+/// The FMI functions, grouped by the states they are allowed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Call {
+    /// fmi2SetDebugLogging.
+    SetDebugLogging,
+    /// fmi2SetupExperiment.
+    SetupExperiment,
+    /// fmi2EnterInitializationMode.
+    EnterInitializationMode,
+    /// fmi2ExitInitializationMode.
+    ExitInitializationMode,
+    /// fmi2Terminate.
+    Terminate,
+    /// fmi2Reset (and fmi2FreeInstance).
+    Reset,
+    /// fmi2Get{Real,Integer,Boolean,String}.
+    Get,
+    /// fmi2SetReal.
+    SetReal,
+    /// fmi2Set{Integer,Boolean,String}.
+    SetOther,
+    /// fmi2{Get,Set,Free}FMUstate and the serialization functions.
+    FmuState,
+    /// fmi2GetDirectionalDerivative.
+    DirectionalDerivative,
+    /// fmi2SetRealInputDerivatives.
+    SetRealInputDerivatives,
+    /// fmi2GetRealOutputDerivatives.
+    GetRealOutputDerivatives,
+    /// fmi2DoStep.
+    DoStep,
+    /// fmi2CancelStep.
+    CancelStep,
+    /// fmi2Get*Status.
+    GetStatus,
+}
+
+impl Call {
+    /// The states the call is allowed in (the Reference FMUs' masks, without the model-exchange
+    /// states and the asynchronous StepInProgress, which these FMUs never enter).
+    pub fn mask(self) -> u32 {
+        match self {
+            Call::SetDebugLogging => INST | INIT | DONE | FAIL | TERM | ERR,
+            Call::SetupExperiment | Call::EnterInitializationMode => INST,
+            Call::ExitInitializationMode => INIT,
+            Call::Terminate => DONE | FAIL,
+            Call::Reset | Call::FmuState => INST | INIT | DONE | FAIL | TERM | ERR,
+            Call::Get | Call::DirectionalDerivative => INIT | DONE | FAIL | TERM | ERR,
+            Call::SetReal | Call::SetOther => INST | INIT | DONE,
+            Call::SetRealInputDerivatives => INST | INIT | DONE,
+            Call::GetRealOutputDerivatives => DONE | FAIL | TERM | ERR,
+            Call::DoStep => DONE,
+            Call::CancelStep => 0,
+            Call::GetStatus => DONE | FAIL | TERM,
+        }
+    }
+}
+
+/// Where log messages go: the importer's logger callback, or a test's recorder.
+pub trait Log {
+    /// Reports `message` for the instance `instance` in `category` with `status`.
+    fn log(&self, instance: &str, status: Status, category: &str, message: &str);
+}
+
+/// A failed call: its status and what to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure {
+    /// fmi2Discard (the state is kept), fmi2Error or fmi2Fatal (both sticky).
+    pub status: Status,
+    /// Lowercase, no trailing period.
+    pub message: String,
+}
+
+/// A failure with status Error.
+pub fn fail<T>(message: impl Into<String>) -> Result<T, Failure> {
+    Err(Failure {
+        status: Status::Error,
+        message: message.into(),
+    })
+}
+
+/// The serialized state's first bytes.
+pub const STATE_MAGIC: &[u8; 8] = b"AGVFMUST";
+/// The serialized state's format version; a state of another version is refused.
+pub const STATE_VERSION: u32 = 1;
+
+/// A saved FMU state: everything that makes the instance continue identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FmuState {
+    guid: String,
+    fsm: Fsm,
+    time: f64,
+    stop_time: Option<f64>,
+    values: Values,
+    runtime: Option<RuntimeState>,
+}
+
+impl FmuState {
+    /// The versioned, pointer-free byte form: a magic, the format version, then CBOR (a
+    /// self-describing format, as the configuration skips absent optional keys).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let mut out = STATE_MAGIC.to_vec();
+        out.extend_from_slice(&STATE_VERSION.to_le_bytes());
+        ciborium::into_writer(self, &mut out)
+            .map_err(|e| format!("cannot serialize the state: {e}"))?;
+        Ok(out)
+    }
+
+    /// Reads [`FmuState::to_bytes`]' output.
+    pub fn from_bytes(bytes: &[u8]) -> Result<FmuState, String> {
+        let body = bytes
+            .strip_prefix(STATE_MAGIC.as_slice())
+            .ok_or("not a serialized agvnav FMU state")?;
+        let (version, body) = body
+            .split_first_chunk::<4>()
+            .ok_or("serialized state is truncated")?;
+        let version = u32::from_le_bytes(*version);
+        if version != STATE_VERSION {
+            return Err(format!(
+                "serialized state version {version} is not supported (expected {STATE_VERSION})"
+            ));
+        }
+        ciborium::from_reader(body).map_err(|e| format!("serialized state is corrupt: {e}"))
+    }
+}
+
+/// An FMU instance.
+pub struct Instance {
+    name: String,
+    spec: ModelSpec,
+    log: Box<dyn Log>,
+    logging_on: bool,
+    categories: [bool; LOG_CATEGORIES.len()],
+    fsm: Fsm,
+    time: f64,
+    stop_time: Option<f64>,
+    base: Config,
+    start_values: Values,
+    values: Values,
+    runtime: Option<Runtime>,
+    resources: Option<PathBuf>,
+    warnings: Vec<String>,
+}
+
+/// The specs of the models this library serves, for the default configuration.
+pub fn specs() -> [ModelSpec; 3] {
+    let cfg = Config::default();
+    [
+        ModelSpec::navigator(&cfg),
+        ModelSpec::plant(&cfg),
+        ModelSpec::passthrough(&cfg),
+    ]
+}
+
+/// The name of the configuration file in an FMU's resources.
+pub const CONFIG_FILE: &str = "config.toml";
+
+impl Instance {
+    /// A new instance of the model whose GUID is `guid`. Reads `config.toml` from `resources`
+    /// when it is there. On failure the message has already been logged.
+    pub fn new(
+        name: &str,
+        guid: &str,
+        resources: Option<PathBuf>,
+        log: Box<dyn Log>,
+        logging_on: bool,
+    ) -> Result<Instance, String> {
+        let report = |msg: String| {
+            log.log(
+                name,
+                Status::Error,
+                "logStatusError",
+                &format!("fmi2Instantiate: {msg}"),
+            );
+            msg
+        };
+        let Some(spec) = specs().into_iter().find(|s| s.guid == guid) else {
+            return Err(report(format!(
+                "unknown GUID {guid:?}: this library serves other models"
+            )));
+        };
+        let base = match resources
+            .as_ref()
+            .map(|r| r.join(CONFIG_FILE))
+            .filter(|p| p.is_file())
+        {
+            Some(path) => {
+                let text = std::fs::read_to_string(&path)
+                    .map_err(|e| report(format!("cannot read {}: {e}", path.display())))?;
+                Config::from_toml(&text)
+                    .map_err(|e| report(format!("in {}: {e}", path.display())))?
+            }
+            None => Config::default(),
+        };
+        let mut start_values = Values::start(&spec);
+        start_values
+            .apply_config(&spec.refs, &base)
+            .map_err(report)?;
+        let inst = Instance {
+            name: name.to_string(),
+            values: start_values.clone(),
+            start_values,
+            spec,
+            log,
+            logging_on,
+            categories: [true; LOG_CATEGORIES.len()],
+            fsm: Fsm::Instantiated,
+            time: 0.0,
+            stop_time: None,
+            base,
+            runtime: None,
+            resources,
+            warnings: Vec::new(),
+        };
+        inst.event(&format!(
+            "fmi2Instantiate: {} instance {name:?}",
+            inst.spec.model_identifier
+        ));
+        Ok(inst)
+    }
+
+    /// The model's interface.
+    pub fn spec(&self) -> &ModelSpec {
+        &self.spec
+    }
+
+    /// The state machine's state.
+    pub fn fsm(&self) -> Fsm {
+        self.fsm
+    }
+
+    /// Current communication time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn emit(&self, status: Status, category: &str, message: &str) {
+        self.log.log(&self.name, status, category, message);
+    }
+
+    fn event(&self, message: &str) {
+        if self.logging_on && self.categories[0] {
+            self.emit(Status::Ok, LOG_CATEGORIES[0].0, message);
+        }
+    }
+
+    /// Runs `f` as the FMI function `fname`: checks the state, logs a failure and makes Error
+    /// (and Fatal) sticky.
+    pub fn call(
+        &mut self,
+        fname: &str,
+        call: Call,
+        f: impl FnOnce(&mut Instance) -> Result<Status, Failure>,
+    ) -> Status {
+        let outcome = if call.mask() & self.fsm.bit() == 0 {
+            fail(format!(
+                "illegal call sequence: not allowed in state {:?}",
+                self.fsm
+            ))
+        } else {
+            f(self)
+        };
+        let warnings = std::mem::take(&mut self.warnings);
+        for w in &warnings {
+            self.emit(
+                Status::Warning,
+                "logStatusWarning",
+                &format!("{fname}: {w}"),
+            );
+        }
+        match outcome {
+            Ok(s) if !warnings.is_empty() => s.max(Status::Warning),
+            Ok(s) => s,
+            Err(e) => self.failed(fname, e),
+        }
+    }
+
+    /// Logs a failure of `fname` and enters Error (or Fatal).
+    pub fn failed(&mut self, fname: &str, e: Failure) -> Status {
+        self.emit(
+            e.status,
+            "logStatusError",
+            &format!("{fname}: {}", e.message),
+        );
+        match e.status {
+            Status::Fatal => self.fsm = Fsm::Fatal,
+            Status::Error if self.fsm != Fsm::Fatal => self.fsm = Fsm::Error,
+            _ => {}
+        }
+        e.status
+    }
+
+    /// fmi2SetDebugLogging.
+    pub fn set_debug_logging(
+        &mut self,
+        on: bool,
+        categories: &[String],
+    ) -> Result<Status, Failure> {
+        let mut enabled = [categories.is_empty(); LOG_CATEGORIES.len()];
+        for c in categories {
+            match LOG_CATEGORIES.iter().position(|(n, _)| n == c) {
+                Some(i) => enabled[i] = true,
+                None => return fail(format!("unknown log category {c:?}")),
+            }
+        }
+        self.logging_on = on;
+        self.categories = enabled;
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SetupExperiment.
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<Status, Failure> {
+        if !start.is_finite() {
+            return fail(format!("start time {start} is not finite"));
+        }
+        if let Some(s) = stop.filter(|s| !(*s >= start)) {
+            return fail(format!("stop time {s} is before the start time {start}"));
+        }
+        self.time = start;
+        self.stop_time = stop;
+        Ok(Status::Ok)
+    }
+
+    /// fmi2EnterInitializationMode.
+    pub fn enter_initialization_mode(&mut self) -> Result<Status, Failure> {
+        self.fsm = Fsm::InitializationMode;
+        Ok(Status::Ok)
+    }
+
+    /// fmi2ExitInitializationMode: builds the model from the parameters.
+    pub fn exit_initialization_mode(&mut self) -> Result<Status, Failure> {
+        let rt = Runtime::build(
+            &self.spec,
+            &self.base,
+            &mut self.values,
+            self.resources.as_deref(),
+        );
+        match rt {
+            Ok(rt) => self.runtime = Some(rt),
+            Err(e) => return fail(format!("bad parameters: {e}")),
+        }
+        self.fsm = Fsm::StepComplete;
+        self.event("fmi2ExitInitializationMode: model built");
+        Ok(Status::Ok)
+    }
+
+    /// fmi2Terminate.
+    pub fn terminate(&mut self) -> Result<Status, Failure> {
+        self.fsm = Fsm::Terminated;
+        Ok(Status::Ok)
+    }
+
+    /// fmi2Reset: back to the start values, as after fmi2Instantiate.
+    pub fn reset(&mut self) -> Result<Status, Failure> {
+        self.fsm = Fsm::Instantiated;
+        self.values = self.start_values.clone();
+        self.runtime = None;
+        self.time = 0.0;
+        self.stop_time = None;
+        self.event("fmi2Reset: back to the start values");
+        Ok(Status::Ok)
+    }
+
+    fn slot(&self, vr: u32, ty: VarType) -> Result<usize, Failure> {
+        match self.spec.var(vr) {
+            Some(v) if v.ty() == ty => Ok(vr as usize),
+            Some(v) => fail(format!(
+                "value reference {vr} is {} {:?}, not a {}",
+                v.ty().as_str(),
+                v.name,
+                ty.as_str()
+            )),
+            None => fail(format!("unknown value reference {vr}")),
+        }
+    }
+
+    fn settable(&self, vr: u32, ty: VarType) -> Result<usize, Failure> {
+        let i = self.slot(vr, ty)?;
+        let v = &self.spec.vars[i];
+        match v.causality {
+            Causality::Output => fail(format!("{:?} is an output and cannot be set", v.name)),
+            Causality::Parameter
+                if !matches!(self.fsm, Fsm::Instantiated | Fsm::InitializationMode) =>
+            {
+                fail(format!(
+                    "parameter {:?} is fixed after initialization",
+                    v.name
+                ))
+            }
+            _ => Ok(i),
+        }
+    }
+
+    /// fmi2GetReal.
+    pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<Status, Failure> {
+        for (vr, o) in vrs.iter().zip(out) {
+            *o = self.values.real[self.slot(*vr, VarType::Real)?];
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2GetInteger.
+    pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<Status, Failure> {
+        for (vr, o) in vrs.iter().zip(out) {
+            *o = self.values.int[self.slot(*vr, VarType::Integer)?];
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2GetBoolean.
+    pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [bool]) -> Result<Status, Failure> {
+        for (vr, o) in vrs.iter().zip(out) {
+            *o = self.values.boolean[self.slot(*vr, VarType::Boolean)?];
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2GetString: the values, valid until the next call.
+    pub fn get_string(&mut self, vrs: &[u32], out: &mut Vec<String>) -> Result<Status, Failure> {
+        out.clear();
+        for vr in vrs {
+            out.push(self.values.string[self.slot(*vr, VarType::String)?].clone());
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SetReal. Non-finite inputs are accepted: the model reports and ignores them.
+    pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Result<Status, Failure> {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let i = self.settable(*vr, VarType::Real)?;
+            self.values.real[i] = *x;
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SetInteger.
+    pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Result<Status, Failure> {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let i = self.settable(*vr, VarType::Integer)?;
+            self.values.int[i] = *x;
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SetBoolean.
+    pub fn set_boolean(&mut self, vrs: &[u32], vals: &[bool]) -> Result<Status, Failure> {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let i = self.settable(*vr, VarType::Boolean)?;
+            self.values.boolean[i] = *x;
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SetString.
+    pub fn set_string(&mut self, vrs: &[u32], vals: &[String]) -> Result<Status, Failure> {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let i = self.settable(*vr, VarType::String)?;
+            self.values.string[i] = x.clone();
+        }
+        Ok(Status::Ok)
+    }
+
+    /// fmi2DoStep: the outputs from the inputs set before it, over [current, current + h].
+    pub fn do_step(&mut self, current: f64, h: f64) -> Result<Status, Failure> {
+        if !(h > 0.0 && h.is_finite()) {
+            return fail(format!(
+                "communication step size must be > 0 and finite but was {h}"
+            ));
+        }
+        let eps = 1e-9 * (1.0 + self.time.abs());
+        if !((current - self.time).abs() <= eps) {
+            return fail(format!(
+                "expected currentCommunicationPoint = {} but was {current}",
+                self.time
+            ));
+        }
+        if let Some(stop) = self.stop_time {
+            if current + h > stop + eps {
+                return fail(format!(
+                    "at communication point {current} a step size of {h} was requested but the stop time is {stop}"
+                ));
+            }
+        }
+        let Some(rt) = self.runtime.as_mut() else {
+            return fail("the model is not built");
+        };
+        if let Err(e) = rt.step(&self.spec, &mut self.values, h, &mut self.warnings) {
+            self.fsm = Fsm::StepFailed;
+            return Err(Failure {
+                status: Status::Error,
+                message: format!("step failed: {e}"),
+            });
+        }
+        self.time = current + h;
+        Ok(Status::Ok)
+    }
+
+    /// fmi2GetFMUstate.
+    pub fn save(&mut self) -> Result<FmuState, Failure> {
+        self.event("fmi2GetFMUstate: state saved");
+        Ok(FmuState {
+            guid: self.spec.guid.clone(),
+            fsm: self.fsm,
+            time: self.time,
+            stop_time: self.stop_time,
+            values: self.values.clone(),
+            runtime: self.runtime.as_ref().map(Runtime::save),
+        })
+    }
+
+    /// fmi2SetFMUstate.
+    pub fn restore(&mut self, state: &FmuState) -> Result<Status, Failure> {
+        if state.guid != self.spec.guid {
+            return fail("the state belongs to another model");
+        }
+        if state.values.real.len() != self.spec.vars.len() {
+            return fail("the state does not fit this model's variables");
+        }
+        let runtime = match &state.runtime {
+            Some(rs) => match Runtime::restore(rs) {
+                Ok(rt) => Some(rt),
+                Err(e) => return fail(format!("cannot restore the state: {e}")),
+            },
+            None => None,
+        };
+        self.runtime = runtime;
+        self.values = state.values.clone();
+        self.time = state.time;
+        self.stop_time = state.stop_time;
+        self.fsm = state.fsm;
+        self.event("fmi2SetFMUstate: state restored");
+        Ok(Status::Ok)
+    }
+
+    /// fmi2SerializeFMUstate's bytes.
+    pub fn serialize(&mut self, state: &FmuState) -> Result<Vec<u8>, Failure> {
+        state.to_bytes().or_else(fail)
+    }
+
+    /// fmi2DeSerializeFMUstate.
+    pub fn deserialize(&mut self, bytes: &[u8]) -> Result<FmuState, Failure> {
+        let state = FmuState::from_bytes(bytes).or_else(fail)?;
+        if state.guid != self.spec.guid {
+            return fail("the serialized state belongs to another model");
+        }
+        Ok(state)
+    }
+
+    /// fmi2GetRealStatus(fmi2LastSuccessfulTime).
+    pub fn last_successful_time(&self) -> f64 {
+        self.time
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    #[derive(Clone, Default)]
+    struct Recorder(Rc<RefCell<Vec<(Status, String)>>>);
+
+    impl Log for Recorder {
+        fn log(&self, _instance: &str, status: Status, _category: &str, message: &str) {
+            self.0.borrow_mut().push((status, message.to_string()));
+        }
+    }
+
+    fn nav() -> (Instance, Recorder) {
+        let rec = Recorder::default();
+        let guid = specs()[0].guid.clone();
+        let inst = Instance::new("nav", &guid, None, Box::new(rec.clone()), false).unwrap();
+        (inst, rec)
+    }
+
+    fn init(inst: &mut Instance) {
+        assert_eq!(
+            inst.call("fmi2SetupExperiment", Call::SetupExperiment, |i| i
+                .setup_experiment(0.0, Some(1.0))),
+            Status::Ok
+        );
+        assert_eq!(
+            inst.call("e", Call::EnterInitializationMode, |i| i
+                .enter_initialization_mode()),
+            Status::Ok
+        );
+        assert_eq!(
+            inst.call("x", Call::ExitInitializationMode, |i| i
+                .exit_initialization_mode()),
+            Status::Ok
+        );
+    }
+
+    #[test]
+    fn wrong_guid_is_refused_and_logged() {
+        let rec = Recorder::default();
+        assert!(Instance::new("n", "{nope}", None, Box::new(rec.clone()), false).is_err());
+        assert!(rec.0.borrow()[0].1.contains("unknown GUID"));
+    }
+
+    #[test]
+    fn do_step_before_initialization_is_an_error_and_error_is_sticky() {
+        let (mut inst, rec) = nav();
+        assert_eq!(
+            inst.call("fmi2DoStep", Call::DoStep, |i| i.do_step(0.0, 0.02)),
+            Status::Error
+        );
+        assert_eq!(inst.fsm(), Fsm::Error);
+        assert!(rec
+            .0
+            .borrow()
+            .last()
+            .unwrap()
+            .1
+            .contains("illegal call sequence"));
+        assert_eq!(
+            inst.call(
+                "fmi2EnterInitializationMode",
+                Call::EnterInitializationMode,
+                |i| i.enter_initialization_mode()
+            ),
+            Status::Error
+        );
+        assert_eq!(inst.fsm(), Fsm::Error);
+        assert_eq!(
+            inst.call("fmi2Reset", Call::Reset, |i| i.reset()),
+            Status::Ok
+        );
+        assert_eq!(inst.fsm(), Fsm::Instantiated);
+        init(&mut inst);
+        assert_eq!(
+            inst.call("fmi2DoStep", Call::DoStep, |i| i.do_step(0.0, 0.02)),
+            Status::Ok
+        );
+    }
+
+    #[test]
+    fn step_time_and_stop_time_are_checked() {
+        let (mut inst, _) = nav();
+        init(&mut inst);
+        assert_eq!(
+            inst.call("s", Call::DoStep, |i| i.do_step(0.0, 0.5)),
+            Status::Ok
+        );
+        assert_eq!(inst.time(), 0.5);
+        let (mut other, rec) = nav();
+        init(&mut other);
+        assert_eq!(
+            other.call("s", Call::DoStep, |i| i.do_step(0.1, 0.5)),
+            Status::Error
+        );
+        assert!(rec
+            .0
+            .borrow()
+            .last()
+            .unwrap()
+            .1
+            .contains("expected currentCommunicationPoint"));
+        let (mut third, rec) = nav();
+        init(&mut third);
+        assert_eq!(
+            third.call("s", Call::DoStep, |i| i.do_step(0.0, 1.5)),
+            Status::Error
+        );
+        assert!(rec.0.borrow().last().unwrap().1.contains("stop time"));
+        let (mut fourth, _) = nav();
+        init(&mut fourth);
+        assert_eq!(
+            fourth.call("s", Call::DoStep, |i| i.do_step(0.0, -0.1)),
+            Status::Error
+        );
+    }
+
+    #[test]
+    fn parameters_are_fixed_after_initialization_and_outputs_never_settable() {
+        let (mut inst, _) = nav();
+        let wb = inst.spec().by_name("wheel_base").unwrap().vr;
+        let out = inst.spec().by_name("phi").unwrap().vr;
+        assert_eq!(
+            inst.call("s", Call::SetReal, |i| i.set_real(&[wb], &[0.45])),
+            Status::Ok
+        );
+        init(&mut inst);
+        assert_eq!(
+            inst.call("s", Call::SetReal, |i| i.set_real(&[wb], &[0.5])),
+            Status::Error
+        );
+        let (mut inst, _) = nav();
+        assert_eq!(
+            inst.call("s", Call::SetReal, |i| i.set_real(&[out], &[0.5])),
+            Status::Error
+        );
+        let (mut inst, rec) = nav();
+        assert_eq!(
+            inst.call("s", Call::SetReal, |i| i.set_real(&[100_000], &[0.5])),
+            Status::Error
+        );
+        assert!(rec
+            .0
+            .borrow()
+            .last()
+            .unwrap()
+            .1
+            .contains("unknown value reference 100000"));
+    }
+
+    #[test]
+    fn serialized_state_round_trips_and_refuses_garbage() {
+        let (mut inst, _) = nav();
+        init(&mut inst);
+        assert_eq!(
+            inst.call("s", Call::DoStep, |i| i.do_step(0.0, 0.02)),
+            Status::Ok
+        );
+        let st = inst.save().unwrap();
+        let bytes = st.to_bytes().unwrap();
+        assert_eq!(FmuState::from_bytes(&bytes).unwrap(), st);
+        assert!(FmuState::from_bytes(&bytes[..20]).is_err());
+        let mut other = bytes.clone();
+        other[8] = 9;
+        assert!(FmuState::from_bytes(&other)
+            .unwrap_err()
+            .contains("version 9"));
+        assert!(FmuState::from_bytes(b"hello").is_err());
+    }
+
+    #[test]
+    fn unknown_log_category_is_an_error() {
+        let (mut inst, _) = nav();
+        let st = inst.call("d", Call::SetDebugLogging, |i| {
+            i.set_debug_logging(true, &["logNope".into()])
+        });
+        assert_eq!(st, Status::Error);
+    }
+}

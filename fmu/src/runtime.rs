@@ -1,0 +1,435 @@
+//! The models behind the FMUs, over plain values: the navigator, the plant and the benchmark
+//! passthrough. Built from the parameters at the end of initialization, stepped at each doStep.
+
+use crate::spec::{ModelSpec, NavRefs, PlantRefs, Refs, Start};
+use models::config::{Config, SonarMount};
+use models::geom::Pose;
+use models::navigator::{NavInputs, NavSnapshot, NavState, Navigator};
+use models::odometry::Odometry;
+use models::plant::world::{World, BUILTIN_WORLDS};
+use models::plant::{Plant, PlantConfig};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Every variable's current value, indexed by value reference (unused slots stay default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Values {
+    /// fmi2Real values.
+    pub real: Vec<f64>,
+    /// fmi2Integer values.
+    pub int: Vec<i32>,
+    /// fmi2Boolean values.
+    pub boolean: Vec<bool>,
+    /// fmi2String values.
+    pub string: Vec<String>,
+}
+
+impl Values {
+    /// The start values of `spec` (calculated outputs start at zero).
+    pub fn start(spec: &ModelSpec) -> Values {
+        let n = spec.vars.len();
+        let mut v = Values {
+            real: vec![0.0; n],
+            int: vec![0; n],
+            boolean: vec![false; n],
+            string: vec![String::new(); n],
+        };
+        for var in &spec.vars {
+            let i = var.vr as usize;
+            match &var.start {
+                Start::Real(s) => v.real[i] = s.unwrap_or(0.0),
+                Start::Integer(s) => v.int[i] = s.unwrap_or(0),
+                Start::Boolean(s) => v.boolean[i] = s.unwrap_or(false),
+                Start::String(s) => v.string[i] = s.clone().unwrap_or_default(),
+            }
+        }
+        v
+    }
+
+    /// Writes the configuration `cfg` into the parameters that mirror it.
+    pub fn apply_config(&mut self, refs: &Refs, cfg: &Config) -> Result<(), String> {
+        match refs {
+            Refs::Nav(r) => {
+                if cfg.sonar.mounts.len() != r.mounts.len() {
+                    return Err(format!(
+                        "the configuration has {} sonars but the FMU has {}",
+                        cfg.sonar.mounts.len(),
+                        r.mounts.len()
+                    ));
+                }
+                for (m, vr) in cfg.sonar.mounts.iter().zip(&r.mounts) {
+                    self.real[vr[0] as usize] = m.angle;
+                    self.real[vr[1] as usize] = m.x;
+                    self.real[vr[2] as usize] = m.y;
+                }
+                let beam = [cfg.sonar.fov, cfg.sonar.min_range, cfg.sonar.max_range];
+                for (vr, v) in r.beam.iter().zip(beam) {
+                    self.real[*vr as usize] = v;
+                }
+                let geo = [
+                    cfg.robot.wheel_base,
+                    cfg.robot.max_wheel_speed,
+                    cfg.robot.radius,
+                    cfg.grid.cell_size,
+                    cfg.goal.tolerance,
+                ];
+                for (vr, v) in r.geometry.iter().zip(geo) {
+                    self.real[*vr as usize] = v;
+                }
+                for (vr, v) in r.window.iter().zip([cfg.window.width, cfg.window.height]) {
+                    self.int[*vr as usize] =
+                        i32::try_from(v).map_err(|_| format!("window size {v} is too large"))?;
+                }
+                for vr in &r.sonar {
+                    self.real[*vr as usize] = cfg.sonar.max_range;
+                }
+            }
+            Refs::Plant(r) => {
+                if cfg.sonar.mounts.len() != r.sonar.len() {
+                    return Err(format!(
+                        "the configuration has {} sonars but the FMU has {}",
+                        cfg.sonar.mounts.len(),
+                        r.sonar.len()
+                    ));
+                }
+                let geo = [
+                    cfg.robot.wheel_base,
+                    cfg.robot.max_wheel_speed,
+                    cfg.robot.radius,
+                ];
+                for (vr, v) in r.geometry.iter().zip(geo) {
+                    self.real[*vr as usize] = v;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn reals<const N: usize>(&self, vrs: &[u32; N]) -> [f64; N] {
+        vrs.map(|vr| self.real[vr as usize])
+    }
+}
+
+/// The navigator's configuration: `base` with the parameters written over it.
+pub fn nav_config(base: &Config, r: &NavRefs, v: &Values) -> Result<Config, String> {
+    let mut cfg = base.clone();
+    cfg.sonar.mounts = r
+        .mounts
+        .iter()
+        .map(|[a, x, y]| SonarMount {
+            angle: v.real[*a as usize],
+            x: v.real[*x as usize],
+            y: v.real[*y as usize],
+        })
+        .collect();
+    [cfg.sonar.fov, cfg.sonar.min_range, cfg.sonar.max_range] = v.reals(&r.beam);
+    [
+        cfg.robot.wheel_base,
+        cfg.robot.max_wheel_speed,
+        cfg.robot.radius,
+        cfg.grid.cell_size,
+        cfg.goal.tolerance,
+    ] = v.reals(&r.geometry);
+    let size = |vr: u32, name: &str| {
+        usize::try_from(v.int[vr as usize])
+            .map_err(|_| format!("{name} must not be negative (got {})", v.int[vr as usize]))
+    };
+    cfg.window.width = size(r.window[0], "window_width")?;
+    cfg.window.height = size(r.window[1], "window_height")?;
+    cfg.validate().map_err(|e| e.to_string())?;
+    Ok(cfg)
+}
+
+/// The navigator and what it has already reported.
+#[derive(Debug, Clone)]
+pub struct NavRuntime {
+    nav: Navigator,
+    flags: NavFlags,
+    ranges: Vec<f64>,
+}
+
+/// Log-once flags of the navigator wrapper.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct NavFlags {
+    pose_warned: bool,
+    goal_warned: bool,
+}
+
+/// The plant with the dead reckoning that makes its pose outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantRuntime {
+    plant: Plant,
+    odo: Odometry,
+    goal: (f64, f64),
+    cmd_warned: bool,
+}
+
+/// A model, running.
+#[derive(Debug, Clone)]
+pub enum Runtime {
+    /// agvnav.
+    Nav(Box<NavRuntime>),
+    /// agvplant.
+    Plant(Box<PlantRuntime>),
+    /// agvpass.
+    Pass,
+}
+
+/// A model's complete state as plain data (for FMU states and their serialization).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum RuntimeState {
+    /// The navigator's snapshot and the wrapper's flags.
+    Nav(NavSnapshot, NavFlags),
+    /// The plant, its odometry and goal.
+    Plant(Box<PlantRuntime>),
+    /// The passthrough model has no state.
+    Pass,
+}
+
+fn load_world(spec: &str, seed: u64, resources: Option<&Path>) -> Result<World, String> {
+    if BUILTIN_WORLDS.contains(&spec) {
+        return World::builtin(spec, seed).map_err(|e| e.to_string());
+    }
+    let direct = Path::new(spec);
+    let path = if direct.exists() {
+        direct.to_path_buf()
+    } else if let Some(p) = resources.map(|r| r.join(spec)).filter(|p| p.exists()) {
+        p
+    } else {
+        return Err(format!(
+            "world {spec:?} is neither a built-in world ({}) nor an existing file",
+            BUILTIN_WORLDS.join(", ")
+        ));
+    };
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read world file {}: {e}", path.display()))?;
+    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world");
+    World::from_barn_arena(name, &text)
+        .map_err(|e| format!("in world file {}: {e}", path.display()))
+}
+
+/// The sensor errors of the noisy plant (as `robot sim --noise`).
+fn noisy(p: &mut PlantConfig) {
+    p.noise.encoder.noise_per_sqrt_m = 0.002;
+    p.noise.encoder.left_scale_error = 0.003;
+    p.noise.encoder.right_scale_error = -0.002;
+    p.noise.encoder.slip_rate_per_m = 0.05;
+    p.noise.encoder.slip_max = 0.01;
+    p.noise.sonar.range_std = 0.02;
+    p.noise.sonar.dropout_probability = 0.01;
+    p.noise.sonar.no_echo_probability = 0.01;
+}
+
+impl Runtime {
+    /// Builds the model from its parameters; `base` is the configuration the FMU was
+    /// instantiated with. Writes the initial outputs.
+    pub fn build(
+        spec: &ModelSpec,
+        base: &Config,
+        v: &mut Values,
+        resources: Option<&Path>,
+    ) -> Result<Runtime, String> {
+        match (&spec.refs, spec.kind) {
+            (Refs::Nav(_), crate::spec::ModelKind::Passthrough) => Ok(Runtime::Pass),
+            (Refs::Nav(r), _) => {
+                let cfg = nav_config(base, r, v)?;
+                let nav = Navigator::new(cfg).map_err(|e| e.to_string())?;
+                Ok(Runtime::Nav(Box::new(NavRuntime {
+                    nav,
+                    flags: NavFlags::default(),
+                    ranges: Vec::with_capacity(r.sonar.len()),
+                })))
+            }
+            (Refs::Plant(r), _) => {
+                let seed = v.int[r.seed as usize];
+                let seed = u64::try_from(seed)
+                    .map_err(|_| format!("seed must not be negative (got {seed})"))?;
+                let world = load_world(&v.string[r.world as usize], seed, resources)?;
+                let mut pc = PlantConfig::default();
+                [
+                    pc.kinematics.wheel_base,
+                    pc.kinematics.max_wheel_speed,
+                    pc.kinematics.robot_radius,
+                ] = v.reals(&r.geometry);
+                pc.sonar = base.sonar.clone();
+                pc.noise.seed = seed;
+                if v.boolean[r.noise as usize] {
+                    noisy(&mut pc);
+                }
+                let start = if v.boolean[r.use_world_start as usize] {
+                    world.start
+                } else {
+                    let [x, y, theta] = v.reals(&r.start);
+                    Pose::new(x, y, theta)
+                };
+                let plant = Plant::new(pc, &world.map, start).map_err(|e| e.to_string())?;
+                let mut odo = Odometry::new(start, plant.config().kinematics.wheel_base);
+                let (l, rr) = plant.wheel_distances();
+                odo.update(l, rr);
+                let mut rt = PlantRuntime {
+                    plant,
+                    odo,
+                    goal: world.goal,
+                    cmd_warned: false,
+                };
+                rt.publish(r, v);
+                Ok(Runtime::Plant(Box::new(rt)))
+            }
+        }
+    }
+
+    /// One communication step of `h` seconds from the inputs in `v`; outputs go to `v`.
+    /// Messages for the logger go to `warnings`.
+    pub fn step(
+        &mut self,
+        spec: &ModelSpec,
+        v: &mut Values,
+        h: f64,
+        warnings: &mut Vec<String>,
+    ) -> Result<(), String> {
+        match (self, &spec.refs) {
+            (Runtime::Nav(n), Refs::Nav(r)) => {
+                n.step(r, v, h, warnings);
+                Ok(())
+            }
+            (Runtime::Pass, Refs::Nav(r)) => {
+                let [x, y, theta] = v.reals(&r.pose);
+                v.real[r.wheels[0] as usize] = x;
+                v.real[r.wheels[1] as usize] = y;
+                v.real[r.phi as usize] = theta;
+                v.boolean[r.reached as usize] = false;
+                v.boolean[r.trapped as usize] = false;
+                v.int[r.invalid_readings as usize] = 0;
+                Ok(())
+            }
+            (Runtime::Plant(p), Refs::Plant(r)) => p.step(r, v, h, warnings),
+            _ => Err("the model does not fit its interface".into()),
+        }
+    }
+
+    /// The state as plain data.
+    pub fn save(&self) -> RuntimeState {
+        match self {
+            Runtime::Nav(n) => RuntimeState::Nav(n.nav.snapshot(), n.flags),
+            Runtime::Plant(p) => RuntimeState::Plant(p.clone()),
+            Runtime::Pass => RuntimeState::Pass,
+        }
+    }
+
+    /// The model continuing from `state`.
+    pub fn restore(state: &RuntimeState) -> Result<Runtime, String> {
+        Ok(match state {
+            RuntimeState::Nav(snap, flags) => {
+                let nav = Navigator::restore(snap.clone()).map_err(|e| e.to_string())?;
+                let n = nav.config().sonar.mounts.len();
+                Runtime::Nav(Box::new(NavRuntime {
+                    nav,
+                    flags: *flags,
+                    ranges: Vec::with_capacity(n),
+                }))
+            }
+            RuntimeState::Plant(p) => Runtime::Plant(p.clone()),
+            RuntimeState::Pass => Runtime::Pass,
+        })
+    }
+}
+
+impl NavRuntime {
+    fn step(&mut self, r: &NavRefs, v: &mut Values, h: f64, warnings: &mut Vec<String>) {
+        let [x, y, theta] = v.reals(&r.pose);
+        let [gx, gy] = v.reals(&r.goal);
+        let goal = (gx.is_finite() && gy.is_finite()).then_some((gx, gy));
+        if goal.is_none() && !self.flags.goal_warned {
+            warnings.push(format!(
+                "goal ({gx}, {gy}) is not finite: no goal, the wheels are stopped"
+            ));
+        }
+        self.flags.goal_warned = goal.is_none();
+        self.ranges.clear();
+        self.ranges
+            .extend(r.sonar.iter().map(|vr| v.real[*vr as usize]));
+        let out = self.nav.step(
+            &NavInputs {
+                pose: Pose::new(x, y, theta),
+                goal,
+                ranges: &self.ranges,
+            },
+            h,
+        );
+        for (i, range) in self.ranges.iter().enumerate().take(64) {
+            if out.newly_invalid & (1u64 << i) != 0 {
+                warnings.push(format!(
+                    "sonar[{}] gave an invalid reading ({range}): ignored",
+                    i + 1
+                ));
+            }
+        }
+        if out.invalid_pose && !self.flags.pose_warned {
+            warnings.push(format!(
+                "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
+            ));
+        }
+        self.flags.pose_warned = out.invalid_pose;
+        for (vr, value, name) in [
+            (r.wheels[0], out.left, "wheel_speed_left"),
+            (r.wheels[1], out.right, "wheel_speed_right"),
+            (r.phi, out.phi, "phi"),
+        ] {
+            v.real[vr as usize] = if value.is_finite() {
+                value
+            } else {
+                warnings.push(format!("{name} came out as {value}: set to 0"));
+                0.0
+            };
+        }
+        v.boolean[r.reached as usize] = out.state == NavState::Reached;
+        v.boolean[r.trapped as usize] = matches!(out.state, NavState::Trapped(_));
+        v.int[r.invalid_readings as usize] =
+            i32::try_from(out.invalid_readings).unwrap_or(i32::MAX);
+    }
+}
+
+impl PlantRuntime {
+    fn publish(&mut self, r: &PlantRefs, v: &mut Values) {
+        let b = self.odo.pose();
+        let t = self.plant.true_pose();
+        for (vr, value) in r.pose.iter().zip([b.x, b.y, b.theta]) {
+            v.real[*vr as usize] = value;
+        }
+        for (vr, value) in r.true_pose.iter().zip([t.x, t.y, t.theta]) {
+            v.real[*vr as usize] = value;
+        }
+        v.real[r.goal[0] as usize] = self.goal.0;
+        v.real[r.goal[1] as usize] = self.goal.1;
+        for (vr, value) in r.sonar.iter().zip(self.plant.sonar_ranges()) {
+            v.real[*vr as usize] = *value;
+        }
+        v.boolean[r.collided as usize] = self.plant.collided();
+    }
+
+    fn step(
+        &mut self,
+        r: &PlantRefs,
+        v: &mut Values,
+        h: f64,
+        warnings: &mut Vec<String>,
+    ) -> Result<(), String> {
+        let [mut left, mut right] = v.reals(&r.wheels);
+        let finite = left.is_finite() && right.is_finite();
+        if !finite {
+            if !self.cmd_warned {
+                warnings.push(format!(
+                    "wheel speeds ({left}, {right}) are not finite: the wheels are stopped"
+                ));
+            }
+            left = 0.0;
+            right = 0.0;
+        }
+        self.cmd_warned = !finite;
+        self.plant.step(left, right, h).map_err(|e| e.to_string())?;
+        let (l, rr) = self.plant.wheel_distances();
+        self.odo.update(l, rr);
+        self.publish(r, v);
+        Ok(())
+    }
+}

@@ -1,0 +1,93 @@
+//! Resource locations: the `file:` URIs importers pass to `fmi2Instantiate`, made into paths.
+
+use std::path::PathBuf;
+
+/// Why a resource location is not usable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum UriError {
+    /// Not a `file:` URI.
+    #[error("resource location {0:?} is not a file: URI")]
+    NotFile(String),
+    /// A host other than empty or `localhost`.
+    #[error("resource location {0:?} names a remote host")]
+    RemoteHost(String),
+    /// A `%` not followed by two hex digits, or bytes that are not UTF-8.
+    #[error("resource location {0:?} has a bad percent escape")]
+    BadEscape(String),
+}
+
+/// The directory named by `uri`: `file:/p`, `file:///p` and `file://localhost/p`, with
+/// percent escapes decoded.
+pub fn resource_dir(uri: &str) -> Result<PathBuf, UriError> {
+    let rest = uri
+        .strip_prefix("file:")
+        .ok_or_else(|| UriError::NotFile(uri.to_string()))?;
+    let path = if let Some(auth) = rest.strip_prefix("//") {
+        let (host, path) = match auth.find('/') {
+            Some(i) => auth.split_at(i),
+            None => (auth, ""),
+        };
+        if !(host.is_empty() || host.eq_ignore_ascii_case("localhost")) {
+            return Err(UriError::RemoteHost(uri.to_string()));
+        }
+        path
+    } else {
+        rest
+    };
+    if !path.starts_with('/') {
+        return Err(UriError::NotFile(uri.to_string()));
+    }
+    percent_decode(path)
+        .map(PathBuf::from)
+        .ok_or_else(|| UriError::BadEscape(uri.to_string()))
+}
+
+fn percent_decode(s: &str) -> Option<String> {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(uri: &str, expected: Result<&str, ()>) {
+        let got = resource_dir(uri).map(|p| p.to_string_lossy().into_owned());
+        match expected {
+            Ok(p) => assert_eq!(got.as_deref(), Ok(p), "{uri}"),
+            Err(()) => assert!(got.is_err(), "{uri} gave {got:?}"),
+        }
+    }
+
+    #[test]
+    fn file_uris_in_their_forms() {
+        check("file:///tmp/fmu/resources", Ok("/tmp/fmu/resources"));
+        check("file:/tmp/fmu/resources/", Ok("/tmp/fmu/resources/"));
+        check("file://localhost/tmp/x", Ok("/tmp/x"));
+        check("file:///tmp/a%20b/%C3%A9", Ok("/tmp/a b/é"));
+        check("file:///C:/fmu", Ok("/C:/fmu"));
+    }
+
+    #[test]
+    fn bad_uris_are_errors() {
+        check("http://example.org/x", Err(()));
+        check("/tmp/x", Err(()));
+        check("file://server/share", Err(()));
+        check("file:///tmp/%zz", Err(()));
+        check("file:///tmp/%4", Err(()));
+        check("file:///tmp/%ff", Err(()));
+        check("file:relative", Err(()));
+    }
+}
