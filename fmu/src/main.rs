@@ -1,8 +1,221 @@
-//! `fmu` packaging: will build the navigator and plant FMUs; the FMI layer is not written yet.
+//! Packages the FMUs: builds the release library, generates each model description from the
+//! declared interfaces and writes `target/fmu/agvnav.fmu`, `agvplant.fmu`, `agvpass.fmu` (the
+//! benchmark model) and `agv_closed_loop.ssp`.
+//!
+//! Usage: `cargo run --release -p fmu [-- --no-build]`. Without `--no-build` it runs
+//! `cargo build --release -p fmu --lib` first (a no-op under `cargo run --release`, which has
+//! built the library already).
 
-use std::process::ExitCode;
+use agvfmu::instance::{specs, CONFIG_FILE};
+use agvfmu::spec::{Causality, ModelSpec, VarType};
+use agvfmu::xml::{escape, model_description};
+use anyhow::{bail, Context, Result};
+use models::config::Config;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use zip::write::SimpleFileOptions;
 
-fn main() -> ExitCode {
-    eprintln!("fmu: the FMI 2.0 co-simulation FMUs are not built yet");
-    ExitCode::from(2)
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
+}
+
+fn target_dir(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
+}
+
+fn zip_files(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
+    let file =
+        std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let opts = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .unix_permissions(0o644);
+    for (name, data) in files {
+        zip.start_file(name.as_str(), opts)?;
+        zip.write_all(data)?;
+    }
+    zip.finish()?;
+    Ok(())
+}
+
+fn documentation(spec: &ModelSpec) -> String {
+    let mut rows = String::new();
+    for v in &spec.vars {
+        rows.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+            escape(&v.name),
+            v.vr,
+            v.causality.as_str(),
+            v.unit.unwrap_or(""),
+            escape(&v.description)
+        ));
+    }
+    format!(
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{id}</title></head><body>\n<h1>{id}</h1>\n<p>{d}.</p>\n\
+<p>The reference result <code>{id}_ref.csv</code> beside this page comes from the Rust core; see the project README.</p>\n\
+<table><tr><th>name</th><th>value reference</th><th>causality</th><th>unit</th><th>description</th></tr>\n{rows}</table>\n</body></html>\n",
+        id = spec.model_identifier,
+        d = escape(spec.description),
+    )
+}
+
+fn write_fmu(spec: &ModelSpec, lib: &[u8], root: &Path, out: &Path) -> Result<()> {
+    let id = spec.model_identifier;
+    let tool = format!("agvnav fmu {}", env!("CARGO_PKG_VERSION"));
+    let mut files = vec![
+        (
+            "modelDescription.xml".to_string(),
+            model_description(spec, &tool).into_bytes(),
+        ),
+        (format!("binaries/linux64/{id}.so"), lib.to_vec()),
+        (
+            format!("resources/{CONFIG_FILE}"),
+            Config::default().to_toml().into_bytes(),
+        ),
+        (
+            "documentation/index.html".to_string(),
+            documentation(spec).into_bytes(),
+        ),
+    ];
+    let reference = root.join("fmu/reference");
+    for name in [format!("{id}_ref.csv"), format!("{id}_in.csv")] {
+        let path = reference.join(&name);
+        if path.exists() {
+            let data =
+                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+            files.push((format!("documentation/{name}"), data));
+        }
+    }
+    zip_files(out, &files)
+}
+
+fn connectors(spec: &ModelSpec) -> String {
+    let mut s = String::new();
+    for v in spec
+        .vars
+        .iter()
+        .filter(|v| v.causality != Causality::Parameter)
+    {
+        let kind = if v.causality == Causality::Input {
+            "input"
+        } else {
+            "output"
+        };
+        let ty = match v.ty() {
+            VarType::Real => "Real",
+            VarType::Integer => "Integer",
+            VarType::Boolean => "Boolean",
+            VarType::String => "String",
+        };
+        s.push_str(&format!(
+            "          <ssd:Connector name=\"{}\" kind=\"{kind}\"><ssc:{ty}/></ssd:Connector>\n",
+            escape(&v.name)
+        ));
+    }
+    s
+}
+
+/// The closed loop: the plant's believed pose, sonar ranges and goal into the navigator, the
+/// navigator's wheel speeds into the plant.
+fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
+    let mut links: Vec<(&str, &str, &str, &str)> = Vec::new();
+    for v in nav.vars.iter().filter(|v| v.causality == Causality::Input) {
+        if plant.by_name(&v.name).map(|p| p.causality) != Some(Causality::Output) {
+            bail!("navigator input {} has no plant output", v.name);
+        }
+        links.push(("plant", &v.name, "navigator", &v.name));
+    }
+    for v in plant
+        .vars
+        .iter()
+        .filter(|v| v.causality == Causality::Input)
+    {
+        if nav.by_name(&v.name).map(|p| p.causality) != Some(Causality::Output) {
+            bail!("plant input {} has no navigator output", v.name);
+        }
+        links.push(("navigator", &v.name, "plant", &v.name));
+    }
+    let mut conns = String::new();
+    for (a, ac, b, bc) in links {
+        conns.push_str(&format!(
+            "      <ssd:Connection startElement=\"{a}\" startConnector=\"{}\" endElement=\"{b}\" endConnector=\"{}\"/>\n",
+            escape(ac),
+            escape(bc)
+        ));
+    }
+    Ok(format!(
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="agv_closed_loop">
+  <ssd:System name="closed_loop" description="the agvnav navigator driving the simulated AGV">
+    <ssd:Elements>
+      <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="resources/agvplant.fmu">
+        <ssd:Connectors>
+{pc}        </ssd:Connectors>
+      </ssd:Component>
+      <ssd:Component name="navigator" type="application/x-fmu-sharedlibrary" source="resources/agvnav.fmu">
+        <ssd:Connectors>
+{nc}        </ssd:Connectors>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+{conns}    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop:?}"/>
+</ssd:SystemStructureDescription>
+"#,
+        pc = connectors(plant),
+        nc = connectors(nav),
+        stop = nav.stop_time,
+    ))
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let build = match args.as_slice() {
+        [] => true,
+        [a] if a == "--no-build" => false,
+        _ => bail!("usage: fmu [--no-build]"),
+    };
+    let root = workspace_root();
+    let target = target_dir(&root);
+    if build {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "-p", "fmu", "--lib"])
+            .current_dir(&root)
+            .status()
+            .context("cannot run cargo")?;
+        if !status.success() {
+            bail!("cargo build --release -p fmu --lib failed");
+        }
+    }
+    let lib_path = target.join("release/libagvfmu.so");
+    let lib = std::fs::read(&lib_path)
+        .with_context(|| format!("cannot read {} (build it first)", lib_path.display()))?;
+    let out = target.join("fmu");
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let [nav, plant, pass] = specs();
+    for spec in [&nav, &plant, &pass] {
+        let path = out.join(format!("{}.fmu", spec.model_identifier));
+        write_fmu(spec, &lib, &root, &path)?;
+        println!("wrote {}", path.display());
+    }
+    let ssp = out.join("agv_closed_loop.ssp");
+    let mut files = vec![(
+        "SystemStructure.ssd".to_string(),
+        system_structure(&nav, &plant)?.into_bytes(),
+    )];
+    for spec in [&plant, &nav] {
+        let name = format!("{}.fmu", spec.model_identifier);
+        files.push((format!("resources/{name}"), std::fs::read(out.join(&name))?));
+    }
+    zip_files(&ssp, &files)?;
+    println!("wrote {}", ssp.display());
+    Ok(())
 }
