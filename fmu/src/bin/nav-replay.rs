@@ -1,0 +1,143 @@
+//! Reference results from the Rust core, for the FMU tests: records a closed-loop run's
+//! navigator inputs, replays inputs through the navigator, and runs the plant on fixed wheel
+//! speeds. Times and step sizes are computed exactly as fmpy's `simulate_fmu` computes them
+//! (t_k = k * step, dt = t_{k+1} - t_k), so the FMUs must match these files bit for bit.
+//!
+//! ```text
+//! nav-replay record [WORLD [DURATION_S]]      > navigator input CSV (default paper, 10 s)
+//! nav-replay replay INPUT.csv                 > navigator outputs at t_1 .. t_n
+//! nav-replay plant [LEFT RIGHT [DURATION_S]]  > plant outputs at t_0 .. t_n (paper world)
+//! ```
+
+use anyhow::{bail, Context, Result};
+use models::config::Config;
+use models::geom::Pose;
+use models::navigator::{NavInputs, NavState, Navigator};
+use models::odometry::Odometry;
+use models::plant::world::World;
+use models::plant::{Plant, PlantConfig};
+use models::sim::{run, SimParams};
+use std::fmt::Write as _;
+
+const STEP: f64 = 0.02;
+
+fn plant_config(cfg: &Config) -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.kinematics.wheel_base = cfg.robot.wheel_base;
+    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
+    p.kinematics.robot_radius = cfg.robot.radius;
+    p.sonar = cfg.sonar.clone();
+    p
+}
+
+fn sonar_names(n: usize) -> String {
+    (1..=n).map(|i| format!(",sonar[{i}]")).collect()
+}
+
+fn record(world: &str, duration: f64) -> Result<String> {
+    let cfg = Config::default();
+    let world = World::builtin(world, 0)?;
+    let n = cfg.sonar.mounts.len();
+    let mut out = format!("time,x,y,theta,goal_x,goal_y{}\n", sonar_names(n));
+    let mut k = 0u64;
+    run(&world, &cfg, &plant_config(&cfg), &SimParams::default(), |rec| {
+        let t = k as f64 * STEP;
+        k += 1;
+        if t > duration {
+            return;
+        }
+        let b = rec.believed_pose;
+        let _ = write!(out, "{t:?},{:?},{:?},{:?},{:?},{:?}", b.x, b.y, b.theta, world.goal.0, world.goal.1);
+        for r in rec.ranges {
+            let _ = write!(out, ",{r:?}");
+        }
+        out.push('\n');
+    })?;
+    Ok(out)
+}
+
+fn replay(path: &str) -> Result<String> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().context("empty input file")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).with_context(|| format!("{path}: no column {name}"));
+    let (ct, cx, cy, cth, cgx, cgy) = (col("time")?, col("x")?, col("y")?, col("theta")?, col("goal_x")?, col("goal_y")?);
+    let cfg = Config::default();
+    let n = cfg.sonar.mounts.len();
+    let cs: Vec<usize> = (1..=n).map(|i| col(&format!("sonar[{i}]"))).collect::<Result<_>>()?;
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|s| s.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{path}:{}: not a number", i + 2))?;
+        if v.len() != header.len() {
+            bail!("{path}:{}: {} fields, expected {}", i + 2, v.len(), header.len());
+        }
+        rows.push(v);
+    }
+    let mut nav = Navigator::new(cfg)?;
+    let mut out = String::from("time,wheel_speed_left,wheel_speed_right,phi,reached,trapped\n");
+    let mut ranges = vec![0.0; n];
+    for w in rows.windows(2) {
+        let (r, next) = (&w[0], &w[1]);
+        for (dst, c) in ranges.iter_mut().zip(&cs) {
+            *dst = r[*c];
+        }
+        let (gx, gy) = (r[cgx], r[cgy]);
+        let inputs = NavInputs {
+            pose: Pose::new(r[cx], r[cy], r[cth]),
+            goal: (gx.is_finite() && gy.is_finite()).then_some((gx, gy)),
+            ranges: &ranges,
+        };
+        let o = nav.step(&inputs, next[ct] - r[ct]);
+        let reached = u8::from(o.state == NavState::Reached);
+        let trapped = u8::from(matches!(o.state, NavState::Trapped(_)));
+        let _ = writeln!(out, "{:?},{:?},{:?},{:?},{reached},{trapped}", next[ct], o.left, o.right, o.phi);
+    }
+    Ok(out)
+}
+
+fn plant(left: f64, right: f64, duration: f64) -> Result<String> {
+    let cfg = Config::default();
+    let world = World::paper();
+    let mut plant = Plant::in_world(plant_config(&cfg), &world)?;
+    let mut odo = Odometry::new(world.start, cfg.robot.wheel_base);
+    let (l, r) = plant.wheel_distances();
+    odo.update(l, r);
+    let n = cfg.sonar.mounts.len();
+    let mut out = format!("time,x,y,theta,true_x,true_y,true_theta{},collided\n", sonar_names(n));
+    let n_steps = (duration / STEP).round() as u64;
+    for k in 0..=n_steps {
+        let t = k as f64 * STEP;
+        let (b, p) = (odo.pose(), plant.true_pose());
+        let _ = write!(out, "{t:?},{:?},{:?},{:?},{:?},{:?},{:?}", b.x, b.y, b.theta, p.x, p.y, p.theta);
+        for r in plant.sonar_ranges() {
+            let _ = write!(out, ",{r:?}");
+        }
+        let _ = writeln!(out, ",{}", u8::from(plant.collided()));
+        if k < n_steps {
+            plant.step(left, right, (k + 1) as f64 * STEP - t)?;
+            let (l, r) = plant.wheel_distances();
+            odo.update(l, r);
+        }
+    }
+    Ok(out)
+}
+
+fn num(s: Option<&String>, default: f64) -> Result<f64> {
+    s.map_or(Ok(default), |s| s.parse().with_context(|| format!("{s:?} is not a number")))
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let text = match args.first().map(String::as_str) {
+        Some("record") => record(args.get(1).map_or("paper", String::as_str), num(args.get(2), 10.0)?)?,
+        Some("replay") => replay(args.get(1).context("replay needs an input CSV")?)?,
+        Some("plant") => plant(num(args.get(1), 0.3)?, num(args.get(2), 0.25)?, num(args.get(3), 5.0)?)?,
+        _ => bail!("usage: nav-replay record [WORLD [DURATION_S]] | replay INPUT.csv | plant [LEFT RIGHT [DURATION_S]]"),
+    };
+    print!("{text}");
+    Ok(())
+}

@@ -1,0 +1,135 @@
+"""Helpers of the FMU tests and benchmark: paths, an FMU2Slave that records its log, and the
+closed loop of the navigator and plant FMUs stepped from Python."""
+
+import ctypes
+import shutil
+import tempfile
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.logging import addLoggerProxy
+
+ROOT = Path(__file__).resolve().parents[2]
+FMU_DIR = ROOT / "target" / "fmu"
+NAV_FMU = FMU_DIR / "agvnav.fmu"
+PLANT_FMU = FMU_DIR / "agvplant.fmu"
+PASS_FMU = FMU_DIR / "agvpass.fmu"
+SSP = FMU_DIR / "agv_closed_loop.ssp"
+REFERENCE = ROOT / "fmu" / "reference"
+NAV_REPLAY = ROOT / "target" / "release" / "nav-replay"
+ROBOT = ROOT / "target" / "release" / "robot"
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class Slave:
+    """An instantiated FMU with its variables by name and the log messages it sent."""
+
+    def __init__(self, fmu_path, name="instance", logging_on=False, guid=None, unzipdir=None):
+        self.md = read_model_description(str(fmu_path))
+        self.unzipdir = unzipdir or extract(str(fmu_path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages = []
+        self._keep = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        addLoggerProxy(ctypes.byref(cb))
+        self.callbacks = cb
+        self.fmu = FMU2Slave(guid=guid or self.md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    def vr(self, *names):
+        return [self.vars[n].valueReference for n in names]
+
+    def init(self, start=0.0, stop=None, params=None):
+        """setupExperiment, the parameters in `params` (name -> value), initialization."""
+        self.fmu.setupExperiment(startTime=start, stopTime=stop)
+        for name, value in (params or {}).items():
+            self.set(name, value)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set(self, name, value):
+        v = self.vars[name]
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            self.fmu.setString([v.valueReference], [str(value)])
+
+    def get(self, name):
+        v = self.vars[name]
+        if v.type == "Real":
+            return self.fmu.getReal([v.valueReference])[0]
+        if v.type == "Integer":
+            return self.fmu.getInteger([v.valueReference])[0]
+        if v.type == "Boolean":
+            return self.fmu.getBoolean([v.valueReference])[0]
+        return self.fmu.getString([v.valueReference])[0].decode()
+
+    def free(self, remove=True):
+        self.fmu.freeInstance()
+        if remove:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+    def errors(self):
+        return [m for s, _, m in self.messages if s >= 3]
+
+    def warnings(self):
+        return [m for s, _, m in self.messages if s == 1]
+
+
+N_SONARS = 16
+NAV_INPUTS = ["x", "y", "theta", "goal_x", "goal_y"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
+
+
+class ClosedLoop:
+    """The navigator and plant FMUs coupled as the Rust simulator couples them: the navigator
+    steps on the plant's current outputs, then the plant steps on the new wheel speeds."""
+
+    def __init__(self, nav, plant, dt=0.02):
+        self.nav, self.plant, self.dt, self.t = nav, plant, dt, 0.0
+        self.out_vr = plant.vr(*NAV_INPUTS)
+        self.in_vr = nav.vr(*NAV_INPUTS)
+        self.wheels_out = nav.vr("wheel_speed_left", "wheel_speed_right")
+        self.wheels_in = plant.vr("wheel_speed_left", "wheel_speed_right")
+        self.flags = nav.vr("reached", "trapped")
+        self.steps = 0
+
+    def step(self):
+        self.nav.fmu.setReal(self.in_vr, self.plant.fmu.getReal(self.out_vr))
+        self.nav.fmu.doStep(self.t, self.dt)
+        self.plant.fmu.setReal(self.wheels_in, self.nav.fmu.getReal(self.wheels_out))
+        self.plant.fmu.doStep(self.t, self.dt)
+        self.steps += 1
+        self.t = self.steps * self.dt
+        reached, trapped = self.nav.fmu.getBoolean(self.flags)
+        return reached, trapped
+
+    def run(self, t_end):
+        """Steps until the goal is reached, a trap, a collision or t_end; returns the outcome."""
+        while self.t < t_end:
+            reached, trapped = self.step()
+            if reached or trapped or self.plant.get("collided"):
+                break
+        return {"reached": reached, "trapped": trapped, "collided": self.plant.get("collided"),
+                "steps": self.steps, "x": self.plant.get("true_x"), "y": self.plant.get("true_y")}
+
+
+def scratch_dir():
+    """A fresh temporary directory."""
+    return Path(tempfile.mkdtemp(prefix="agvfmu-"))

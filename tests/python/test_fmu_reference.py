@@ -1,0 +1,47 @@
+"""The FMUs against the Rust core: simulate_fmu with recorded inputs gives the core's outputs
+bit for bit, and the shipped reference results are what the core computes today."""
+
+import subprocess
+
+import numpy as np
+from fmpy import simulate_fmu
+from fmpy.util import read_csv
+
+from fmuhelp import NAV_FMU, NAV_REPLAY, PLANT_FMU, REFERENCE, N_SONARS
+
+
+def run_replay(*args):
+    return subprocess.run([str(NAV_REPLAY), *args], check=True, capture_output=True, text=True).stdout
+
+
+def test_shipped_references_are_what_the_core_computes():
+    assert run_replay("record", "paper", "10") == (REFERENCE / "agvnav_in.csv").read_text()
+    assert run_replay("replay", str(REFERENCE / "agvnav_in.csv")) == (REFERENCE / "agvnav_ref.csv").read_text()
+    assert run_replay("plant", "0.3", "0.25", "5") == (REFERENCE / "agvplant_ref.csv").read_text()
+
+
+def test_navigator_fmu_matches_the_core_bit_for_bit():
+    inputs = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    ref = read_csv(str(REFERENCE / "agvnav_ref.csv"))
+    result = simulate_fmu(str(NAV_FMU), input=inputs, stop_time=float(inputs["time"][-1]), output_interval=0.02,
+                          output=["wheel_speed_left", "wheel_speed_right", "phi", "reached", "trapped"])
+    # Row 0 holds the outputs before the first step; row k + 1 those of the step on input row k.
+    assert len(result) == len(ref) + 1
+    assert np.array_equal(result["time"][1:], ref["time"])
+    for name in ["wheel_speed_left", "wheel_speed_right", "phi"]:
+        assert np.array_equal(result[name][1:], ref[name]), name
+    for name in ["reached", "trapped"]:
+        assert np.array_equal(result[name][1:].astype(int), ref[name].astype(int)), name
+    assert np.abs(ref["wheel_speed_left"]).max() > 0.1, "the reference run drives"
+
+
+def test_plant_fmu_matches_the_core_bit_for_bit():
+    ref = read_csv(str(REFERENCE / "agvplant_ref.csv"))
+    names = ["x", "y", "theta", "true_x", "true_y", "true_theta"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
+    result = simulate_fmu(str(PLANT_FMU), stop_time=5.0, output_interval=0.02,
+                          start_values={"wheel_speed_left": 0.3, "wheel_speed_right": 0.25}, output=names + ["collided"])
+    assert len(result) == len(ref)
+    for name in names:
+        assert np.array_equal(result[name], ref[name]), name
+    assert not result["collided"].any()
+    assert ref["true_x"][-1] != ref["true_x"][0]
