@@ -370,7 +370,7 @@ impl Instance {
         if !start.is_finite() {
             return fail(format!("start time {start} is not finite"));
         }
-        if let Some(s) = stop.filter(|s| !(*s >= start)) {
+        if let Some(s) = stop.filter(|s| s.is_nan() || *s < start) {
             return fail(format!("stop time {s} is before the start time {start}"));
         }
         self.time = start;
@@ -525,7 +525,7 @@ impl Instance {
             ));
         }
         let eps = 1e-9 * (1.0 + self.time.abs());
-        if !((current - self.time).abs() <= eps) {
+        if current.is_nan() || (current - self.time).abs() > eps {
             return fail(format!(
                 "expected currentCommunicationPoint = {} but was {current}",
                 self.time

@@ -179,7 +179,7 @@ pub enum Runtime {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum RuntimeState {
     /// The navigator's snapshot and the wrapper's flags.
-    Nav(NavSnapshot, NavFlags),
+    Nav(Box<NavSnapshot>, NavFlags),
     /// The plant, its odometry and goal.
     Plant(Box<PlantRuntime>),
     /// The passthrough model has no state.
@@ -310,7 +310,7 @@ impl Runtime {
     /// The state as plain data.
     pub fn save(&self) -> RuntimeState {
         match self {
-            Runtime::Nav(n) => RuntimeState::Nav(n.nav.snapshot(), n.flags),
+            Runtime::Nav(n) => RuntimeState::Nav(Box::new(n.nav.snapshot()), n.flags),
             Runtime::Plant(p) => RuntimeState::Plant(p.clone()),
             Runtime::Pass => RuntimeState::Pass,
         }
@@ -320,7 +320,7 @@ impl Runtime {
     pub fn restore(state: &RuntimeState) -> Result<Runtime, String> {
         Ok(match state {
             RuntimeState::Nav(snap, flags) => {
-                let nav = Navigator::restore(snap.clone()).map_err(|e| e.to_string())?;
+                let nav = Navigator::restore((**snap).clone()).map_err(|e| e.to_string())?;
                 let n = nav.config().sonar.mounts.len();
                 Runtime::Nav(Box::new(NavRuntime {
                     nav,

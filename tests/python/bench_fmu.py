@@ -5,12 +5,13 @@ seconds per wall second, stepped from Python and by fmpy's simulate_ssp.
 
 Run: .venv/bin/python tests/python/bench_fmu.py (after cargo run --release -p fmu)."""
 
+import subprocess
 import time
 
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, SSP, ClosedLoop, Slave
+from fmuhelp import NAV_REPLAY, NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, SSP, ClosedLoop, Slave
 
 OUTPUTS = ["wheel_speed_left", "wheel_speed_right", "phi"]
 
@@ -41,6 +42,9 @@ def main():
     trivial = per_step(PASS_FMU, rows, 5)
     print(f"navigator doStep loop: {nav * 1e6:.1f} us/step; trivial FMU: {trivial * 1e6:.1f} us/step; "
           f"ratio {nav / trivial:.2f}")
+    core = subprocess.run([str(NAV_REPLAY), "time", str(REFERENCE / "agvnav_in.csv"), "5"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    print(f"the core alone (Rust, same inputs): {core}")
     n, p = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
     n.init()
     p.init()

@@ -7,6 +7,7 @@
 //! nav-replay record [WORLD [DURATION_S]]      > navigator input CSV (default paper, 10 s)
 //! nav-replay replay INPUT.csv                 > navigator outputs at t_1 .. t_n
 //! nav-replay plant [LEFT RIGHT [DURATION_S]]  > plant outputs at t_0 .. t_n (paper world)
+//! nav-replay time INPUT.csv [REPEATS]         > the core's time per navigator step (best run)
 //! ```
 
 use anyhow::{bail, Context, Result};
@@ -40,31 +41,64 @@ fn record(world: &str, duration: f64) -> Result<String> {
     let n = cfg.sonar.mounts.len();
     let mut out = format!("time,x,y,theta,goal_x,goal_y{}\n", sonar_names(n));
     let mut k = 0u64;
-    run(&world, &cfg, &plant_config(&cfg), &SimParams::default(), |rec| {
-        let t = k as f64 * STEP;
-        k += 1;
-        if t > duration {
-            return;
-        }
-        let b = rec.believed_pose;
-        let _ = write!(out, "{t:?},{:?},{:?},{:?},{:?},{:?}", b.x, b.y, b.theta, world.goal.0, world.goal.1);
-        for r in rec.ranges {
-            let _ = write!(out, ",{r:?}");
-        }
-        out.push('\n');
-    })?;
+    run(
+        &world,
+        &cfg,
+        &plant_config(&cfg),
+        &SimParams::default(),
+        |rec| {
+            let t = k as f64 * STEP;
+            k += 1;
+            if t > duration {
+                return;
+            }
+            let b = rec.believed_pose;
+            let _ = write!(
+                out,
+                "{t:?},{:?},{:?},{:?},{:?},{:?}",
+                b.x, b.y, b.theta, world.goal.0, world.goal.1
+            );
+            for r in rec.ranges {
+                let _ = write!(out, ",{r:?}");
+            }
+            out.push('\n');
+        },
+    )?;
     Ok(out)
 }
 
 fn replay(path: &str) -> Result<String> {
+    Ok(replay_timed(path)?.0)
+}
+
+/// The replay's outputs and the time the navigator's steps took (parsing excluded).
+fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().context("empty input file")?.split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).with_context(|| format!("{path}: no column {name}"));
-    let (ct, cx, cy, cth, cgx, cgy) = (col("time")?, col("x")?, col("y")?, col("theta")?, col("goal_x")?, col("goal_y")?);
+    let header: Vec<&str> = lines
+        .next()
+        .context("empty input file")?
+        .split(',')
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .with_context(|| format!("{path}: no column {name}"))
+    };
+    let (ct, cx, cy, cth, cgx, cgy) = (
+        col("time")?,
+        col("x")?,
+        col("y")?,
+        col("theta")?,
+        col("goal_x")?,
+        col("goal_y")?,
+    );
     let cfg = Config::default();
     let n = cfg.sonar.mounts.len();
-    let cs: Vec<usize> = (1..=n).map(|i| col(&format!("sonar[{i}]"))).collect::<Result<_>>()?;
+    let cs: Vec<usize> = (1..=n)
+        .map(|i| col(&format!("sonar[{i}]")))
+        .collect::<Result<_>>()?;
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let v: Vec<f64> = line
@@ -73,13 +107,19 @@ fn replay(path: &str) -> Result<String> {
             .collect::<Result<_, _>>()
             .with_context(|| format!("{path}:{}: not a number", i + 2))?;
         if v.len() != header.len() {
-            bail!("{path}:{}: {} fields, expected {}", i + 2, v.len(), header.len());
+            bail!(
+                "{path}:{}: {} fields, expected {}",
+                i + 2,
+                v.len(),
+                header.len()
+            );
         }
         rows.push(v);
     }
     let mut nav = Navigator::new(cfg)?;
     let mut out = String::from("time,wheel_speed_left,wheel_speed_right,phi,reached,trapped\n");
     let mut ranges = vec![0.0; n];
+    let mut spent = std::time::Duration::ZERO;
     for w in rows.windows(2) {
         let (r, next) = (&w[0], &w[1]);
         for (dst, c) in ranges.iter_mut().zip(&cs) {
@@ -91,12 +131,18 @@ fn replay(path: &str) -> Result<String> {
             goal: (gx.is_finite() && gy.is_finite()).then_some((gx, gy)),
             ranges: &ranges,
         };
+        let t0 = std::time::Instant::now();
         let o = nav.step(&inputs, next[ct] - r[ct]);
+        spent += t0.elapsed();
         let reached = u8::from(o.state == NavState::Reached);
         let trapped = u8::from(matches!(o.state, NavState::Trapped(_)));
-        let _ = writeln!(out, "{:?},{:?},{:?},{:?},{reached},{trapped}", next[ct], o.left, o.right, o.phi);
+        let _ = writeln!(
+            out,
+            "{:?},{:?},{:?},{:?},{reached},{trapped}",
+            next[ct], o.left, o.right, o.phi
+        );
     }
-    Ok(out)
+    Ok((out, spent, rows.len().saturating_sub(1)))
 }
 
 fn plant(left: f64, right: f64, duration: f64) -> Result<String> {
@@ -107,12 +153,19 @@ fn plant(left: f64, right: f64, duration: f64) -> Result<String> {
     let (l, r) = plant.wheel_distances();
     odo.update(l, r);
     let n = cfg.sonar.mounts.len();
-    let mut out = format!("time,x,y,theta,true_x,true_y,true_theta{},collided\n", sonar_names(n));
+    let mut out = format!(
+        "time,x,y,theta,true_x,true_y,true_theta{},collided\n",
+        sonar_names(n)
+    );
     let n_steps = (duration / STEP).round() as u64;
     for k in 0..=n_steps {
         let t = k as f64 * STEP;
         let (b, p) = (odo.pose(), plant.true_pose());
-        let _ = write!(out, "{t:?},{:?},{:?},{:?},{:?},{:?},{:?}", b.x, b.y, b.theta, p.x, p.y, p.theta);
+        let _ = write!(
+            out,
+            "{t:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+            b.x, b.y, b.theta, p.x, p.y, p.theta
+        );
         for r in plant.sonar_ranges() {
             let _ = write!(out, ",{r:?}");
         }
@@ -127,7 +180,9 @@ fn plant(left: f64, right: f64, duration: f64) -> Result<String> {
 }
 
 fn num(s: Option<&String>, default: f64) -> Result<f64> {
-    s.map_or(Ok(default), |s| s.parse().with_context(|| format!("{s:?} is not a number")))
+    s.map_or(Ok(default), |s| {
+        s.parse().with_context(|| format!("{s:?} is not a number"))
+    })
 }
 
 fn main() -> Result<()> {
@@ -135,8 +190,18 @@ fn main() -> Result<()> {
     let text = match args.first().map(String::as_str) {
         Some("record") => record(args.get(1).map_or("paper", String::as_str), num(args.get(2), 10.0)?)?,
         Some("replay") => replay(args.get(1).context("replay needs an input CSV")?)?,
+        Some("time") => {
+            let path = args.get(1).context("time needs an input CSV")?;
+            let repeats = num(args.get(2), 5.0)? as usize;
+            let mut best = f64::INFINITY;
+            for _ in 0..repeats.max(1) {
+                let (_, spent, n) = replay_timed(path)?;
+                best = best.min(spent.as_secs_f64() / n.max(1) as f64);
+            }
+            format!("{:.2} us per navigator step\n", best * 1e6)
+        }
         Some("plant") => plant(num(args.get(1), 0.3)?, num(args.get(2), 0.25)?, num(args.get(3), 5.0)?)?,
-        _ => bail!("usage: nav-replay record [WORLD [DURATION_S]] | replay INPUT.csv | plant [LEFT RIGHT [DURATION_S]]"),
+        _ => bail!("usage: nav-replay record [WORLD [DURATION_S]] | replay INPUT.csv | plant [LEFT RIGHT [DURATION_S]] | time INPUT.csv [REPEATS]"),
     };
     print!("{text}");
     Ok(())
