@@ -830,3 +830,106 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::instance::specs;
+
+    fn instantiate(guid: &str, functions: *const CallbackFunctions) -> Component {
+        let guid = CString::new(guid).unwrap();
+        // SAFETY: every pointer is NULL or a live NUL-terminated string.
+        unsafe {
+            fmi2Instantiate(
+                c"test".as_ptr(),
+                1,
+                guid.as_ptr(),
+                std::ptr::null(),
+                functions,
+                0,
+                0,
+            )
+        }
+    }
+
+    #[test]
+    fn null_callbacks_work_and_misuse_returns_error() {
+        let guid = specs()[0].guid.clone();
+        let c = instantiate(&guid, std::ptr::null());
+        assert!(!c.is_null());
+        // SAFETY: c is a live instance; the arrays are valid for the lengths given.
+        unsafe {
+            assert_eq!(fmi2DoStep(c, 0.0, 0.02, 0), Status::Error as c_int);
+            assert_eq!(fmi2Reset(c), Status::Ok as c_int);
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), 0);
+            assert_eq!(fmi2EnterInitializationMode(c), 0);
+            assert_eq!(fmi2ExitInitializationMode(c), 0);
+            assert_eq!(fmi2DoStep(c, 0.0, 0.02, 0), 0);
+            let mut out = [0.0f64; 1];
+            assert_eq!(
+                fmi2GetReal(c, std::ptr::null(), 1, out.as_mut_ptr()),
+                Status::Error as c_int
+            );
+            let vr = [0u32];
+            let mut b = [7 as c_int];
+            assert_eq!(fmi2Reset(c), 0);
+            assert_eq!(fmi2EnterInitializationMode(c), 0);
+            assert_eq!(
+                fmi2GetBoolean(c, vr.as_ptr(), 1, b.as_mut_ptr()),
+                Status::Error as c_int
+            );
+            assert_eq!(
+                b[0], 7,
+                "a failed call writes nothing for a mistyped reference"
+            );
+            fmi2FreeInstance(c);
+            assert_eq!(
+                fmi2DoStep(std::ptr::null_mut(), 0.0, 0.02, 0),
+                Status::Error as c_int
+            );
+        }
+    }
+
+    #[test]
+    fn wrong_guid_gives_null() {
+        let functions = CallbackFunctions {
+            logger: None,
+            allocate_memory: None,
+            free_memory: None,
+            step_finished: None,
+            component_environment: std::ptr::null_mut(),
+        };
+        assert!(instantiate("{not-ours}", &functions).is_null());
+    }
+
+    #[test]
+    fn fmu_state_round_trips_through_the_c_functions() {
+        let c = instantiate(&specs()[0].guid, std::ptr::null());
+        // SAFETY: c is a live instance; every pointer is valid for the lengths given.
+        unsafe {
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), 0);
+            assert_eq!(fmi2EnterInitializationMode(c), 0);
+            assert_eq!(fmi2ExitInitializationMode(c), 0);
+            let mut state: *mut c_void = std::ptr::null_mut();
+            assert_eq!(fmi2GetFMUstate(c, &mut state), 0);
+            let mut size = 0usize;
+            assert_eq!(fmi2SerializedFMUstateSize(c, state, &mut size), 0);
+            let mut buf = vec![0 as c_char; size];
+            assert_eq!(
+                fmi2SerializeFMUstate(c, state, buf.as_mut_ptr(), size - 1),
+                Status::Error as c_int
+            );
+            assert_eq!(fmi2Reset(c), 0);
+            assert_eq!(fmi2SerializeFMUstate(c, state, buf.as_mut_ptr(), size), 0);
+            let mut back: *mut c_void = std::ptr::null_mut();
+            assert_eq!(fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut back), 0);
+            assert_eq!(*(back as *const FmuState), *(state as *const FmuState));
+            assert_eq!(fmi2SetFMUstate(c, back), 0);
+            assert_eq!(fmi2DoStep(c, 0.0, 0.02, 0), 0);
+            assert_eq!(fmi2FreeFMUstate(c, &mut state), 0);
+            assert_eq!(fmi2FreeFMUstate(c, &mut back), 0);
+            assert!(state.is_null() && back.is_null());
+            fmi2FreeInstance(c);
+        }
+    }
+}
