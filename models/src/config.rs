@@ -88,6 +88,9 @@ pub struct TrapParams {
     pub replan_period: f64,
     /// Free cells kept around the known map when planning over it (default 3).
     pub plan_margin: usize,
+    /// Whole-map paths that may be replaced (because the sonar found them blocked) before the
+    /// robot counts as trapped (default 20); each new path restarts the progress clock.
+    pub max_replans: u32,
 }
 
 impl Default for TrapParams {
@@ -99,6 +102,7 @@ impl Default for TrapParams {
             stall_time: 3.0,
             replan_period: 0.5,
             plan_margin: 3,
+            max_replans: 20,
         }
     }
 }

@@ -152,6 +152,8 @@ struct Memory {
     plan: Option<GlobalPlan>,
     last_plan_time: f64,
     invalid_seen: u64,
+    /// Whole-map paths replaced because they became blocked, for the current goal.
+    replans: u32,
 }
 
 impl Memory {
@@ -171,6 +173,7 @@ impl Memory {
             plan: None,
             last_plan_time: f64::NEG_INFINITY,
             invalid_seen: 0,
+            replans: 0,
         }
     }
 }
@@ -433,6 +436,7 @@ impl Navigator {
         m.fallback = false;
         m.plan = None;
         m.last_plan_time = f64::NEG_INFINITY;
+        m.replans = 0;
     }
 
     fn enter_fallback(&mut self, pose: &Pose, goal: (f64, f64)) {
@@ -470,6 +474,14 @@ impl Navigator {
             }
             if self.mem.fallback && !self.plan_still_good(pose) {
                 self.plan_whole_map(pose, goal);
+                // Progress now counts along the new path; a robot that keeps needing new
+                // paths is trapped after `traps.max_replans` of them.
+                self.mem.replans += 1;
+                if self.mem.replans > t.max_replans {
+                    return Some(TrapReason::NoProgress);
+                }
+                self.mem.best_progress = f64::INFINITY;
+                self.mem.best_progress_time = now;
             }
         }
         // Progress: straight distance, or path potential in fallback mode.
@@ -722,10 +734,29 @@ impl Navigator {
         let (lix, liy) = rect.cell(lg);
         let lgp = cell_center(lix, liy, s);
         let goal_bearing = wrap_angle((lgp.1 - pose.y).atan2(lgp.0 - pose.x) - pose.theta);
+        use std::f64::consts::FRAC_PI_2;
         let phi = if lg == ri {
-            goal_bearing.clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2)
+            goal_bearing.clamp(-FRAC_PI_2, FRAC_PI_2)
         } else {
-            min_potential_direction(pose, &sc.v, &rect, s, goal_bearing, &self.config.heading)?
+            // Where the minimum-cost path is one lookahead from the robot: down VB from the
+            // robot's cell. When it lies beside or behind the robot, the 180° arc cannot see it
+            // and its minimum may sit on the wrong side: turn toward the path instead.
+            let steps = (self.config.heading.lookahead / s).ceil().max(1.0) as usize;
+            let mut idx = ri;
+            for _ in 0..steps {
+                match descend(&sc.vb, &rect, idx) {
+                    Some(next) => idx = next,
+                    None => break,
+                }
+            }
+            let (tix, tiy) = rect.cell(idx);
+            let tp = cell_center(tix, tiy, s);
+            let path_bearing = wrap_angle((tp.1 - pose.y).atan2(tp.0 - pose.x) - pose.theta);
+            if idx != ri && path_bearing.abs() > FRAC_PI_2 {
+                FRAC_PI_2.copysign(path_bearing)
+            } else {
+                min_potential_direction(pose, &sc.v, &rect, s, goal_bearing, &self.config.heading)?
+            }
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
         let sa = &self.config.safety;
