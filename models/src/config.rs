@@ -8,6 +8,7 @@ use crate::fuzzy::FuzzyParams;
 use crate::heading::HeadingParams;
 use crate::occupancy::OccupancyParams;
 pub use crate::plant::sonar::{SonarLayout as SonarParams, SonarMount};
+pub use crate::vff::VffParams;
 use crate::window::WindowParams;
 use serde::{Deserialize, Serialize};
 
@@ -32,6 +33,8 @@ pub enum PlannerKind {
     Fallback,
     /// The paper's method as published: the moving window only.
     Paper,
+    /// The baseline: Borenstein and Koren's Virtual Force Field (see [`crate::vff`]).
+    Vff,
 }
 
 /// Geometry and limits of the robot.
@@ -132,7 +135,7 @@ impl Default for SafetyParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// `fallback` (default) or `paper`.
+    /// `fallback` (default), `paper` or `vff`.
     pub planner: PlannerKind,
     /// Robot geometry and limits.
     pub robot: RobotParams,
@@ -158,6 +161,8 @@ pub struct Config {
     /// metres (default 1.2): a 15° beam's arc is a cell wide there, so farther echoes would
     /// paint obstacles a cell beside the real ones and close gaps the robot can pass.
     pub sonar_marking_range: f64,
+    /// The VFF baseline's parameters (used when `planner = "vff"`).
+    pub vff: VffParams,
 }
 
 impl Default for Config {
@@ -175,6 +180,7 @@ impl Default for Config {
             traps: TrapParams::default(),
             safety: SafetyParams::default(),
             sonar_marking_range: 1.2,
+            vff: VffParams::default(),
         }
     }
 }
@@ -253,6 +259,7 @@ impl Config {
         }
         positive("safety.front_half_angle", sa.front_half_angle)?;
         self.grid.validate().map_err(|e| inv(e.to_string()))?;
+        self.vff.validate().map_err(inv)?;
         self.cost_params()
             .validate()
             .map_err(|e| inv(format!("cost: {e}")))?;

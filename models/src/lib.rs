@@ -19,4 +19,5 @@ pub mod odometry;
 pub mod plant;
 pub mod rng;
 pub mod sim;
+pub mod vff;
 pub mod window;

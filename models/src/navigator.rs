@@ -16,6 +16,8 @@
 //! over the whole known map (replanned every `traps.replan_period`) tells the window which of its
 //! reachable cells lies nearest to the goal along a path, and that cell is the local goal. With
 //! `planner = "paper"` the window alone decides and a cul-de-sac ends as trapped (no progress).
+//! With `planner = "vff"` every step goes to the Virtual Force Field baseline ([`crate::vff`])
+//! instead, with its own certainty grid; the paper's map and window are then left untouched.
 //!
 //! **Invariant:** the same sequence of inputs gives the same outputs, bit for bit. No clock, no
 //! randomness, no iteration over hashed containers; scratch buffers never carry information from
@@ -29,6 +31,7 @@ use crate::geom::{wrap_angle, Pose};
 use crate::grid::{cell_center, cell_of_point, CellRect};
 use crate::heading::min_potential_direction;
 use crate::occupancy::{OccupancyGrid, SonarReading};
+use crate::vff::{Vff, VffSetup, VffState};
 use crate::window::{local_goal, window_rect, Facing};
 use serde::{Deserialize, Serialize};
 
@@ -206,6 +209,9 @@ pub struct NavSnapshot {
     config: Config,
     map: OccupancyGrid,
     memory: Memory,
+    /// The VFF baseline's state, when the planner is `vff`.
+    #[serde(default)]
+    vff: Option<VffState>,
 }
 
 /// The current snapshot format version.
@@ -221,6 +227,8 @@ pub struct Navigator {
     map: OccupancyGrid,
     mem: Memory,
     scratch: Scratch,
+    /// The VFF baseline, when the planner is `vff`.
+    vff: Option<Vff>,
 }
 
 impl Navigator {
@@ -235,6 +243,8 @@ impl Navigator {
         let kernel = CostKernel::new(&config.cost_params(), config.grid.cell_size)
             .map_err(|e| inv(e.to_string()))?;
         let map = OccupancyGrid::new(config.grid.clone()).map_err(|e| inv(e.to_string()))?;
+        let vff =
+            (config.planner == PlannerKind::Vff).then(|| Vff::new(VffSetup::from_config(&config)));
         Ok(Navigator {
             config,
             heading_ctl,
@@ -243,6 +253,7 @@ impl Navigator {
             map,
             mem: Memory::new(),
             scratch: Scratch::default(),
+            vff,
         })
     }
 
@@ -280,6 +291,7 @@ impl Navigator {
             config: self.config.clone(),
             map: self.map.clone(),
             memory: self.mem.clone(),
+            vff: self.vff.as_ref().map(|v| v.state().clone()),
         }
     }
 
@@ -299,6 +311,15 @@ impl Navigator {
         }
         nav.map = snap.map;
         nav.mem = snap.memory;
+        match (nav.vff.as_mut(), snap.vff) {
+            (Some(v), Some(st)) => v.restore_state(st),
+            (None, None) => {}
+            _ => {
+                return Err(ConfigError::Invalid(
+                    "snapshot VFF state does not match its planner".into(),
+                ))
+            }
+        }
         Ok(nav)
     }
 
@@ -308,6 +329,9 @@ impl Navigator {
             self.map = map;
         }
         self.mem = Memory::new();
+        if self.vff.is_some() {
+            self.vff = Some(Vff::new(VffSetup::from_config(&self.config)));
+        }
     }
 
     /// One control step of `dt` seconds.
@@ -326,6 +350,11 @@ impl Navigator {
             theta: wrap_angle(inp.pose.theta),
             ..inp.pose
         };
+        if let Some(vff) = self.vff.as_mut() {
+            let out = vff.step(&pose, inp.goal, inp.ranges, self.mem.time, dt);
+            self.mem.state = out.state;
+            return out;
+        }
         let (invalid, newly) = self.integrate_sonar(&pose, inp.ranges);
         let mut out = self.navigate(&pose, inp.goal);
         out.invalid_readings = invalid;

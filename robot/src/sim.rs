@@ -27,7 +27,7 @@ pub struct SimArgs {
     #[arg(long)]
     goal: Option<String>,
     /// Planner: `fallback` (default: the paper's window plus whole-map planning in cul-de-sacs)
-    /// or `paper` (the window only, as published).
+    /// `paper` (the window only, as published) or `vff` (the Virtual Force Field baseline).
     #[arg(long)]
     planner: Option<String>,
     /// Configuration file (TOML); `--planner` overrides its planner.
@@ -90,7 +90,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         cfg.planner = match p.as_str() {
             "paper" => PlannerKind::Paper,
             "fallback" | "default" => PlannerKind::Fallback,
-            other => bail!("--planner {other:?} is not a planner: use fallback or paper"),
+            "vff" => PlannerKind::Vff,
+            other => bail!("--planner {other:?} is not a planner: use fallback, paper or vff"),
         };
     }
     let mut world = load_world(&args.world, args.seed, args.cell_size)?;
