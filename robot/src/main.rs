@@ -1,4 +1,5 @@
-//! `robot`: plan on a known map, simulate the AGV in a world, print the configuration.
+//! `robot`: plan on a known map, simulate the AGV in a world, run the benchmark suites, print the
+//! configuration.
 
 /// Prints a line to standard output, like `println!`, but a closed pipe (`robot plan … | head`)
 /// ends the program quietly with status 141 (as a shell reports SIGPIPE) instead of a panic.
@@ -21,6 +22,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
     }
 }
 
+mod bench;
 mod maps;
 mod plan;
 mod plot;
@@ -50,6 +52,8 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Run the robot in a simulated world until it reaches the goal, is trapped or collides.
     Sim(sim::SimArgs),
+    /// Run the scenario suites (BARN, traps, clutter, MovingAI cuts) for every planner, with metrics.
+    Bench(bench::BenchArgs),
     /// Print the effective configuration as TOML (the defaults when no file is given).
     Config {
         /// Configuration file (TOML).
@@ -73,6 +77,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Plan(args) => plan::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Bench(args) => bench::run(&args),
         Command::Config { config } => load_config(config.as_deref()).map(|c| {
             outln!("{}", c.to_toml().trim_end());
             ExitCode::SUCCESS

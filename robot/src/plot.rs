@@ -359,3 +359,134 @@ pub fn contours(
     }
     segs
 }
+
+/// One group of values in a histogram figure.
+pub struct HistGroup {
+    /// Legend text.
+    pub label: String,
+    /// Colour.
+    pub color: RGBColor,
+    /// The values (non-finite ones are left out).
+    pub values: Vec<f64>,
+}
+
+/// Writes overlaid histograms (as step outlines, one per group, shared bins over [lo, hi]; values
+/// outside are counted in the end bins) to `dir/name.png` and `dir/name.svg`.
+pub fn write_histogram(
+    dir: &Path,
+    name: &str,
+    title: &str,
+    x_label: &str,
+    (lo, hi): (f64, f64),
+    n_bins: usize,
+    groups: &[HistGroup],
+) -> Result<()> {
+    register_font();
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create figure directory {}", dir.display()))?;
+    let n_bins = n_bins.max(1);
+    let width = (hi - lo) / n_bins as f64;
+    let counts: Vec<Vec<u32>> = groups
+        .iter()
+        .map(|g| {
+            let mut c = vec![0u32; n_bins];
+            for v in g.values.iter().filter(|v| v.is_finite()) {
+                let b = (((v - lo) / width).floor().max(0.0) as usize).min(n_bins - 1);
+                c[b] += 1;
+            }
+            c
+        })
+        .collect();
+    let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+    let h = HistPlot {
+        title,
+        x_label,
+        lo,
+        hi,
+        top,
+        width,
+        groups,
+        counts: &counts,
+    };
+    let size = (760u32, 480u32);
+    let png = dir.join(format!("{name}.png"));
+    draw_histogram(BitMapBackend::new(&png, size).into_drawing_area(), &h)
+        .with_context(|| format!("writing {}", png.display()))?;
+    let svg = dir.join(format!("{name}.svg"));
+    draw_histogram(SVGBackend::new(&svg, size).into_drawing_area(), &h)
+        .with_context(|| format!("writing {}", svg.display()))?;
+    Ok(())
+}
+
+/// What [`write_histogram`] draws, on any backend.
+#[derive(Clone, Copy)]
+struct HistPlot<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    lo: f64,
+    hi: f64,
+    top: f64,
+    width: f64,
+    groups: &'a [HistGroup],
+    counts: &'a [Vec<u32>],
+}
+
+fn draw_histogram<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, h: &HistPlot<'_>) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let HistPlot {
+        title,
+        x_label,
+        lo,
+        hi,
+        top,
+        width,
+        groups,
+        counts,
+    } = *h;
+    let e = |err: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing failed: {err:?}");
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(lo..hi, 0.0..top)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("runs")
+        .disable_mesh()
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    for (g, c) in groups.iter().zip(counts) {
+        let mut pts = vec![(lo, 0.0)];
+        for (b, &n) in c.iter().enumerate() {
+            let x0 = lo + b as f64 * width;
+            pts.push((x0, n as f64));
+            pts.push((x0 + width, n as f64));
+        }
+        pts.push((hi, 0.0));
+        let color = g.color;
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+            .map_err(e)?
+            .label(format!("{} (n = {})", g.label, c.iter().sum::<u32>()))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 /// Arguments of `robot sim`.
 #[derive(clap::Args, Debug)]
 pub struct SimArgs {
-    /// A built-in world (paper, u-trap, corridor, clutter) or a world file (BARN arena .txt,
+    /// A built-in world (paper, u-trap, corridor, clutter, narrow-gap) or a world file (BARN arena .txt,
     /// MovingAI .map, map_server .yaml).
     #[arg(long, default_value = "paper")]
     world: String,

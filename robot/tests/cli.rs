@@ -260,3 +260,51 @@ fn closed_output_pipe_is_no_crash() {
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(out.status.code(), Some(141));
 }
+
+#[test]
+fn bench_runs_a_small_suite_and_writes_csv() {
+    let dir = scratch("bench");
+    let out = dir.join("runs.csv");
+    let o = robot(&[
+        "bench",
+        "--suites",
+        "barn,traps",
+        "--barn-limit",
+        "1",
+        "--planners",
+        "vff",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stdout.contains("| barn | vff | 1 |"), "{stdout}");
+    assert!(stdout.contains("| traps | vff | 3 |"), "{stdout}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 4, "{csv}");
+    assert!(lines[0].starts_with("suite,world,planner,reached,"));
+    assert!(lines[1].starts_with("barn,world_0,vff,"), "{}", lines[1]);
+    // Without a paths_txt folder beside tests/data/barn, L is the optimum: the metric is set.
+    let cols: Vec<&str> = lines[1].split(',').collect();
+    assert!(cols[17].parse::<f64>().unwrap() > 10.0, "{}", lines[1]);
+}
+
+#[test]
+fn bench_names_bad_suites_and_planners() {
+    let o = robot(&["bench", "--planners", "astar"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("\"astar\" is not a planner"),
+        "{}",
+        text(&o).1
+    );
+    let o = robot(&["bench", "--suites", "moon"]);
+    assert!(
+        text(&o).1.contains("\"moon\" is not a suite"),
+        "{}",
+        text(&o).1
+    );
+    let o = robot(&["bench", "--suites", "barn", "--barn", "no/such/dir"]);
+    assert!(text(&o).1.contains("no/such/dir"), "{}", text(&o).1);
+}

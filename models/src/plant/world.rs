@@ -12,7 +12,7 @@ use crate::grid::{Grid, KnownMap, Placement};
 use crate::rng::Rng;
 
 /// Names accepted by [`World::builtin`]; the first is the default.
-pub const BUILTIN_WORLDS: [&str; 4] = ["paper", "u-trap", "corridor", "clutter"];
+pub const BUILTIN_WORLDS: [&str; 5] = ["paper", "u-trap", "corridor", "clutter", "narrow-gap"];
 
 /// Robot radius the built-in worlds are checked against, m.
 pub const DESIGN_ROBOT_RADIUS: f64 = 0.2;
@@ -138,6 +138,7 @@ impl World {
             "u-trap" => Ok(Self::u_trap()),
             "corridor" => Ok(Self::corridor()),
             "clutter" => Self::clutter(seed),
+            "narrow-gap" => Ok(Self::narrow_gap()),
             _ => Err(WorldError::UnknownWorld {
                 name: name.to_string(),
                 valid: BUILTIN_WORLDS.join(", "),
@@ -194,6 +195,25 @@ impl World {
             map: b.map(),
             start: Pose::new(1.0, 1.1, 0.0),
             goal: (11.0, 1.1),
+            goal_radius: 0.2,
+            time_limit_s: 120.0,
+        }
+    }
+
+    /// The paper's 6 m × 8 m room cut across by a 0.4 m thick wall with one gap of 0.8 m (twice
+    /// the robot's diameter), off the straight line from the start to the goal. Koren and
+    /// Borenstein (ICRA 1991) name such gaps among the inherent limits of potential fields: the
+    /// repulsion of the two sides can outweigh the attraction through the gap.
+    pub fn narrow_gap() -> World {
+        let mut b = Builder::walled(30, 40, 0.2);
+        // Wall at y ∈ [3.8, 4.2), open for x ∈ [3.6, 4.4).
+        b.cells(0, 18, 19, 21);
+        b.cells(22, 30, 19, 21);
+        World {
+            name: "narrow-gap".into(),
+            map: b.map(),
+            start: Pose::new(2.0, 1.1, std::f64::consts::FRAC_PI_2),
+            goal: (2.4, 6.9),
             goal_radius: 0.2,
             time_limit_s: 120.0,
         }
@@ -477,6 +497,17 @@ mod tests {
             c.goal,
             DESIGN_ROBOT_RADIUS
         ));
+    }
+
+    #[test]
+    fn the_narrow_gap_has_one_gap_of_four_cells() {
+        let g = World::narrow_gap();
+        let open: Vec<usize> = (1..29)
+            .filter(|&i| !g.map.is_blocked_at(0.1 + 0.2 * i as f64, 4.0))
+            .collect();
+        assert_eq!(open, vec![18, 19, 20, 21]);
+        assert!(g.map.is_blocked_at(3.0, 3.9) && g.map.is_blocked_at(3.0, 4.1));
+        assert!(!g.map.is_blocked_at(3.0, 3.7) && !g.map.is_blocked_at(3.0, 4.3));
     }
 
     #[test]
