@@ -25,8 +25,8 @@
 //!   the reference length: from `../paths_txt/path_N.txt` beside the arena directory when it
 //!   exists (cells mapped to BARN's world frame as its `path_coord_to_gazebo_coord` does,
 //!   x = 0.15·row − 4.575, y = 0.15·col + 5.075, the start and goal added at the ends), else the
-//!   optimal length above (uncut). L/2 is the time at BARN's 2 m/s; our robot's 0.5 m/s caps the
-//!   metric at 0.25.
+//!   optimal length above (uncut). L/2 is the time at BARN's 2 m/s; at our robot's 0.5 m/s the
+//!   metric stays near or below 0.25 (a little above when the 1 m goal disc shortens the run).
 
 use crate::plot;
 use crate::sim::plant_for;
