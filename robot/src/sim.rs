@@ -16,7 +16,7 @@ use std::process::ExitCode;
 /// Arguments of `robot sim`.
 #[derive(clap::Args, Debug)]
 pub struct SimArgs {
-    /// A built-in world (paper, u-trap, corridor, clutter) or a world file (BARN arena .txt,
+    /// A built-in world (paper, u-trap, corridor, clutter, narrow-gap) or a world file (BARN arena .txt,
     /// MovingAI .map, map_server .yaml).
     #[arg(long, default_value = "paper")]
     world: String,
@@ -27,7 +27,7 @@ pub struct SimArgs {
     #[arg(long)]
     goal: Option<String>,
     /// Planner: `fallback` (default: the paper's window plus whole-map planning in cul-de-sacs)
-    /// or `paper` (the window only, as published).
+    /// `paper` (the window only, as published) or `vff` (the Virtual Force Field baseline).
     #[arg(long)]
     planner: Option<String>,
     /// Configuration file (TOML); `--planner` overrides its planner.
@@ -93,7 +93,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         cfg.planner = match p.as_str() {
             "paper" => PlannerKind::Paper,
             "fallback" | "default" => PlannerKind::Fallback,
-            other => bail!("--planner {other:?} is not a planner: use fallback or paper"),
+            "vff" => PlannerKind::Vff,
+            other => bail!("--planner {other:?} is not a planner: use fallback, paper or vff"),
         };
     }
     if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
