@@ -312,6 +312,15 @@ impl Navigator {
 
     /// One control step of `dt` seconds.
     pub fn step(&mut self, inp: &NavInputs<'_>, dt: f64) -> NavOutputs {
+        self.step_with_fresh(inp, u64::MAX, dt)
+    }
+
+    /// One control step of `dt` seconds in which only the sonars whose bit is set in `fresh`
+    /// (bit i = sonar i) have a new reading: those are integrated into the map, at this step's
+    /// pose; the others count as missing (a reading is integrated once, where it was taken).
+    /// Every finite reading in `ranges` still counts for the front clearance, which limits the
+    /// speed. `step` is `step_with_fresh` with every bit set.
+    pub fn step_with_fresh(&mut self, inp: &NavInputs<'_>, fresh: u64, dt: f64) -> NavOutputs {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
         self.mem.time += dt;
         if !inp.pose.is_finite() {
@@ -326,7 +335,7 @@ impl Navigator {
             theta: wrap_angle(inp.pose.theta),
             ..inp.pose
         };
-        let (invalid, newly) = self.integrate_sonar(&pose, inp.ranges);
+        let (invalid, newly) = self.integrate_sonar(&pose, inp.ranges, fresh);
         let mut out = self.navigate(&pose, inp.goal);
         out.invalid_readings = invalid;
         out.newly_invalid = newly;
@@ -334,7 +343,7 @@ impl Navigator {
         out
     }
 
-    fn integrate_sonar(&mut self, pose: &Pose, ranges: &[f64]) -> (u32, u64) {
+    fn integrate_sonar(&mut self, pose: &Pose, ranges: &[f64], fresh: u64) -> (u32, u64) {
         let sp = &self.config.sonar;
         let (mut invalid, mut newly) = (0u32, 0u64);
         let mut front = f64::INFINITY;
@@ -348,6 +357,9 @@ impl Navigator {
                 && wrap_angle(m.angle).abs() <= self.config.safety.front_half_angle
             {
                 front = front.min(range);
+            }
+            if fresh & (1u64 << i) == 0 {
+                continue;
             }
             let (ox, oy) = pose.transform_point(m.x, m.y);
             // An echo beyond the marking range only clears the cone in front of it: far away,

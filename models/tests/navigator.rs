@@ -269,3 +269,45 @@ fn mix_keeps_the_turn() {
     assert!(close(mix(0.3, 0.9, 0.5), (-0.5, 0.5)));
     assert!(close(mix(0.0, -0.2, 0.5), (0.2, -0.2)));
 }
+
+#[test]
+fn a_reading_left_out_of_the_fresh_mask_is_not_integrated_again() {
+    let cfg = Config::default();
+    let pose = Pose::new(1.1, 1.1, 0.0);
+    let goal = (4.1, 3.1);
+    let mut ranges = no_echo(&cfg);
+    ranges[0] = 0.8;
+    let inputs = |r| NavInputs {
+        pose,
+        goal: Some(goal),
+        ranges: r,
+    };
+    // The reading once, then steps that only repeat it as not fresh…
+    let mut once = Navigator::new(cfg.clone()).unwrap();
+    once.step_with_fresh(&inputs(&ranges), u64::MAX, 0.02);
+    // …the same reading once, then steps with no readings at all…
+    let mut missing = Navigator::new(cfg.clone()).unwrap();
+    missing.step(&inputs(&ranges), 0.02);
+    // …and the reading integrated at every step.
+    let mut every = Navigator::new(cfg.clone()).unwrap();
+    every.step(&inputs(&ranges), 0.02);
+    for _ in 0..20 {
+        once.step_with_fresh(&inputs(&ranges), 0, 0.02);
+        missing.step(&inputs(&[]), 0.02);
+        every.step_with_fresh(&inputs(&ranges), u64::MAX, 0.02);
+    }
+    let b = every.map().bounds().expect("a map");
+    let (mut same, mut differ) = (true, false);
+    for ix in b.ix_min..=b.ix_max {
+        for iy in b.iy_min..=b.iy_max {
+            let o = once.map().log_odds(ix, iy);
+            same &= o.to_bits() == missing.map().log_odds(ix, iy).to_bits();
+            differ |= o != every.map().log_odds(ix, iy);
+        }
+    }
+    assert!(same, "a reading outside the mask changed the map");
+    assert!(
+        differ,
+        "integrating the reading every step should strengthen the map"
+    );
+}
