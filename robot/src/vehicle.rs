@@ -149,6 +149,10 @@ pub struct Vehicle {
     odo: Odometry,
     ranges: Vec<f64>,
     range_time: Vec<f64>,
+    /// Sonars with a reading that no control step has integrated yet (bit = id).
+    fresh: u64,
+    /// The board's clock (WHEEL_DISTANCE.time_usec, s) at the last control step.
+    last_step_board: Option<f64>,
     last_wheel: Option<f64>,
     last_sonar: Option<f64>,
     last_board_hb: Option<f64>,
@@ -212,6 +216,8 @@ impl Vehicle {
             nav,
             ranges: vec![f64::NAN; n],
             range_time: vec![f64::NEG_INFINITY; n],
+            fresh: 0,
+            last_step_board: None,
             last_wheel: None,
             last_sonar: None,
             last_board_hb: None,
@@ -375,6 +381,8 @@ impl Vehicle {
                 };
                 self.ranges[id] = r;
                 self.range_time[id] = now;
+                // The layout holds at most 64 sonars (checked with the configuration).
+                self.fresh |= 1u64 << id;
                 self.last_sonar = Some(now);
             }
             MavMessage::WHEEL_DISTANCE(w) => {
@@ -384,9 +392,22 @@ impl Vehicle {
                 self.last_wheel = Some(now);
                 self.odo.update(w.distance[0], w.distance[1]);
                 self.check_board(now);
+                // Steps follow the board's cycles by its own clock, so that two cycles that
+                // arrive together (a late read) still make two steps, each with its own dt;
+                // a board that sends no time (0) or restarted its clock falls back to the
+                // arrival time.
                 let period = 1.0 / self.rt.control_rate_hz;
-                if self.last_step.is_none_or(|t| now - t >= 0.5 * period) {
-                    self.control_step(now);
+                let board_t = w.time_usec as f64 * 1e-6;
+                let (due, dt) = match (self.last_step_board, self.last_step) {
+                    (Some(b), _) if w.time_usec > 0 && board_t > b => {
+                        (board_t - b >= 0.5 * period, board_t - b)
+                    }
+                    (_, Some(t)) => (now - t >= 0.5 * period, now - t),
+                    (_, None) => (true, period),
+                };
+                if due {
+                    self.last_step_board = (w.time_usec > 0).then_some(board_t);
+                    self.control_step(now, dt);
                 }
             }
             _ => {}
@@ -441,11 +462,8 @@ impl Vehicle {
         );
     }
 
-    fn control_step(&mut self, now: f64) {
-        let period = 1.0 / self.rt.control_rate_hz;
-        let dt = self
-            .last_step
-            .map_or(period, |t| (now - t).clamp(1e-3, 0.1));
+    fn control_step(&mut self, now: f64, dt: f64) {
+        let dt = dt.clamp(1e-3, 0.1);
         self.last_step = Some(now);
         self.stats.steps += 1;
         // Readings older than the board timeout are not used.
@@ -470,12 +488,14 @@ impl Vehicle {
         let goal = self.goal();
         let driving = self.armed && self.board_ok && goal.is_some();
         if driving {
-            let out = self.nav.step(
+            // Each reading is integrated once, at the pose of the step after it came.
+            let out = self.nav.step_with_fresh(
                 &NavInputs {
                     pose,
                     goal,
                     ranges: &self.ranges,
                 },
+                self.fresh,
                 dt,
             );
             if out.newly_invalid != 0 {
@@ -501,6 +521,7 @@ impl Vehicle {
                 }
             }
         }
+        self.fresh = 0;
         if !self.board_ok {
             left = 0.0;
             right = 0.0;

@@ -583,3 +583,66 @@ fn a_replayed_board_stream_gives_the_navigators_wheel_commands() {
     assert_eq!(got, expected);
     assert!(expected.iter().any(|e| e.1 != 0.0));
 }
+
+fn wheel(time_usec: u64, d: f64) -> MavMessage {
+    let mut distance = [0.0; 16];
+    distance[0] = d;
+    distance[1] = d;
+    MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
+        time_usec,
+        distance,
+        count: 2,
+    })
+}
+
+#[test]
+fn two_board_cycles_read_together_make_two_steps_by_the_boards_clock() {
+    let cfg = Config::default();
+    let n = cfg.sonar.mounts.len();
+    let mut v = Vehicle::new(cfg, RuntimeParams::default(), 0.0).expect("vehicle");
+    let board_hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GENERIC,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let sonars = |v: &mut Vehicle, now: f64| {
+        for id in 0..n {
+            v.handle_board(
+                now,
+                1,
+                158,
+                &MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA {
+                    time_boot_ms: 0,
+                    min_distance: 2,
+                    max_distance: 300,
+                    current_distance: 150,
+                    mavtype: MavDistanceSensor::MAV_DISTANCE_SENSOR_ULTRASOUND,
+                    id: id as u8,
+                    orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
+                    covariance: 0,
+                }),
+            );
+        }
+    };
+    v.handle_board(0.0, 1, 158, &board_hb);
+    sonars(&mut v, 0.0);
+    v.handle_board(0.0, 1, 158, &wheel(1_000_000, 0.0));
+    assert_eq!(v.stats().steps, 1);
+    // A late read: the next two cycles (20 ms apart on the board) arrive at the same instant.
+    sonars(&mut v, 0.045);
+    v.handle_board(0.045, 1, 158, &wheel(1_020_000, 0.001));
+    sonars(&mut v, 0.045);
+    v.handle_board(0.045, 1, 158, &wheel(1_040_000, 0.002));
+    assert_eq!(v.stats().steps, 3);
+    // The same cycle again (a duplicate frame) makes no step.
+    v.handle_board(0.046, 1, 158, &wheel(1_040_000, 0.002));
+    assert_eq!(v.stats().steps, 3);
+    // A board that sends no time falls back to the arrival time.
+    v.handle_board(0.050, 1, 158, &wheel(0, 0.003));
+    assert_eq!(v.stats().steps, 3, "5 ms after the last step is too soon");
+    v.handle_board(0.070, 1, 158, &wheel(0, 0.004));
+    assert_eq!(v.stats().steps, 4);
+}
