@@ -1,0 +1,113 @@
+"""MAVProxy as the ground station of a simulated robot (`robot sim --ground`): `wp load` uploads
+a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and `wp list` reads
+the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED."""
+
+import math
+import queue
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from mavhelp import Station, free_udp_port, geo_of, simulated_robot, mavutil
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+AUTO = 10
+# The waypoint, world frame (metres): open floor east and a little north of the start.
+WAYPOINT = (2.1, 1.5)
+
+
+class MavProxy:
+    """mavproxy.py on udpin:127.0.0.1:PORT with the wp module, commands written to its stdin
+    (MAVProxy runs `--cmd` before the link is up, and udpin cannot send before it heard the
+    robot), its output lines read by a thread."""
+
+    def __init__(self, port, workdir):
+        self.proc = subprocess.Popen(
+            [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
+             f"--state-basedir={workdir}", "--default-modules=wp"],
+            cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True)
+        self.lines = queue.Queue()
+        self.seen = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def send(self, cmd):
+        self.proc.stdin.write(cmd + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, text, timeout):
+        """Waits for an output line containing `text`; False after `timeout` s."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            self.seen.append(line)
+            if text in line:
+                return True
+        return False
+
+    def close(self):
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+
+
+def test_mavproxy_uploads_a_waypoint_and_the_robot_reaches_it(tmp_path):
+    port = free_udp_port()
+    with simulated_robot(port, seconds=120):
+        st = Station(port)
+        try:
+            st.wait_heartbeat()
+            assert st.command(mavutil.mavlink.MAV_CMD_GET_HOME_POSITION) == \
+                mavutil.mavlink.MAV_RESULT_ACCEPTED
+            # The robot sends HOME_POSITION just before the COMMAND_ACK.
+            home = st.last.get("HOME_POSITION") or st.recv({"HOME_POSITION"}, 5)
+            assert home is not None, "no HOME_POSITION"
+        finally:
+            st.close()
+        lat, lon = geo_of(*WAYPOINT, home.latitude / 1e7, home.longitude / 1e7)
+        mission = tmp_path / "mission.txt"
+        mission.write_text("QGC WPL 110\n"
+                           f"0\t1\t3\t16\t0\t0\t0\t0\t{lat:.10f}\t{lon:.10f}\t0\t1\n")
+        mp = MavProxy(port, tmp_path)
+        try:
+            assert mp.expect("online system 1", 20), mp.seen
+            mp.send(f"wp load {mission}")
+            assert mp.expect("Sent all 1 waypoints", 15), mp.seen
+            assert mp.expect("MISSION_ACK: TYPE_MISSION: ACCEPTED", 10), mp.seen
+            mp.send("wp list")
+            assert mp.expect("Saved 1 waypoints", 15), mp.seen
+        finally:
+            mp.close()
+        st = Station(port)
+        try:
+            st.wait_heartbeat()
+            # The mission as the robot holds it, downloaded with pymavlink: LOCAL_NED in
+            # metres × 1e4 (MAVProxy's `wp list` prints those scaled as if they were degrees).
+            st.mav.mav.mission_request_list_send(1, 1)
+            count = st.recv({"MISSION_COUNT"}, 5)
+            assert count is not None and count.count == 1
+            st.mav.mav.mission_request_int_send(1, 1, 0)
+            item = st.recv({"MISSION_ITEM_INT"}, 5)
+            assert item is not None and item.frame == mavutil.mavlink.MAV_FRAME_LOCAL_NED
+            x, y = item.y / 1e4, item.x / 1e4
+            # HOME_POSITION rounds to 1e-7 degrees and MAVProxy truncates to 1e-7 degrees:
+            # about 1.1 cm each, per axis.
+            assert math.hypot(x - WAYPOINT[0], y - WAYPOINT[1]) < 0.035, (x, y)
+            st.mav.mav.mission_ack_send(1, 1, mavutil.mavlink.MAV_MISSION_ACCEPTED)
+            accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
+            assert st.arm() == accepted
+            assert st.set_mode(AUTO) == accepted
+            reached = st.recv({"MISSION_ITEM_REACHED"}, 60)
+            assert reached is not None and reached.seq == 0, st.texts
+            p = st.recv({"LOCAL_POSITION_NED"}, 2)
+            assert p is not None and math.hypot(p.y - WAYPOINT[0], p.x - WAYPOINT[1]) < 0.4
+        finally:
+            st.close()

@@ -1,0 +1,59 @@
+"""pymavlink as the ground station of a simulated robot (`robot sim --ground`): GUIDED, armed,
+a position target (SET_POSITION_TARGET_LOCAL_NED, type_mask 3576), and LOCAL_POSITION_NED
+followed until it converges on the goal."""
+
+import math
+import time
+
+from mavhelp import Station, free_udp_port, simulated_robot, mavutil
+
+GUIDED, HOLD = 15, 4
+# A goal east of the start, in open floor of the paper world (world frame, metres).
+GOAL = (2.5, 1.6)
+
+
+def test_guided_position_target_converges():
+    port = free_udp_port()
+    with simulated_robot(port, seconds=90):
+        st = Station(port)
+        try:
+            hb = st.wait_heartbeat()
+            assert hb.type == mavutil.mavlink.MAV_TYPE_GROUND_ROVER
+            assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_GENERIC
+            assert hb.custom_mode == HOLD
+            accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
+            assert st.set_mode(GUIDED) == accepted
+            assert st.arm() == accepted
+            # NED: x north = world y, y east = world x.
+            st.mav.mav.set_position_target_local_ned_send(
+                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 3576,
+                GOAL[1], GOAL[0], 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            echo = st.recv({"POSITION_TARGET_LOCAL_NED"}, 5)
+            assert echo is not None, "the robot did not confirm the target"
+            assert abs(echo.x - GOAL[1]) < 1e-4 and abs(echo.y - GOAL[0]) < 1e-4
+            # Follow the position until it stays within 0.3 m of the goal for 2 s.
+            deadline = time.monotonic() + 60
+            near_since, start, dist = None, None, math.inf
+            while time.monotonic() < deadline:
+                p = st.recv({"LOCAL_POSITION_NED"}, 2)
+                if p is None:
+                    continue
+                x, y = p.y, p.x
+                if start is None:
+                    start = (x, y)
+                dist = math.hypot(x - GOAL[0], y - GOAL[1])
+                if dist < 0.3:
+                    near_since = near_since or time.monotonic()
+                    if time.monotonic() - near_since >= 2.0:
+                        break
+                else:
+                    near_since = None
+            assert near_since is not None and dist < 0.3, \
+                f"still {dist:.2f} m from the goal; robot said {st.texts}"
+            assert math.hypot(start[0] - 0.9, start[1] - 0.9) < 0.1, start
+            assert any("goal reached" in t for t in st.texts), st.texts
+            # Stopped at the goal: the reported velocity is zero.
+            p = st.recv({"LOCAL_POSITION_NED"}, 2)
+            assert p is not None and math.hypot(p.vx, p.vy) < 0.02
+        finally:
+            st.close()
