@@ -1,7 +1,7 @@
 //! The binaries as on hardware: `robot board --pty` (the virtual board on a pseudo-terminal),
 //! `robot run --board serial:PTY:115200 --ground udpout:127.0.0.1:PORT`, and `ground goto` over
-//! UDP on 127.0.0.1 to the goal of the `paper` world; then a signed ground link refuses an
-//! unsigned ground station.
+//! UDP on 127.0.0.1 to the goal of the `paper` world, `ground mission` over three waypoints;
+//! then a signed ground link refuses an unsigned ground station.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -67,11 +67,7 @@ fn start_robot(pty: &str, port: u16, extra: &[&str], secs: u32) -> Kill {
     )
 }
 
-// Known failure: over the pty in real time the robot drives the first metres toward the goal,
-// then wanders and ends trapped (no progress), while the same core reaches the goal in the
-// virtual-time loopback (tests/vehicle.rs). The cause is not found yet; run it with --ignored.
 #[test]
-#[ignore = "known failure: ends trapped over the real-time pty link, see the note"]
 fn ground_goto_over_udp_reaches_the_paper_goal_through_a_pty() {
     if !ground_bin().exists() {
         panic!("build the ground binary first (cargo build -p ground)");
@@ -94,6 +90,41 @@ fn ground_goto_over_udp_reaches_the_paper_goal_through_a_pty() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "ground goto failed: {err}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("reached 5.1 7.1"));
+}
+
+#[test]
+fn a_mission_of_three_waypoints_over_the_pty_reports_each_reached() {
+    let (_board, pty) = start_board(100);
+    let port = free_udp_port();
+    let _robot = start_robot(&pty, port, &[], 95);
+    let dir = std::env::temp_dir().join(format!("agvnav-mission-{port}"));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("mission.txt");
+    // East of the start, north, east again: open floor of the paper world.
+    std::fs::write(&file, "1.9 0.9\n1.9 1.9\n2.9 1.9\n").expect("mission");
+    let out = Command::new(ground_bin())
+        .args(["--link", &format!("udpin:127.0.0.1:{port}"), "mission"])
+        .arg(&file)
+        .args(["--timeout", "80"])
+        .output()
+        .expect("ground");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "ground mission failed: {err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("mission complete"));
+    // One line per MISSION_ITEM_REACHED (the robot's STATUSTEXT lines start with "robot: ").
+    let reached: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("reached waypoint "))
+        .collect();
+    assert_eq!(
+        reached,
+        [
+            "reached waypoint 0",
+            "reached waypoint 1",
+            "reached waypoint 2"
+        ],
+        "{err}"
+    );
 }
 
 #[test]
