@@ -7,8 +7,9 @@
 //! it by plain calls in virtual time.
 //!
 //! A control step runs when a WHEEL_DISTANCE arrives (the board sends it last in each of its
-//! cycles), at most at the control rate: dead reckoning, then the navigator with the sonar
-//! readings of that cycle, then SET_ACTUATOR_CONTROL_TARGET. When the board's readings or its
+//! cycles), at most at the control rate by the board's clock: dead reckoning, then the navigator
+//! with the sonar readings that came since the last step (each is integrated once), then
+//! SET_ACTUATOR_CONTROL_TARGET. When the board's readings or its
 //! heartbeat stop, `handle_timeout` commands zero speed at the control rate until they return.
 
 // MAVProxy and pymavlink still send SET_MODE, MISSION_ITEM and MISSION_REQUEST, and ask with the
