@@ -88,6 +88,26 @@ fn occupancy(c: &mut Criterion) {
             }
         })
     });
+    // The previous cell loop (same updates), as the in-run baseline.
+    c.bench_function("occupancy integrate 16 readings, row-scan baseline", |b| {
+        b.iter(|| {
+            for r in &readings {
+                let _ = black_box(grid.integrate_row_scan(black_box(r)));
+            }
+        })
+    });
+    // The default sonar beam (0.26 rad), as the navigator integrates it.
+    let narrow: Vec<SonarReading> = readings
+        .iter()
+        .map(|r| SonarReading { fov: 0.26, ..*r })
+        .collect();
+    c.bench_function("occupancy integrate 16 readings, fov 0.26", |b| {
+        b.iter(|| {
+            for r in &narrow {
+                let _ = black_box(grid.integrate(black_box(r)));
+            }
+        })
+    });
 }
 
 criterion_group!(benches, fuzzy, costmap, occupancy);

@@ -445,6 +445,22 @@ impl OccupancyGrid {
     /// An invalid reading changes nothing and is returned as the error, so the caller can
     /// report it (once) and go on.
     pub fn integrate(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
+        self.integrate_with(r, CellLoop::Spans)
+    }
+
+    /// [`OccupancyGrid::integrate`] with the previous cell loop, which tests every cell of a
+    /// wider box per row: the same updates, kept as the reference for the tests and as the
+    /// baseline of the `integrate` benchmark.
+    #[doc(hidden)]
+    pub fn integrate_row_scan(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
+        self.integrate_with(r, CellLoop::RowScan)
+    }
+
+    fn integrate_with(
+        &mut self,
+        r: &SonarReading,
+        cell_loop: CellLoop,
+    ) -> Result<Integrated, InvalidReading> {
         Self::check(r)?;
         let p = &self.params;
         let s = p.cell_size;
@@ -479,10 +495,10 @@ impl OccupancyGrid {
                 add(ux, uy);
             }
         }
-        let lo_x = (bx_lo / s).floor() - 1.0;
-        let hi_x = (bx_hi / s).floor() + 1.0;
-        let lo_y = (by_lo / s).floor() - 1.0;
-        let hi_y = (by_hi / s).floor() + 1.0;
+        let lo_x = floor_f64(bx_lo / s) - 1.0;
+        let hi_x = floor_f64(bx_hi / s) + 1.0;
+        let lo_y = floor_f64(by_lo / s) - 1.0;
+        let hi_y = floor_f64(by_hi / s) + 1.0;
         let max = p.max_side_cells;
         let limit = i64::MAX as f64 / 4.0;
         for (lo, hi) in [(lo_x, hi_x), (lo_y, hi_y)] {
@@ -507,15 +523,12 @@ impl OccupancyGrid {
         self.ensure(x_lo, y_lo, x_hi, y_hi);
 
         let p = &self.params;
-        let miss = p.log_odds_miss as f32;
-        let (l_min, l_max) = (p.log_odds_min as f32, p.log_odds_max as f32);
         // The hit evidence of the reading, spread over the arc: a cell at angle θ from the axis
         // gets `hit_axis · w(θ)` (see the module docs).
         let hit_axis = p.log_odds_hit / (ARC_WEIGHT * r.range * r.fov / s).max(1.0);
-        let inv_tan2 = 1.0 / (tan_half * tan_half);
         let end_cell = if echo {
             let (ex, ey) = (r.origin_x + r.range * cos, r.origin_y + r.range * sin);
-            Some(((ex / s).floor() as i64, (ey / s).floor() as i64))
+            Some((floor_f64(ex / s) as i64, floor_f64(ey / s) as i64))
         } else {
             None
         };
@@ -529,95 +542,126 @@ impl OccupancyGrid {
         } else {
             -1.0
         };
-        let band_lo2 = if echo { free2.max(0.0) } else { f64::INFINITY };
+        let cone = Cone {
+            ox: r.origin_x,
+            oy: r.origin_y,
+            s,
+            cos,
+            sin,
+            tan_half,
+            half_cell,
+            reach2,
+            free2,
+            band_lo2: if echo { free2.max(0.0) } else { f64::INFINITY },
+            inv_tan2: 1.0 / (tan_half * tan_half),
+            hit_axis,
+            miss: p.log_odds_miss as f32,
+            l_min: p.log_odds_min as f32,
+            l_max: p.log_odds_max as f32,
+        };
         let mut t = CellBounds {
             ix_min: i64::MAX,
             iy_min: i64::MAX,
             ix_max: i64::MIN,
             iy_max: i64::MIN,
         };
-        // PERF: each row only scans the x span allowed by the cone's two edges (moved out by half
-        // a cell, which covers the axis band), the sensor's front and the reach circle; the exact
-        // test below then decides cell by cell, with squared distances (no square root), and the
-        // touched bounds are updated once a row.
-        // Half-planes a·vx + b·vy ≤ c.
-        let planes = [
-            (-sl, cl, half_cell),
-            (sr, -cr, half_cell),
-            (-cos, -sin, 0.0),
-        ];
-        let width = self.width;
-        let (ix0, iy0) = (self.ix0, self.iy0);
-        let cells = &mut self.cells;
-        for iy in y_lo..=y_hi {
-            let vy = (iy as f64 + 0.5) * s - r.origin_y;
-            let w2 = reach2 - vy * vy;
-            if w2 < 0.0 {
-                continue;
-            }
-            let (mut lo, mut hi) = (-w2.sqrt(), w2.sqrt());
-            for &(a, b, c) in &planes {
-                let rhs = c - b * vy;
-                if a > 0.0 {
-                    hi = hi.min(rhs / a);
-                } else if a < 0.0 {
-                    lo = lo.max(rhs / a);
-                } else if rhs < 0.0 {
-                    hi = lo - 1.0;
-                }
-            }
-            if lo > hi {
-                continue;
-            }
-            // One cell of margin each side against rounding; the exact test decides.
-            let ix_lo = x_lo.max(((r.origin_x + lo) / s - 0.5).ceil() as i64 - 1);
-            let ix_hi = x_hi.min(((r.origin_x + hi) / s - 0.5).floor() as i64 + 1);
-            let row = ((iy - iy0) * width - ix0) as usize;
-            let vy2 = vy * vy;
-            let (vy_c, vy_s) = (vy * cos, vy * sin);
-            let (mut row_lo, mut row_hi) = (i64::MAX, i64::MIN);
-            for ix in ix_lo..=ix_hi {
-                if end_cell == Some((ix, iy)) {
-                    continue;
-                }
-                let vx = (ix as f64 + 0.5) * s - r.origin_x;
-                let along = vx * cos + vy_s;
-                let d2 = vx * vx + vy2;
-                if along <= 0.0 || d2 > reach2 {
-                    continue;
-                }
-                let lateral = (vy_c - vx * sin).abs();
-                let edge = along * tan_half;
-                if lateral > edge && lateral > half_cell {
-                    continue;
-                }
-                let delta = if d2 < free2 {
-                    miss
-                } else if d2 >= band_lo2 {
-                    let q = lateral / along;
-                    let w = 1.0 - q * q * inv_tan2;
-                    if w <= 0.0 {
+        let (skip_x, skip_y) = end_cell.unwrap_or((i64::MIN, i64::MIN));
+        let mut frame = Frame {
+            cells: &mut self.cells,
+            width: self.width,
+            ix0: self.ix0,
+            iy0: self.iy0,
+        };
+        match cell_loop {
+            CellLoop::Spans => {
+                // PERF: each row's span is solved, not scanned for. Half-planes a·vx + b·vy ≤ c,
+                // loosened by `eps` (far above the rounding of the cell test, far below a cell),
+                // so that the span holds every cell the exact test below can accept: the hull of
+                // the wedge (its two edges) and the axis band (|cross| ≤ half a cell, ahead of
+                // the sensor), cut by the reach circle. Each edge is affine in the row index, in
+                // cell units, with its constants computed once here.
+                let eps = 1e-9 * (1.0 + r.origin_x.abs() + r.origin_y.abs() + reach);
+                let wedge = RowEdges::new([(-sl, cl, 0.0), (sr, -cr, 0.0)], eps, r, s);
+                let band = RowEdges::new(
+                    [
+                        (-sin, cos, half_cell),
+                        (sin, -cos, half_cell),
+                        (-cos, -sin, 0.0),
+                    ],
+                    eps,
+                    r,
+                    s,
+                );
+                let rr = reach + eps;
+                let rr2 = rr * rr;
+                let inv_s = 1.0 / s;
+                let ox_cells = r.origin_x * inv_s - 0.5;
+                #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
+                for iy in y_lo..y_hi + 1 {
+                    let vy = (iy as f64 + 0.5) * s - r.origin_y;
+                    let w2 = rr2 - vy * vy;
+                    if w2 < 0.0 {
                         continue;
                     }
-                    (hit_axis * w) as f32
-                } else {
-                    continue;
-                };
-                let c = &mut cells[row.wrapping_add(ix as usize)];
-                *c = (*c + delta).clamp(l_min, l_max);
-                row_lo = row_lo.min(ix);
-                row_hi = row_hi.max(ix);
+                    let xr = w2.sqrt() * inv_s;
+                    let y = iy as f64;
+                    let (wl, wh) = wedge.span(y);
+                    let (bl, bh) = band.span(y);
+                    let lo = fmax(fmin(wl, bl), ox_cells - xr);
+                    let hi = fmin(fmax(wh, bh), ox_cells + xr);
+                    // Cells whose centre index ix lies in [lo, hi].
+                    let ix_lo = x_lo.max(ceil_i64(lo));
+                    let ix_hi = x_hi.min(floor_i64(hi));
+                    if ix_lo > ix_hi {
+                        continue;
+                    }
+                    let skip = if iy == skip_y { skip_x } else { i64::MIN };
+                    cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
+                }
             }
-            if row_lo <= row_hi {
-                t.ix_min = t.ix_min.min(row_lo);
-                t.ix_max = t.ix_max.max(row_hi);
-                t.iy_min = t.iy_min.min(iy);
-                t.iy_max = t.iy_max.max(iy);
+            CellLoop::RowScan => {
+                // PERF: each row only scans the x span allowed by the cone's two edges (moved
+                // out by half a cell, which covers the axis band), the sensor's front and the
+                // reach circle; the exact test then decides cell by cell, with squared
+                // distances (no square root), and the touched bounds are updated once a row.
+                // Half-planes a·vx + b·vy ≤ c.
+                let planes = [
+                    (-sl, cl, half_cell),
+                    (sr, -cr, half_cell),
+                    (-cos, -sin, 0.0),
+                ];
+                for iy in y_lo..=y_hi {
+                    let vy = (iy as f64 + 0.5) * s - r.origin_y;
+                    let w2 = reach2 - vy * vy;
+                    if w2 < 0.0 {
+                        continue;
+                    }
+                    let (mut lo, mut hi) = (-w2.sqrt(), w2.sqrt());
+                    for &(a, b, c) in &planes {
+                        let rhs = c - b * vy;
+                        if a > 0.0 {
+                            hi = hi.min(rhs / a);
+                        } else if a < 0.0 {
+                            lo = lo.max(rhs / a);
+                        } else if rhs < 0.0 {
+                            hi = lo - 1.0;
+                        }
+                    }
+                    if lo > hi {
+                        continue;
+                    }
+                    // One cell of margin each side against rounding; the exact test decides.
+                    let ix_lo = x_lo.max(((r.origin_x + lo) / s - 0.5).ceil() as i64 - 1);
+                    let ix_hi = x_hi.min(((r.origin_x + hi) / s - 0.5).floor() as i64 + 1);
+                    let skip = if iy == skip_y { skip_x } else { i64::MIN };
+                    cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
+                }
             }
         }
         if let Some((ix, iy)) = end_cell {
-            let i = ((iy - iy0) * width + (ix - ix0)) as usize;
-            cells[i] = (cells[i] + hit_axis as f32).clamp(l_min, l_max);
+            let i = ((iy - frame.iy0) * frame.width + (ix - frame.ix0)) as usize;
+            let c = &mut frame.cells[i];
+            *c = (*c + hit_axis as f32).clamp(cone.l_min, cone.l_max);
             t.ix_min = t.ix_min.min(ix);
             t.ix_max = t.ix_max.max(ix);
             t.iy_min = t.iy_min.min(iy);
@@ -642,10 +686,220 @@ impl OccupancyGrid {
     }
 }
 
+/// Which cell loop [`OccupancyGrid::integrate_with`] runs; both make the same updates.
+#[derive(Clone, Copy)]
+enum CellLoop {
+    /// Each row's span from the cone's edges, axis band and reach circle.
+    Spans,
+    /// The previous loop: a wider box per row, one cell of margin each side.
+    RowScan,
+}
+
+/// The grid's cells and placement, borrowed for one reading.
+struct Frame<'a> {
+    cells: &'a mut [f32],
+    width: i64,
+    ix0: i64,
+    iy0: i64,
+}
+
+/// The bounds a set of `N` half-planes puts on the cell columns of each row: every half-plane
+/// a·vx + b·vy ≤ c (vx, vy from the sensor to a cell centre) bounds the column index ix from
+/// above (a > 0) or below (a < 0) by `k + m·iy`. Unused slots hold neutral bounds.
+#[derive(Clone, Copy)]
+struct RowEdges<const N: usize> {
+    /// (k, m) of the lower bounds.
+    lower: [(f64, f64); N],
+    /// (k, m) of the upper bounds.
+    upper: [(f64, f64); N],
+}
+
+impl<const N: usize> RowEdges<N> {
+    /// The half-planes a·vx + b·vy ≤ c + eps of the sensor of `r` on cells of side s.
+    ///
+    /// With vy = (iy + ½)·s − oy the bound vx ≤ (c − b·vy)/a becomes, in column units
+    /// ((ox + vx)/s − ½), affine in iy. A zero `a` (an edge along the rows) is taken as a tiny
+    /// positive one: as c is loosened by `eps`, a row that meets the half-plane gets a bound far
+    /// outside the grid box and a row that misses it gets an empty span.
+    fn new(planes: [(f64, f64, f64); N], eps: f64, r: &SonarReading, s: f64) -> Self {
+        let mut e = RowEdges {
+            lower: [(-1e300, 0.0); N],
+            upper: [(1e300, 0.0); N],
+        };
+        let (mut n_lower, mut n_upper) = (0, 0);
+        for (a, b, c) in planes {
+            let a = if a == 0.0 { 1e-200 } else { a };
+            let (k0, k1) = ((c + eps) / a, b / a);
+            let bound = (
+                (r.origin_x + k0 + k1 * (r.origin_y - 0.5 * s)) / s - 0.5,
+                -k1,
+            );
+            if a > 0.0 {
+                e.upper[n_upper] = bound;
+                n_upper += 1;
+            } else {
+                e.lower[n_lower] = bound;
+                n_lower += 1;
+            }
+        }
+        e
+    }
+
+    /// The column interval [lo, hi] of row `iy` inside all the half-planes (empty when
+    /// lo > hi).
+    #[inline(always)]
+    fn span(&self, iy: f64) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for &(k, m) in &self.lower {
+            lo = fmax(lo, k + m * iy);
+        }
+        for &(k, m) in &self.upper {
+            hi = fmin(hi, k + m * iy);
+        }
+        (lo, hi)
+    }
+}
+
+/// The larger of two numbers that are not NaN (one `maxsd`).
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The smaller of two numbers that are not NaN (one `minsd`).
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Per-reading constants of the cell test.
+struct Cone {
+    ox: f64,
+    oy: f64,
+    s: f64,
+    cos: f64,
+    sin: f64,
+    tan_half: f64,
+    half_cell: f64,
+    reach2: f64,
+    free2: f64,
+    band_lo2: f64,
+    inv_tan2: f64,
+    hit_axis: f64,
+    miss: f32,
+    l_min: f32,
+    l_max: f32,
+}
+
+impl Cone {
+    /// The exact cell test and update over cells `ix_lo..=ix_hi` of row `iy` (sensor-relative
+    /// row centre `vy`), leaving out column `skip` (the echo cell, updated on its own).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn row(
+        &self,
+        frame: &mut Frame<'_>,
+        t: &mut CellBounds,
+        iy: i64,
+        vy: f64,
+        ix_lo: i64,
+        ix_hi: i64,
+        skip: i64,
+    ) {
+        debug_assert_eq!(vy, (iy as f64 + 0.5) * self.s - self.oy);
+        let row = ((iy - frame.iy0) * frame.width - frame.ix0) as usize;
+        let vy2 = vy * vy;
+        let (vy_c, vy_s) = (vy * self.cos, vy * self.sin);
+        let (mut row_lo, mut row_hi) = (i64::MAX, i64::MIN);
+        #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
+        for ix in ix_lo..ix_hi + 1 {
+            if ix == skip {
+                continue;
+            }
+            let vx = (ix as f64 + 0.5) * self.s - self.ox;
+            let along = vx * self.cos + vy_s;
+            let d2 = vx * vx + vy2;
+            if along <= 0.0 || d2 > self.reach2 {
+                continue;
+            }
+            let lateral = (vy_c - vx * self.sin).abs();
+            let edge = along * self.tan_half;
+            if lateral > edge && lateral > self.half_cell {
+                continue;
+            }
+            let delta = if d2 < self.free2 {
+                self.miss
+            } else if d2 >= self.band_lo2 {
+                let q = lateral / along;
+                let w = 1.0 - q * q * self.inv_tan2;
+                if w <= 0.0 {
+                    continue;
+                }
+                (self.hit_axis * w) as f32
+            } else {
+                continue;
+            };
+            let c = &mut frame.cells[row.wrapping_add(ix as usize)];
+            *c = (*c + delta).clamp(self.l_min, self.l_max);
+            // Columns only grow along the row.
+            if row_lo == i64::MAX {
+                row_lo = ix;
+            }
+            row_hi = ix;
+        }
+        if row_lo <= row_hi {
+            t.ix_min = t.ix_min.min(row_lo);
+            t.ix_max = t.ix_max.max(row_hi);
+            t.iy_min = t.iy_min.min(iy);
+            t.iy_max = t.iy_max.max(iy);
+        }
+    }
+}
+
+/// ⌊x⌋ for finite x, without a call to the C library (x86-64 without SSE4.1 has no rounding
+/// instruction); x itself when |x| ≥ 2⁵² (already an integer) or x is not finite.
+#[inline(always)]
+fn floor_f64(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x
+    }
+}
+
+/// ⌊x⌋ as an integer, saturating far outside the i64 range (callers clamp to the grid box).
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e15, 1e15);
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
+/// ⌈x⌉ as an integer, saturating far outside the i64 range (callers clamp to the grid box).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e15, 1e15);
+    let t = x as i64;
+    t + i64::from((t as f64) < x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::PI;
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     fn grid() -> OccupancyGrid {
         OccupancyGrid::new(OccupancyParams::default()).unwrap()
@@ -891,6 +1145,38 @@ mod tests {
         }
         assert!(changed > 10_000, "{changed}");
         assert!(mismatches <= 3, "{mismatches} cells differ from the model");
+    }
+
+    #[test]
+    fn span_loop_makes_the_same_updates_as_the_row_scan() {
+        // Bit-identical grids (cells, placement and touched bounds) after the same readings,
+        // over random poses, beams, ranges, cell sizes and hit bands, far from the origin too.
+        let mut rng = crate::rng::Rng::new(11);
+        for case in 0..400 {
+            let p = OccupancyParams {
+                cell_size: [0.2, 0.2, 0.05, 0.5, 0.13][case % 5],
+                hit_thickness: [0.2, 0.0, 0.4, 0.05][case % 4],
+                ..OccupancyParams::default()
+            };
+            let (mut fast, mut slow) = (
+                OccupancyGrid::new(p.clone()).unwrap(),
+                OccupancyGrid::new(p).unwrap(),
+            );
+            let far = if case % 7 == 0 { 300.0 } else { 0.0 };
+            for _ in 0..8 {
+                let r = SonarReading {
+                    origin_x: far + rng.range(-3.0, 3.0),
+                    origin_y: -far + rng.range(-3.0, 3.0),
+                    direction: [rng.range(-4.0, 4.0), 0.0, FRAC_PI_2, -PI, 0.25 * PI][case % 5],
+                    fov: [rng.range(0.01, 1.2), 0.26, 0.35, 3.0, 1e-4][(case / 5) % 5],
+                    range: [rng.range(0.05, 3.5), 3.0, 0.05, 1.0][(case / 3) % 4],
+                    min_range: 0.05,
+                    max_range: 3.0,
+                };
+                assert_eq!(fast.integrate(&r), slow.integrate_row_scan(&r), "{r:?}");
+                assert!(fast == slow, "case {case}: grids differ after {r:?}");
+            }
+        }
     }
 
     #[test]
