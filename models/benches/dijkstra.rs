@@ -9,8 +9,10 @@ use models::dijkstra::{CostGrid, Dijkstra, QueueKind};
 use models::mapfile::{known_map_from_pgm, parse_map_yaml};
 use models::rng::Rng;
 
-const QUEUES: [(QueueKind, &str); 3] = [
+const QUEUES: [(QueueKind, &str); 4] = [
     (QueueKind::Bucket, "bucket"),
+    // The previous bucket loop, as the in-run baseline.
+    (QueueKind::BucketV1, "bucket_v1"),
     (QueueKind::Radix, "radix"),
     (QueueKind::Binary, "binary"),
 ];

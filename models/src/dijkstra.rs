@@ -152,41 +152,48 @@ impl CostGrid {
         let pw = width + 2;
         self.padded_half.clear();
         self.padded_half.resize(padded_len, f64::INFINITY);
+        // PERF: one pass lays out the half costs and the smallest and largest traversable cost.
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
         for (row, costs) in cost.chunks_exact(width.max(1)).enumerate().take(height) {
             let start = (row + 1) * pw + 1;
             for (h, &c) in self.padded_half[start..start + width].iter_mut().zip(costs) {
                 *h = c * 0.5;
+                if c < f64::INFINITY {
+                    lo = lo.min(c);
+                    hi = hi.max(c);
+                }
             }
         }
         // PERF: the corner rule and blocked neighbours are folded into one byte per cell here,
         // once per grid, so the bucket queue's inner loop selects moves without branching on
-        // neighbour costs.
+        // neighbour costs. The byte is bit logic on the eight neighbours' traversability.
         let half = &self.padded_half;
         self.moves.clear();
         self.moves.resize(padded_len, 0);
         for row in 1..=height {
+            let (up, mid, down) = (
+                &half[(row - 1) * pw..row * pw],
+                &half[row * pw..(row + 1) * pw],
+                &half[(row + 1) * pw..(row + 2) * pw],
+            );
+            let moves = &mut self.moves[row * pw..(row + 1) * pw];
+            let free = |h: f64| u8::from(h < f64::INFINITY);
             for col in 1..=width {
-                let p = row * pw + col;
-                if half[p] == f64::INFINITY {
-                    continue;
-                }
-                let free = |q: usize| half[q] < f64::INFINITY;
-                let mut m = 0u8;
-                for (bit, mv) in MOVES.iter().enumerate() {
-                    let q = offset(p, mv.dr, mv.dc, pw);
-                    let legal = free(q)
-                        && (!mv.diagonal
-                            || (free(offset(p, mv.dr, 0, pw)) && free(offset(p, 0, mv.dc, pw))));
-                    m |= (legal as u8) << bit;
-                }
-                self.moves[p] = m;
-            }
-        }
-        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-        for &c in &self.cost {
-            if c < f64::INFINITY {
-                lo = lo.min(c);
-                hi = hi.max(c);
+                let (n, s, w, e) = (
+                    free(up[col]),
+                    free(down[col]),
+                    free(mid[col - 1]),
+                    free(mid[col + 1]),
+                );
+                let (nw, ne, sw, se) = (
+                    free(up[col - 1]) & n & w,
+                    free(up[col + 1]) & n & e,
+                    free(down[col - 1]) & s & w,
+                    free(down[col + 1]) & s & e,
+                );
+                // Bit i is move MOVES[i]: N, S, W, E, NW, NE, SW, SE.
+                let m = n | s << 1 | w << 2 | e << 3 | nw << 4 | ne << 5 | sw << 6 | se << 7;
+                moves[col] = m * free(mid[col]);
             }
         }
         self.lo = lo;
@@ -335,6 +342,10 @@ pub enum QueueKind {
     /// more than [`MAX_BUCKET_COST_RATIO`] times the smallest.
     #[default]
     Bucket,
+    /// The previous loop of [`QueueKind::Bucket`] (same results), kept so that benchmarks can
+    /// compare the two in one run.
+    #[doc(hidden)]
+    BucketV1,
     /// A radix heap on the bit pattern of the (non-negative) f64 keys.
     Radix,
     /// `std::collections::BinaryHeap` with lazy deletion: the textbook reference.
@@ -412,10 +423,13 @@ impl RadixHeap {
 /// uses buckets (their number grows with it).
 pub const MAX_BUCKET_COST_RATIO: f64 = 1024.0;
 
-/// Dial's buckets over real keys: bucket k holds keys in [k·δ, (k+1)·δ), δ below every edge cost.
+/// Dial's buckets over real keys: bucket k holds keys in [(k − ½)·δ, (k + ½)·δ), δ below every
+/// edge cost.
 #[derive(Debug, Default)]
 struct BucketQueue {
     ring: Ring,
+    /// Set for [`QueueKind::BucketV1`]: run the previous bucket loop.
+    v1: Option<RingV1>,
     fallback: RadixHeap,
 }
 
@@ -455,6 +469,10 @@ impl Dijkstra {
     pub fn with_queue(kind: QueueKind) -> Self {
         let queue = match kind {
             QueueKind::Bucket => Queue::Bucket(BucketQueue::default()),
+            QueueKind::BucketV1 => Queue::Bucket(BucketQueue {
+                v1: Some(RingV1::default()),
+                ..BucketQueue::default()
+            }),
             QueueKind::Radix => Queue::Radix(RadixHeap::default()),
             QueueKind::Binary => Queue::Binary(BinaryHeap::new()),
         };
@@ -467,6 +485,7 @@ impl Dijkstra {
     /// The queue this solver uses.
     pub fn queue_kind(&self) -> QueueKind {
         match self.queue {
+            Queue::Bucket(BucketQueue { v1: Some(_), .. }) => QueueKind::BucketV1,
             Queue::Bucket(_) => QueueKind::Bucket,
             Queue::Radix(_) => QueueKind::Radix,
             Queue::Binary(_) => QueueKind::Binary,
@@ -552,8 +571,14 @@ impl Dijkstra {
             match &mut self.queue {
                 Queue::Bucket(q) => {
                     let moves = &grid.moves[..];
-                    match bucket_width(grid) {
-                        Some((delta, n)) if grid.lo == grid.hi => run_buckets::<true>(
+                    match (bucket_width(grid), &mut q.v1) {
+                        (Some((delta, n)), Some(ring)) if grid.lo == grid.hi => {
+                            run_buckets_v1::<true>(ring, delta, n, half, moves, dist, src, stop, pw)
+                        }
+                        (Some((delta, n)), Some(ring)) => run_buckets_v1::<false>(
+                            ring, delta, n, half, moves, dist, src, stop, pw,
+                        ),
+                        (Some((delta, n)), None) if grid.lo == grid.hi => run_buckets::<true>(
                             &mut q.ring,
                             delta,
                             n,
@@ -564,7 +589,7 @@ impl Dijkstra {
                             stop,
                             pw,
                         ),
-                        Some((delta, n)) => run_buckets::<false>(
+                        (Some((delta, n)), None) => run_buckets::<false>(
                             &mut q.ring,
                             delta,
                             n,
@@ -575,7 +600,7 @@ impl Dijkstra {
                             stop,
                             pw,
                         ),
-                        None => run_radix(&mut q.fallback, half, dist, src, stop, pw),
+                        (None, _) => run_radix(&mut q.fallback, half, dist, src, stop, pw),
                     }
                 }
                 Queue::Radix(q) => run_radix(q, half, dist, src, stop, pw),
@@ -646,12 +671,179 @@ fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
     ))
 }
 
-/// Bucket index given to unreached (+inf) keys; above every bucket of a real key.
-const BUCKET_LIMIT: f64 = (1u64 << 62) as f64;
+/// Bucket index given to unreached (+inf) keys; above every bucket of a real key, and below
+/// 2⁵¹ so that adding [`MANTISSA_SHIFT`] rounds to an integer.
+const BUCKET_LIMIT: f64 = (1u64 << 50) as f64;
 
-/// The ring of Dial's buckets; every bucket keeps spare capacity ≥ 1 (see [`ring_push`]).
+/// 2⁵²: adding it to x in [0, 2⁵¹) leaves x rounded to the nearest integer in the mantissa.
+const MANTISSA_SHIFT: f64 = (1u64 << 52) as f64;
+
+/// The mantissa bits of an f64.
+const MANTISSA_MASK: u64 = (1u64 << 52) - 1;
+
+/// One bucket of the ring: `data[..len]` are its cells; `data` is always longer than `len`,
+/// so a push writes `data[len]` unconditionally and only the length depends on the test.
+#[derive(Debug, Default)]
+struct Slot {
+    data: Vec<u32>,
+    len: usize,
+}
+
+impl Slot {
+    /// Appends `v` when `keep`, without a branch on `keep`.
+    #[inline(always)]
+    fn push(&mut self, v: u32, keep: bool) {
+        self.data[self.len] = v;
+        self.len += usize::from(keep);
+        if self.len == self.data.len() {
+            self.grow();
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn grow(&mut self) {
+        let n = 2 * self.data.len();
+        self.data.resize(n, 0);
+    }
+}
+
+/// The ring of Dial's buckets.
 #[derive(Debug, Default)]
 struct Ring {
+    slots: Vec<Slot>,
+    /// Stands in for the data of the bucket being settled: pushes that are not kept may still
+    /// write to that slot, so it needs room for one entry.
+    spare: Vec<u32>,
+}
+
+/// Dijkstra with Dial's buckets of width `delta` (below every edge cost), in a ring of
+/// `n_ring` (a power of two) buckets: bucket k lives in slot `k & (n_ring - 1)`.
+///
+/// A cell in the lowest non-empty bucket cannot be improved: anything still to be settled is
+/// at least that bucket's lower bound, and one more edge adds more than a bucket width, which
+/// takes it past the bucket's upper bound. So each bucket is settled in any order; the result
+/// is the same fixed point as with a heap.
+///
+/// With `UNIFORM`, every traversable cell has the half cost of the source, and edge costs are
+/// the two constants `h + h` and `√2 (h + h)`: the same values as computed from the half costs.
+#[allow(clippy::too_many_arguments)]
+fn run_buckets<const UNIFORM: bool>(
+    ring: &mut Ring,
+    delta: f64,
+    n_ring: usize,
+    half: &[f64],
+    moves: &[u8],
+    dist: &mut [f64],
+    src: usize,
+    stop: usize,
+    pw: usize,
+) {
+    debug_assert!(n_ring.is_power_of_two());
+    assert!(moves.len() == dist.len() && half.len() == dist.len());
+    let mask = n_ring - 1;
+    let inv = 1.0 / delta;
+    // PERF: the bucket is the key in units of δ rounded to the nearest integer, read from the
+    // mantissa after adding 2⁵² (an add, a move and a mask; the float-to-usize cast took about
+    // ten instructions). Rounding instead of truncating shifts every bucket by half a width,
+    // which keeps the two facts the loop relies on: the bucket never decreases with the key,
+    // and an edge (more than δ) always moves a key to a later bucket. +inf (unreached) clamps
+    // to 2⁵⁰, above every real bucket.
+    let bucket_of = |key: f64| {
+        let x = (key * inv).min(BUCKET_LIMIT);
+        debug_assert!(x >= 0.0);
+        ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
+    };
+    let Ring { slots, spare } = ring;
+    if spare.is_empty() {
+        spare.resize(16, 0);
+    }
+    if slots.len() != n_ring {
+        slots.resize_with(n_ring, Slot::default);
+    }
+    for sl in slots.iter_mut() {
+        sl.len = 0;
+        if sl.data.is_empty() {
+            sl.data.resize(16, 0);
+        }
+    }
+    let h = half[src];
+    let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
+    slots[0].push(src as u32, true);
+    let mut pending = 1usize;
+    let mut k = 0usize;
+    let pw = pw as isize;
+    let cur = spare;
+    while pending > 0 {
+        let slot = k & mask;
+        // The bucket being settled keeps no pushes (they go to later buckets), so its cells
+        // are moved out, the spare buffer stands in, and they swap back afterwards.
+        std::mem::swap(cur, &mut slots[slot].data);
+        let n = std::mem::take(&mut slots[slot].len);
+        pending -= n;
+        for &u in &cur[..n] {
+            let u = u as usize;
+            let d = dist[u];
+            // Stale: the cell was improved into an earlier bucket and settled there. PERF: a
+            // cell is pushed only when it changes bucket, so a bucket never holds it twice and
+            // there is no separate settled flag.
+            if bucket_of(d) != k {
+                continue;
+            }
+            if u == stop {
+                std::mem::swap(cur, &mut slots[slot].data);
+                return;
+            }
+            let m = moves[u];
+            let hu = half[u];
+            // PERF: the eight moves unrolled, with the move's offset and kind as constants.
+            macro_rules! relax {
+                ($bit:literal, $off:expr, $diagonal:literal) => {{
+                    let v = u.wrapping_add_signed($off);
+                    let w = if UNIFORM {
+                        if $diagonal {
+                            w_diag
+                        } else {
+                            w_orth
+                        }
+                    } else if $diagonal {
+                        SQRT_2 * (hu + half[v])
+                    } else {
+                        hu + half[v]
+                    };
+                    let nd = d + w;
+                    let old = dist[v];
+                    let legal = (m >> $bit) & 1 != 0;
+                    // PERF: no branch on the neighbour: an illegal move (blocked, off the grid
+                    // or cutting a corner) only masks the selects; padding keeps `v` in bounds.
+                    dist[v] = if legal & (nd < old) { nd } else { old };
+                    let b = bucket_of(nd);
+                    let keep = legal & (b < bucket_of(old));
+                    debug_assert!(!keep || (b > k && b < k + n_ring));
+                    slots[b & mask].push(v as u32, keep);
+                    pending += usize::from(keep);
+                }};
+            }
+            relax!(0, -pw, false);
+            relax!(1, pw, false);
+            relax!(2, -1, false);
+            relax!(3, 1, false);
+            relax!(4, -pw - 1, true);
+            relax!(5, -pw + 1, true);
+            relax!(6, pw - 1, true);
+            relax!(7, pw + 1, true);
+        }
+        std::mem::swap(cur, &mut slots[slot].data);
+        k += 1;
+    }
+}
+
+/// Bucket index given to unreached (+inf) keys by [`run_buckets_v1`].
+const BUCKET_LIMIT_V1: f64 = (1u64 << 62) as f64;
+
+/// The ring of [`run_buckets_v1`]; every bucket keeps spare capacity ≥ 1 (see [`ring_push`]).
+#[derive(Debug, Default)]
+struct RingV1 {
     buckets: Vec<Vec<u32>>,
     /// Stands in for the bucket being settled, so that slot too has spare capacity.
     spare: Vec<u32>,
@@ -668,7 +860,8 @@ fn ring_push(bucket: &mut Vec<u32>, v: u32, keep: bool) {
     }
 }
 
-/// Dijkstra with Dial's buckets of width `delta` (below every edge cost), in a ring of
+/// The previous bucket loop ([`QueueKind::BucketV1`], for side-by-side benchmarks): Dijkstra
+/// with Dial's buckets of width `delta` (below every edge cost), in a ring of
 /// `n_ring` (a power of two) buckets: bucket k lives in slot `k & (n_ring - 1)`.
 ///
 /// A cell in the lowest non-empty bucket cannot be improved: anything still to be settled is
@@ -678,8 +871,8 @@ fn ring_push(bucket: &mut Vec<u32>, v: u32, keep: bool) {
 /// With `UNIFORM`, every traversable cell has half cost `uniform_half`, and edge costs are the
 /// two constants `h + h` and `√2 (h + h)`: the same values as computed from the half costs.
 #[allow(clippy::too_many_arguments)]
-fn run_buckets<const UNIFORM: bool>(
-    ring: &mut Ring,
+fn run_buckets_v1<const UNIFORM: bool>(
+    ring: &mut RingV1,
     delta: f64,
     n_ring: usize,
     half: &[f64],
@@ -697,13 +890,13 @@ fn run_buckets<const UNIFORM: bool>(
     // Rust's saturating cast with its NaN and range fix-ups. +inf (unreached) maps to 2^62,
     // above every real bucket.
     let bucket_of = |key: f64| {
-        let x = (key * inv).min(BUCKET_LIMIT);
+        let x = (key * inv).min(BUCKET_LIMIT_V1);
         debug_assert!(x >= 0.0);
         // Keys are 0, sums of finite non-negative edge costs, or +inf: the saturating cast is
         // exact for the finite ones.
         x as usize
     };
-    let Ring { buckets, spare } = ring;
+    let RingV1 { buckets, spare } = ring;
     if buckets.len() != n_ring {
         buckets.resize_with(n_ring, Vec::new);
     }
@@ -924,6 +1117,53 @@ mod tests {
             }
         }
         assert_eq!(popped, vec![0.0, 1.5, 1.5, 2.0, 3.25, 5.0, 7.0, 100.0]);
+    }
+
+    #[test]
+    fn bucket_loops_match_the_binary_heap_bit_for_bit() {
+        // Grids large enough for buckets to outgrow their first buffers; uniform, smooth and
+        // widely spread costs, with blocked cells; full potentials and early stops.
+        let mut rng = crate::rng::Rng::new(3);
+        for case in 0..24 {
+            let (w, h) = (20 + case * 7 % 60, 15 + case * 11 % 50);
+            let cost: Vec<f64> = (0..w * h)
+                .map(|i| {
+                    if rng.chance(0.15) {
+                        f64::INFINITY
+                    } else {
+                        match case % 3 {
+                            0 => 1.0,
+                            1 => 1.0 + 5.0 * (((i % w) as f64 * 0.3).sin() + 1.0),
+                            _ => rng.range(0.5, 60.0),
+                        }
+                    }
+                })
+                .collect();
+            let grid = CostGrid::new(w, h, cost).unwrap();
+            let mut reference = Dijkstra::with_queue(QueueKind::Binary);
+            let mut solvers = [
+                Dijkstra::with_queue(QueueKind::Bucket),
+                Dijkstra::with_queue(QueueKind::BucketV1),
+            ];
+            let (mut want, mut got) = (Vec::new(), Vec::new());
+            for _ in 0..3 {
+                let source = (rng.range(0.0, (w * h) as f64) as usize).min(w * h - 1);
+                let target = (rng.range(0.0, (w * h) as f64) as usize).min(w * h - 1);
+                reference.potential(&grid, source, &mut want).unwrap();
+                for d in &mut solvers {
+                    d.potential(&grid, source, &mut got).unwrap();
+                    assert!(
+                        want.iter()
+                            .zip(&got)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "case {case}, {:?}",
+                        d.queue_kind()
+                    );
+                    let v = d.potential_until(&grid, source, target, &mut got).unwrap();
+                    assert_eq!(v.to_bits(), want[target].to_bits());
+                }
+            }
+        }
     }
 
     #[test]
