@@ -84,6 +84,8 @@ pub struct CostGrid {
     /// Per padded cell, bit i set when move `MOVES[i]` out of it is legal (both ends
     /// traversable, and for a diagonal both orthogonal cells it passes); 0 on blocked cells.
     moves: Vec<u8>,
+    /// Scratch: 1 per traversable padded cell, 0 otherwise (used to build `moves`).
+    free: Vec<u8>,
     /// Smallest traversable cost (`+inf` when there is none).
     lo: f64,
     /// Largest traversable cost (0 when there is none).
@@ -118,6 +120,7 @@ impl CostGrid {
             self.cost.clear();
             self.padded_half.clear();
             self.moves.clear();
+            self.free.clear();
             self.lo = f64::INFINITY;
             self.hi = 0.0;
         }
@@ -167,33 +170,47 @@ impl CostGrid {
         // PERF: the corner rule and blocked neighbours are folded into one byte per cell here,
         // once per grid, so the bucket queue's inner loop selects moves without branching on
         // neighbour costs. The byte is bit logic on the eight neighbours' traversability.
-        let half = &self.padded_half;
+        // PERF: traversability as one byte per padded cell, then the move bytes row by row as
+        // byte arithmetic on shifted slices, which the compiler turns into 16-byte vector ops.
+        let free = &mut self.free;
+        free.clear();
+        free.extend(
+            self.padded_half
+                .iter()
+                .map(|&h| u8::from(h < f64::INFINITY)),
+        );
         self.moves.clear();
         self.moves.resize(padded_len, 0);
         for row in 1..=height {
             let (up, mid, down) = (
-                &half[(row - 1) * pw..row * pw],
-                &half[row * pw..(row + 1) * pw],
-                &half[(row + 1) * pw..(row + 2) * pw],
+                &free[(row - 1) * pw..row * pw],
+                &free[row * pw..(row + 1) * pw],
+                &free[(row + 1) * pw..(row + 2) * pw],
             );
-            let moves = &mut self.moves[row * pw..(row + 1) * pw];
-            let free = |h: f64| u8::from(h < f64::INFINITY);
-            for col in 1..=width {
-                let (n, s, w, e) = (
-                    free(up[col]),
-                    free(down[col]),
-                    free(mid[col - 1]),
-                    free(mid[col + 1]),
+            let moves = &mut self.moves[row * pw + 1..row * pw + 1 + width];
+            // Column c of `moves` is padded column c + 1; each slice below starts at the
+            // neighbour column it reads (c, c + 1 or c + 2).
+            let cols = moves
+                .iter_mut()
+                .zip(&mid[1..=width])
+                .zip(
+                    up[..width]
+                        .iter()
+                        .zip(&up[1..=width])
+                        .zip(&up[2..width + 2]),
+                )
+                .zip(mid[..width].iter().zip(&mid[2..width + 2]))
+                .zip(
+                    down[..width]
+                        .iter()
+                        .zip(&down[1..=width])
+                        .zip(&down[2..width + 2]),
                 );
-                let (nw, ne, sw, se) = (
-                    free(up[col - 1]) & n & w,
-                    free(up[col + 1]) & n & e,
-                    free(down[col - 1]) & s & w,
-                    free(down[col + 1]) & s & e,
-                );
+            for ((((m, &c), ((&u_w, &u), &u_e)), (&w, &e)), ((&d_w, &d), &d_e)) in cols {
+                let (nw, ne, sw, se) = (u_w & u & w, u_e & u & e, d_w & d & w, d_e & d & e);
                 // Bit i is move MOVES[i]: N, S, W, E, NW, NE, SW, SE.
-                let m = n | s << 1 | w << 2 | e << 3 | nw << 4 | ne << 5 | sw << 6 | se << 7;
-                moves[col] = m * free(mid[col]);
+                let bits = u | d << 1 | w << 2 | e << 3 | nw << 4 | ne << 5 | sw << 6 | se << 7;
+                *m = bits * c;
             }
         }
         self.lo = lo;
@@ -758,9 +775,12 @@ fn run_buckets<const UNIFORM: bool>(
     if spare.is_empty() {
         spare.resize(16, 0);
     }
-    if slots.len() != n_ring {
+    // PERF: slots are kept when a later grid needs fewer, so that windows whose cost spread
+    // differs do not free and reallocate bucket buffers on every call.
+    if slots.len() < n_ring {
         slots.resize_with(n_ring, Slot::default);
     }
+    let slots = &mut slots[..n_ring];
     for sl in slots.iter_mut() {
         sl.len = 0;
         if sl.data.is_empty() {
