@@ -425,7 +425,7 @@ pub struct FuzzyController {
     rules: [u8; MAX_TERMS * MAX_TERMS],
     /// Sample points of the output universe.
     xs: Vec<f64>,
-    /// Output term degrees at the sample points, point-major: `k · output.n + t`.
+    /// Output term degrees at the sample points, term-major: `t · xs.len() + k`.
     samples: Vec<f64>,
     /// For each output term, the first and last sample index where its degree is not 0.
     support: [(usize, usize); MAX_TERMS],
@@ -495,14 +495,12 @@ impl FuzzyController {
             .map(|k| mid + half * ((2.0 * k as f64 - n1) / n1))
             .collect();
         let mut samples = Vec::with_capacity(n * output.n);
-        for &x in &xs {
-            for p in &output.shapes[..output.n] {
-                samples.push(membership(p, x));
-            }
+        for p in &output.shapes[..output.n] {
+            samples.extend(xs.iter().map(|&x| membership(p, x)));
         }
         let mut support = [(0, 0); MAX_TERMS];
         for (t, sup) in support[..output.n].iter_mut().enumerate() {
-            let on = |k: &usize| samples[k * output.n + t] > 0.0;
+            let on = |k: &usize| samples[t * n + k] > 0.0;
             // A term that no sample point sees never contributes: an empty range.
             *sup = match ((0..n).find(on), (0..n).rev().find(on)) {
                 (Some(lo), Some(hi)) => (lo, hi),
@@ -551,18 +549,28 @@ impl FuzzyController {
         }
         let active = &active[..n_active];
         let (mut num, mut den) = (0.0, 0.0);
-        let n_out = self.output.n;
-        if n_active > 0 {
-            let xs = &self.xs[k_lo..=k_hi];
-            let samples = &self.samples[k_lo * n_out..(k_hi + 1) * n_out];
-            for (&x, degrees) in xs.iter().zip(samples.chunks_exact(n_out)) {
-                let mut m = 0.0f64;
-                for &(t, w) in active {
-                    m = m.max(w.min(degrees[t]));
+        let n = self.xs.len();
+        // PERF: the aggregate is built a chunk of sample points at a time, one active term after
+        // the other over its contiguous degrees (vector min/max), then summed in sample order as
+        // before, so the sums are bit-identical. Degrees and clip levels are never NaN and never
+        // −0, so the comparisons below pick the same values as `f64::min` and `f64::max`.
+        const CHUNK: usize = 64;
+        let mut k0 = k_lo;
+        while n_active > 0 && k0 <= k_hi {
+            let k1 = (k0 + CHUNK).min(k_hi + 1);
+            let mut agg = [0.0f64; CHUNK];
+            let agg = &mut agg[..k1 - k0];
+            for &(t, w) in active {
+                for (m, &d) in agg.iter_mut().zip(&self.samples[t * n + k0..t * n + k1]) {
+                    let v = if d < w { d } else { w };
+                    *m = if v > *m { v } else { *m };
                 }
+            }
+            for (&x, &m) in self.xs[k0..k1].iter().zip(agg.iter()) {
                 num += x * m;
                 den += m;
             }
+            k0 = k1;
         }
         if den > 0.0 {
             num / den
@@ -632,6 +640,61 @@ mod tests {
             }
         }
         n
+    }
+
+    /// The centroid as first written: one sample point at a time, `f64::min`/`f64::max`.
+    fn reference_evaluate(f: &FuzzyController, phi: f64, prev: f64) -> f64 {
+        let d_phi = f.phi.degrees(f.phi.clamp(phi));
+        let d_prev = f.prev.degrees(f.prev.clamp(prev));
+        let mut clip = [0.0f64; MAX_TERMS];
+        for (r, &dr) in d_prev[..f.prev.n].iter().enumerate() {
+            for (c, &dc) in d_phi[..f.phi.n].iter().enumerate() {
+                let t = f.rules[r * f.phi.n + c] as usize;
+                clip[t] = clip[t].max(dr.min(dc));
+            }
+        }
+        let n = f.xs.len();
+        let (mut num, mut den) = (0.0, 0.0);
+        for (k, &x) in f.xs.iter().enumerate() {
+            let mut m = 0.0f64;
+            for (t, &w) in clip[..f.output.n].iter().enumerate() {
+                if w > 0.0 {
+                    m = m.max(w.min(f.samples[t * n + k]));
+                }
+            }
+            num += x * m;
+            den += m;
+        }
+        if den > 0.0 {
+            num / den
+        } else {
+            f.output.clamp(prev)
+        }
+    }
+
+    #[test]
+    fn evaluate_is_bit_identical_to_the_point_by_point_centroid() {
+        for (f, p_lo, p_hi) in [
+            (
+                FuzzyController::new(&FuzzyConfig::heading(0.25)).unwrap(),
+                -0.3,
+                0.3,
+            ),
+            (
+                FuzzyController::new(&FuzzyConfig::speed(0.5)).unwrap(),
+                -0.1,
+                0.6,
+            ),
+        ] {
+            for i in 0..=60 {
+                for j in 0..=40 {
+                    let phi = -1.7 + 3.4 * i as f64 / 60.0;
+                    let prev = p_lo + (p_hi - p_lo) * j as f64 / 40.0;
+                    let (got, want) = (f.evaluate(phi, prev), reference_evaluate(&f, phi, prev));
+                    assert_eq!(got.to_bits(), want.to_bits(), "φ {phi}, prev {prev}");
+                }
+            }
+        }
     }
 
     #[test]
