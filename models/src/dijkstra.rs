@@ -767,7 +767,9 @@ fn run_buckets<const UNIFORM: bool>(
     // and an edge (more than δ) always moves a key to a later bucket. +inf (unreached) clamps
     // to 2⁵⁰, above every real bucket.
     let bucket_of = |key: f64| {
-        let x = (key * inv).min(BUCKET_LIMIT);
+        let x = key * inv;
+        // Keys are never NaN: a plain compare (one `minsd`) instead of `f64::min`.
+        let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
         debug_assert!(x >= 0.0);
         ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
     };
