@@ -308,10 +308,13 @@ impl OccupancyGrid {
 
     #[inline]
     fn local_idx(&self, ix: i64, iy: i64) -> Option<usize> {
-        let x = ix.checked_sub(self.ix0)?;
-        let y = iy.checked_sub(self.iy0)?;
-        (x >= 0 && y >= 0 && x < self.width && y < self.height)
-            .then(|| (y * self.width + x) as usize)
+        // PERF: one unsigned compare per axis (the map is queried for every cell around the
+        // window each step). The origin stays within ±2⁶² (readings beyond i64::MAX / 4 are
+        // refused), so a difference that wraps lands far above any width, as it must.
+        let x = ix.wrapping_sub(self.ix0) as u64;
+        let y = iy.wrapping_sub(self.iy0) as u64;
+        (x < self.width as u64 && y < self.height as u64)
+            .then(|| (y * self.width as u64 + x) as usize)
     }
 
     /// The log-odds of cell (ix, iy); 0 for a cell never seen.
@@ -1231,6 +1234,25 @@ mod tests {
             height: 40,
         };
         assert_eq!(g.obstacles_in(rect).collect::<Vec<_>>(), vec![(10, 5)]);
+    }
+
+    #[test]
+    fn cells_far_outside_the_grid_are_unknown() {
+        let mut g = grid();
+        g.integrate(&reading(-40.0, 70.0, 0.3, 1.0)).unwrap();
+        let b = g.bounds().unwrap();
+        assert!(g.is_obstacle(-196, 351), "the echo cell is inside");
+        for (ix, iy) in [
+            (i64::MIN, i64::MIN),
+            (i64::MAX, i64::MAX),
+            (i64::MIN, b.iy_min),
+            (b.ix_min, i64::MAX),
+            (b.ix_min - 1_000_000, b.iy_min),
+            (b.ix_max, b.iy_max + (1 << 40)),
+        ] {
+            assert_eq!(g.log_odds(ix, iy), 0.0, "({ix}, {iy})");
+            assert!(!g.is_obstacle(ix, iy));
+        }
     }
 
     #[test]
