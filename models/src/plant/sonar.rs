@@ -204,6 +204,19 @@ pub fn cone_range(
     half_fov: f64,
     max_range: f64,
 ) -> f64 {
+    cone_range_with(map, apex, axis, half_fov, max_range, true)
+}
+
+/// [`cone_range`], with `row_spans` false scanning every cell of the sector's bounding box (the
+/// previous loop, kept as the reference of the tests).
+fn cone_range_with(
+    map: &KnownMap,
+    apex: (f64, f64),
+    axis: f64,
+    half_fov: f64,
+    max_range: f64,
+    row_spans: bool,
+) -> f64 {
     let (px, py) = apex;
     let (s1, c1) = (axis - half_fov).sin_cos();
     let (s2, c2) = (axis + half_fov).sin_cos();
@@ -243,6 +256,12 @@ pub fn cone_range(
     // PERF: rows nearest the apex first, so that `best2` shrinks early and prunes the rest.
     let ja = (((py - pl.origin_y) / s).floor() as i64).clamp(j0, j1);
     let rows = (ja..=j1).chain((j0..ja).rev());
+    // PERF: a square that misses either closed edge half-plane of the wedge misses the wedge,
+    // and the loop below changes nothing for it; so each row only visits the columns whose
+    // squares meet both half-planes n·p ≤ 0, loosened by `eps` and by one more column each
+    // side. Edge normals: (s1, −c1) for the ray at axis − fov/2, (−s2, c2) for the other.
+    let eps = 1e-9 * (1.0 + px.abs() + py.abs() + r);
+    let edges = [(s1, -c1), (-s2, c2)];
     for j in rows {
         let ay0 = by + j as f64 * s;
         let ay1 = ay0 + s;
@@ -250,13 +269,30 @@ pub fn cone_range(
         if qy * qy >= best2 {
             continue;
         }
+        let (mut i_lo, mut i_hi) = (i0, i1);
+        if row_spans {
+            for (nx, ny) in edges {
+                // The smallest n·p over the row's squares, less its x part.
+                let m_y = (ny * ay0).min(ny * ay1);
+                let x = (eps - m_y) / nx;
+                if nx > 0.0 {
+                    // Square [ax0, ax0 + s] with nx·ax0 + m_y ≤ eps.
+                    i_hi = i_hi.min(floor_i64((x - bx) / s) + 1);
+                } else if nx < 0.0 {
+                    // nx·(ax0 + s) + m_y ≤ eps.
+                    i_lo = i_lo.max(floor_i64((x - bx) / s) - 2);
+                } else if m_y > eps {
+                    i_hi = i_lo - 1;
+                }
+            }
+        }
         let row_inside = j >= 0 && j < h;
         let base = if row_inside {
             ((h - 1 - j) * w) as usize
         } else {
             0
         };
-        for i in i0..=i1 {
+        for i in i_lo..=i_hi {
             let blocked = !row_inside || i < 0 || i >= w || data[base + i as usize];
             if !blocked {
                 continue;
@@ -280,6 +316,14 @@ pub fn cone_range(
         }
     }
     best2.sqrt()
+}
+
+/// ⌊x⌋ as an integer, saturating far outside the i64 range (callers clamp to the bounding box).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let x = x.clamp(-1e15, 1e15);
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
 }
 
 /// Entry distance of the ray from the origin along unit (dx, dy) into the box, or infinity.
@@ -484,6 +528,35 @@ mod tests {
                 fan - exact < 0.01,
                 "{apex:?} {axis}: exact {exact}, fan {fan}"
             );
+        }
+    }
+
+    #[test]
+    fn row_spans_give_the_same_ranges_as_the_full_box_scan() {
+        // Random obstacles, random poses (some outside the map), every beam width; bit for bit.
+        let mut rng = Rng::new(5);
+        let cells: Vec<(usize, usize)> = (0..400)
+            .map(|_| {
+                (
+                    rng.range(0.0, 99.99) as usize,
+                    rng.range(0.0, 99.99) as usize,
+                )
+            })
+            .collect();
+        let map = open_map(&cells);
+        for case in 0..3000 {
+            let apex = (rng.range(-0.5, 10.5), rng.range(-0.5, 10.5));
+            let axis = match case % 4 {
+                0 => rng.range(-7.0, 7.0),
+                1 => (case % 16) as f64 * PI / 8.0,
+                2 => (case % 8) as f64 * PI / 2.0,
+                _ => rng.range(-PI, PI),
+            };
+            let half = [0.13, 0.0005, rng.range(0.01, 1.5), 0.4][case % 4];
+            let max_range = [3.0, 0.7, 5.0][case % 3];
+            let fast = cone_range(&map, apex, axis, half, max_range);
+            let slow = cone_range_with(&map, apex, axis, half, max_range, false);
+            assert_eq!(fast.to_bits(), slow.to_bits(), "{apex:?} {axis} {half}");
         }
     }
 
