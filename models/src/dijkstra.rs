@@ -798,6 +798,11 @@ fn run_buckets<const UNIFORM: bool>(
     let cur = spare;
     while pending > 0 {
         let slot = k & mask;
+        if slots[slot].len == 0 {
+            // PERF: empty buckets (common where costs are high) cost no buffer swaps.
+            k += 1;
+            continue;
+        }
         // The bucket being settled keeps no pushes (they go to later buckets), so its cells
         // are moved out, the spare buffer stands in, and they swap back afterwards.
         std::mem::swap(cur, &mut slots[slot].data);
