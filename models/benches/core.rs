@@ -71,6 +71,39 @@ fn navigator_step(c: &mut Criterion) {
             criterion::BatchSize::LargeInput,
         )
     });
+    // A clone starts with empty scratch buffers, so the step above also pays for allocating
+    // them. Here each clone first takes the step of frame 400 (untimed), and the timed step is
+    // the next frame's, with the buffers in place, as in a running navigator.
+    g.bench_function("step 13x8 window, 16 sonars, warm buffers", |b| {
+        b.iter_batched_ref(
+            || {
+                let mut nav = warm.clone();
+                let (pose, ranges) = &frames[400];
+                nav.step(
+                    &NavInputs {
+                        pose: *pose,
+                        goal: Some(world.goal),
+                        ranges,
+                    },
+                    0.02,
+                );
+                (nav, 401usize)
+            },
+            |(nav, k)| {
+                let (pose, ranges) = &frames[*k];
+                *k = if *k + 1 < frames.len() { *k + 1 } else { 401 };
+                black_box(nav.step(
+                    &NavInputs {
+                        pose: *pose,
+                        goal: Some(world.goal),
+                        ranges,
+                    },
+                    0.02,
+                ))
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
     g.finish();
 }
 
