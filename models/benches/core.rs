@@ -95,6 +95,24 @@ fn navigator_step(c: &mut Criterion) {
             criterion::BatchSize::LargeInput,
         )
     });
+    // One navigator driven on through the recorded frames 400..900, round and round: every step
+    // of a running navigator, the periodic whole-map checks (every 0.5 s) included.
+    g.bench_function("step 13x8 window, 16 sonars, running", |b| {
+        let mut nav = warm.clone();
+        let mut k = 400usize;
+        b.iter(|| {
+            let (pose, ranges) = &frames[k];
+            k = if k + 1 < frames.len() { k + 1 } else { 400 };
+            black_box(nav.step(
+                &NavInputs {
+                    pose: *pose,
+                    goal: Some(world.goal),
+                    ranges,
+                },
+                0.02,
+            ))
+        })
+    });
     g.finish();
 }
 

@@ -229,7 +229,10 @@ pub fn run(
         let now = plant.true_pose();
         out.path_length_m += prev.distance_to(now.x, now.y);
         out.total_turn_rad += wrap_angle(now.theta - prev.theta).abs();
-        let cl = clearance(&world.map, now.x, now.y, 2.0) - radius;
+        // PERF: only obstacles nearer than the smallest clearance so far can lower it, so the
+        // search radius shrinks as the run goes on.
+        let limit = (out.min_clearance_m + radius).clamp(0.0, 2.0) + 1e-9;
+        let cl = clearance(&world.map, now.x, now.y, limit) - radius;
         out.min_clearance_m = out.min_clearance_m.min(cl);
         prev = now;
         out.steps = k;
