@@ -104,15 +104,7 @@ impl Station {
     async fn heartbeat_if_due(&mut self) {
         if Instant::now() >= self.next_hb {
             self.next_hb = Instant::now() + Duration::from_secs(1);
-            self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                custom_mode: 0,
-                mavtype: MavType::MAV_TYPE_GCS,
-                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-                base_mode: MavModeFlag::empty(),
-                system_status: MavState::MAV_STATE_ACTIVE,
-                mavlink_version: 3,
-            }))
-            .await;
+            self.send(&robot::gcs::heartbeat()).await;
         }
     }
 
@@ -178,20 +170,7 @@ impl Station {
     /// Sends a COMMAND_LONG until its COMMAND_ACK comes (3 tries, 1 s each).
     async fn command(&mut self, cmd: MavCmd, p1: f32, p2: f32) -> std::result::Result<(), Failure> {
         for _ in 0..3 {
-            self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-                param1: p1,
-                param2: p2,
-                param3: 0.0,
-                param4: 0.0,
-                param5: 0.0,
-                param6: 0.0,
-                param7: 0.0,
-                command: cmd,
-                target_system: SYSTEM_ID,
-                target_component: ROBOT_COMPONENT,
-                confirmation: 0,
-            }))
-            .await;
+            self.send(&robot::gcs::command(cmd, p1, p2)).await;
             let deadline = Instant::now() + Duration::from_secs(1);
             while let Some(m) = self.next(deadline).await {
                 if let MavMessage::COMMAND_ACK(a) = m {
@@ -442,26 +421,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             st.set_mode(Mode::Guided).await?;
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
                 .await?;
-            let (n, e) = enu_to_ned(x, y);
-            let target =
-                MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-                    time_boot_ms: 0,
-                    x: n as f32,
-                    y: e as f32,
-                    z: 0.0,
-                    vx: 0.0,
-                    vy: 0.0,
-                    vz: 0.0,
-                    afx: 0.0,
-                    afy: 0.0,
-                    afz: 0.0,
-                    yaw: 0.0,
-                    yaw_rate: 0.0,
-                    type_mask: PositionTargetTypemask::from_bits_truncate(3576),
-                    target_system: SYSTEM_ID,
-                    target_component: ROBOT_COMPONENT,
-                    coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-                });
+            let target = robot::gcs::position_target(x, y);
             let mut accepted = false;
             for _ in 0..3 {
                 st.send(&target).await;

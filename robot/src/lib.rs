@@ -7,6 +7,7 @@ pub mod board;
 pub mod codec;
 pub mod conn;
 pub mod frames;
+pub mod gcs;
 pub mod loopback;
 pub mod params;
 pub mod pty;

@@ -14,7 +14,7 @@ use models::plant::world::World;
 use models::plant::Plant;
 use robot::board::VirtualBoard;
 use robot::codec::{Decoder, Encoder};
-use robot::frames::enu_to_ned;
+use robot::gcs::command;
 use robot::pty::PtyMaster;
 use robot::vehicle::{BOARD_COMPONENT, SYSTEM_ID};
 use std::process::{Child, Command, Stdio};
@@ -49,22 +49,6 @@ fn cpu_seconds(pid: u32) -> f64 {
         .parse()
         .expect("CLK_TCK");
     ticks / hz
-}
-
-fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p1,
-        param2: p2,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
 }
 
 /// From a .tlog (8-byte big-endian µs + frame), the time from each board WHEEL_DISTANCE to the
@@ -221,38 +205,12 @@ fn wheel_command_latency_and_cpu_over_a_pty() {
             if let Some(to) = robot_addr {
                 if now() >= next_hb {
                     next_hb = now() + 1.0;
-                    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                        custom_mode: 0,
-                        mavtype: MavType::MAV_TYPE_GCS,
-                        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-                        base_mode: MavModeFlag::empty(),
-                        system_status: MavState::MAV_STATE_ACTIVE,
-                        mavlink_version: 3,
-                    });
+                    let hb = robot::gcs::heartbeat();
                     let _ = ground.send_to(&genc.encode(&hb, 0), to).await;
                 }
                 if !guided && now() > 1.0 {
                     guided = true;
-                    let (n, e) = enu_to_ned(w.goal.0, w.goal.1);
-                    let goal =
-                        MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-                            time_boot_ms: 0,
-                            x: n as f32,
-                            y: e as f32,
-                            z: 0.0,
-                            vx: 0.0,
-                            vy: 0.0,
-                            vz: 0.0,
-                            afx: 0.0,
-                            afy: 0.0,
-                            afz: 0.0,
-                            yaw: 0.0,
-                            yaw_rate: 0.0,
-                            type_mask: PositionTargetTypemask::from_bits_truncate(3576),
-                            target_system: 1,
-                            target_component: 1,
-                            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-                        });
+                    let goal = robot::gcs::position_target(w.goal.0, w.goal.1);
                     for m in [
                         command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0),
                         command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0),

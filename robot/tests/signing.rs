@@ -9,7 +9,7 @@ use models::plant::world::World;
 use models::plant::Plant;
 use robot::board::VirtualBoard;
 use robot::codec::{signing_timestamp, Decoder, Encoder, SigningKey};
-use robot::frames::enu_to_ned;
+use robot::gcs::{command, heartbeat, position_target};
 use robot::params::RuntimeParams;
 use robot::runtime::{run, run_board, BoardSource, RunOptions};
 use std::net::SocketAddr;
@@ -21,55 +21,6 @@ fn unix_now() -> f64 {
         .duration_since(SystemTime::UNIX_EPOCH)
         .expect("clock")
         .as_secs_f64()
-}
-
-fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p1,
-        param2: p2,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-fn target(x: f64, y: f64) -> MavMessage {
-    let (n, e) = enu_to_ned(x, y);
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: 0,
-        x: n as f32,
-        y: e as f32,
-        z: 0.0,
-        vx: 0.0,
-        vy: 0.0,
-        vz: 0.0,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: 0.0,
-        yaw_rate: 0.0,
-        type_mask: PositionTargetTypemask::from_bits_truncate(3576),
-        target_system: 1,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
-}
-
-fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
 }
 
 struct Ground {
@@ -193,14 +144,14 @@ fn with_a_key_unsigned_goals_are_ignored_signed_ones_taken_and_replays_refused()
             );
         }
         // An unsigned goal in GUIDED is ignored…
-        let f = g.unsigned.encode(&target(2.5, 1.6), 0);
+        let f = g.unsigned.encode(&position_target(2.5, 1.6), 0);
         g.send(&f).await;
         assert_eq!(g.wait(0.7, echo_of).await, None, "unsigned goal taken");
         // …a signed one taken (the robot echoes the target it drives to)…
-        let first = g.signed_frame(&target(2.5, 1.6));
+        let first = g.signed_frame(&position_target(2.5, 1.6));
         g.send(&first).await;
         assert_eq!(g.wait(2.0, echo_of).await, Some((1.6, 2.5)));
-        let f = g.signed_frame(&target(2.0, 2.0));
+        let f = g.signed_frame(&position_target(2.0, 2.0));
         g.send(&f).await;
         assert_eq!(g.wait(2.0, echo_of).await, Some((2.0, 2.0)));
         // …and the first signed goal sent again, byte for byte, is a replay: refused.
@@ -211,7 +162,7 @@ fn with_a_key_unsigned_goals_are_ignored_signed_ones_taken_and_replays_refused()
             "a replayed goal was taken"
         );
         // A fresh signed frame still goes through after the refusals.
-        let f = g.signed_frame(&target(2.5, 1.6));
+        let f = g.signed_frame(&position_target(2.5, 1.6));
         g.send(&f).await;
         assert_eq!(g.wait(2.0, echo_of).await, Some((1.6, 2.5)));
         // Everything the robot sent was signed.

@@ -11,6 +11,7 @@ use models::plant::Plant;
 use robot::board::VirtualBoard;
 use robot::codec::Decoder;
 use robot::frames::enu_to_ned;
+use robot::gcs::{command, heartbeat, position_target};
 use robot::loopback::Loopback;
 use robot::params::RuntimeParams;
 use robot::vehicle::{Mode, Vehicle};
@@ -34,55 +35,6 @@ fn setup(world: &str, cfg: Config) -> (Loopback, World) {
     let v = Vehicle::new(cfg, rt, 0.0).expect("vehicle");
     let b = VirtualBoard::new(plant, 50.0, 0.0);
     (Loopback::new(v, b, 0.0), w)
-}
-
-fn command(cmd: MavCmd, p1: f32, p2: f32) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p1,
-        param2: p2,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
-}
-
-fn target(x: f64, y: f64) -> MavMessage {
-    let (n, e) = enu_to_ned(x, y);
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: 0,
-        x: n as f32,
-        y: e as f32,
-        z: 0.0,
-        vx: 0.0,
-        vy: 0.0,
-        vz: 0.0,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: 0.0,
-        yaw_rate: 0.0,
-        type_mask: PositionTargetTypemask::from_bits_truncate(3576),
-        target_system: 1,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
 }
 
 fn texts(lb: &Loopback) -> Vec<String> {
@@ -115,7 +67,7 @@ fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
     lb.send_ground(&heartbeat());
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
     lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&target(goal.0, goal.1));
+    lb.send_ground(&position_target(goal.0, goal.1));
 }
 
 fn run_with_heartbeats(lb: &mut Loopback, until: f64, stop: impl Fn(&Loopback) -> bool) {
@@ -182,10 +134,10 @@ fn guided_goal_in_the_paper_world_is_reached() {
 fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
-    lb.send_ground(&target(w.goal.0, w.goal.1));
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
     assert!(has_text(&lb, "not in GUIDED"));
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
-    lb.send_ground(&target(w.goal.0, w.goal.1));
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
     lb.send_ground(&heartbeat());
     lb.run_until(3.0, |_| false);
     // Not armed: every command is zero and the robot has not moved.
@@ -528,7 +480,7 @@ fn a_replayed_board_stream_gives_the_navigators_wheel_commands() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0));
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
-    lb.send_ground(&target(w.goal.0, w.goal.1));
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
     run_with_heartbeats(&mut lb, 10.0, |_| false);
     // The navigator fed the recorded readings directly, stepped at each WHEEL_DISTANCE.
     let cfg = Config::default();
