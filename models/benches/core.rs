@@ -1,11 +1,11 @@
 //! Benchmarks of the whole navigator step and of the closed loop in simulation.
 
+mod common;
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use models::config::Config;
-use models::geom::Pose;
 use models::navigator::{NavInputs, Navigator};
 use models::plant::world::World;
-use models::plant::Plant;
 use models::sim::{plant_for, run, SimParams};
 use std::hint::black_box;
 
@@ -14,23 +14,7 @@ use std::hint::black_box;
 fn navigator_step(c: &mut Criterion) {
     let world = World::builtin("paper", 0).unwrap();
     let cfg = Config::default();
-    let mut plant = Plant::in_world(plant_for(&cfg), &world).unwrap();
-    let mut nav = Navigator::new(cfg.clone()).unwrap();
-    let mut frames: Vec<(Pose, Vec<f64>)> = Vec::new();
-    for _ in 0..900 {
-        let ranges = plant.sonar_ranges().to_vec();
-        let pose = plant.true_pose();
-        let out = nav.step(
-            &NavInputs {
-                pose,
-                goal: Some(world.goal),
-                ranges: &ranges,
-            },
-            0.02,
-        );
-        plant.step(out.left, out.right, 0.02).unwrap();
-        frames.push((pose, ranges));
-    }
+    let frames = common::record_frames(&world);
     let mut warm = Navigator::new(cfg).unwrap();
     for (pose, ranges) in &frames[..400] {
         warm.step(

@@ -109,7 +109,7 @@ pub struct NavOutputs {
 }
 
 impl NavOutputs {
-    fn stopped(state: NavState) -> Self {
+    pub(crate) fn stopped(state: NavState) -> Self {
         NavOutputs {
             left: 0.0,
             right: 0.0,

@@ -475,19 +475,7 @@ impl Vff {
     fn stopped(&mut self, state: NavState) -> NavOutputs {
         self.st.state = state;
         self.st.omega = 0.0;
-        NavOutputs {
-            left: 0.0,
-            right: 0.0,
-            phi: 0.0,
-            delta_omega: 0.0,
-            speed: 0.0,
-            local_goal: None,
-            state,
-            fallback: false,
-            invalid_readings: 0,
-            newly_invalid: 0,
-            invalid_pose: false,
-        }
+        NavOutputs::stopped(state)
     }
 
     /// One control step: `pose` is finite, `now` the navigator's time after this step, s.
