@@ -5,17 +5,8 @@ use models::geom::Pose;
 use models::grid::{Grid, KnownMap, Placement};
 use models::navigator::{NavInputs, Navigator};
 use models::plant::world::World;
-use models::plant::{Plant, PlantConfig};
-use models::sim::{run, SimOutcome, SimParams};
-
-fn plant_for(cfg: &Config) -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
-    p
-}
+use models::plant::Plant;
+use models::sim::{plant_for, run, SimOutcome, SimParams};
 
 fn vff_config() -> Config {
     Config {

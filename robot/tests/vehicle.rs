@@ -16,22 +16,13 @@ use robot::loopback::Loopback;
 use robot::params::RuntimeParams;
 use robot::vehicle::{Mode, Vehicle};
 
-fn plant_config(cfg: &Config) -> models::plant::PlantConfig {
-    let mut p = models::plant::PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
-    p
-}
-
 fn setup(world: &str, cfg: Config) -> (Loopback, World) {
     let w = World::builtin(world, 1).expect("world");
     let rt = RuntimeParams {
         start: [w.start.x, w.start.y, w.start.theta],
         ..RuntimeParams::default()
     };
-    let plant = Plant::in_world(plant_config(&cfg), &w).expect("plant");
+    let plant = Plant::in_world(models::sim::plant_for(&cfg), &w).expect("plant");
     let v = Vehicle::new(cfg, rt, 0.0).expect("vehicle");
     let b = VirtualBoard::new(plant, 50.0, 0.0);
     (Loopback::new(v, b, 0.0), w)
@@ -397,7 +388,7 @@ fn ground_silence_with_continue_carries_on() {
         ground_loss_action: robot::params::GroundLossAction::Continue,
         ..RuntimeParams::default()
     };
-    let plant = Plant::in_world(plant_config(&cfg), &w).expect("plant");
+    let plant = Plant::in_world(models::sim::plant_for(&cfg), &w).expect("plant");
     let v = Vehicle::new(cfg, rt, 0.0).expect("vehicle");
     let mut lb = Loopback::new(v, VirtualBoard::new(plant, 50.0, 0.0), 0.0);
     guided_to(&mut lb, w.goal);

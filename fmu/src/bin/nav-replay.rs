@@ -16,20 +16,11 @@ use models::geom::Pose;
 use models::navigator::{NavInputs, NavState, Navigator};
 use models::odometry::Odometry;
 use models::plant::world::World;
-use models::plant::{Plant, PlantConfig};
-use models::sim::{run, SimParams};
+use models::plant::Plant;
+use models::sim::{plant_for, run, SimParams};
 use std::fmt::Write as _;
 
 const STEP: f64 = 0.02;
-
-fn plant_config(cfg: &Config) -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.kinematics.wheel_base = cfg.robot.wheel_base;
-    p.kinematics.max_wheel_speed = cfg.robot.max_wheel_speed;
-    p.kinematics.robot_radius = cfg.robot.radius;
-    p.sonar = cfg.sonar.clone();
-    p
-}
 
 fn sonar_names(n: usize) -> String {
     (1..=n).map(|i| format!(",sonar[{i}]")).collect()
@@ -44,7 +35,7 @@ fn record(world: &str, duration: f64) -> Result<String> {
     run(
         &world,
         &cfg,
-        &plant_config(&cfg),
+        &plant_for(&cfg),
         &SimParams::default(),
         |rec| {
             let t = k as f64 * STEP;
@@ -148,7 +139,7 @@ fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
 fn plant(left: f64, right: f64, duration: f64) -> Result<String> {
     let cfg = Config::default();
     let world = World::paper();
-    let mut plant = Plant::in_world(plant_config(&cfg), &world)?;
+    let mut plant = Plant::in_world(plant_for(&cfg), &world)?;
     let mut odo = Odometry::new(world.start, cfg.robot.wheel_base);
     let (l, r) = plant.wheel_distances();
     odo.update(l, r);
