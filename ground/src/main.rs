@@ -167,23 +167,35 @@ impl Station {
         Ok(())
     }
 
-    /// Sends a COMMAND_LONG until its COMMAND_ACK comes (3 tries, 1 s each).
+    /// Sends a COMMAND_LONG until its COMMAND_ACK comes (3 tries, 1 s each). A temporary
+    /// refusal (e.g. arming before the board's first readings) is tried again after the second.
     async fn command(&mut self, cmd: MavCmd, p1: f32, p2: f32) -> std::result::Result<(), Failure> {
+        let mut refused = None;
         for _ in 0..3 {
             self.send(&robot::gcs::command(cmd, p1, p2)).await;
             let deadline = Instant::now() + Duration::from_secs(1);
             while let Some(m) = self.next(deadline).await {
                 if let MavMessage::COMMAND_ACK(a) = m {
-                    if a.command == cmd {
-                        if a.result == MavResult::MAV_RESULT_ACCEPTED {
-                            return Ok(());
+                    if a.command != cmd {
+                        continue;
+                    }
+                    match a.result {
+                        MavResult::MAV_RESULT_ACCEPTED => return Ok(()),
+                        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
+                            refused = Some(a.result);
+                            // Wait out the second (heartbeats go on), then try again.
+                            while self.next(deadline).await.is_some() {}
+                            break;
                         }
-                        return fail(5, format!("the robot refused {cmd:?}: {:?}", a.result));
+                        r => return fail(5, format!("the robot refused {cmd:?}: {r:?}")),
                     }
                 }
             }
         }
-        fail(4, format!("the robot did not answer {cmd:?} (3 tries)"))
+        match refused {
+            Some(r) => fail(5, format!("the robot refused {cmd:?}: {r:?} (3 tries)")),
+            None => fail(4, format!("the robot did not answer {cmd:?} (3 tries)")),
+        }
     }
 
     async fn set_mode(&mut self, m: Mode) -> std::result::Result<(), Failure> {

@@ -84,15 +84,25 @@ class Station:
         return hb
 
     def command(self, cmd, p1=0.0, p2=0.0, timeout=3.0):
-        """COMMAND_LONG to the robot; its COMMAND_ACK result (3 tries)."""
+        """COMMAND_LONG to the robot; its COMMAND_ACK result (3 tries). A temporary refusal
+        (arming before the board's first readings) is tried again a second later, as a ground
+        station does."""
+        result = None
         for _ in range(3):
             self.mav.mav.command_long_send(1, 1, cmd, 0, p1, p2, 0, 0, 0, 0, 0)
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
                 ack = self.recv({"COMMAND_ACK"}, deadline - time.monotonic())
                 if ack is not None and ack.command == cmd:
-                    return ack.result
-        raise AssertionError(f"no COMMAND_ACK for command {cmd}")
+                    result = ack.result
+                    break
+            if result is not None and result != mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
+                return result
+            if result is not None:
+                time.sleep(1.0)
+        if result is None:
+            raise AssertionError(f"no COMMAND_ACK for command {cmd}")
+        return result
 
     def set_mode(self, custom_mode):
         return self.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
