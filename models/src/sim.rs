@@ -149,6 +149,92 @@ pub fn clearance(map: &KnownMap, x: f64, y: f64, limit: f64) -> f64 {
     best
 }
 
+/// The measures of a run, taken step by step: path length, turning, clearance, and how it
+/// ended. The closed loop here and the runs through the robot's runtime share it, so that
+/// both report the same quantities the same way.
+#[derive(Debug, Clone)]
+pub struct RunMeter {
+    out: SimOutcome,
+    prev: Pose,
+    radius: f64,
+}
+
+impl RunMeter {
+    /// A run of `world` from its start, for a robot of `radius` whose true pose is `start`.
+    pub fn new(world: &World, start: Pose, radius: f64) -> Self {
+        RunMeter {
+            out: SimOutcome {
+                world: world.name.clone(),
+                reached: false,
+                trapped: false,
+                trap_reason: None,
+                collided: false,
+                timed_out: false,
+                time_s: 0.0,
+                path_length_m: 0.0,
+                min_clearance_m: clearance(&world.map, world.start.x, world.start.y, 2.0) - radius,
+                total_turn_rad: 0.0,
+                steps: 0,
+                final_goal_distance_m: 0.0,
+                final_odometry_error_m: 0.0,
+            },
+            prev: start,
+            radius,
+        }
+    }
+
+    /// Step `k` (from 1) ended at time `t` with the robot at `now` on the true `map`.
+    pub fn step(&mut self, map: &KnownMap, now: Pose, k: u64, t: f64) {
+        let out = &mut self.out;
+        out.path_length_m += self.prev.distance_to(now.x, now.y);
+        out.total_turn_rad += wrap_angle(now.theta - self.prev.theta).abs();
+        // PERF: only obstacles nearer than the smallest clearance so far can lower it, so the
+        // search radius shrinks as the run goes on.
+        let limit = (out.min_clearance_m + self.radius).clamp(0.0, 2.0) + 1e-9;
+        let cl = clearance(map, now.x, now.y, limit) - self.radius;
+        out.min_clearance_m = out.min_clearance_m.min(cl);
+        self.prev = now;
+        out.steps = k;
+        out.time_s = t;
+    }
+
+    /// Records how the step ended; true when the run is over (a collision, the goal, a trap).
+    pub fn end_step(&mut self, collided: bool, state: NavState) -> bool {
+        let out = &mut self.out;
+        if collided {
+            out.collided = true;
+            return true;
+        }
+        match state {
+            NavState::Reached => {
+                out.reached = true;
+                true
+            }
+            NavState::Trapped(reason) => {
+                out.trapped = true;
+                out.trap_reason = Some(trap_name(reason).to_string());
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// The measures so far.
+    pub fn outcome(&self) -> &SimOutcome {
+        &self.out
+    }
+
+    /// The outcome, with the true pose `end` and the believed pose at the end: a run that was
+    /// neither reached, trapped nor collided timed out.
+    pub fn finish(mut self, end: Pose, believed: Pose, goal: (f64, f64)) -> SimOutcome {
+        let out = &mut self.out;
+        out.timed_out = !(out.reached || out.trapped || out.collided);
+        out.final_goal_distance_m = end.distance_to(goal.0, goal.1);
+        out.final_odometry_error_m = end.distance_to(believed.x, believed.y);
+        self.out
+    }
+}
+
 /// Runs the closed loop on `world` from its start to its goal.
 ///
 /// `on_step` sees every control step (for logs, figures and progress). Returns the outcome and
@@ -192,24 +278,12 @@ pub fn run(
     let (l0, r0) = plant.wheel_distances();
     odo.update(l0, r0);
     let dt = 1.0 / params.control_rate_hz;
-    let radius = plant_config.kinematics.robot_radius;
     let n_steps_max = (limit / dt).ceil() as u64;
-    let mut out = SimOutcome {
-        world: world.name.clone(),
-        reached: false,
-        trapped: false,
-        trap_reason: None,
-        collided: false,
-        timed_out: false,
-        time_s: 0.0,
-        path_length_m: 0.0,
-        min_clearance_m: clearance(&world.map, world.start.x, world.start.y, 2.0) - radius,
-        total_turn_rad: 0.0,
-        steps: 0,
-        final_goal_distance_m: 0.0,
-        final_odometry_error_m: 0.0,
-    };
-    let mut prev = plant.true_pose();
+    let mut meter = RunMeter::new(
+        world,
+        plant.true_pose(),
+        plant_config.kinematics.robot_radius,
+    );
     let mut ranges = Vec::new();
     for k in 1..=n_steps_max {
         ranges.clear();
@@ -227,46 +301,20 @@ pub fn run(
         let (l, r) = plant.wheel_distances();
         odo.update(l, r);
         let now = plant.true_pose();
-        out.path_length_m += prev.distance_to(now.x, now.y);
-        out.total_turn_rad += wrap_angle(now.theta - prev.theta).abs();
-        // PERF: only obstacles nearer than the smallest clearance so far can lower it, so the
-        // search radius shrinks as the run goes on.
-        let limit = (out.min_clearance_m + radius).clamp(0.0, 2.0) + 1e-9;
-        let cl = clearance(&world.map, now.x, now.y, limit) - radius;
-        out.min_clearance_m = out.min_clearance_m.min(cl);
-        prev = now;
-        out.steps = k;
-        out.time_s = k as f64 * dt;
+        meter.step(&world.map, now, k, k as f64 * dt);
         on_step(&StepRecord {
-            t: out.time_s,
+            t: meter.outcome().time_s,
             true_pose: now,
             believed_pose: believed,
             nav: nav_out,
             ranges: &ranges,
             navigator: &nav,
         });
-        if plant.collided() {
-            out.collided = true;
+        if meter.end_step(plant.collided(), nav_out.state) {
             break;
         }
-        match nav_out.state {
-            NavState::Reached => {
-                out.reached = true;
-                break;
-            }
-            NavState::Trapped(reason) => {
-                out.trapped = true;
-                out.trap_reason = Some(trap_name(reason).to_string());
-                break;
-            }
-            _ => {}
-        }
     }
-    out.timed_out = !(out.reached || out.trapped || out.collided);
-    let end = plant.true_pose();
-    out.final_goal_distance_m = end.distance_to(gx, gy);
-    let b = odo.pose();
-    out.final_odometry_error_m = end.distance_to(b.x, b.y);
+    let out = meter.finish(plant.true_pose(), odo.pose(), world.goal);
     Ok((out, nav))
 }
 

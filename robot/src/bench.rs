@@ -56,7 +56,8 @@ pub struct BenchArgs {
     /// Suites to run, comma-separated: barn, traps, clutter, movingai.
     #[arg(long, default_value = "barn,traps,clutter,movingai")]
     suites: String,
-    /// Planners to run, comma-separated: paper, fallback, vff.
+    /// Planners to run, comma-separated: paper, fallback, vff; `+mavlink` after a name runs it
+    /// through the robot's runtime and the MAVLink codec (e.g. `fallback+mavlink`).
     #[arg(long, default_value = "paper,fallback,vff")]
     planners: String,
     /// Directory of BARN arenas (`world_N_arena.txt`); the full set: `--barn PATH/TO/barn/arena`.
@@ -162,15 +163,56 @@ fn planner_name(p: PlannerKind) -> &'static str {
     }
 }
 
-fn parse_planners(s: &str) -> Result<Vec<PlannerKind>> {
+/// A planner, and whether it runs through the robot's runtime (vehicle core and virtual board
+/// joined by the MAVLink codec, [`robot::simloop`]) or directly on the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Method {
+    /// The navigator's planner.
+    pub planner: PlannerKind,
+    /// Through the MAVLink runtime (the end-to-end row).
+    pub mavlink: bool,
+}
+
+impl Method {
+    /// The planner run directly.
+    #[cfg(test)]
+    fn direct(planner: PlannerKind) -> Self {
+        Method {
+            planner,
+            mavlink: false,
+        }
+    }
+
+    /// The name in tables and files: the planner's, with `+mavlink` through the runtime.
+    pub fn name(&self) -> String {
+        let p = planner_name(self.planner);
+        if self.mavlink {
+            format!("{p}+mavlink")
+        } else {
+            p.to_string()
+        }
+    }
+}
+
+fn parse_planners(s: &str) -> Result<Vec<Method>> {
     s.split(',')
         .map(str::trim)
         .filter(|p| !p.is_empty())
-        .map(|p| match p {
-            "paper" => Ok(PlannerKind::Paper),
-            "fallback" | "default" => Ok(PlannerKind::Fallback),
-            "vff" => Ok(PlannerKind::Vff),
-            other => bail!("--planners: {other:?} is not a planner: use paper, fallback or vff"),
+        .map(|m| {
+            let (p, mavlink) = match m.strip_suffix("+mavlink") {
+                Some(p) => (p, true),
+                None => (m, false),
+            };
+            let planner = match p {
+                "paper" => PlannerKind::Paper,
+                "fallback" | "default" => PlannerKind::Fallback,
+                "vff" => PlannerKind::Vff,
+                _ => bail!(
+                    "--planners: {m:?} is not a planner: use paper, fallback or vff, each \
+                     optionally with +mavlink"
+                ),
+            };
+            Ok(Method { planner, mavlink })
         })
         .collect()
 }
@@ -283,15 +325,10 @@ pub fn barn_metric(reached: bool, time_s: f64, ref_len: f64) -> f64 {
 }
 
 /// Runs one world with one planner and measures it.
-pub fn run_one(
-    scn: &Scenario,
-    planner: PlannerKind,
-    base: &Config,
-    rate: f64,
-) -> Result<RunResult> {
+pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Result<RunResult> {
     let world = &scn.world;
     let mut cfg = base.clone();
-    cfg.planner = planner;
+    cfg.planner = method.planner;
     cfg.goal.tolerance = world.goal_radius;
     let plant = plant_for(&cfg, false, 1);
     let params = SimParams {
@@ -301,10 +338,19 @@ pub fn run_one(
     let dt = 1.0 / rate;
     let mut inputs: Vec<(Pose, Vec<f64>)> = Vec::new();
     let mut poses: Vec<Pose> = vec![world.start];
-    let (out, _) = models::sim::run(world, &cfg, &plant, &params, |rec| {
+    let record = |rec: &models::sim::StepRecord<'_>| {
         inputs.push((rec.believed_pose, rec.ranges.to_vec()));
         poses.push(rec.true_pose);
-    })
+    };
+    let (out, _) = if method.mavlink {
+        let rt = robot::params::RuntimeParams {
+            control_rate_hz: rate,
+            ..Default::default()
+        };
+        robot::simloop::run(world, &cfg, &rt, &plant, None, record)
+    } else {
+        models::sim::run(world, &cfg, &plant, &params, record)
+    }
     .with_context(|| format!("world {}", world.name))?;
     // Forward speed along the heading, then its differences.
     let v: Vec<f64> = poses
@@ -349,7 +395,7 @@ pub fn run_one(
     Ok(RunResult {
         suite: scn.suite.to_string(),
         world: world.name.clone(),
-        planner: planner_name(planner).to_string(),
+        planner: method.name(),
         reached: out.reached,
         collided: out.collided,
         trapped: out.trapped,
@@ -567,7 +613,7 @@ fn scenarios(args: &BenchArgs) -> Result<Vec<Scenario>> {
 /// planner order.
 pub fn run_all(
     scns: &[Scenario],
-    planners: &[PlannerKind],
+    planners: &[Method],
     cfg: &Config,
     rate: f64,
     jobs: usize,
@@ -666,14 +712,14 @@ fn f(x: f64, digits: usize) -> String {
 }
 
 /// The summary tables as Markdown: every run, then only the worlds every planner reached.
-pub fn tables(results: &[RunResult], planners: &[PlannerKind]) -> String {
+pub fn tables(results: &[RunResult], planners: &[Method]) -> String {
     let mut suites: Vec<&str> = Vec::new();
     for r in results {
         if !suites.contains(&r.suite.as_str()) {
             suites.push(&r.suite);
         }
     }
-    let names: Vec<&str> = planners.iter().map(|p| planner_name(*p)).collect();
+    let names: Vec<String> = planners.iter().map(Method::name).collect();
     let header = "| suite | planner | runs | success | collided | trapped | timeout | path ratio | total turn (rad) | mean abs curvature (rad/m) | mean abs jerk (m/s³) | time (s) | BARN metric | step (µs) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     let row = |suite: &str, planner: &str, s: &Summary| {
         format!(
@@ -788,19 +834,20 @@ fn write_results(path: &Path, results: &[RunResult]) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
-const COLORS: [RGBColor; 3] = [
+const COLORS: [RGBColor; 4] = [
     RGBColor(220, 30, 30),
     RGBColor(30, 90, 220),
     RGBColor(20, 150, 60),
+    RGBColor(150, 60, 180),
 ];
 
 fn figures(
     dir: &Path,
     scns: &[Scenario],
     results: &[RunResult],
-    planners: &[PlannerKind],
+    planners: &[Method],
 ) -> Result<()> {
-    let names: Vec<&str> = planners.iter().map(|p| planner_name(*p)).collect();
+    let names: Vec<String> = planners.iter().map(Method::name).collect();
     // Trajectories: the traps, and the first two worlds of every other suite.
     let mut picked: Vec<&Scenario> = Vec::new();
     for suite in ["traps", "barn", "clutter", "movingai"] {
@@ -973,26 +1020,46 @@ mod tests {
             world: empty_world(50),
             barn_ref_m: None,
         };
-        for planner in [PlannerKind::Fallback, PlannerKind::Paper, PlannerKind::Vff] {
-            let r = run_one(&scn, planner, &Config::default(), 50.0).unwrap();
-            assert!(r.reached && !r.collided, "{planner:?}: {r:?}");
+        let methods = [
+            Method::direct(PlannerKind::Fallback),
+            Method::direct(PlannerKind::Paper),
+            Method::direct(PlannerKind::Vff),
+            Method {
+                planner: PlannerKind::Fallback,
+                mavlink: true,
+            },
+        ];
+        for m in methods {
+            let r = run_one(&scn, m, &Config::default(), 50.0).unwrap();
+            let name = m.name();
+            assert!(r.reached && !r.collided, "{name}: {r:?}");
             let ratio = r.path_ratio.unwrap();
-            assert!((ratio - 1.0).abs() <= 0.02, "{planner:?}: ratio {ratio}");
+            assert!((ratio - 1.0).abs() <= 0.02, "{name}: ratio {ratio}");
             // The window planners drive straight; VFF weaves a little between the walls 1.3 m
             // away on either side (their pushes do not cancel exactly as it moves).
-            let turn_max = if planner == PlannerKind::Vff {
+            let turn_max = if m.planner == PlannerKind::Vff {
                 0.6
             } else {
                 0.05
             };
             assert!(
                 r.total_turn_rad < turn_max,
-                "{planner:?}: turn {}",
+                "{name}: turn {}",
                 r.total_turn_rad
             );
             assert!(r.step_time_us > 0.0);
             assert!(r.barn_metric.is_none());
         }
+    }
+
+    #[test]
+    fn planner_names_parse_with_and_without_the_runtime() {
+        let m = parse_planners("paper, fallback+mavlink,vff").unwrap();
+        let names: Vec<String> = m.iter().map(Method::name).collect();
+        assert_eq!(names, ["paper", "fallback+mavlink", "vff"]);
+        assert!(m[1].mavlink && m[1].planner == PlannerKind::Fallback);
+        let e = parse_planners("fallback+serial").unwrap_err().to_string();
+        assert!(e.contains("fallback+serial"), "{e}");
     }
 
     #[test]
@@ -1018,7 +1085,7 @@ mod tests {
                 barn_ref_m: None,
             })
             .collect();
-        let planners = [PlannerKind::Vff];
+        let planners = [Method::direct(PlannerKind::Vff)];
         let bar = ProgressBar::hidden();
         let a = run_all(&scns, &planners, &Config::default(), 50.0, 2, &bar).unwrap();
         let b = run_all(&scns, &planners, &Config::default(), 50.0, 1, &bar).unwrap();

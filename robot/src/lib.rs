@@ -12,4 +12,5 @@ pub mod loopback;
 pub mod params;
 pub mod pty;
 pub mod runtime;
+pub mod simloop;
 pub mod vehicle;

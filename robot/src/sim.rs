@@ -60,6 +60,10 @@ pub struct SimArgs {
     /// Write a CSV log of every control step here.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Run the navigator and the plant directly, without the robot's runtime and the MAVLink
+    /// codec between them (the core loop that the FMU and the scenario benchmark run).
+    #[arg(long, conflicts_with = "ground")]
+    direct: bool,
     /// Run the robot runtime against the virtual board through the MAVLink codec, in real
     /// time, with this ground link (udpout:127.0.0.1:14550, ...): goals come from the ground.
     #[arg(long)]
@@ -237,7 +241,16 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             }
         }
     };
-    let (outcome, nav) = models::sim::run(&world, &cfg, &plant, &params, on_step)?;
+    let (outcome, nav) = if args.direct {
+        models::sim::run(&world, &cfg, &plant, &params, on_step)?
+    } else {
+        let (_, rt) = crate::mav::load_all(args.config.as_deref())?;
+        let rt = robot::params::RuntimeParams {
+            control_rate_hz: args.rate,
+            ..rt
+        };
+        robot::simloop::run(&world, &cfg, &rt, &plant, params.time_limit_s, on_step)?
+    };
     bar.finish_and_clear();
     if let Some(mut w) = log {
         w.flush().context("writing the log file")?;
@@ -246,7 +259,12 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         return Err(e).context("writing the log file");
     }
     if args.json {
-        outln!("{}", serde_json::to_string(&outcome)?);
+        let mut v = serde_json::to_value(&outcome)?;
+        if let Some(o) = v.as_object_mut() {
+            let link = if args.direct { "direct" } else { "mavlink" };
+            o.insert("link".into(), link.into());
+        }
+        outln!("{}", serde_json::to_string(&v)?);
     } else {
         let verdict = if outcome.reached {
             "reached the goal".to_string()
@@ -260,8 +278,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         } else {
             "time limit passed".to_string()
         };
+        let link = if args.direct {
+            "navigator and plant directly"
+        } else {
+            "robot runtime and virtual board over MAVLink"
+        };
         outln!(
-            "world {}: {verdict} after {:.2} s ({} steps)",
+            "world {} ({link}): {verdict} after {:.2} s ({} steps)",
             outcome.world,
             outcome.time_s,
             outcome.steps

@@ -286,6 +286,15 @@ impl Vehicle {
     pub fn last_nav(&self) -> Option<&NavOutputs> {
         self.last_nav.as_ref()
     }
+    /// The navigator (its map memory and last window, for figures).
+    pub fn navigator(&self) -> &Navigator {
+        &self.nav
+    }
+    /// The latest sonar readings by id, m (NaN where none came, or it was invalid or stale at
+    /// the last control step).
+    pub fn ranges(&self) -> &[f64] {
+        &self.ranges
+    }
     /// Counters.
     pub fn stats(&self) -> Stats {
         self.stats

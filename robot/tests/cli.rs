@@ -145,6 +145,14 @@ fn sim_paper_reaches_and_reports_json() {
     }
     assert_eq!(v["reached"], true);
     assert_eq!(v["collided"], false);
+    // By default through the robot's runtime; `--direct` runs the core loop.
+    assert_eq!(v["link"], "mavlink");
+    let o = robot(&["sim", "--json", "--direct"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    let d: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(d["link"], "direct");
+    assert_eq!(d["reached"], true);
 }
 
 #[test]

@@ -32,8 +32,9 @@ def test_python_loop_over_fmu2slave_reaches_like_the_rust_simulator():
     nav.free()
     plant.free()
     assert out["reached"] and not out["collided"] and not out["trapped"]
-    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--json"], capture_output=True, text=True, check=True).stdout)
-    # The loop couples navigator, plant and dead reckoning exactly as the Rust simulator does.
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json"], capture_output=True, text=True,
+                                    check=True).stdout)
+    # The loop couples navigator, plant and dead reckoning exactly as the Rust core loop does.
     assert out["steps"] == sim["steps"]
     assert abs(np.hypot(out["x"] - 5.1, out["y"] - 7.1) - sim["final_goal_distance_m"]) < 1e-12
 
