@@ -662,13 +662,17 @@ impl Navigator {
         };
         let map = &self.map;
         let sc = &mut self.scratch;
-        self.kernel
-            .fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        self.kernel.fill_costs(
+            rect,
+            |ix, iy| (ix, iy) != robot && map.is_obstacle(ix, iy),
+            &mut sc.costs,
+        );
         let ck = self.config.cost.ck;
-        // The robot's own cell and the goal's cell are ground nodes even inside the inflation
-        // (not inside an obstacle): the robot is there, and the goal counts within its tolerance.
+        // The robot's own cell is a ground node even inside the inflation or marked (the robot
+        // is there), and so is the goal's cell inside the inflation but not inside an obstacle
+        // (the goal counts within its tolerance).
         for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
-            if !sc.costs[idx].is_finite() && !map.is_obstacle(ix, iy) {
+            if !sc.costs[idx].is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
                 sc.costs[idx] = ck;
             }
         }
@@ -741,15 +745,21 @@ impl Navigator {
         let ri = rect.idx(robot.0, robot.1)?;
         let map = &self.map;
         let sc = &mut self.scratch;
-        self.kernel
-            .fill_costs(rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+        // The robot's own cell is never an obstacle: the robot is there. (An echo spread over a
+        // wide beam can mark it when a wall is close; taken as an obstacle it would leave no
+        // potential at all and stop the robot for good.)
+        self.kernel.fill_costs(
+            rect,
+            |ix, iy| (ix, iy) != robot && map.is_obstacle(ix, iy),
+            &mut sc.costs,
+        );
         if !sc.costs[ri].is_finite() {
             // The robot is inside an inflation (a close echo): let it leave through inflated cells
             // at a high cost; obstacle cells stay impassable.
             let escape = 10.0 * (self.config.cost.ck + self.config.cost.bell_amplitude);
             for (idx, c) in sc.costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
-                if !c.is_finite() && !map.is_obstacle(ix, iy) {
+                if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
                     *c = escape;
                 }
             }

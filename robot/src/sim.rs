@@ -259,12 +259,19 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         return Err(e).context("writing the log file");
     }
     if args.json {
-        let mut v = serde_json::to_value(&outcome)?;
-        if let Some(o) = v.as_object_mut() {
-            let link = if args.direct { "direct" } else { "mavlink" };
-            o.insert("link".into(), link.into());
+        /// The outcome and the loop that ran it.
+        #[derive(serde::Serialize)]
+        struct Report<'a> {
+            #[serde(flatten)]
+            outcome: &'a models::sim::SimOutcome,
+            link: &'a str,
         }
-        outln!("{}", serde_json::to_string(&v)?);
+        let link = if args.direct { "direct" } else { "mavlink" };
+        let report = Report {
+            outcome: &outcome,
+            link,
+        };
+        outln!("{}", serde_json::to_string(&report)?);
     } else {
         let verdict = if outcome.reached {
             "reached the goal".to_string()
