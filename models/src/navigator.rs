@@ -20,8 +20,9 @@
 //! instead, with its own certainty grid; the paper's map and window are then left untouched.
 //!
 //! **Invariant:** the same sequence of inputs gives the same outputs, bit for bit. No clock, no
-//! randomness, no iteration over hashed containers; scratch buffers never carry information from
-//! one step to the next.
+//! randomness, no iteration over hashed containers; scratch buffers carry nothing from one step
+//! to the next but the window's last potentials, which are reused only when the grid and source
+//! they were computed from are unchanged (so a reuse gives what a new run would, bit for bit).
 
 use crate::config::{Config, ConfigError, PlannerKind};
 use crate::costmap::CostKernel;
@@ -181,14 +182,28 @@ impl Memory {
     }
 }
 
-/// Buffers reused from step to step; they hold nothing between steps.
+/// Buffers reused from step to step; apart from the window's potentials (below), which are
+/// reused only when everything they are computed from is unchanged, they hold nothing between
+/// steps.
 #[derive(Debug, Default)]
 struct Scratch {
     dijkstra: Dijkstra,
     costs: Vec<f64>,
+    /// The grid of the whole-map checks and plans.
     grid: CostGrid,
+    /// Potential of the goal check (`goal_reachable`).
+    reach: Vec<f64>,
+    /// The window's cost grid, as last built by `drive`.
+    win_grid: CostGrid,
     va: Vec<f64>,
     vb: Vec<f64>,
+    /// PERF: the source cells `va` and `vb` were computed from on `win_grid` (`None` when
+    /// they are not valid for it). A potential depends only on the grid's size and costs and
+    /// on its source, and from one 20 ms step to the next the window's obstacle cells, and so
+    /// its costs, and the robot's and local goal's cells are mostly the same: then the
+    /// Dijkstra runs (and the grid's rebuild) are skipped, with bit-identical results.
+    va_source: Option<usize>,
+    vb_source: Option<usize>,
     v: Vec<f64>,
     border: Vec<usize>,
     /// The window of the last step that computed V.
@@ -610,7 +625,7 @@ impl Navigator {
             return false;
         }
         sc.dijkstra
-            .potential_until(&sc.grid, gi, ri, &mut sc.vb)
+            .potential_until(&sc.grid, gi, ri, &mut sc.reach)
             .map(|v| v.is_finite())
             .unwrap_or(false)
     }
@@ -754,8 +769,19 @@ impl Navigator {
                 }
             }
         }
-        sc.grid.reset(rect.width, rect.height, &sc.costs).ok()?;
-        sc.dijkstra.potential(&sc.grid, ri, &mut sc.va).ok()?;
+        let same_grid = sc.win_grid.width() == rect.width
+            && sc.win_grid.height() == rect.height
+            && same_bits(sc.win_grid.costs(), &sc.costs);
+        if !same_grid {
+            sc.va_source = None;
+            sc.vb_source = None;
+            sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
+        }
+        if sc.va_source != Some(ri) {
+            sc.va_source = None;
+            sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?;
+            sc.va_source = Some(ri);
+        }
         let va = &sc.va;
         let lg = match self.mem.plan.as_ref().filter(|_| self.mem.fallback) {
             Some(plan) => Navigator::plan_local_goal(plan, &rect, va),
@@ -768,7 +794,11 @@ impl Navigator {
                 &mut sc.border,
             ),
         }?;
-        sc.dijkstra.potential(&sc.grid, lg, &mut sc.vb).ok()?;
+        if sc.vb_source != Some(lg) {
+            sc.vb_source = None;
+            sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;
+            sc.vb_source = Some(lg);
+        }
         sc.v.clear();
         sc.v.extend(sc.va.iter().zip(&sc.vb).map(|(a, b)| a + b));
         sc.window = Some(rect);
@@ -822,6 +852,11 @@ impl Navigator {
             invalid_pose: false,
         })
     }
+}
+
+/// Whether two cost arrays are equal bit for bit.
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// The neighbour of `idx` with the lowest potential, when it is lower than `idx`'s (fixed

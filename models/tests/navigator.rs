@@ -311,3 +311,31 @@ fn a_reading_left_out_of_the_fresh_mask_is_not_integrated_again() {
         "integrating the reading every step should strengthen the map"
     );
 }
+
+#[test]
+fn reused_window_potentials_give_what_fresh_ones_give() {
+    // A navigator keeps its window's potentials while the window's costs and sources stay the
+    // same (about half the steps of this run); a clone starts with none. Stepping a clone
+    // taken before every step of a whole `paper` run must give the same outputs, bit for bit.
+    let world = models::plant::world::World::builtin("paper", 0).unwrap();
+    let cfg = Config::default();
+    let mut frames = Vec::new();
+    models::sim::run(
+        &world,
+        &cfg,
+        &models::sim::plant_for(&cfg),
+        &models::sim::SimParams::default(),
+        |r| frames.push((r.believed_pose, r.ranges.to_vec())),
+    )
+    .unwrap();
+    let mut nav = Navigator::new(cfg).unwrap();
+    for (pose, ranges) in &frames {
+        let mut cold = nav.clone();
+        let warm = step(&mut nav, *pose, world.goal, ranges);
+        let fresh = step(&mut cold, *pose, world.goal, ranges);
+        assert_eq!(bits(&[warm]), bits(&[fresh]));
+        assert_eq!(warm, fresh);
+        assert_eq!(nav.last_window(), cold.last_window());
+    }
+    assert_eq!(nav.state(), NavState::Reached);
+}
