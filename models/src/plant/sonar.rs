@@ -207,8 +207,8 @@ pub fn cone_range(
     cone_range_with(map, apex, axis, half_fov, max_range, true)
 }
 
-/// [`cone_range`], with `row_spans` false scanning every cell of the sector's bounding box (the
-/// previous loop, kept as the reference of the tests).
+/// [`cone_range`], with `row_spans` false scanning every cell of the sector's bounding box, with
+/// a bounds check per cell (the previous loop, kept as the reference of the tests).
 fn cone_range_with(
     map: &KnownMap,
     apex: (f64, f64),
@@ -245,16 +245,18 @@ fn cone_range_with(
     let w = map.blocked.width() as i64;
     let h = map.blocked.height() as i64;
     let data = map.blocked.data();
-    let i0 = ((x0 - pl.origin_x) / s).floor() as i64;
-    let i1 = ((x1 - pl.origin_x) / s).floor() as i64;
-    let j0 = ((y0 - pl.origin_y) / s).floor() as i64;
-    let j1 = ((y1 - pl.origin_y) / s).floor() as i64;
+    // PERF: `floor_i64` instead of `f64::floor` (a libm call on x86-64 without SSE4.1); the
+    // same integers for every coordinate within ±10¹⁵ cells.
+    let i0 = floor_i64((x0 - pl.origin_x) / s);
+    let i1 = floor_i64((x1 - pl.origin_x) / s);
+    let j0 = floor_i64((y0 - pl.origin_y) / s);
+    let j1 = floor_i64((y1 - pl.origin_y) / s);
     // Cell (i, j) counts j from the bottom row; cell edges relative to the apex.
     let bx = pl.origin_x - px;
     let by = pl.origin_y - py;
     let mut best2 = r * r;
     // PERF: rows nearest the apex first, so that `best2` shrinks early and prunes the rest.
-    let ja = (((py - pl.origin_y) / s).floor() as i64).clamp(j0, j1);
+    let ja = floor_i64((py - pl.origin_y) / s).clamp(j0, j1);
     let rows = (ja..=j1).chain((j0..ja).rev());
     // PERF: a square that misses either closed edge half-plane of the wedge misses the wedge,
     // and the loop below changes nothing for it; so each row only visits the columns whose
@@ -286,33 +288,59 @@ fn cone_range_with(
                 }
             }
         }
-        let row_inside = j >= 0 && j < h;
-        let base = if row_inside {
-            ((h - 1 - j) * w) as usize
-        } else {
-            0
-        };
-        for i in i_lo..=i_hi {
-            let blocked = !row_inside || i < 0 || i >= w || data[base + i as usize];
-            if !blocked {
-                continue;
-            }
+        // The blocked square of column i can lower `best2`.
+        let mut visit = |i: i64| {
             let ax0 = bx + i as f64 * s;
             let ax1 = ax0 + s;
             let qx = 0f64.clamp(ax0, ax1);
             let d2 = qx * qx + qy * qy;
             if d2 >= best2 {
-                continue;
+                return;
             }
             // Nearest point of the square inside the wedge: it is the answer for this square.
             if c1 * qy - s1 * qx >= 0.0 && qx * s2 - qy * c2 >= 0.0 {
                 best2 = d2;
-                continue;
+                return;
             }
             let t = ray_box(c1, s1, ax0, ax1, ay0, ay1).min(ray_box(c2, s2, ax0, ax1, ay0, ay1));
             if t * t < best2 {
                 best2 = t * t;
             }
+        };
+        let row_inside = (0..h).contains(&j);
+        if !row_spans || !row_inside {
+            // Every column with a bounds check (the reference loop, and rows outside the map,
+            // where every square is blocked).
+            let base = if row_inside {
+                ((h - 1 - j) * w) as usize
+            } else {
+                0
+            };
+            for i in i_lo..=i_hi {
+                if !row_inside || i < 0 || i >= w || data[base + i as usize] {
+                    visit(i);
+                }
+            }
+            continue;
+        }
+        // PERF: the columns in ascending order as before, in three runs: left of the map
+        // (blocked), the map's row as a slice (only its blocked cells visited, no per-cell
+        // bounds checks), right of the map (blocked).
+        for i in i_lo..=i_hi.min(-1) {
+            visit(i);
+        }
+        let (a, b) = (i_lo.max(0), i_hi.min(w - 1));
+        if a <= b {
+            let base = ((h - 1 - j) * w) as usize;
+            let row = &data[base + a as usize..=base + b as usize];
+            for (k, &blocked) in row.iter().enumerate() {
+                if blocked {
+                    visit(a + k as i64);
+                }
+            }
+        }
+        for i in i_lo.max(w)..=i_hi {
+            visit(i);
         }
     }
     best2.sqrt()
