@@ -74,7 +74,9 @@ pub fn bilinear(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f6
     if !(u >= 0.0 && w >= 0.0) {
         return None;
     }
-    let (i, j) = (u.floor() as usize, w.floor() as usize);
+    // PERF: u, w ≥ 0 here, so truncation is the floor (and saturates as `floor() as usize`
+    // would), without the libm call `f64::floor` makes on x86-64 without SSE4.1.
+    let (i, j) = (u as usize, w as usize);
     let (fx, fy) = (u - i as f64, w - j as f64);
     let (i1, j1) = (
         if fx > 0.0 { i + 1 } else { i },
