@@ -1,5 +1,6 @@
 //! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on
-//! 256 × 256 windows (uniform and bell-shaped costs), each with every queue side by side.
+//! 256 × 256 windows (uniform and bell-shaped costs), each with every queue side by side, and
+//! as the navigator computes large windows (reachable cells, then VA and VB on two threads).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -109,13 +110,18 @@ fn va_vb_group(c: &mut Criterion, group_name: &str, grid: &CostGrid) {
             })
         });
     }
-    // Opt-in: VA and VB on two threads (bit-identical results), reported separately.
+    // VA and VB on two threads (bit-identical results), as the navigator computes them for
+    // windows of `window.parallel_min_cells` or more: first the flood fill of the cells the
+    // robot reaches (the navigator takes its local goal from it), then the pair.
     let (mut first, mut second) = (Dijkstra::new(), Dijkstra::new());
     let (mut va, mut vb) = (Vec::new(), Vec::new());
+    let mut reach = Vec::new();
     group.bench_function(
-        BenchmarkId::from_parameter("bucket_pair_2threads"),
+        BenchmarkId::from_parameter("navigator_2threads_reach_and_pair"),
         |bench| {
             bench.iter(|| {
+                first.reachable(grid, black_box(a), &mut reach).unwrap();
+                black_box(reach[b]);
                 first
                     .potentials_pair(
                         &mut second,

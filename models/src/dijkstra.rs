@@ -460,6 +460,9 @@ enum Queue {
 pub struct Dijkstra {
     dist: Vec<f64>,
     queue: Queue,
+    /// Flood-fill buffers of [`Dijkstra::reachable`]: padded marks and the cell stack.
+    seen: Vec<bool>,
+    stack: Vec<u32>,
 }
 
 impl Default for Dijkstra {
@@ -496,6 +499,8 @@ impl Dijkstra {
         Dijkstra {
             dist: Vec::new(),
             queue,
+            seen: Vec::new(),
+            stack: Vec::new(),
         }
     }
 
@@ -537,6 +542,76 @@ impl Dijkstra {
         check_cell(grid, target)?;
         let v = self.run(grid, source, Some(target), out)?;
         Ok(v)
+    }
+
+    /// Which cells the potential from `source` reaches, row-major in `out`: exactly the cells
+    /// where [`Dijkstra::potential`] is finite (none when `source` is not traversable), found by
+    /// a flood fill over the same legal moves, with no queue and no arithmetic.
+    pub fn reachable(
+        &mut self,
+        grid: &CostGrid,
+        source: usize,
+        out: &mut Vec<bool>,
+    ) -> Result<(), DijkstraError> {
+        check_cell(grid, source)?;
+        self.flood(grid, source, usize::MAX);
+        let (w, pw) = (grid.width, grid.width + 2);
+        out.clear();
+        out.reserve(grid.n_cells());
+        for row in 0..grid.height {
+            let start = (row + 1) * pw + 1;
+            out.extend_from_slice(&self.seen[start..start + w]);
+        }
+        Ok(())
+    }
+
+    /// Whether the potential from `source` reaches `target` (is finite there): the flood fill
+    /// of [`Dijkstra::reachable`], stopped as soon as it gets to `target`.
+    pub fn reaches(
+        &mut self,
+        grid: &CostGrid,
+        source: usize,
+        target: usize,
+    ) -> Result<bool, DijkstraError> {
+        check_cell(grid, source)?;
+        check_cell(grid, target)?;
+        Ok(self.flood(grid, source, grid.padded(target)))
+    }
+
+    /// Marks in `self.seen` (padded) the cells reached from `source`; true when padded cell
+    /// `stop` was among them (the fill stops there).
+    fn flood(&mut self, grid: &CostGrid, source: usize, stop: usize) -> bool {
+        let moves = &grid.moves[..];
+        let seen = &mut self.seen;
+        seen.clear();
+        seen.resize(moves.len(), false);
+        let stack = &mut self.stack;
+        stack.clear();
+        let src = grid.padded(source);
+        if grid.padded_half[src] < f64::INFINITY {
+            seen[src] = true;
+            stack.push(src as u32);
+        }
+        let pw = (grid.width + 2) as isize;
+        let offsets = [-pw, pw, -1, 1, -pw - 1, -pw + 1, pw - 1, pw + 1];
+        while let Some(u) = stack.pop() {
+            let u = u as usize;
+            if u == stop {
+                return true;
+            }
+            let m = moves[u];
+            for (bit, &off) in offsets.iter().enumerate() {
+                if (m >> bit) & 1 != 0 {
+                    // Padding keeps a legal move's target inside the padded grid.
+                    let v = u.wrapping_add_signed(off);
+                    if !seen[v] {
+                        seen[v] = true;
+                        stack.push(v as u32);
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// VA and VB at once: the potential from `a` into `va` with this solver, and from `b` into
@@ -1191,6 +1266,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn reachable_cells_are_the_finite_potentials() {
+        // Random grids dense enough to split into several regions, sources blocked or free.
+        let mut rng = crate::rng::Rng::new(11);
+        let mut solver = Dijkstra::new();
+        let (mut v, mut r) = (Vec::new(), Vec::new());
+        let mut split = false;
+        for case in 0..30 {
+            let (w, h) = (5 + case % 23, 4 + case * 7 % 19);
+            let p = [0.2, 0.35, 0.5][case % 3];
+            let cost: Vec<f64> = (0..w * h)
+                .map(|_| {
+                    if rng.chance(p) {
+                        f64::INFINITY
+                    } else {
+                        rng.range(0.5, 3.0)
+                    }
+                })
+                .collect();
+            let grid = CostGrid::new(w, h, cost).unwrap();
+            for source in [0, w * h / 2, w * h - 1] {
+                solver.potential(&grid, source, &mut v).unwrap();
+                solver.reachable(&grid, source, &mut r).unwrap();
+                let finite: Vec<bool> = v.iter().map(|x| x.is_finite()).collect();
+                assert_eq!(r, finite, "case {case}, source {source}");
+                for target in [0, w - 1, w * h / 3, w * h - 1] {
+                    let got = solver.reaches(&grid, source, target).unwrap();
+                    assert_eq!(got, finite[target], "case {case}, {source} -> {target}");
+                }
+                let n = finite.iter().filter(|&&f| f).count();
+                let free = (0..w * h).filter(|&i| grid.is_traversable(i)).count();
+                split |= n > 1 && n < free;
+            }
+        }
+        assert!(split, "some grid should have unreachable free cells");
+        assert!(solver
+            .reachable(&CostGrid::new(2, 2, vec![1.0; 4]).unwrap(), 4, &mut r)
+            .is_err());
     }
 
     #[test]

@@ -188,11 +188,13 @@ impl Memory {
 #[derive(Debug, Default)]
 struct Scratch {
     dijkstra: Dijkstra,
+    /// The second solver of large windows, where VB is computed beside VA on another thread.
+    dijkstra_b: Dijkstra,
+    /// Cells of the window the robot reaches (large windows, for the local goal before VA).
+    win_reach: Vec<bool>,
     costs: Vec<f64>,
     /// The grid of the whole-map checks and plans.
     grid: CostGrid,
-    /// Potential of the goal check (`goal_reachable`).
-    reach: Vec<f64>,
     /// The window's cost grid, as last built by `drive`.
     win_grid: CostGrid,
     va: Vec<f64>,
@@ -624,10 +626,8 @@ impl Navigator {
         if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
             return false;
         }
-        sc.dijkstra
-            .potential_until(&sc.grid, gi, ri, &mut sc.reach)
-            .map(|v| v.is_finite())
-            .unwrap_or(false)
+        // PERF: only whether the robot is reached matters: a flood fill, no potentials.
+        sc.dijkstra.reaches(&sc.grid, gi, ri).unwrap_or(false)
     }
 
     /// Whether the fallback plan can still be followed: part of its path lies near the robot,
@@ -719,17 +719,21 @@ impl Navigator {
     /// The fallback local goal: the farthest cell of the plan's path that lies in the window
     /// and that the robot can reach there; when none can, the reachable window cell with the
     /// lowest plan potential.
-    fn plan_local_goal(plan: &GlobalPlan, rect: &CellRect, va: &[f64]) -> Option<usize> {
+    fn plan_local_goal(
+        plan: &GlobalPlan,
+        rect: &CellRect,
+        reachable: impl Fn(usize) -> bool,
+    ) -> Option<usize> {
         let on_path = plan.path.iter().rev().find_map(|&(ix, iy)| {
             let wi = rect.idx(ix, iy)?;
-            va[wi].is_finite().then_some(wi)
+            reachable(wi).then_some(wi)
         });
         if on_path.is_some() {
             return on_path;
         }
         let mut low: Option<(f64, usize)> = None;
-        for (idx, &a) in va.iter().enumerate() {
-            if !a.is_finite() {
+        for idx in 0..rect.n_cells() {
+            if !reachable(idx) {
                 continue;
             }
             let (ix, iy) = rect.cell(idx);
@@ -787,23 +791,61 @@ impl Navigator {
             sc.vb_source = None;
             sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
         }
-        if sc.va_source != Some(ri) {
+        let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
+        let wp = &self.config.window;
+        let parallel = wp.parallel_min_cells > 0 && rect.n_cells() >= wp.parallel_min_cells;
+        let lg = if parallel && sc.va_source != Some(ri) {
+            // A large window: the local goal from the cells the robot reaches (where VA will be
+            // finite), then VA and VB on two threads.
             sc.va_source = None;
-            sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?;
+            sc.vb_source = None;
+            sc.dijkstra
+                .reachable(&sc.win_grid, ri, &mut sc.win_reach)
+                .ok()?;
+            let reach = &sc.win_reach;
+            let lg = match plan {
+                Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| reach[i]),
+                None => local_goal(
+                    &rect,
+                    (pose.x, pose.y),
+                    goal,
+                    s,
+                    |i| reach[i],
+                    &mut sc.border,
+                ),
+            }?;
+            sc.dijkstra
+                .potentials_pair(
+                    &mut sc.dijkstra_b,
+                    &sc.win_grid,
+                    ri,
+                    lg,
+                    &mut sc.va,
+                    &mut sc.vb,
+                )
+                .ok()?;
             sc.va_source = Some(ri);
-        }
-        let va = &sc.va;
-        let lg = match self.mem.plan.as_ref().filter(|_| self.mem.fallback) {
-            Some(plan) => Navigator::plan_local_goal(plan, &rect, va),
-            None => local_goal(
-                &rect,
-                (pose.x, pose.y),
-                goal,
-                s,
-                |i| va[i].is_finite(),
-                &mut sc.border,
-            ),
-        }?;
+            sc.vb_source = Some(lg);
+            lg
+        } else {
+            if sc.va_source != Some(ri) {
+                sc.va_source = None;
+                sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?;
+                sc.va_source = Some(ri);
+            }
+            let va = &sc.va;
+            match plan {
+                Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| va[i].is_finite()),
+                None => local_goal(
+                    &rect,
+                    (pose.x, pose.y),
+                    goal,
+                    s,
+                    |i| va[i].is_finite(),
+                    &mut sc.border,
+                ),
+            }?
+        };
         if sc.vb_source != Some(lg) {
             sc.vb_source = None;
             sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;

@@ -37,6 +37,11 @@ pub struct WindowParams {
     pub robot_behind: usize,
     /// Extra angle beyond 45° before the window turns to another facing, in radians.
     pub facing_hysteresis: f64,
+    /// Windows of at least this many cells compute VA and VB on two threads at once (the local
+    /// goal then comes from a flood fill of the cells the robot reaches, which are exactly the
+    /// cells where VA is finite), with results bit-identical to one thread; 0 never does
+    /// (default 16384, a 128 × 128 window: below that a thread costs more than it saves).
+    pub parallel_min_cells: usize,
 }
 
 impl Default for WindowParams {
@@ -47,6 +52,7 @@ impl Default for WindowParams {
             robot_across: 6,
             robot_behind: 2,
             facing_hysteresis: 10f64.to_radians(),
+            parallel_min_cells: 16384,
         }
     }
 }

@@ -339,3 +339,55 @@ fn reused_window_potentials_give_what_fresh_ones_give() {
     }
     assert_eq!(nav.state(), NavState::Reached);
 }
+
+#[test]
+fn large_windows_on_two_threads_give_what_one_thread_gives() {
+    // A 41 × 31 window over a whole `paper` run and over the fallback's u-trap run: computed
+    // with VA and VB on two threads (and the local goal from the reachable cells), and on one.
+    for (name, planner) in [
+        ("paper", PlannerKind::Fallback),
+        ("u-trap", PlannerKind::Fallback),
+    ] {
+        let world = models::plant::world::World::builtin(name, 0).unwrap();
+        let mut cfg = Config {
+            planner,
+            ..Config::default()
+        };
+        cfg.window.width = 41;
+        cfg.window.height = 31;
+        cfg.window.robot_across = 20;
+        cfg.window.robot_behind = 8;
+        let run = |parallel_min_cells: usize| {
+            let mut cfg = cfg.clone();
+            cfg.window.parallel_min_cells = parallel_min_cells;
+            let mut outs = Vec::new();
+            let (out, _) = models::sim::run(
+                &world,
+                &cfg,
+                &models::sim::plant_for(&cfg),
+                &models::sim::SimParams::default(),
+                |r| outs.push((r.nav, r.navigator.last_window().map(|(_, v)| v.to_vec()))),
+            )
+            .unwrap();
+            (out, outs)
+        };
+        let (one, one_steps) = run(0);
+        let (two, two_steps) = run(1);
+        assert!(one_steps.len() > 100, "{name}: {one:?}");
+        if name == "u-trap" {
+            assert!(
+                one_steps.iter().any(|s| s.0.fallback),
+                "the fallback's local goals"
+            );
+        }
+        assert_eq!(one, two, "{name}");
+        for (k, (a, b)) in one_steps.iter().zip(&two_steps).enumerate() {
+            assert_eq!(bits(&[a.0]), bits(&[b.0]), "{name}: step {k}");
+            let same_v = match (&a.1, &b.1) {
+                (Some(x), Some(y)) => x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+                (x, y) => x.is_none() && y.is_none(),
+            };
+            assert!(same_v, "{name}: V differs at step {k}");
+        }
+    }
+}
