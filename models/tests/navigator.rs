@@ -391,3 +391,43 @@ fn large_windows_on_two_threads_give_what_one_thread_gives() {
         }
     }
 }
+
+#[test]
+fn a_robot_standing_in_a_cell_marked_as_obstacle_still_drives() {
+    // Echoes straight ahead mark the cell 1.2 m in front of the robot; then the robot is in
+    // that cell (as after a dead-reckoning correction, or a wall echo spread over a wide beam).
+    // The robot is there, so its cell cannot block it: it must still get a local goal and move.
+    let cfg = Config::default();
+    let n = cfg.sonar.mounts.len();
+    let front = cfg
+        .sonar
+        .mounts
+        .iter()
+        .position(|m| m.angle == 0.0)
+        .expect("a front sonar");
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let mut ranges = no_echo(&cfg);
+    ranges[front] = 1.0;
+    for _ in 0..40 {
+        step(&mut nav, Pose::new(0.1, 0.1, 0.0), (4.1, 0.1), &ranges);
+    }
+    let (cx, cy) = (0.1 + cfg.sonar.mounts[front].x + 1.0, 0.1);
+    let (ix, iy) = models::grid::cell_of_point(cx, cy, cfg.grid.cell_size);
+    assert!(
+        nav.map().is_obstacle(ix, iy),
+        "the echo marked the robot's cell-to-be"
+    );
+    let clear = vec![cfg.sonar.max_range; n];
+    let outs: Vec<NavOutputs> = (0..10)
+        .map(|_| step(&mut nav, Pose::new(cx, cy, 0.0), (4.1, 0.1), &clear))
+        .collect();
+    assert!(
+        outs.iter().all(|o| o.state == NavState::Navigating),
+        "{outs:?}"
+    );
+    assert!(outs.iter().all(|o| o.local_goal.is_some()), "{outs:?}");
+    assert!(
+        outs.iter().any(|o| o.left > 0.0 && o.right > 0.0),
+        "{outs:?}"
+    );
+}
