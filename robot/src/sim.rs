@@ -127,6 +127,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         }
         world.goal = (v[0], v[1]);
     }
+    // A world's success radius widens the navigator's goal tolerance, as in `robot bench`
+    // (1 m on BARN arenas, BARN's rule; the others say 0.2 m, the default tolerance).
+    cfg.goal.tolerance = cfg.goal.tolerance.max(world.goal_radius);
     if let Some(ground) = &args.ground {
         let (_, rt) = crate::mav::load_all(args.config.as_deref())?;
         let rt = robot::params::RuntimeParams {
