@@ -123,6 +123,10 @@ pub struct SafetyParams {
     /// Sonars whose axis is within this angle of the robot's heading count as in front, in
     /// radians (default 1.0, about 57°).
     pub front_half_angle: f64,
+    /// While the stop holds the robot, it turns in place at least at this Δω, as a fraction of
+    /// `robot.max_wheel_speed` (default 0.25), keeping the direction it turns in, until its
+    /// front clears.
+    pub held_turn: f64,
 }
 
 impl Default for SafetyParams {
@@ -131,6 +135,7 @@ impl Default for SafetyParams {
             stop_distance: 0.1,
             slow_distance: 0.6,
             front_half_angle: 1.0,
+            held_turn: 0.25,
         }
     }
 }
@@ -262,6 +267,12 @@ impl Config {
             )));
         }
         positive("safety.front_half_angle", sa.front_half_angle)?;
+        if !(sa.held_turn.is_finite() && (0.0..=1.0).contains(&sa.held_turn)) {
+            return Err(inv(format!(
+                "safety.held_turn must be in [0, 1] (got {})",
+                sa.held_turn
+            )));
+        }
         self.grid.validate().map_err(|e| inv(e.to_string()))?;
         self.vff.validate().map_err(inv)?;
         self.cost_params()

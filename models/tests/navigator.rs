@@ -431,3 +431,34 @@ fn a_robot_standing_in_a_cell_marked_as_obstacle_still_drives() {
         "{outs:?}"
     );
 }
+
+#[test]
+fn held_by_an_obstacle_in_front_the_robot_turns_in_place_one_way() {
+    // An echo nearer than the stop distance straight ahead, the goal beyond it: no forward
+    // speed, a turn in place of at least `safety.held_turn`, always the same way while held.
+    let cfg = Config::default();
+    let front = cfg
+        .sonar
+        .mounts
+        .iter()
+        .position(|m| m.angle == 0.0)
+        .expect("a front sonar");
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let mut ranges = no_echo(&cfg);
+    ranges[front] = 0.05;
+    let min_turn = cfg.safety.held_turn * cfg.robot.max_wheel_speed;
+    let outs: Vec<NavOutputs> = (0..30)
+        .map(|k| {
+            // The robot turns a little each step, as it would.
+            let theta = 0.01 * k as f64;
+            step(&mut nav, Pose::new(1.0, 1.0, theta), (4.0, 1.0), &ranges)
+        })
+        .collect();
+    for o in &outs[1..] {
+        assert_eq!(o.speed, 0.0, "{o:?}");
+        assert!(o.delta_omega.abs() >= min_turn - 1e-12, "{o:?}");
+        assert!((o.left + o.right).abs() < 1e-12, "in place: {o:?}");
+    }
+    let sign = outs[1].delta_omega.signum();
+    assert!(outs[1..].iter().all(|o| o.delta_omega.signum() == sign), "{outs:?}");
+}
