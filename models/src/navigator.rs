@@ -655,19 +655,28 @@ impl Navigator {
         else {
             return false;
         };
+        let guard = self.escape_reach();
         let map = &self.map;
         let sc = &mut self.scratch;
         self.kernel
             .fill_costs(plan.rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
         let goal_end = plan.path.len().saturating_sub(1);
         plan.path[from..].iter().enumerate().all(|(k, &(ix, iy))| {
-            // The goal's own cell may sit in an inflation (it is reached within tolerance).
+            // The goal's own cell may sit in an inflation (it is reached within tolerance), and
+            // so may the cells the robot leaves an inflation by (see `plan_whole_map`).
             from + k == goal_end
+                || ((ix - robot.0).abs() <= guard && (iy - robot.1).abs() <= guard)
                 || plan
                     .rect
                     .idx(ix, iy)
                     .is_some_and(|i| sc.costs[i].is_finite())
         })
+    }
+
+    /// How far, in cells (square neighbourhood), a robot inside an inflation may plan through
+    /// inflated cells to leave it: the inflation's width plus one cell.
+    fn escape_reach(&self) -> i64 {
+        (self.config.robot.radius / self.config.grid.cell_size).ceil() as i64 + 1
     }
 
     /// Plans from the goal over the known map (unknown cells free) and keeps the plan for the
@@ -684,6 +693,7 @@ impl Navigator {
         ) else {
             return;
         };
+        let guard = self.escape_reach();
         let map = &self.map;
         let sc = &mut self.scratch;
         self.kernel.fill_costs(
@@ -692,6 +702,22 @@ impl Navigator {
             &mut sc.costs,
         );
         let ck = self.config.cost.ck;
+        if !sc.costs[ri].is_finite() {
+            // The robot is inside an inflation (it came close to an obstacle): as in the
+            // window, it may leave through the inflated cells around it at a high cost, or no
+            // path would start from its cell at all.
+            let escape = 10.0 * (ck + self.config.cost.bell_amplitude);
+            for (idx, c) in sc.costs.iter_mut().enumerate() {
+                let (ix, iy) = rect.cell(idx);
+                if !c.is_finite()
+                    && (ix - robot.0).abs() <= guard
+                    && (iy - robot.1).abs() <= guard
+                    && !map.is_obstacle(ix, iy)
+                {
+                    *c = escape;
+                }
+            }
+        }
         // The robot's own cell is a ground node even inside the inflation or marked (the robot
         // is there), and so is the goal's cell inside the inflation but not inside an obstacle
         // (the goal counts within its tolerance).

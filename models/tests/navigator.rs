@@ -460,5 +460,8 @@ fn held_by_an_obstacle_in_front_the_robot_turns_in_place_one_way() {
         assert!((o.left + o.right).abs() < 1e-12, "in place: {o:?}");
     }
     let sign = outs[1].delta_omega.signum();
-    assert!(outs[1..].iter().all(|o| o.delta_omega.signum() == sign), "{outs:?}");
+    assert!(
+        outs[1..].iter().all(|o| o.delta_omega.signum() == sign),
+        "{outs:?}"
+    );
 }
