@@ -28,6 +28,14 @@
 //!   cleared by other beams passing through them. Cells with d < r − `hit_thickness`/2 gain
 //!   `log_odds_miss` (negative), across the whole cone: the nearest obstacle in the cone is at r,
 //!   so the beam went through them;
+//! - explained echoes (`explained_echoes`, off by default): before an echo at r ≥
+//!   `explained_min_range` is added, the cells whose square may touch the arc (centre within
+//!   s/√2 of the arc's radius r and of the cone, s the cell size) are looked at; if one of them
+//!   is already an obstacle, the echo is explained by it, and the arc cells whose log-odds are
+//!   below `explained_free_below` (seen through more than seen occupied), the axis cell
+//!   included, gain only `explained_hit_scale` of their hit from this echo. A beam that only
+//!   grazes the side of a gap then no longer marks the free cells on its axis inside the gap,
+//!   while unknown and already-marked cells of the arc are marked as before;
 //! - no echo (r ≥ `max_range`): every cell of the cone with d ≤ `max_range` gains
 //!   `log_odds_miss`, none is marked;
 //! - invalid (r NaN, ±∞, negative or below `min_range`, or bad geometry): nothing changes and
@@ -135,6 +143,25 @@ pub struct OccupancyParams {
     /// Largest number of cells the grid may span in x or in y, ≥ 1 (readings that would grow it
     /// further are rejected). Default 4096 (819 m at 0.2 m cells, 64 MiB at most).
     pub max_side_cells: i64,
+    /// Explained echoes: when a cell already marked as an obstacle lies on a reading's arc
+    /// (its square within reach of the arc, see the module docs), the echo is taken to come from
+    /// it, and cells of the arc that earlier readings saw through gain less or no hit evidence
+    /// from it. Without it, a beam whose cone only grazes the edge of a gap marks the free cell
+    /// on its axis inside the gap, and one such cell closes a gap of twice the robot's diameter
+    /// (0.8 m, four cells) for the planner. Default false: with it the default planner passes
+    /// the 0.8 m `narrow-gap` and reaches more BARN arenas with shorter paths, but in the
+    /// clutter room it is trapped more often (a real obstacle cell that grazing beams cleared
+    /// next to a marked one is not marked again, and the robot stops in front of it).
+    pub explained_echoes: bool,
+    /// With `explained_echoes`, the arc cells whose log-odds are below this count as seen
+    /// through; ≤ 0. Default 0.0.
+    pub explained_free_below: f64,
+    /// With `explained_echoes`, the share of its hit evidence that a cell seen through still
+    /// gains from an explained echo, in [0, 1]. Default 0.0 (none).
+    pub explained_hit_scale: f64,
+    /// With `explained_echoes`, echoes nearer than this, in metres, are never explained; ≥ 0.
+    /// Default 0.0.
+    pub explained_min_range: f64,
 }
 
 impl Default for OccupancyParams {
@@ -148,6 +175,10 @@ impl Default for OccupancyParams {
             occupied_threshold: 0.5,
             hit_thickness: 0.2,
             max_side_cells: 4096,
+            explained_echoes: false,
+            explained_free_below: 0.0,
+            explained_hit_scale: 0.0,
+            explained_min_range: 0.0,
         }
     }
 }
@@ -205,6 +236,27 @@ impl OccupancyParams {
             return bad(
                 "hit_thickness",
                 p.hit_thickness,
+                "must be finite and not negative",
+            );
+        }
+        if !(p.explained_free_below.is_finite() && p.explained_free_below <= 0.0) {
+            return bad(
+                "explained_free_below",
+                p.explained_free_below,
+                "must be finite and not positive",
+            );
+        }
+        if !(p.explained_hit_scale >= 0.0 && p.explained_hit_scale <= 1.0) {
+            return bad(
+                "explained_hit_scale",
+                p.explained_hit_scale,
+                "must be in [0, 1]",
+            );
+        }
+        if !(p.explained_min_range.is_finite() && p.explained_min_range >= 0.0) {
+            return bad(
+                "explained_min_range",
+                p.explained_min_range,
                 "must be finite and not negative",
             );
         }
@@ -443,6 +495,67 @@ impl OccupancyGrid {
         self.height = nh;
     }
 
+    /// Whether a cell already marked as an obstacle may touch the arc of echo `r`: its centre
+    /// ahead of the sensor, within s/√2 of the range radially and of the cone sideways (the
+    /// cell's circumscribed circle meets the arc, roughly). Cells outside the grid are unknown.
+    fn arc_explained(&self, r: &SonarReading) -> bool {
+        let p = &self.params;
+        let s = p.cell_size;
+        let rho = s * std::f64::consts::FRAC_1_SQRT_2;
+        let band = 0.5 * p.hit_thickness + rho;
+        let (sin, cos) = r.direction.sin_cos();
+        let tan_half = (0.5 * r.fov).tan();
+        // Bounding box of the arc's band: the arc's chord ends and the axis point, at the
+        // outer radius, grown by the sideways margin.
+        let outer = r.range + band;
+        let half_w = outer * tan_half.min(1e3) + rho;
+        let (ax, ay) = (r.origin_x + outer * cos, r.origin_y + outer * sin);
+        let (nx, ny) = (-sin, cos);
+        let inner = (r.range - band).max(0.0);
+        let (bx, by) = (r.origin_x + inner * cos, r.origin_y + inner * sin);
+        let xs = [
+            ax + half_w * nx,
+            ax - half_w * nx,
+            bx + half_w * nx,
+            bx - half_w * nx,
+        ];
+        let ys = [
+            ay + half_w * ny,
+            ay - half_w * ny,
+            by + half_w * ny,
+            by - half_w * ny,
+        ];
+        let fold = |v: &[f64; 4], f: fn(f64, f64) -> f64| v[1..].iter().fold(v[0], |a, &b| f(a, b));
+        // Only cells inside the grid can be marked.
+        let x_lo = floor_i64(fold(&xs, fmin) / s).max(self.ix0);
+        let x_hi = floor_i64(fold(&xs, fmax) / s).min(self.ix0 + self.width - 1);
+        let y_lo = floor_i64(fold(&ys, fmin) / s).max(self.iy0);
+        let y_hi = floor_i64(fold(&ys, fmax) / s).min(self.iy0 + self.height - 1);
+        let threshold = p.occupied_threshold as f32;
+        for iy in y_lo..=y_hi {
+            for ix in x_lo..=x_hi {
+                let Some(i) = self.local_idx(ix, iy) else {
+                    continue;
+                };
+                if self.cells[i] <= threshold {
+                    continue;
+                }
+                let vx = (ix as f64 + 0.5) * s - r.origin_x;
+                let vy = (iy as f64 + 0.5) * s - r.origin_y;
+                let along = vx * cos + vy * sin;
+                if along <= 0.0 {
+                    continue;
+                }
+                let d = vx.hypot(vy);
+                let lateral = (vy * cos - vx * sin).abs();
+                if (d - r.range).abs() <= band && lateral <= along * tan_half + rho {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// Adds one sonar reading (see the module docs for the model).
     ///
     /// An invalid reading changes nothing and is returned as the error, so the caller can
@@ -561,6 +674,12 @@ impl OccupancyGrid {
             miss: p.log_odds_miss as f32,
             l_min: p.log_odds_min as f32,
             l_max: p.log_odds_max as f32,
+            explained: echo
+                && p.explained_echoes
+                && r.range >= p.explained_min_range
+                && self.arc_explained(r),
+            free_below: p.explained_free_below as f32,
+            explained_scale: p.explained_hit_scale,
         };
         let mut t = CellBounds {
             ix_min: i64::MAX,
@@ -664,7 +783,12 @@ impl OccupancyGrid {
         if let Some((ix, iy)) = end_cell {
             let i = ((iy - frame.iy0) * frame.width + (ix - frame.ix0)) as usize;
             let c = &mut frame.cells[i];
-            *c = (*c + hit_axis as f32).clamp(cone.l_min, cone.l_max);
+            let h = if cone.explained && *c < cone.free_below {
+                hit_axis * cone.explained_scale
+            } else {
+                hit_axis
+            };
+            *c = (*c + h as f32).clamp(cone.l_min, cone.l_max);
             t.ix_min = t.ix_min.min(ix);
             t.ix_max = t.ix_max.max(ix);
             t.iy_min = t.iy_min.min(iy);
@@ -800,6 +924,10 @@ struct Cone {
     miss: f32,
     l_min: f32,
     l_max: f32,
+    /// The echo is explained by a cell already marked: cells below `free_below` gain no hit.
+    explained: bool,
+    free_below: f32,
+    explained_scale: f64,
 }
 
 impl Cone {
@@ -845,6 +973,13 @@ impl Cone {
                 let w = 1.0 - q * q * self.inv_tan2;
                 if w <= 0.0 {
                     continue;
+                }
+                let mut w = w;
+                if self.explained && frame.cells[row.wrapping_add(ix as usize)] < self.free_below {
+                    w *= self.explained_scale;
+                    if w <= 0.0 {
+                        continue;
+                    }
                 }
                 (self.hit_axis * w) as f32
             } else {
@@ -1252,6 +1387,77 @@ mod tests {
         ] {
             assert_eq!(g.log_odds(ix, iy), 0.0, "({ix}, {iy})");
             assert!(!g.is_obstacle(ix, iy));
+        }
+    }
+
+    #[test]
+    fn an_echo_explained_by_a_marked_cell_does_not_mark_a_cell_seen_through() {
+        let with = |explained_echoes| {
+            OccupancyGrid::new(OccupancyParams {
+                explained_echoes,
+                ..OccupancyParams::default()
+            })
+            .unwrap()
+        };
+        let narrow = |y: f64, range: f64| SonarReading {
+            fov: 0.1,
+            ..reading(1.1, y, 0.0, range)
+        };
+        // A beam that grazes the marked cell (10, 5) (centre (2.1, 1.1)) with its echo on its
+        // axis in cell (10, 6), the first cell of a gap.
+        let grazing = SonarReading {
+            fov: 0.26,
+            ..reading(1.1, 1.3, 0.0, 1.0)
+        };
+        let mut results = Vec::new();
+        for on in [false, true] {
+            let mut g = with(on);
+            // The edge of the gap, marked head-on.
+            g.integrate(&narrow(1.1, 1.0)).unwrap();
+            assert!(g.is_obstacle(10, 5));
+            // A beam through the gap saw (10, 6) free.
+            g.integrate(&narrow(1.3, 3.0)).unwrap();
+            assert!(g.log_odds(10, 6) < 0.0);
+            g.integrate(&grazing).unwrap();
+            assert!(g.is_obstacle(10, 5));
+            results.push(g.is_obstacle(10, 6));
+        }
+        assert_eq!(results, vec![true, false], "marked without, free with");
+        // A cell never seen through is still marked by an explained echo.
+        let mut g = with(true);
+        g.integrate(&narrow(1.1, 1.0)).unwrap();
+        g.integrate(&grazing).unwrap();
+        assert!(g.is_obstacle(10, 6));
+        // Off by default: the model of the module docs without the explanation.
+        assert!(!OccupancyParams::default().explained_echoes);
+    }
+
+    #[test]
+    fn bad_explained_echo_params_name_the_field() {
+        for (p, key) in [
+            (
+                OccupancyParams {
+                    explained_free_below: 0.5,
+                    ..OccupancyParams::default()
+                },
+                "explained_free_below",
+            ),
+            (
+                OccupancyParams {
+                    explained_hit_scale: f64::NAN,
+                    ..OccupancyParams::default()
+                },
+                "explained_hit_scale",
+            ),
+            (
+                OccupancyParams {
+                    explained_min_range: -1.0,
+                    ..OccupancyParams::default()
+                },
+                "explained_min_range",
+            ),
+        ] {
+            assert_eq!(p.validate().unwrap_err().key, key);
         }
     }
 
