@@ -1,6 +1,6 @@
 //! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on
 //! 256 × 256 windows (uniform and bell-shaped costs), each with every queue side by side, and
-//! as the navigator computes large windows (reachable cells, then VA and VB on two threads).
+//! as the navigator computes large windows (VA and VB on two threads).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -111,30 +111,34 @@ fn va_vb_group(c: &mut Criterion, group_name: &str, grid: &CostGrid) {
         });
     }
     // VA and VB on two threads (bit-identical results), as the navigator computes them for
-    // windows of `window.parallel_min_cells` or more: first the flood fill of the cells the
-    // robot reaches (the navigator takes its local goal from it), then the pair.
+    // windows of `window.parallel_min_cells` or more, and their sum.
     let (mut first, mut second) = (Dijkstra::new(), Dijkstra::new());
     let (mut va, mut vb) = (Vec::new(), Vec::new());
+    group.bench_function(BenchmarkId::from_parameter("pair_2threads"), |bench| {
+        bench.iter(|| {
+            first
+                .potentials_pair(
+                    &mut second,
+                    grid,
+                    black_box(a),
+                    black_box(b),
+                    &mut va,
+                    &mut vb,
+                )
+                .unwrap();
+            v.clear();
+            v.extend(va.iter().zip(&vb).map(|(x, y)| x + y));
+            black_box(v[0])
+        })
+    });
+    // The flood fill of the cells a potential reaches (the enclosed-goal check's), for scale.
     let mut reach = Vec::new();
     group.bench_function(
-        BenchmarkId::from_parameter("navigator_2threads_reach_and_pair"),
+        BenchmarkId::from_parameter("reachable_flood_fill"),
         |bench| {
             bench.iter(|| {
                 first.reachable(grid, black_box(a), &mut reach).unwrap();
-                black_box(reach[b]);
-                first
-                    .potentials_pair(
-                        &mut second,
-                        grid,
-                        black_box(a),
-                        black_box(b),
-                        &mut va,
-                        &mut vb,
-                    )
-                    .unwrap();
-                v.clear();
-                v.extend(va.iter().zip(&vb).map(|(x, y)| x + y));
-                black_box(v[0])
+                black_box(reach[b])
             })
         },
     );

@@ -199,8 +199,6 @@ struct Scratch {
     dijkstra: Dijkstra,
     /// The second solver of large windows, where VB is computed beside VA on another thread.
     dijkstra_b: Dijkstra,
-    /// Cells of the window the robot reaches (large windows, for the local goal before VA).
-    win_reach: Vec<bool>,
     costs: Vec<f64>,
     /// The grid of the whole-map checks and plans.
     grid: CostGrid,
@@ -829,58 +827,61 @@ impl Navigator {
         let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
         let wp = &self.config.window;
         let parallel = wp.parallel_min_cells > 0 && rect.n_cells() >= wp.parallel_min_cells;
-        let lg = if parallel && sc.va_source != Some(ri) {
-            // A large window: the local goal from the cells the robot reaches (where VA will be
-            // finite), then VA and VB on two threads.
+        if sc.va_source != Some(ri) {
             sc.va_source = None;
-            sc.vb_source = None;
-            sc.dijkstra
-                .reachable(&sc.win_grid, ri, &mut sc.win_reach)
-                .ok()?;
-            let reach = &sc.win_reach;
-            let lg = match plan {
-                Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| reach[i]),
-                None => local_goal(
-                    &rect,
-                    (pose.x, pose.y),
-                    goal,
-                    s,
-                    |i| reach[i],
-                    &mut sc.border,
-                ),
-            }?;
-            sc.dijkstra
-                .potentials_pair(
-                    &mut sc.dijkstra_b,
-                    &sc.win_grid,
-                    ri,
-                    lg,
-                    &mut sc.va,
-                    &mut sc.vb,
-                )
-                .ok()?;
-            sc.va_source = Some(ri);
-            sc.vb_source = Some(lg);
-            lg
-        } else {
-            if sc.va_source != Some(ri) {
-                sc.va_source = None;
-                sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?;
-                sc.va_source = Some(ri);
+            // A large window computes VB beside VA on a second thread, from a guess of the
+            // local goal made with every traversable cell counted reachable. The local goal is
+            // then chosen from VA as always; when the guess was right (the usual case) its VB
+            // is ready, otherwise VB is computed again below.
+            let guess = if parallel {
+                let grid = &sc.win_grid;
+                match plan {
+                    Some(plan) => {
+                        Navigator::plan_local_goal(plan, &rect, |i| grid.is_traversable(i))
+                    }
+                    None => local_goal(
+                        &rect,
+                        (pose.x, pose.y),
+                        goal,
+                        s,
+                        |i| grid.is_traversable(i),
+                        &mut sc.border,
+                    ),
+                }
+            } else {
+                None
+            };
+            match guess {
+                Some(g) => {
+                    sc.vb_source = None;
+                    sc.dijkstra
+                        .potentials_pair(
+                            &mut sc.dijkstra_b,
+                            &sc.win_grid,
+                            ri,
+                            g,
+                            &mut sc.va,
+                            &mut sc.vb,
+                        )
+                        .ok()?;
+                    sc.vb_source = Some(g);
+                }
+                None => sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?,
             }
-            let va = &sc.va;
-            match plan {
-                Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| va[i].is_finite()),
-                None => local_goal(
-                    &rect,
-                    (pose.x, pose.y),
-                    goal,
-                    s,
-                    |i| va[i].is_finite(),
-                    &mut sc.border,
-                ),
-            }?
-        };
+            sc.va_source = Some(ri);
+        }
+        let va = &sc.va;
+        let lg = match plan {
+            Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| va[i].is_finite()),
+            None => local_goal(
+                &rect,
+                (pose.x, pose.y),
+                goal,
+                s,
+                |i| va[i].is_finite(),
+                &mut sc.border,
+            ),
+        }?;
         if sc.vb_source != Some(lg) {
             sc.vb_source = None;
             sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;

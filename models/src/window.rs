@@ -37,10 +37,11 @@ pub struct WindowParams {
     pub robot_behind: usize,
     /// Extra angle beyond 45° before the window turns to another facing, in radians.
     pub facing_hysteresis: f64,
-    /// Windows of at least this many cells compute VA and VB on two threads at once (the local
-    /// goal then comes from a flood fill of the cells the robot reaches, which are exactly the
-    /// cells where VA is finite), with results bit-identical to one thread; 0 never does
-    /// (default 16384, a 128 × 128 window: below that a thread costs more than it saves).
+    /// Windows of at least this many cells compute VA and VB on two threads at once (VB from
+    /// the local goal the rule picks when every traversable cell counts as reachable, computed
+    /// again when the goal picked from VA differs), with results bit-identical to one thread;
+    /// 0 never does (default 16384, a 128 × 128 window: below that a thread costs more than it
+    /// saves).
     pub parallel_min_cells: usize,
 }
 

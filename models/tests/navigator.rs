@@ -343,7 +343,8 @@ fn reused_window_potentials_give_what_fresh_ones_give() {
 #[test]
 fn large_windows_on_two_threads_give_what_one_thread_gives() {
     // A 41 × 31 window over a whole `paper` run and over the fallback's u-trap run: computed
-    // with VA and VB on two threads (and the local goal from the reachable cells), and on one.
+    // with VA and VB on two threads (VB from a guessed local goal, again when the guess was
+    // wrong), and on one.
     for (name, planner) in [
         ("paper", PlannerKind::Fallback),
         ("u-trap", PlannerKind::Fallback),
