@@ -11,14 +11,17 @@
 //! 5. runs the two fuzzy controllers (φ and their previous outputs) and mixes
 //!    left = speed − Δω, right = speed + Δω, limited to ±max_wheel_speed keeping the turn.
 //!
-//! Beyond the paper, two rules keep the robot from dithering on the spot (each measured on the
-//! BARN arenas: together they took the default planner from 73.7 % to 81.3 % reached and the
-//! narrow-gap trap from failed to reached):
+//! Beyond the paper, two rules keep the robot from dithering on the spot, and a third keeps the
+//! turn in place that frees it from sweeping its side into what held it (measured on the 300
+//! BARN arenas: together they take the default planner from 73.7 % to 78.7 % reached, 84.3 %
+//! through the robot's runtime, with no collision):
 //! - when the minimum-cost path leaves beside or behind the robot, φ is ±90° the way the robot
 //!   already turns (the sign of the last Δω), not by the path's bearing, whose sign flips with
 //!   every small turn when the path leaves straight behind;
 //! - when the sonar speed cap holds the robot (`safety`), it turns in place at least at
-//!   `safety.held_turn`, in the direction it was turning while held, until its front clears.
+//!   `safety.held_turn`, in the direction it was turning while held, until its front clears;
+//! - an echo nearer than `safety.stop_distance` anywhere in the front half (±90°), not only in
+//!   the front cone, also stops the forward motion.
 //!
 //! The default planner enters fallback mode when no window cell on the local-goal rule can be
 //! reached, or after `traps.stall_time` without progress: from then on a potential from the goal
@@ -411,6 +414,16 @@ impl Navigator {
                 && range >= sp.min_range
                 && range < sp.max_range
                 && wrap_angle(m.angle).abs() <= self.config.safety.front_half_angle
+            {
+                front = front.min(range);
+            }
+            // An echo within the stop distance beside the front (up to ±90°) stops the forward
+            // motion too: turning in place next to an obstacle and then driving on would sweep
+            // the disc's side into it.
+            if range.is_finite()
+                && range >= sp.min_range
+                && range < self.config.safety.stop_distance
+                && wrap_angle(m.angle).abs() <= std::f64::consts::FRAC_PI_2
             {
                 front = front.min(range);
             }
