@@ -116,7 +116,8 @@ impl Default for TrapParams {
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyParams {
     /// Echoes nearer than this stop the forward motion, in metres (default 0.1): those in front
-    /// (`front_half_angle`), and those beside it up to ±90°.
+    /// (`front_half_angle`), and for 2 s after the stop held the robot also those beside it up
+    /// to ±90°.
     pub stop_distance: f64,
     /// Echoes farther than this do not limit the speed, in metres (default 0.6); in between the
     /// cap grows linearly from 0 to `robot.max_wheel_speed`.

@@ -13,15 +13,16 @@
 //!
 //! Beyond the paper, two rules keep the robot from dithering on the spot, and a third keeps the
 //! turn in place that frees it from sweeping its side into what held it (measured on the 300
-//! BARN arenas: together they take the default planner from 73.7 % to 78.7 % reached, 84.3 %
+//! BARN arenas: together they take the default planner from 73.7 % to 81.3 % reached, 86.3 %
 //! through the robot's runtime, with no collision):
 //! - when the minimum-cost path leaves beside or behind the robot, φ is ±90° the way the robot
 //!   already turns (the sign of the last Δω), not by the path's bearing, whose sign flips with
 //!   every small turn when the path leaves straight behind;
 //! - when the sonar speed cap holds the robot (`safety`), it turns in place at least at
 //!   `safety.held_turn`, in the direction it was turning while held, until its front clears;
-//! - an echo nearer than `safety.stop_distance` anywhere in the front half (±90°), not only in
-//!   the front cone, also stops the forward motion.
+//! - for 2 s after the stop last held the robot, an echo nearer than `safety.stop_distance`
+//!   anywhere in the front half (±90°), not only in the front cone, also stops the forward
+//!   motion.
 //!
 //! The default planner enters fallback mode when no window cell on the local-goal rule can be
 //! reached, or after `traps.stall_time` without progress: from then on a potential from the goal
@@ -170,6 +171,8 @@ struct Memory {
     invalid_seen: u64,
     /// Whole-map paths replaced because they became blocked, for the current goal.
     replans: u32,
+    /// Until when echoes beside the front also stop the robot (set while the stop holds it).
+    side_watch_until: Option<f64>,
 }
 
 impl Memory {
@@ -190,6 +193,7 @@ impl Memory {
             last_plan_time: f64::NEG_INFINITY,
             invalid_seen: 0,
             replans: 0,
+            side_watch_until: None,
         }
     }
 }
@@ -245,7 +249,7 @@ pub struct NavSnapshot {
 }
 
 /// The current snapshot format version.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 
 /// The navigator: built once from a [`Config`], then stepped.
 #[derive(Debug, Clone)]
@@ -417,13 +421,14 @@ impl Navigator {
             {
                 front = front.min(range);
             }
-            // An echo within the stop distance beside the front (up to ±90°) stops the forward
-            // motion too: turning in place next to an obstacle and then driving on would sweep
-            // the disc's side into it.
+            // For a while after the stop held the robot, an echo within the stop distance beside
+            // the front (up to ±90°) stops the forward motion too: having turned in place next
+            // to an obstacle, driving on at once would sweep the disc's side into it.
             if range.is_finite()
                 && range >= sp.min_range
                 && range < self.config.safety.stop_distance
                 && wrap_angle(m.angle).abs() <= std::f64::consts::FRAC_PI_2
+                && self.mem.side_watch_until.is_some_and(|t| self.mem.time < t)
             {
                 front = front.min(range);
             }
@@ -907,6 +912,8 @@ impl Navigator {
         let lgp = cell_center(lix, liy, s);
         let goal_bearing = wrap_angle((lgp.1 - pose.y).atan2(lgp.0 - pose.x) - pose.theta);
         use std::f64::consts::FRAC_PI_2;
+        /// How long after the stop last held the robot echoes beside the front also stop it, s.
+        const SIDE_WATCH_S: f64 = 2.0;
         let phi = if lg == ri {
             goal_bearing.clamp(-FRAC_PI_2, FRAC_PI_2)
         } else {
@@ -948,6 +955,9 @@ impl Navigator {
         // least at `safety.held_turn`, the way it was already turning while held, until its
         // front clears. Following φ alone, which swings from side to side as the robot turns
         // by a few degrees, it dithers on the spot in front of the obstacle.
+        if cap <= 0.0 {
+            self.mem.side_watch_until = Some(self.mem.time + SIDE_WATCH_S);
+        }
         let dw = if cap <= 0.0 {
             let prev = self.mem.prev_delta_omega;
             let side = if self.mem.prev_speed <= 0.0 && prev != 0.0 {
