@@ -235,24 +235,10 @@ impl RunMeter {
     }
 }
 
-/// Runs the closed loop on `world` from its start to its goal.
-///
-/// `on_step` sees every control step (for logs, figures and progress). Returns the outcome and
-/// the navigator as it ended (its map memory, for figures).
-pub fn run(
-    world: &World,
-    nav_config: &Config,
-    plant_config: &PlantConfig,
-    params: &SimParams,
-    mut on_step: impl FnMut(&StepRecord<'_>),
-) -> Result<(SimOutcome, Navigator), SimError> {
-    if !(params.control_rate_hz.is_finite() && params.control_rate_hz > 0.0) {
-        return Err(SimError::Params(format!(
-            "control_rate_hz must be positive (got {})",
-            params.control_rate_hz
-        )));
-    }
-    let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
+/// The time limit of a run of `world` (`time_limit_s`, or the world's own), after checking
+/// that it is positive and that the world's goal lies on its map.
+pub fn run_time_limit(world: &World, time_limit_s: Option<f64>) -> Result<f64, SimError> {
+    let limit = time_limit_s.unwrap_or(world.time_limit_s);
     if !(limit.is_finite() && limit > 0.0) {
         return Err(SimError::Params(format!(
             "time limit must be positive (got {limit})"
@@ -270,6 +256,27 @@ pub fn run(
             y1,
         });
     }
+    Ok(limit)
+}
+
+/// Runs the closed loop on `world` from its start to its goal.
+///
+/// `on_step` sees every control step (for logs, figures and progress). Returns the outcome and
+/// the navigator as it ended (its map memory, for figures).
+pub fn run(
+    world: &World,
+    nav_config: &Config,
+    plant_config: &PlantConfig,
+    params: &SimParams,
+    mut on_step: impl FnMut(&StepRecord<'_>),
+) -> Result<(SimOutcome, Navigator), SimError> {
+    if !(params.control_rate_hz.is_finite() && params.control_rate_hz > 0.0) {
+        return Err(SimError::Params(format!(
+            "control_rate_hz must be positive (got {})",
+            params.control_rate_hz
+        )));
+    }
+    let limit = run_time_limit(world, params.time_limit_s)?;
     let mut nav =
         Navigator::new(nav_config.clone()).map_err(|e| SimError::Navigator(e.to_string()))?;
     let mut plant =

@@ -17,7 +17,7 @@ use models::config::Config;
 use models::navigator::{NavState, Navigator};
 use models::plant::world::World;
 use models::plant::{Plant, PlantConfig};
-use models::sim::{RunMeter, SimError, SimOutcome, StepRecord};
+use models::sim::{run_time_limit, RunMeter, SimError, SimOutcome, StepRecord};
 
 /// When the ground station takes over: the board has sent a few cycles by then, so arming is
 /// accepted (the robot refuses to arm before the board's first readings).
@@ -35,24 +35,8 @@ pub fn run(
     time_limit_s: Option<f64>,
     mut on_step: impl FnMut(&StepRecord<'_>),
 ) -> Result<(SimOutcome, Navigator), SimError> {
-    let limit = time_limit_s.unwrap_or(world.time_limit_s);
-    if !(limit.is_finite() && limit > 0.0) {
-        return Err(SimError::Params(format!(
-            "time limit must be positive (got {limit})"
-        )));
-    }
-    let (x0, y0, x1, y1) = world.map.extent();
+    let limit = run_time_limit(world, time_limit_s)?;
     let (gx, gy) = world.goal;
-    if !(gx >= x0 && gx <= x1 && gy >= y0 && gy <= y1) {
-        return Err(SimError::GoalOutside {
-            x: gx,
-            y: gy,
-            x0,
-            y0,
-            x1,
-            y1,
-        });
-    }
     let rt = RuntimeParams {
         start: [world.start.x, world.start.y, world.start.theta],
         ..rt.clone()
