@@ -853,19 +853,15 @@ impl Navigator {
             // is ready, otherwise VB is computed again below.
             let guess = if parallel {
                 let grid = &sc.win_grid;
-                match plan {
-                    Some(plan) => {
-                        Navigator::plan_local_goal(plan, &rect, |i| grid.is_traversable(i))
-                    }
-                    None => local_goal(
-                        &rect,
-                        (pose.x, pose.y),
-                        goal,
-                        s,
-                        |i| grid.is_traversable(i),
-                        &mut sc.border,
-                    ),
-                }
+                choose_local_goal(
+                    plan,
+                    &rect,
+                    pose,
+                    goal,
+                    s,
+                    |i| grid.is_traversable(i),
+                    &mut sc.border,
+                )
             } else {
                 None
             };
@@ -889,17 +885,15 @@ impl Navigator {
             sc.va_source = Some(ri);
         }
         let va = &sc.va;
-        let lg = match plan {
-            Some(plan) => Navigator::plan_local_goal(plan, &rect, |i| va[i].is_finite()),
-            None => local_goal(
-                &rect,
-                (pose.x, pose.y),
-                goal,
-                s,
-                |i| va[i].is_finite(),
-                &mut sc.border,
-            ),
-        }?;
+        let lg = choose_local_goal(
+            plan,
+            &rect,
+            pose,
+            goal,
+            s,
+            |i| va[i].is_finite(),
+            &mut sc.border,
+        )?;
         if sc.vb_source != Some(lg) {
             sc.vb_source = None;
             sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;
@@ -994,6 +988,23 @@ impl Navigator {
 /// Whether two cost arrays are equal bit for bit.
 fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The local goal among the window cells that `reachable` admits: from the whole-map path in
+/// fallback mode (`plan`), by the window rule otherwise.
+fn choose_local_goal(
+    plan: Option<&GlobalPlan>,
+    rect: &CellRect,
+    pose: &Pose,
+    goal: (f64, f64),
+    s: f64,
+    reachable: impl Fn(usize) -> bool,
+    border: &mut Vec<usize>,
+) -> Option<usize> {
+    match plan {
+        Some(plan) => Navigator::plan_local_goal(plan, rect, reachable),
+        None => local_goal(rect, (pose.x, pose.y), goal, s, reachable, border),
+    }
 }
 
 /// The neighbour of `idx` with the lowest potential, when it is lower than `idx`'s (fixed
