@@ -593,7 +593,8 @@ impl Dijkstra {
             stack.push(src as u32);
         }
         let pw = (grid.width + 2) as isize;
-        let offsets = [-pw, pw, -1, 1, -pw - 1, -pw + 1, pw - 1, pw + 1];
+        // Bit i of a cell's `moves` byte is `MOVES[i]`.
+        let offsets = MOVES.map(|m| m.dr * pw + m.dc);
         while let Some(u) = stack.pop() {
             let u = u as usize;
             if u == stop {
