@@ -8,6 +8,15 @@ fn no_echo(cfg: &Config) -> Vec<f64> {
     vec![cfg.sonar.max_range; cfg.sonar.mounts.len()]
 }
 
+/// The index of the sonar looking straight ahead.
+fn front_sonar(cfg: &Config) -> usize {
+    cfg.sonar
+        .mounts
+        .iter()
+        .position(|m| m.angle == 0.0)
+        .expect("a front sonar")
+}
+
 fn step(nav: &mut Navigator, pose: Pose, goal: (f64, f64), ranges: &[f64]) -> NavOutputs {
     nav.step(
         &NavInputs {
@@ -400,12 +409,7 @@ fn a_robot_standing_in_a_cell_marked_as_obstacle_still_drives() {
     // The robot is there, so its cell cannot block it: it must still get a local goal and move.
     let cfg = Config::default();
     let n = cfg.sonar.mounts.len();
-    let front = cfg
-        .sonar
-        .mounts
-        .iter()
-        .position(|m| m.angle == 0.0)
-        .expect("a front sonar");
+    let front = front_sonar(&cfg);
     let mut nav = Navigator::new(cfg.clone()).unwrap();
     let mut ranges = no_echo(&cfg);
     ranges[front] = 1.0;
@@ -438,12 +442,7 @@ fn held_by_an_obstacle_in_front_the_robot_turns_in_place_one_way() {
     // An echo nearer than the stop distance straight ahead, the goal beyond it: no forward
     // speed, a turn in place of at least `safety.held_turn`, always the same way while held.
     let cfg = Config::default();
-    let front = cfg
-        .sonar
-        .mounts
-        .iter()
-        .position(|m| m.angle == 0.0)
-        .expect("a front sonar");
+    let front = front_sonar(&cfg);
     let mut nav = Navigator::new(cfg.clone()).unwrap();
     let mut ranges = no_echo(&cfg);
     ranges[front] = 0.05;
