@@ -67,10 +67,11 @@ enum Command {
     },
 }
 
-/// Reads and checks a configuration file, or the defaults.
-pub fn load_config(path: Option<&Path>) -> Result<Config> {
+/// Reads and checks a configuration file, or the defaults: the navigator's configuration and
+/// the robot runtime's settings (its optional `[runtime]` table).
+pub fn load_all(path: Option<&Path>) -> Result<(Config, robot::params::RuntimeParams)> {
     let Some(path) = path else {
-        return Ok(Config::default());
+        return Ok((Config::default(), robot::params::RuntimeParams::default()));
     };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read configuration file {}", path.display()))?;
@@ -78,11 +79,18 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
     if has_runtime {
         // The [runtime] table belongs to the robot runtime; the navigator takes the rest.
         return robot::params::parse_config(&text)
-            .map(|(c, _)| c)
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("in configuration file {}", path.display()));
     }
-    Config::from_toml(&text).with_context(|| format!("in configuration file {}", path.display()))
+    // Without one, the navigator parses the text itself, so its errors name the line.
+    let cfg = Config::from_toml(&text)
+        .with_context(|| format!("in configuration file {}", path.display()))?;
+    Ok((cfg, robot::params::RuntimeParams::default()))
+}
+
+/// The navigator's configuration from a file, or the defaults (see [`load_all`]).
+pub fn load_config(path: Option<&Path>) -> Result<Config> {
+    load_all(path).map(|(cfg, _)| cfg)
 }
 
 fn main() -> ExitCode {

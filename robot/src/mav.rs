@@ -79,20 +79,6 @@ pub fn load_key(path: &Path) -> Result<SigningKey> {
         .with_context(|| format!("signing key file {} is empty", path.display()))
 }
 
-/// The configuration and runtime settings from a file, or the defaults.
-pub fn load_all(path: Option<&Path>) -> Result<(models::config::Config, RuntimeParams)> {
-    match path {
-        None => Ok((models::config::Config::default(), RuntimeParams::default())),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read configuration file {}", p.display()))?;
-            robot::params::parse_config(&text)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| format!("in configuration file {}", p.display()))
-        }
-    }
-}
-
 fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -102,7 +88,7 @@ fn runtime() -> Result<tokio::runtime::Runtime> {
 
 /// Runs `robot run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
-    let (cfg, rt) = load_all(args.config.as_deref())?;
+    let (cfg, rt) = crate::load_all(args.config.as_deref())?;
     let board: Conn = args.board.parse().map_err(anyhow::Error::msg)?;
     if !matches!(board, Conn::Serial(..)) {
         bail!("--board takes serial:PATH:BAUD (got {:?})", args.board);
@@ -145,7 +131,7 @@ pub fn board(args: &BoardArgs) -> Result<ExitCode> {
     if !(args.rate.is_finite() && args.rate > 0.0) {
         bail!("--rate must be positive");
     }
-    let (cfg, _) = load_all(args.config.as_deref())?;
+    let (cfg, _) = crate::load_all(args.config.as_deref())?;
     let world = crate::maps::load_world(&args.world, args.seed, 0.2)?;
     let b = make_board(&world, &cfg, args.noise, args.seed, args.rate)?;
     let rt = runtime()?;

@@ -92,7 +92,11 @@ pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
 
 /// Runs `robot sim`.
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
-    let mut cfg = crate::load_config(args.config.as_deref())?;
+    let (mut cfg, rt) = crate::load_all(args.config.as_deref())?;
+    let rt = robot::params::RuntimeParams {
+        control_rate_hz: args.rate,
+        ..rt
+    };
     if let Some(p) = &args.planner {
         cfg.planner = match p.as_str() {
             "paper" => PlannerKind::Paper,
@@ -131,11 +135,6 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // (1 m on BARN arenas, BARN's rule; the others say 0.2 m, the default tolerance).
     cfg.goal.tolerance = cfg.goal.tolerance.max(world.goal_radius);
     if let Some(ground) = &args.ground {
-        let (_, rt) = crate::mav::load_all(args.config.as_deref())?;
-        let rt = robot::params::RuntimeParams {
-            control_rate_hz: args.rate,
-            ..rt
-        };
         return crate::mav::sim_ground(crate::mav::SimGround {
             world: &world,
             cfg,
@@ -247,11 +246,6 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let (outcome, nav) = if args.direct {
         models::sim::run(&world, &cfg, &plant, &params, on_step)?
     } else {
-        let (_, rt) = crate::mav::load_all(args.config.as_deref())?;
-        let rt = robot::params::RuntimeParams {
-            control_rate_hz: args.rate,
-            ..rt
-        };
         robot::simloop::run(&world, &cfg, &rt, &plant, params.time_limit_s, on_step)?
     };
     bar.finish_and_clear();
