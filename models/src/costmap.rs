@@ -90,6 +90,12 @@ impl Default for CostParams {
 }
 
 impl CostParams {
+    /// The cost of an inflated cell that a robot inside an inflation may leave through: ten
+    /// times the highest cost of a free cell.
+    pub fn escape_cost(&self) -> f64 {
+        10.0 * (self.ck + self.bell_amplitude)
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), CostError> {
         let bad = |key, value, expected| {

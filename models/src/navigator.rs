@@ -722,7 +722,7 @@ impl Navigator {
             // The robot is inside an inflation (it came close to an obstacle): as in the
             // window, it may leave through the inflated cells around it at a high cost, or no
             // path would start from its cell at all.
-            let escape = 10.0 * (ck + self.config.cost.bell_amplitude);
+            let escape = self.config.cost.escape_cost();
             for (idx, c) in sc.costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
                 if !c.is_finite()
@@ -826,7 +826,7 @@ impl Navigator {
         if !sc.costs[ri].is_finite() {
             // The robot is inside an inflation (a close echo): let it leave through inflated cells
             // at a high cost; obstacle cells stay impassable.
-            let escape = 10.0 * (self.config.cost.ck + self.config.cost.bell_amplitude);
+            let escape = self.config.cost.escape_cost();
             for (idx, c) in sc.costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
                 if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
