@@ -410,26 +410,20 @@ impl Navigator {
         let sp = &self.config.sonar;
         let (mut invalid, mut newly) = (0u32, 0u64);
         let mut front = f64::INFINITY;
+        let sa = &self.config.safety;
+        // For a while after the stop held the robot, an echo within the stop distance beside
+        // the front (up to ±90°) stops the forward motion too: having turned in place next to
+        // an obstacle, driving on at once would sweep the disc's side into it.
+        let side_watch = self.mem.side_watch_until.is_some_and(|t| self.mem.time < t);
         for (i, m) in sp.mounts.iter().enumerate() {
             let Some(&range) = ranges.get(i) else {
                 continue;
             };
-            if range.is_finite()
-                && range >= sp.min_range
-                && range < sp.max_range
-                && wrap_angle(m.angle).abs() <= self.config.safety.front_half_angle
-            {
-                front = front.min(range);
-            }
-            // For a while after the stop held the robot, an echo within the stop distance beside
-            // the front (up to ±90°) stops the forward motion too: having turned in place next
-            // to an obstacle, driving on at once would sweep the disc's side into it.
-            if range.is_finite()
-                && range >= sp.min_range
-                && range < self.config.safety.stop_distance
-                && wrap_angle(m.angle).abs() <= std::f64::consts::FRAC_PI_2
-                && self.mem.side_watch_until.is_some_and(|t| self.mem.time < t)
-            {
+            let off_axis = wrap_angle(m.angle).abs();
+            let in_front = range < sp.max_range && off_axis <= sa.front_half_angle;
+            let beside =
+                side_watch && range < sa.stop_distance && off_axis <= std::f64::consts::FRAC_PI_2;
+            if range.is_finite() && range >= sp.min_range && (in_front || beside) {
                 front = front.min(range);
             }
             if fresh & (1u64 << i) == 0 {
