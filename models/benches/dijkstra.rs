@@ -12,8 +12,8 @@ use models::rng::Rng;
 
 const QUEUES: [(QueueKind, &str); 4] = [
     (QueueKind::Bucket, "bucket"),
-    // The previous bucket loop, as the in-run baseline.
-    (QueueKind::BucketV1, "bucket_v1"),
+    // The previous bucket loops, as the in-run baseline.
+    (QueueKind::BucketPrev, "bucket_prev"),
     (QueueKind::Radix, "radix"),
     (QueueKind::Binary, "binary"),
 ];

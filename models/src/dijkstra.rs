@@ -359,10 +359,10 @@ pub enum QueueKind {
     /// more than [`MAX_BUCKET_COST_RATIO`] times the smallest.
     #[default]
     Bucket,
-    /// The previous loop of [`QueueKind::Bucket`] (same results), kept so that benchmarks can
+    /// The previous loops of [`QueueKind::Bucket`] (same results), kept so that benchmarks can
     /// compare the two in one run.
     #[doc(hidden)]
-    BucketV1,
+    BucketPrev,
     /// A radix heap on the bit pattern of the (non-negative) f64 keys.
     Radix,
     /// `std::collections::BinaryHeap` with lazy deletion: the textbook reference.
@@ -445,8 +445,8 @@ pub const MAX_BUCKET_COST_RATIO: f64 = 1024.0;
 #[derive(Debug, Default)]
 struct BucketQueue {
     ring: Ring,
-    /// Set for [`QueueKind::BucketV1`]: run the previous bucket loop.
-    v1: Option<RingV1>,
+    /// Set for [`QueueKind::BucketPrev`]: run the previous bucket loops.
+    prev: bool,
     fallback: RadixHeap,
 }
 
@@ -489,8 +489,8 @@ impl Dijkstra {
     pub fn with_queue(kind: QueueKind) -> Self {
         let queue = match kind {
             QueueKind::Bucket => Queue::Bucket(BucketQueue::default()),
-            QueueKind::BucketV1 => Queue::Bucket(BucketQueue {
-                v1: Some(RingV1::default()),
+            QueueKind::BucketPrev => Queue::Bucket(BucketQueue {
+                prev: true,
                 ..BucketQueue::default()
             }),
             QueueKind::Radix => Queue::Radix(RadixHeap::default()),
@@ -507,7 +507,7 @@ impl Dijkstra {
     /// The queue this solver uses.
     pub fn queue_kind(&self) -> QueueKind {
         match self.queue {
-            Queue::Bucket(BucketQueue { v1: Some(_), .. }) => QueueKind::BucketV1,
+            Queue::Bucket(BucketQueue { prev: true, .. }) => QueueKind::BucketPrev,
             Queue::Bucket(_) => QueueKind::Bucket,
             Queue::Radix(_) => QueueKind::Radix,
             Queue::Binary(_) => QueueKind::Binary,
@@ -664,14 +664,10 @@ impl Dijkstra {
             match &mut self.queue {
                 Queue::Bucket(q) => {
                     let moves = &grid.moves[..];
-                    match (bucket_width(grid), &mut q.v1) {
-                        (Some((delta, n)), Some(ring)) if grid.lo == grid.hi => {
-                            run_buckets_v1::<true>(ring, delta, n, half, moves, dist, src, stop, pw)
-                        }
-                        (Some((delta, n)), Some(ring)) => run_buckets_v1::<false>(
-                            ring, delta, n, half, moves, dist, src, stop, pw,
-                        ),
-                        (Some((delta, n)), None) if grid.lo == grid.hi => run_buckets::<true>(
+                    let bucket = bucket_width(grid);
+                    let uniform = grid.lo == grid.hi;
+                    match (bucket, q.prev) {
+                        (Some((delta, n)), false) if uniform => run_buckets_uniform(
                             &mut q.ring,
                             delta,
                             n,
@@ -682,7 +678,29 @@ impl Dijkstra {
                             stop,
                             pw,
                         ),
-                        (Some((delta, n)), None) => run_buckets::<false>(
+                        (Some((delta, n)), false) => run_buckets::<false, false>(
+                            &mut q.ring,
+                            delta,
+                            n,
+                            half,
+                            moves,
+                            dist,
+                            src,
+                            stop,
+                            pw,
+                        ),
+                        (Some((delta, n)), true) if uniform => run_buckets::<true, true>(
+                            &mut q.ring,
+                            delta,
+                            n,
+                            half,
+                            moves,
+                            dist,
+                            src,
+                            stop,
+                            pw,
+                        ),
+                        (Some((delta, n)), true) => run_buckets::<false, true>(
                             &mut q.ring,
                             delta,
                             n,
@@ -768,6 +786,9 @@ fn bucket_width(grid: &CostGrid) -> Option<(f64, usize)> {
 /// 2⁵¹ so that adding [`MANTISSA_SHIFT`] rounds to an integer.
 const BUCKET_LIMIT: f64 = (1u64 << 50) as f64;
 
+/// Added to a move's key: +inf when the move is illegal (index 0), 0 when legal (index 1).
+const BAR: [f64; 2] = [f64::INFINITY, 0.0];
+
 /// 2⁵²: adding it to x in [0, 2⁵¹) leaves x rounded to the nearest integer in the mantissa.
 const MANTISSA_SHIFT: f64 = (1u64 << 52) as f64;
 
@@ -791,6 +812,25 @@ impl Slot {
         if self.len == self.data.len() {
             self.grow();
         }
+    }
+
+    /// Appends the cells whose flag is set, in order, without a branch on the flags; returns how
+    /// many.
+    #[inline(always)]
+    fn push4(&mut self, cells: [u32; 4], keep: [bool; 4]) -> usize {
+        if self.len + 4 >= self.data.len() {
+            self.grow();
+        }
+        let tail: &mut [u32; 4] = (&mut self.data[self.len..self.len + 4])
+            .try_into()
+            .expect("room for four");
+        let mut j = 0usize;
+        for (&v, &k) in cells.iter().zip(&keep) {
+            tail[j & 3] = v;
+            j += usize::from(k);
+        }
+        self.len += j;
+        j
     }
 
     #[cold]
@@ -820,8 +860,11 @@ struct Ring {
 ///
 /// With `UNIFORM`, every traversable cell has the half cost of the source, and edge costs are
 /// the two constants `h + h` and `√2 (h + h)`: the same values as computed from the half costs.
+/// Without `PREV`, an illegal move's key is +inf and the update a float minimum; with it, the
+/// previous selects ([`QueueKind::BucketPrev`], which the compiler turned into a branch that
+/// mispredicts on about one move in ten on smooth costs).
 #[allow(clippy::too_many_arguments)]
-fn run_buckets<const UNIFORM: bool>(
+fn run_buckets<const UNIFORM: bool, const PREV: bool>(
     ring: &mut Ring,
     delta: f64,
     n_ring: usize,
@@ -914,14 +957,25 @@ fn run_buckets<const UNIFORM: bool>(
                     } else {
                         hu + half[v]
                     };
-                    let nd = d + w;
                     let old = dist[v];
-                    let legal = (m >> $bit) & 1 != 0;
-                    // PERF: no branch on the neighbour: an illegal move (blocked, off the grid
-                    // or cutting a corner) only masks the selects; padding keeps `v` in bounds.
-                    dist[v] = if legal & (nd < old) { nd } else { old };
-                    let b = bucket_of(nd);
-                    let keep = legal & (b < bucket_of(old));
+                    let (b, keep);
+                    if PREV {
+                        let legal = (m >> $bit) & 1 != 0;
+                        let nd = d + w;
+                        dist[v] = if legal & (nd < old) { nd } else { old };
+                        b = bucket_of(nd);
+                        keep = legal & (b < bucket_of(old));
+                    } else {
+                        // PERF: an illegal move (blocked, off the grid or cutting a corner) adds
+                        // +inf to the key, so the update is a float minimum (no branch) and the
+                        // key's bucket is past every real one; padding keeps `v` in bounds.
+                        // PERF: the table is indexed by the move's bit as an integer (indexed
+                        // by a bool, it became a branch).
+                        let nd = d + w + BAR[usize::from((m >> $bit) & 1)];
+                        dist[v] = if nd < old { nd } else { old };
+                        b = bucket_of(nd);
+                        keep = b < bucket_of(old);
+                    }
                     debug_assert!(!keep || (b > k && b < k + n_ring));
                     slots[b & mask].push(v as u32, keep);
                     pending += usize::from(keep);
@@ -941,41 +995,19 @@ fn run_buckets<const UNIFORM: bool>(
     }
 }
 
-/// Bucket index given to unreached (+inf) keys by [`run_buckets_v1`].
-const BUCKET_LIMIT_V1: f64 = (1u64 << 62) as f64;
-
-/// The ring of [`run_buckets_v1`]; every bucket keeps spare capacity ≥ 1 (see [`ring_push`]).
-#[derive(Debug, Default)]
-struct RingV1 {
-    buckets: Vec<Vec<u32>>,
-    /// Stands in for the bucket being settled, so that slot too has spare capacity.
-    spare: Vec<u32>,
-}
-
-/// Appends `v` to `bucket` when `keep`.
+/// [`run_buckets`] for a grid of uniform cost: every traversable cell has the source's half cost
+/// `h`, so an edge costs `h + h` (orthogonal) or `√2 (h + h)` (diagonal).
 ///
-/// `unsafe` lives only in the FFI shell, so this is a plain conditional push; the branch follows
-/// the relaxation test and predicts well on smooth cost maps.
-#[inline(always)]
-fn ring_push(bucket: &mut Vec<u32>, v: u32, keep: bool) {
-    if keep {
-        bucket.push(v);
-    }
-}
-
-/// The previous bucket loop ([`QueueKind::BucketV1`], for side-by-side benchmarks): Dijkstra
-/// with Dial's buckets of width `delta` (below every edge cost), in a ring of
-/// `n_ring` (a power of two) buckets: bucket k lives in slot `k & (n_ring - 1)`.
-///
-/// A cell in the lowest non-empty bucket cannot be improved: anything still to be settled is
-/// at least that bucket's lower bound, and one more edge adds more than a bucket width. So each
-/// bucket is settled in any order; the result is the same fixed point as with a heap.
-///
-/// With `UNIFORM`, every traversable cell has half cost `uniform_half`, and edge costs are the
-/// two constants `h + h` and `√2 (h + h)`: the same values as computed from the half costs.
+/// All four orthogonal moves out of a cell give the same key, and so do the four diagonal ones:
+/// each cell computes two keys and two buckets instead of eight. A move is kept whenever it
+/// improves the neighbour, without asking whether it changes the neighbour's bucket, so a
+/// cell may sit twice in one bucket; every cell in the bucket being settled is final all the
+/// same (the usual argument), so the second visit relaxes its neighbours with the same distance
+/// as the first and changes nothing. For the same reason an entry left in a later bucket by an
+/// improvement is visited without a test: it relaxes from the cell's final distance again.
 #[allow(clippy::too_many_arguments)]
-fn run_buckets_v1<const UNIFORM: bool>(
-    ring: &mut RingV1,
+fn run_buckets_uniform(
+    ring: &mut Ring,
     delta: f64,
     n_ring: usize,
     half: &[f64],
@@ -986,92 +1018,105 @@ fn run_buckets_v1<const UNIFORM: bool>(
     pw: usize,
 ) {
     debug_assert!(n_ring.is_power_of_two());
-    debug_assert_eq!(moves.len(), dist.len());
+    assert!(moves.len() == dist.len() && half.len() == dist.len());
     let mask = n_ring - 1;
     let inv = 1.0 / delta;
-    // PERF: clamp, then an unchecked conversion (one `minsd` and one `cvttsd2si`) instead of
-    // Rust's saturating cast with its NaN and range fix-ups. +inf (unreached) maps to 2^62,
-    // above every real bucket.
+    // As in `run_buckets`: the key in units of δ rounded to the nearest integer.
     let bucket_of = |key: f64| {
-        let x = (key * inv).min(BUCKET_LIMIT_V1);
-        debug_assert!(x >= 0.0);
-        // Keys are 0, sums of finite non-negative edge costs, or +inf: the saturating cast is
-        // exact for the finite ones.
-        x as usize
+        let x = key * inv;
+        let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
+        ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
     };
-    let RingV1 { buckets, spare } = ring;
-    if buckets.len() != n_ring {
-        buckets.resize_with(n_ring, Vec::new);
+    let Ring { slots, spare } = ring;
+    if spare.len() < 16 {
+        spare.resize(16, 0);
     }
-    for b in buckets.iter_mut().chain(std::iter::once(&mut *spare)) {
-        b.clear();
-        b.reserve(16);
+    if slots.len() < n_ring {
+        slots.resize_with(n_ring, Slot::default);
+    }
+    let slots = &mut slots[..n_ring];
+    for sl in slots.iter_mut() {
+        sl.len = 0;
+        if sl.data.len() < 16 {
+            sl.data.resize(16, 0);
+        }
     }
     let h = half[src];
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
-    buckets[0].push(src as u32);
+    // PERF: an illegal move adds +inf to the key (`BAR`), so the update is a float minimum and
+    // a compare, with no select that the compiler would turn into a mispredicted branch.
+    slots[0].push(src as u32, true);
     let mut pending = 1usize;
     let mut k = 0usize;
-    let offsets: [isize; 8] = [
-        -(pw as isize),
-        pw as isize,
-        -1,
-        1,
-        -(pw as isize) - 1,
-        -(pw as isize) + 1,
-        pw as isize - 1,
-        pw as isize + 1,
-    ];
+    let cur = spare;
     while pending > 0 {
         let slot = k & mask;
-        let cur = std::mem::replace(&mut buckets[slot], std::mem::take(spare));
-        pending -= cur.len();
-        for &u in &cur {
+        if slots[slot].len == 0 {
+            k += 1;
+            continue;
+        }
+        std::mem::swap(cur, &mut slots[slot].data);
+        let n = std::mem::take(&mut slots[slot].len);
+        pending -= n;
+        for &u in &cur[..n] {
             let u = u as usize;
-            let d = dist[u];
-            // Stale: the cell was improved into an earlier bucket and settled there. PERF: a
-            // cell is pushed only when it changes bucket, so a bucket never holds it twice and
-            // there is no separate settled flag.
-            if bucket_of(d) != k {
-                continue;
-            }
             if u == stop {
-                *spare = std::mem::replace(&mut buckets[slot], cur);
+                std::mem::swap(cur, &mut slots[slot].data);
                 return;
             }
             let m = moves[u];
-            let hu = half[u];
-            for (bit, &off) in offsets.iter().enumerate() {
-                let v = u.wrapping_add_signed(off);
-                let diagonal = bit >= 4;
-                let w = if UNIFORM {
-                    if diagonal {
-                        w_diag
-                    } else {
-                        w_orth
-                    }
-                } else if diagonal {
-                    SQRT_2 * (hu + half[v])
-                } else {
-                    hu + half[v]
-                };
-                let nd = d + w;
-                let old = dist[v];
-                let legal = (m >> bit) & 1 != 0;
-                // PERF: no branch on the neighbour: an illegal move (blocked, off the grid or
-                // cutting a corner) only masks the selects; padding keeps `v` in bounds.
-                dist[v] = if legal & (nd < old) { nd } else { old };
-                let b = bucket_of(nd);
-                let keep = legal & (b < bucket_of(old));
-                debug_assert!(!keep || (b > k && b < k + n_ring));
-                ring_push(&mut buckets[b & mask], v as u32, keep);
-                pending += keep as usize;
-            }
+            let d = dist[u];
+            let (nd_orth, nd_diag) = (d + w_orth, d + w_diag);
+            // Moves N, S, W, E, NW, NE, SW, SE are bits 0..8 of `m`; each gets its key, +inf
+            // when illegal.
+            let nd = |bit: u8, base: f64| base + BAR[usize::from((m >> bit) & 1)];
+            // Padding: a cell in a bucket is traversable and inside the grid, so its 3 × 3 block
+            // is in bounds. PERF: each row of the block as a 3-array (one bounds check a row);
+            // the updates first, then the pushes grouped by bucket.
+            let relax_row = |row: &mut [f64], keys: [f64; 3]| -> [bool; 3] {
+                let row: &mut [f64; 3] = row.try_into().expect("a row of three cells");
+                let mut keep = [false; 3];
+                for i in 0..3 {
+                    let (old, key) = (row[i], keys[i]);
+                    keep[i] = key < old;
+                    row[i] = if key < old { key } else { old };
+                }
+                keep
+            };
+            let up = relax_row(
+                &mut dist[u - pw - 1..u - pw + 2],
+                [nd(4, nd_diag), nd(0, nd_orth), nd(5, nd_diag)],
+            );
+            // The middle entry is the cell itself: its key +inf never undercuts it.
+            let mid = relax_row(
+                &mut dist[u - 1..u + 2],
+                [nd(2, nd_orth), f64::INFINITY, nd(3, nd_orth)],
+            );
+            let down = relax_row(
+                &mut dist[u + pw - 1..u + pw + 2],
+                [nd(6, nd_diag), nd(1, nd_orth), nd(7, nd_diag)],
+            );
+            // A repeated visit keeps nothing, so its buckets (possibly this one's slot, or one
+            // already settled) receive no cells.
+            let (b_orth, b_diag) = (bucket_of(nd_orth) & mask, bucket_of(nd_diag) & mask);
+            let (n_, s_, w_, e_) = (u - pw, u + pw, u - 1, u + 1);
+            let before = pending;
+            pending += slots[b_orth].push4(
+                [n_ as u32, s_ as u32, w_ as u32, e_ as u32],
+                [up[1], down[1], mid[0], mid[2]],
+            );
+            pending += slots[b_diag].push4(
+                [
+                    (n_ - 1) as u32,
+                    (n_ + 1) as u32,
+                    (s_ - 1) as u32,
+                    (s_ + 1) as u32,
+                ],
+                [up[0], up[2], down[0], down[2]],
+            );
+            debug_assert!(pending == before || (b_orth != slot && b_diag != slot));
         }
-        debug_assert!(buckets[slot].is_empty());
-        let mut cur = cur;
-        cur.clear();
-        *spare = std::mem::replace(&mut buckets[slot], cur);
+        std::mem::swap(cur, &mut slots[slot].data);
         k += 1;
     }
 }
@@ -1246,7 +1291,7 @@ mod tests {
             let mut reference = Dijkstra::with_queue(QueueKind::Binary);
             let mut solvers = [
                 Dijkstra::with_queue(QueueKind::Bucket),
-                Dijkstra::with_queue(QueueKind::BucketV1),
+                Dijkstra::with_queue(QueueKind::BucketPrev),
             ];
             let (mut want, mut got) = (Vec::new(), Vec::new());
             for _ in 0..3 {
