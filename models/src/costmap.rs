@@ -260,6 +260,27 @@ impl CostKernel {
         }
     }
 
+    /// [`Self::fill_costs`] of a `width × height` rectangle whose obstacles are listed:
+    /// `obstacles` holds every obstacle cell of the rectangle grown by [`Self::radius_cells`],
+    /// in any order (the MAX combination does not depend on it), as offsets (ix − ix0,
+    /// iy − iy0) from the rectangle's first cell. Gives what `fill_costs` gives, bit for bit.
+    pub fn fill_costs_listed(
+        &self,
+        width: usize,
+        height: usize,
+        obstacles: &[(i64, i64)],
+        out: &mut Vec<f64>,
+    ) {
+        out.clear();
+        out.resize(width * height, 0.0);
+        for &(ox, oy) in obstacles {
+            self.stamp(out, width, height, ox, oy);
+        }
+        for c in out.iter_mut() {
+            *c += self.ck;
+        }
+    }
+
     /// Raises the cells of a `w × h` buffer around the obstacle at buffer cell (ox, oy), which may
     /// lie outside the buffer. The kernel is symmetric in dy, so the buffer's row direction does
     /// not matter.
@@ -279,9 +300,9 @@ impl CostKernel {
             let krow = &self.values[k0..k0 + n];
             for (c, &k) in out[o0..o0 + n].iter_mut().zip(krow) {
                 // MAX combination: overlapping bells do not add up.
-                if k > *c {
-                    *c = k;
-                }
+                // PERF: a select rather than a conditional store, so the row compiles to
+                // vector maxima (same values: no cost or kernel value is NaN).
+                *c = if k > *c { k } else { *c };
             }
         }
     }
@@ -360,6 +381,41 @@ mod tests {
         // d = √0.68 ≈ 0.825 m is beyond: plain ck.
         assert_eq!(at(4, 1), 1.0);
         assert_eq!(at(5, 5), 1.0);
+    }
+
+    #[test]
+    fn listed_obstacles_give_the_costs_of_the_query_in_any_order() {
+        let mut rng = crate::rng::Rng::new(3);
+        let k = CostKernel::new(&CostParams::default(), 0.2).unwrap();
+        let r = k.radius_cells();
+        for case in 0..200 {
+            let rect = CellRect {
+                ix0: rng.range(-20.0, 20.0) as i64,
+                iy0: rng.range(-20.0, 20.0) as i64,
+                width: 1 + (case % 17),
+                height: 1 + (case % 11),
+            };
+            let n = rng.below(30) as usize;
+            let obstacles: Vec<(i64, i64)> = (0..n)
+                .map(|_| {
+                    (
+                        rect.ix0 - r + rng.below(rect.width as u64 + 2 * r as u64) as i64,
+                        rect.iy0 - r + rng.below(rect.height as u64 + 2 * r as u64) as i64,
+                    )
+                })
+                .collect();
+            let mut want = Vec::new();
+            k.fill_costs(rect, |x, y| obstacles.contains(&(x, y)), &mut want);
+            let mut offsets: Vec<_> = obstacles
+                .iter()
+                .map(|&(x, y)| (x - rect.ix0, y - rect.iy0))
+                .collect();
+            offsets.reverse();
+            let mut got = vec![7.0; 3];
+            k.fill_costs_listed(rect.width, rect.height, &offsets, &mut got);
+            let bits = |v: &[f64]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "case {case}");
+        }
     }
 
     #[test]

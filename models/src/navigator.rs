@@ -222,6 +222,14 @@ struct Scratch {
     vb_source: Option<usize>,
     v: Vec<f64>,
     border: Vec<usize>,
+    /// The obstacle cells around this step's window or plan rectangle, as offsets from its
+    /// first cell (see [`list_obstacles`]).
+    obstacles: Vec<(i64, i64)>,
+    /// PERF: `win_grid` holds the costs of a window of this (width, height, robot cell index)
+    /// with the obstacles `win_obstacles` (`None` when unknown). The window's costs depend on
+    /// nothing else, so when a step finds the same, the cost map is not drawn again.
+    win_key: Option<(usize, usize, usize)>,
+    win_obstacles: Vec<(i64, i64)>,
     /// The window of the last step that computed V.
     window: Option<CellRect>,
     /// Nearest valid echo in front this step, m (infinity when none).
@@ -631,17 +639,16 @@ impl Navigator {
         ) else {
             return false;
         };
-        let map = &self.map;
         let sc = &mut self.scratch;
         sc.costs.clear();
-        sc.costs.extend((0..rect.n_cells()).map(|i| {
-            let (ix, iy) = rect.cell(i);
-            if map.is_obstacle(ix, iy) && i != ri && i != gi {
-                f64::INFINITY
-            } else {
-                1.0
-            }
-        }));
+        sc.costs.resize(rect.n_cells(), 1.0);
+        let costs = &mut sc.costs;
+        // PERF: the obstacles are read row by row from the map, not asked for cell by cell.
+        self.map.for_each_obstacle_in(rect, |ix, iy| {
+            costs[(iy - rect.iy0) as usize * rect.width + (ix - rect.ix0) as usize] = f64::INFINITY;
+        });
+        costs[ri] = 1.0;
+        costs[gi] = 1.0;
         if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
             return false;
         }
@@ -666,10 +673,12 @@ impl Navigator {
             return false;
         };
         let guard = self.escape_reach();
-        let map = &self.map;
         let sc = &mut self.scratch;
+        let r = self.kernel.radius_cells();
+        list_obstacles(&self.map, plan.rect, r, None, &mut sc.obstacles);
+        let (w, h) = (plan.rect.width, plan.rect.height);
         self.kernel
-            .fill_costs(plan.rect, |ix, iy| map.is_obstacle(ix, iy), &mut sc.costs);
+            .fill_costs_listed(w, h, &sc.obstacles, &mut sc.costs);
         let goal_end = plan.path.len().saturating_sub(1);
         plan.path[from..].iter().enumerate().all(|(k, &(ix, iy))| {
             // The goal's own cell may sit in an inflation (it is reached within tolerance), and
@@ -706,11 +715,10 @@ impl Navigator {
         let guard = self.escape_reach();
         let map = &self.map;
         let sc = &mut self.scratch;
-        self.kernel.fill_costs(
-            rect,
-            |ix, iy| (ix, iy) != robot && map.is_obstacle(ix, iy),
-            &mut sc.costs,
-        );
+        let r = self.kernel.radius_cells();
+        list_obstacles(map, rect, r, Some(robot), &mut sc.obstacles);
+        self.kernel
+            .fill_costs_listed(rect.width, rect.height, &sc.obstacles, &mut sc.costs);
         let ck = self.config.cost.ck;
         if !sc.costs[ri].is_finite() {
             // The robot is inside an inflation (it came close to an obstacle): as in the
@@ -812,29 +820,39 @@ impl Navigator {
         // The robot's own cell is never an obstacle: the robot is there. (An echo spread over a
         // wide beam can mark it when a wall is close; taken as an obstacle it would leave no
         // potential at all and stop the robot for good.)
-        self.kernel.fill_costs(
+        list_obstacles(
+            map,
             rect,
-            |ix, iy| (ix, iy) != robot && map.is_obstacle(ix, iy),
-            &mut sc.costs,
+            self.kernel.radius_cells(),
+            Some(robot),
+            &mut sc.obstacles,
         );
-        if !sc.costs[ri].is_finite() {
-            // The robot is inside an inflation (a close echo): let it leave through inflated cells
-            // at a high cost; obstacle cells stay impassable.
-            let escape = self.config.cost.escape_cost();
-            for (idx, c) in sc.costs.iter_mut().enumerate() {
-                let (ix, iy) = rect.cell(idx);
-                if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
-                    *c = escape;
+        let key = (rect.width, rect.height, ri);
+        if sc.win_key != Some(key) || sc.win_obstacles != sc.obstacles {
+            sc.win_key = None;
+            self.kernel
+                .fill_costs_listed(rect.width, rect.height, &sc.obstacles, &mut sc.costs);
+            if !sc.costs[ri].is_finite() {
+                // The robot is inside an inflation (a close echo): let it leave through inflated
+                // cells at a high cost; obstacle cells stay impassable.
+                let escape = self.config.cost.escape_cost();
+                for (idx, c) in sc.costs.iter_mut().enumerate() {
+                    let (ix, iy) = rect.cell(idx);
+                    if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
+                        *c = escape;
+                    }
                 }
             }
-        }
-        let same_grid = sc.win_grid.width() == rect.width
-            && sc.win_grid.height() == rect.height
-            && same_bits(sc.win_grid.costs(), &sc.costs);
-        if !same_grid {
-            sc.va_source = None;
-            sc.vb_source = None;
-            sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
+            let same_grid = sc.win_grid.width() == rect.width
+                && sc.win_grid.height() == rect.height
+                && same_bits(sc.win_grid.costs(), &sc.costs);
+            if !same_grid {
+                sc.va_source = None;
+                sc.vb_source = None;
+                sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
+            }
+            std::mem::swap(&mut sc.win_obstacles, &mut sc.obstacles);
+            sc.win_key = Some(key);
         }
         let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
         let wp = &self.config.window;
@@ -977,6 +995,24 @@ impl Navigator {
             invalid_pose: false,
         })
     }
+}
+
+/// Lists in `out` the obstacle cells of `map` in `rect` grown by `margin` cells, leaving out
+/// `except`, as offsets (ix − ix0, iy − iy0) from `rect`'s first cell: the obstacles that
+/// [`crate::costmap::CostKernel::fill_costs`] of `rect` finds, for `fill_costs_listed`.
+fn list_obstacles(
+    map: &OccupancyGrid,
+    rect: CellRect,
+    margin: i64,
+    except: Option<(i64, i64)>,
+    out: &mut Vec<(i64, i64)>,
+) {
+    out.clear();
+    map.for_each_obstacle_in(rect.grown(margin as usize), |ix, iy| {
+        if Some((ix, iy)) != except {
+            out.push((ix - rect.ix0, iy - rect.iy0));
+        }
+    });
 }
 
 /// Whether two cost arrays are equal bit for bit.

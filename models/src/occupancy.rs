@@ -403,6 +403,36 @@ impl OccupancyGrid {
             .filter(|&(ix, iy)| self.is_obstacle(ix, iy))
     }
 
+    /// Calls `f` on the obstacle cells inside `rect` in the order of [`Self::obstacles_in`]
+    /// (bottom row first, left to right).
+    pub fn for_each_obstacle_in(&self, rect: CellRect, mut f: impl FnMut(i64, i64)) {
+        // PERF: a row of the grid is read as one slice, with no per-cell bounds test; the
+        // navigator asks this for every cell around its window each step.
+        let x_lo = rect.ix0.max(self.ix0);
+        let y_lo = rect.iy0.max(self.iy0);
+        let x_hi = rect
+            .ix0
+            .saturating_add(rect.width as i64)
+            .min(self.ix0 + self.width);
+        let y_hi = rect
+            .iy0
+            .saturating_add(rect.height as i64)
+            .min(self.iy0 + self.height);
+        if x_lo >= x_hi {
+            return;
+        }
+        let threshold = self.params.occupied_threshold;
+        let n = (x_hi - x_lo) as usize;
+        for iy in y_lo..y_hi {
+            let start = ((iy - self.iy0) * self.width + (x_lo - self.ix0)) as usize;
+            for (k, &c) in self.cells[start..start + n].iter().enumerate() {
+                if c as f64 > threshold {
+                    f(x_lo + k as i64, iy);
+                }
+            }
+        }
+    }
+
     fn check(r: &SonarReading) -> Result<(), InvalidReading> {
         let geom = |field, value, expected| {
             Err(InvalidReading::Geometry {
@@ -1469,6 +1499,48 @@ mod tests {
         g.integrate(&r).unwrap();
         let (ex, ey) = g.cell_of(0.05 + 0.9 * 0.7f64.cos(), 0.05 + 0.9 * 0.7f64.sin());
         assert!(g.is_obstacle(ex, ey));
+    }
+
+    #[test]
+    fn for_each_obstacle_in_lists_what_obstacles_in_lists() {
+        let mut rng = crate::rng::Rng::new(5);
+        let mut g = grid();
+        let rect = |ix0, iy0, width, height| CellRect {
+            ix0,
+            iy0,
+            width,
+            height,
+        };
+        let listed = |g: &OccupancyGrid, r: CellRect| {
+            let mut v = Vec::new();
+            g.for_each_obstacle_in(r, |ix, iy| v.push((ix, iy)));
+            v
+        };
+        // An empty grid has no obstacle anywhere.
+        assert!(listed(&g, rect(-5, -5, 10, 10)).is_empty());
+        for _ in 0..60 {
+            let r = SonarReading {
+                origin_x: rng.range(-2.0, 2.0),
+                origin_y: rng.range(-2.0, 2.0),
+                direction: rng.range(-4.0, 4.0),
+                ..reading(0.0, 0.0, 0.0, rng.range(0.2, 2.0))
+            };
+            g.integrate(&r).unwrap();
+            // Rectangles inside, across and outside the grid, and empty ones.
+            for _ in 0..10 {
+                let r = rect(
+                    rng.range(-40.0, 30.0) as i64,
+                    rng.range(-40.0, 30.0) as i64,
+                    rng.range(0.0, 40.0) as usize,
+                    rng.range(0.0, 40.0) as usize,
+                );
+                let want: Vec<_> = g.obstacles_in(r).collect();
+                assert_eq!(listed(&g, r), want, "{r:?}");
+            }
+        }
+        let all = rect(-1000, -1000, 2000, 2000);
+        assert!(!listed(&g, all).is_empty());
+        assert_eq!(listed(&g, all), g.obstacles_in(all).collect::<Vec<_>>());
     }
 
     #[test]
