@@ -26,13 +26,42 @@ impl Pose {
 
     /// A point given in this pose's frame (x forward, y left), expressed in the world frame.
     pub fn transform_point(&self, px: f64, py: f64) -> (f64, f64) {
-        let (s, c) = self.theta.sin_cos();
-        (self.x + c * px - s * py, self.y + s * px + c * py)
+        self.frame().point(px, py)
+    }
+
+    /// This pose's frame with its rotation computed once, for many points.
+    pub fn frame(&self) -> PoseFrame {
+        let (sin, cos) = self.theta.sin_cos();
+        PoseFrame {
+            x: self.x,
+            y: self.y,
+            sin,
+            cos,
+        }
     }
 
     /// Euclidean distance between the positions of two poses.
     pub fn distance_to(&self, x: f64, y: f64) -> f64 {
         (x - self.x).hypot(y - self.y)
+    }
+}
+
+/// A pose's position and the sine and cosine of its heading: [`Pose::transform_point`] without
+/// the trigonometry on every point (the same values, bit for bit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseFrame {
+    x: f64,
+    y: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl PoseFrame {
+    /// A point given in the pose's frame (x forward, y left), expressed in the world frame.
+    #[inline]
+    pub fn point(&self, px: f64, py: f64) -> (f64, f64) {
+        let (s, c) = (self.sin, self.cos);
+        (self.x + c * px - s * py, self.y + s * px + c * py)
     }
 }
 

@@ -44,7 +44,7 @@ use crate::fuzzy::FuzzyController;
 use crate::geom::{wrap_angle, Pose};
 use crate::grid::{cell_center, cell_of_point, CellRect};
 use crate::heading::min_potential_direction;
-use crate::occupancy::{OccupancyGrid, SonarReading};
+use crate::occupancy::{BeamShape, OccupancyGrid, SonarReading};
 use crate::vff::{Vff, VffSetup, VffState};
 use crate::window::{local_goal, window_rect, Facing};
 use serde::{Deserialize, Serialize};
@@ -423,6 +423,10 @@ impl Navigator {
         // the front (up to ±90°) stops the forward motion too: having turned in place next to
         // an obstacle, driving on at once would sweep the disc's side into it.
         let side_watch = self.mem.side_watch_until.is_some_and(|t| self.mem.time < t);
+        // PERF: the pose's sine and cosine and the beam's half-width trigonometry are the same
+        // for every sonar: computed once per step, not once per reading.
+        let frame = pose.frame();
+        let beam = BeamShape::new(sp.fov);
         for (i, m) in sp.mounts.iter().enumerate() {
             let Some(&range) = ranges.get(i) else {
                 continue;
@@ -437,7 +441,7 @@ impl Navigator {
             if fresh & (1u64 << i) == 0 {
                 continue;
             }
-            let (ox, oy) = pose.transform_point(m.x, m.y);
+            let (ox, oy) = frame.point(m.x, m.y);
             // An echo beyond the marking range only clears the cone in front of it: far away,
             // a wide beam cannot say where across its arc the obstacle is.
             let mark = self.config.sonar_marking_range;
@@ -456,7 +460,7 @@ impl Navigator {
                 min_range: sp.min_range,
                 max_range,
             };
-            if self.map.integrate(&reading).is_err() {
+            if self.map.integrate_beam(&reading, &beam).is_err() {
                 invalid += 1;
                 let bit = 1u64 << i;
                 if self.mem.invalid_seen & bit == 0 {

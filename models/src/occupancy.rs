@@ -591,7 +591,18 @@ impl OccupancyGrid {
     /// An invalid reading changes nothing and is returned as the error, so the caller can
     /// report it (once) and go on.
     pub fn integrate(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::Spans)
+        self.integrate_with(r, CellLoop::Spans, None)
+    }
+
+    /// [`OccupancyGrid::integrate`] of a reading whose beam width is `beam`'s, with the beam's
+    /// trigonometry taken from `beam` (the same updates; a reading of another width is
+    /// integrated as `integrate` does).
+    pub fn integrate_beam(
+        &mut self,
+        r: &SonarReading,
+        beam: &BeamShape,
+    ) -> Result<Integrated, InvalidReading> {
+        self.integrate_with(r, CellLoop::Spans, Some(beam))
     }
 
     /// [`OccupancyGrid::integrate`] with the previous cell loop, which tests every cell of a
@@ -599,13 +610,14 @@ impl OccupancyGrid {
     /// baseline of the `integrate` benchmark.
     #[doc(hidden)]
     pub fn integrate_row_scan(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::RowScan)
+        self.integrate_with(r, CellLoop::RowScan, None)
     }
 
     fn integrate_with(
         &mut self,
         r: &SonarReading,
         cell_loop: CellLoop,
+        beam: Option<&BeamShape>,
     ) -> Result<Integrated, InvalidReading> {
         Self::check(r)?;
         let p = &self.params;
@@ -614,7 +626,10 @@ impl OccupancyGrid {
         let half_t = 0.5 * p.hit_thickness;
         let reach = if echo { r.range + half_t } else { r.max_range };
         let (sin, cos) = r.direction.sin_cos();
-        let (sin_h, cos_h) = (0.5 * r.fov).sin_cos();
+        let (sin_h, cos_h) = match beam {
+            Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h),
+            _ => BeamShape::half_sin_cos(r.fov),
+        };
         let tan_half = sin_h / cos_h;
         // The edge rays at direction ± fov/2, by rotation rather than more trigonometry.
         let (cl, sl) = (cos * cos_h - sin * sin_h, sin * cos_h + cos * sin_h);
@@ -840,6 +855,28 @@ impl OccupancyGrid {
         } else {
             Integrated::NoEcho
         })
+    }
+}
+
+/// The trigonometry of a beam width, computed once for the readings that share it (see
+/// [`OccupancyGrid::integrate_beam`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeamShape {
+    fov: f64,
+    sin_h: f64,
+    cos_h: f64,
+}
+
+impl BeamShape {
+    /// The shape of beams `fov` radians wide.
+    pub fn new(fov: f64) -> Self {
+        let (sin_h, cos_h) = Self::half_sin_cos(fov);
+        BeamShape { fov, sin_h, cos_h }
+    }
+
+    /// The sine and cosine of half the width.
+    fn half_sin_cos(fov: f64) -> (f64, f64) {
+        (0.5 * fov).sin_cos()
     }
 }
 
@@ -1344,6 +1381,36 @@ mod tests {
                 assert_eq!(fast.integrate(&r), slow.integrate_row_scan(&r), "{r:?}");
                 assert!(fast == slow, "case {case}: grids differ after {r:?}");
             }
+        }
+    }
+
+    #[test]
+    fn a_shared_beam_shape_makes_the_same_updates() {
+        let mut rng = crate::rng::Rng::new(17);
+        let beam = BeamShape::new(0.35);
+        let (mut shared, mut plain) = (grid(), grid());
+        for k in 0..300 {
+            // Every fifth reading has another width: it must not take the shared shape's.
+            let fov = if k % 5 == 0 {
+                rng.range(0.01, 1.2)
+            } else {
+                0.35
+            };
+            let r = SonarReading {
+                fov,
+                ..reading(
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                    rng.range(-4.0, 4.0),
+                    rng.range(0.0, 3.5),
+                )
+            };
+            assert_eq!(
+                shared.integrate_beam(&r, &beam),
+                plain.integrate(&r),
+                "{r:?}"
+            );
+            assert!(shared == plain, "grids differ after {r:?}");
         }
     }
 
