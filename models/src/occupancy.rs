@@ -642,10 +642,12 @@ impl OccupancyGrid {
         let (mut by_lo, mut by_hi) = (r.origin_y, r.origin_y);
         let mut add = |ux: f64, uy: f64| {
             let (x, y) = (r.origin_x + reach * ux, r.origin_y + reach * uy);
-            bx_lo = bx_lo.min(x);
-            bx_hi = bx_hi.max(x);
-            by_lo = by_lo.min(y);
-            by_hi = by_hi.max(y);
+            // PERF: plain compares, not NaN-aware `f64::min`/`max`: every point is finite (the
+            // reading was checked). A zero's sign may differ, which the floor below ignores.
+            bx_lo = fmin(bx_lo, x);
+            bx_hi = fmax(bx_hi, x);
+            by_lo = fmin(by_lo, y);
+            by_hi = fmax(by_hi, y);
         };
         add(cl, sl);
         add(cr, sr);
@@ -776,9 +778,10 @@ impl OccupancyGrid {
                     let (bl, bh) = band.span(y);
                     let lo = fmax(fmin(wl, bl), ox_cells - xr);
                     let hi = fmin(fmax(wh, bh), ox_cells + xr);
-                    // Cells whose centre index ix lies in [lo, hi].
-                    let ix_lo = x_lo.max(ceil_i64(lo));
-                    let ix_hi = x_hi.min(floor_i64(hi));
+                    // Cells whose centre index ix lies in [lo, hi] (neither is NaN: the reach
+                    // circle's bounds are finite).
+                    let ix_lo = x_lo.max(ceil_i64_not_nan(lo));
+                    let ix_hi = x_hi.min(floor_i64_not_nan(hi));
                     if ix_lo > ix_hi {
                         continue;
                     }
@@ -1093,12 +1096,38 @@ fn floor_i64(x: f64) -> i64 {
     t - i64::from((t as f64) > x)
 }
 
-/// ⌈x⌉ as an integer, saturating far outside the i64 range (callers clamp to the grid box).
+/// 1.5 · 2⁵²: a number of [−10¹⁵, 10¹⁵] plus this lies in [2⁵², 2⁵³), where the spacing of
+/// doubles is 1, so the sum is rounded to an integer and its bits count in units.
+const ROUND_SHIFT: f64 = 6_755_399_441_055_744.0;
+
+/// x rounded to the nearest integer, as an integer and as a double, for |x| ≤ 10¹⁵.
 #[inline(always)]
-fn ceil_i64(x: f64) -> i64 {
-    let x = x.clamp(-1e15, 1e15);
-    let t = x as i64;
-    t + i64::from((t as f64) < x)
+fn round_shifted(x: f64) -> (i64, f64) {
+    let y = x + ROUND_SHIFT;
+    (
+        y.to_bits() as i64 - ROUND_SHIFT.to_bits() as i64,
+        y - ROUND_SHIFT,
+    )
+}
+
+/// [`floor_i64`] of a number that is not NaN (the same value).
+#[inline(always)]
+fn floor_i64_not_nan(x: f64) -> i64 {
+    // PERF: plain compares instead of the NaN-aware clamp, and the rounding by the shift
+    // instead of the saturating float-to-integer conversion; once per end of every row of
+    // every sonar cone.
+    let x = fmin(fmax(x, -1e15), 1e15);
+    let (n, r) = round_shifted(x);
+    n - i64::from(r > x)
+}
+
+/// ⌈x⌉ as an integer of a number that is not NaN, saturating at ±10¹⁵ like
+/// [`floor_i64_not_nan`].
+#[inline(always)]
+fn ceil_i64_not_nan(x: f64) -> i64 {
+    let x = fmin(fmax(x, -1e15), 1e15);
+    let (n, r) = round_shifted(x);
+    n + i64::from(r < x)
 }
 
 #[cfg(test)]
@@ -1381,6 +1410,51 @@ mod tests {
                 assert_eq!(fast.integrate(&r), slow.integrate_row_scan(&r), "{r:?}");
                 assert!(fast == slow, "case {case}: grids differ after {r:?}");
             }
+        }
+    }
+
+    /// ⌈x⌉ as an integer, saturating far outside the i64 range: the general form of
+    /// `ceil_i64_not_nan` (the row loop's before it), kept as its reference.
+    fn ceil_i64(x: f64) -> i64 {
+        let x = x.clamp(-1e15, 1e15);
+        let t = x as i64;
+        t + i64::from((t as f64) < x)
+    }
+
+    #[test]
+    fn floor_and_ceil_without_nan_match_the_general_ones() {
+        let mut rng = crate::rng::Rng::new(23);
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5,
+            -2.5,
+            1e15,
+            -1e15,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            9.99e14 + 0.25,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            4_503_599_627_370_496.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        for _ in 0..20_000 {
+            let scale = [1.0, 1e3, 1e9, 1e14, 1e16][rng.below(5) as usize];
+            xs.push(rng.range(-scale, scale));
+            let n = rng.range(-1e6, 1e6).round();
+            xs.extend([n, n + 1e-9, n - 1e-9, n + 0.5, n - 0.5]);
+        }
+        for x in xs {
+            assert_eq!(floor_i64_not_nan(x), floor_i64(x), "floor {x:e}");
+            assert_eq!(ceil_i64_not_nan(x), ceil_i64(x), "ceil {x:e}");
         }
     }
 
