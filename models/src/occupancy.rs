@@ -421,13 +421,21 @@ impl OccupancyGrid {
         if x_lo >= x_hi {
             return;
         }
-        let threshold = self.params.occupied_threshold;
+        let threshold = f32_below(self.params.occupied_threshold);
         let n = (x_hi - x_lo) as usize;
         for iy in y_lo..y_hi {
             let start = ((iy - self.iy0) * self.width + (x_lo - self.ix0)) as usize;
-            for (k, &c) in self.cells[start..start + n].iter().enumerate() {
-                if c as f64 > threshold {
-                    f(x_lo + k as i64, iy);
+            // PERF: eight cells are compared at once (vector compares into a bit mask), and
+            // only the obstacles among them are visited.
+            for (j, chunk) in self.cells[start..start + n].chunks(8).enumerate() {
+                let mut mask = chunk
+                    .iter()
+                    .enumerate()
+                    .fold(0u32, |m, (k, &c)| m | (u32::from(c > threshold) << k));
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as i64;
+                    mask &= mask - 1;
+                    f(x_lo + 8 * j as i64 + k, iy);
                 }
             }
         }
@@ -957,6 +965,17 @@ impl<const N: usize> RowEdges<N> {
     }
 }
 
+/// The largest `f32` not above `t`, which is not NaN: for every `f32` c, `c > f32_below(t)`
+/// exactly when `c as f64 > t` (no `f32` lies strictly between the two).
+fn f32_below(t: f64) -> f32 {
+    let r = t as f32;
+    if r as f64 > t {
+        r.next_down()
+    } else {
+        r
+    }
+}
+
 /// The larger of two numbers that are not NaN (one `maxsd`).
 #[inline(always)]
 fn fmax(a: f64, b: f64) -> f64 {
@@ -1056,7 +1075,16 @@ impl Cone {
                 continue;
             };
             let c = &mut frame.cells[row.wrapping_add(ix as usize)];
-            *c = (*c + delta).clamp(self.l_min, self.l_max);
+            // PERF: `f32::clamp` without its check that l_min ≤ l_max (validated with the
+            // parameters), which it would repeat for every cell; the same values.
+            let v = *c + delta;
+            *c = if v < self.l_min {
+                self.l_min
+            } else if v > self.l_max {
+                self.l_max
+            } else {
+                v
+            };
             // Columns only grow along the row.
             if row_lo == i64::MAX {
                 row_lo = ix;
@@ -1640,6 +1668,29 @@ mod tests {
         g.integrate(&r).unwrap();
         let (ex, ey) = g.cell_of(0.05 + 0.9 * 0.7f64.cos(), 0.05 + 0.9 * 0.7f64.sin());
         assert!(g.is_obstacle(ex, ey));
+    }
+
+    #[test]
+    fn f32_below_compares_as_the_f64_threshold() {
+        let mut rng = crate::rng::Rng::new(29);
+        let mut ts = vec![
+            0.5, -2.0, 1.5, 0.1, 0.3, -0.0, 0.0, 1e300, -1e300, 1e-45, -1e-45,
+        ];
+        ts.extend((0..200).map(|_| rng.range(-3.0, 3.0)));
+        for t in ts {
+            let b = f32_below(t);
+            assert!(b as f64 <= t, "{t}");
+            for c in [
+                b,
+                b.next_up(),
+                b.next_down(),
+                b.next_up().next_up(),
+                0.0,
+                -0.0,
+            ] {
+                assert_eq!(c > b, c as f64 > t, "{c} against {t}");
+            }
+        }
     }
 
     #[test]
