@@ -71,20 +71,20 @@ impl HeadingParams {
 pub fn bilinear(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f64> {
     let u = x / s - 0.5 - rect.ix0 as f64;
     let w = y / s - 0.5 - rect.iy0 as f64;
-    if !(u >= 0.0 && w >= 0.0) {
+    // The four corners must lie in the rectangle: u and w within [0, width − 1] and
+    // [0, height − 1] (a corner beyond the last column or row is only needed when u or w
+    // lies past it).
+    if !(u >= 0.0 && w >= 0.0 && u <= rect.width as f64 - 1.0 && w <= rect.height as f64 - 1.0) {
         return None;
     }
-    // PERF: u, w ≥ 0 here, so truncation is the floor (and saturates as `floor() as usize`
-    // would), without the libm call `f64::floor` makes on x86-64 without SSE4.1.
-    let (i, j) = (u as usize, w as usize);
+    // PERF: 0 ≤ u, w < 2⁶³ here, so the conversion to i64 is the floor, without the libm call
+    // `f64::floor` makes on x86-64 without SSE4.1 nor the unsigned conversion's fix-ups.
+    let (i, j) = (u as i64 as usize, w as i64 as usize);
     let (fx, fy) = (u - i as f64, w - j as f64);
     let (i1, j1) = (
         if fx > 0.0 { i + 1 } else { i },
         if fy > 0.0 { j + 1 } else { j },
     );
-    if i1 >= rect.width || j1 >= rect.height {
-        return None;
-    }
     let at = |c: usize, r: usize| v[r * rect.width + c];
     let (v00, v10, v01, v11) = (at(i, j), at(i1, j), at(i, j1), at(i1, j1));
     if v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite() {
@@ -206,6 +206,87 @@ mod tests {
                 ((ix as f64 - gx).powi(2) + (iy as f64 - gy).powi(2)).sqrt()
             })
             .collect()
+    }
+
+    /// The interpolation as it was before its corners were bounded up front: the reference of
+    /// `bilinear`.
+    fn bilinear_before(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f64> {
+        let u = x / s - 0.5 - rect.ix0 as f64;
+        let w = y / s - 0.5 - rect.iy0 as f64;
+        if !(u >= 0.0 && w >= 0.0) {
+            return None;
+        }
+        let (i, j) = (u as usize, w as usize);
+        let (fx, fy) = (u - i as f64, w - j as f64);
+        let (i1, j1) = (
+            if fx > 0.0 { i + 1 } else { i },
+            if fy > 0.0 { j + 1 } else { j },
+        );
+        if i1 >= rect.width || j1 >= rect.height {
+            return None;
+        }
+        let at = |c: usize, r: usize| v[r * rect.width + c];
+        let (v00, v10, v01, v11) = (at(i, j), at(i1, j), at(i, j1), at(i1, j1));
+        if v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite() {
+            return Some(
+                (v00 * (1.0 - fx) + v10 * fx) * (1.0 - fy) + (v01 * (1.0 - fx) + v11 * fx) * fy,
+            );
+        }
+        let corners = [
+            (v00, (1.0 - fx) * (1.0 - fy)),
+            (v10, fx * (1.0 - fy)),
+            (v01, (1.0 - fx) * fy),
+            (v11, fx * fy),
+        ];
+        let (mut sum, mut weight) = (0.0, 0.0);
+        for (val, w) in corners {
+            if val.is_finite() && w > 0.0 {
+                sum += val * w;
+                weight += w;
+            }
+        }
+        (weight > 0.0).then(|| sum / weight)
+    }
+
+    #[test]
+    fn bilinear_gives_what_it_gave_before_bit_for_bit() {
+        let mut rng = crate::rng::Rng::new(31);
+        for case in 0..400 {
+            let r = CellRect {
+                ix0: rng.range(-30.0, 30.0) as i64,
+                iy0: rng.range(-30.0, 30.0) as i64,
+                width: 1 + (case % 14),
+                height: 1 + (case % 9),
+            };
+            let v: Vec<f64> = (0..r.n_cells())
+                .map(|_| {
+                    if rng.below(6) == 0 {
+                        f64::INFINITY
+                    } else {
+                        rng.range(0.0, 50.0)
+                    }
+                })
+                .collect();
+            for _ in 0..50 {
+                // Points inside, on and around the rectangle, on cell centres too.
+                let (mut x, mut y) = (
+                    (r.ix0 as f64 + rng.range(-2.0, r.width as f64 + 2.0)) * S,
+                    (r.iy0 as f64 + rng.range(-2.0, r.height as f64 + 2.0)) * S,
+                );
+                if rng.below(4) == 0 {
+                    x = ((x / S).floor() + 0.5) * S;
+                }
+                if rng.below(4) == 0 {
+                    y = ((y / S).floor() + 0.5) * S;
+                }
+                let bits = |o: Option<f64>| o.map(f64::to_bits);
+                assert_eq!(
+                    bits(bilinear(&v, &r, S, x, y)),
+                    bits(bilinear_before(&v, &r, S, x, y)),
+                    "{r:?} at ({x}, {y})"
+                );
+            }
+        }
     }
 
     #[test]
