@@ -403,6 +403,44 @@ impl OccupancyGrid {
             .filter(|&(ix, iy)| self.is_obstacle(ix, iy))
     }
 
+    /// Calls `f` on the obstacle cells inside `rect` in the order of [`Self::obstacles_in`]
+    /// (bottom row first, left to right).
+    pub fn for_each_obstacle_in(&self, rect: CellRect, mut f: impl FnMut(i64, i64)) {
+        // PERF: a row of the grid is read as one slice, with no per-cell bounds test; the
+        // navigator asks this for every cell around its window each step.
+        let x_lo = rect.ix0.max(self.ix0);
+        let y_lo = rect.iy0.max(self.iy0);
+        let x_hi = rect
+            .ix0
+            .saturating_add(rect.width as i64)
+            .min(self.ix0 + self.width);
+        let y_hi = rect
+            .iy0
+            .saturating_add(rect.height as i64)
+            .min(self.iy0 + self.height);
+        if x_lo >= x_hi {
+            return;
+        }
+        let threshold = f32_below(self.params.occupied_threshold);
+        let n = (x_hi - x_lo) as usize;
+        for iy in y_lo..y_hi {
+            let start = ((iy - self.iy0) * self.width + (x_lo - self.ix0)) as usize;
+            // PERF: eight cells are compared at once (vector compares into a bit mask), and
+            // only the obstacles among them are visited.
+            for (j, chunk) in self.cells[start..start + n].chunks(8).enumerate() {
+                let mut mask = chunk
+                    .iter()
+                    .enumerate()
+                    .fold(0u32, |m, (k, &c)| m | (u32::from(c > threshold) << k));
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as i64;
+                    mask &= mask - 1;
+                    f(x_lo + 8 * j as i64 + k, iy);
+                }
+            }
+        }
+    }
+
     fn check(r: &SonarReading) -> Result<(), InvalidReading> {
         let geom = |field, value, expected| {
             Err(InvalidReading::Geometry {
@@ -561,7 +599,18 @@ impl OccupancyGrid {
     /// An invalid reading changes nothing and is returned as the error, so the caller can
     /// report it (once) and go on.
     pub fn integrate(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::Spans)
+        self.integrate_with(r, CellLoop::Spans, None)
+    }
+
+    /// [`OccupancyGrid::integrate`] of a reading whose beam width is `beam`'s, with the beam's
+    /// trigonometry taken from `beam` (the same updates; a reading of another width is
+    /// integrated as `integrate` does).
+    pub fn integrate_beam(
+        &mut self,
+        r: &SonarReading,
+        beam: &BeamShape,
+    ) -> Result<Integrated, InvalidReading> {
+        self.integrate_with(r, CellLoop::Spans, Some(beam))
     }
 
     /// [`OccupancyGrid::integrate`] with the previous cell loop, which tests every cell of a
@@ -569,13 +618,14 @@ impl OccupancyGrid {
     /// baseline of the `integrate` benchmark.
     #[doc(hidden)]
     pub fn integrate_row_scan(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::RowScan)
+        self.integrate_with(r, CellLoop::RowScan, None)
     }
 
     fn integrate_with(
         &mut self,
         r: &SonarReading,
         cell_loop: CellLoop,
+        beam: Option<&BeamShape>,
     ) -> Result<Integrated, InvalidReading> {
         Self::check(r)?;
         let p = &self.params;
@@ -584,7 +634,10 @@ impl OccupancyGrid {
         let half_t = 0.5 * p.hit_thickness;
         let reach = if echo { r.range + half_t } else { r.max_range };
         let (sin, cos) = r.direction.sin_cos();
-        let (sin_h, cos_h) = (0.5 * r.fov).sin_cos();
+        let (sin_h, cos_h) = match beam {
+            Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h),
+            _ => BeamShape::half_sin_cos(r.fov),
+        };
         let tan_half = sin_h / cos_h;
         // The edge rays at direction ± fov/2, by rotation rather than more trigonometry.
         let (cl, sl) = (cos * cos_h - sin * sin_h, sin * cos_h + cos * sin_h);
@@ -597,10 +650,12 @@ impl OccupancyGrid {
         let (mut by_lo, mut by_hi) = (r.origin_y, r.origin_y);
         let mut add = |ux: f64, uy: f64| {
             let (x, y) = (r.origin_x + reach * ux, r.origin_y + reach * uy);
-            bx_lo = bx_lo.min(x);
-            bx_hi = bx_hi.max(x);
-            by_lo = by_lo.min(y);
-            by_hi = by_hi.max(y);
+            // PERF: plain compares, not NaN-aware `f64::min`/`max`: every point is finite (the
+            // reading was checked). A zero's sign may differ, which the floor below ignores.
+            bx_lo = fmin(bx_lo, x);
+            bx_hi = fmax(bx_hi, x);
+            by_lo = fmin(by_lo, y);
+            by_hi = fmax(by_hi, y);
         };
         add(cl, sl);
         add(cr, sr);
@@ -731,9 +786,10 @@ impl OccupancyGrid {
                     let (bl, bh) = band.span(y);
                     let lo = fmax(fmin(wl, bl), ox_cells - xr);
                     let hi = fmin(fmax(wh, bh), ox_cells + xr);
-                    // Cells whose centre index ix lies in [lo, hi].
-                    let ix_lo = x_lo.max(ceil_i64(lo));
-                    let ix_hi = x_hi.min(floor_i64(hi));
+                    // Cells whose centre index ix lies in [lo, hi] (neither is NaN: the reach
+                    // circle's bounds are finite).
+                    let ix_lo = x_lo.max(ceil_i64_not_nan(lo));
+                    let ix_hi = x_hi.min(floor_i64_not_nan(hi));
                     if ix_lo > ix_hi {
                         continue;
                     }
@@ -813,6 +869,28 @@ impl OccupancyGrid {
     }
 }
 
+/// The trigonometry of a beam width, computed once for the readings that share it (see
+/// [`OccupancyGrid::integrate_beam`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeamShape {
+    fov: f64,
+    sin_h: f64,
+    cos_h: f64,
+}
+
+impl BeamShape {
+    /// The shape of beams `fov` radians wide.
+    pub fn new(fov: f64) -> Self {
+        let (sin_h, cos_h) = Self::half_sin_cos(fov);
+        BeamShape { fov, sin_h, cos_h }
+    }
+
+    /// The sine and cosine of half the width.
+    fn half_sin_cos(fov: f64) -> (f64, f64) {
+        (0.5 * fov).sin_cos()
+    }
+}
+
 /// Which cell loop [`OccupancyGrid::integrate_with`] runs; both make the same updates.
 #[derive(Clone, Copy)]
 enum CellLoop {
@@ -884,6 +962,17 @@ impl<const N: usize> RowEdges<N> {
             hi = fmin(hi, k + m * iy);
         }
         (lo, hi)
+    }
+}
+
+/// The largest `f32` not above `t`, which is not NaN: for every `f32` c, `c > f32_below(t)`
+/// exactly when `c as f64 > t` (no `f32` lies strictly between the two).
+fn f32_below(t: f64) -> f32 {
+    let r = t as f32;
+    if r as f64 > t {
+        r.next_down()
+    } else {
+        r
     }
 }
 
@@ -986,7 +1075,16 @@ impl Cone {
                 continue;
             };
             let c = &mut frame.cells[row.wrapping_add(ix as usize)];
-            *c = (*c + delta).clamp(self.l_min, self.l_max);
+            // PERF: `f32::clamp` without its check that l_min ≤ l_max (validated with the
+            // parameters), which it would repeat for every cell; the same values.
+            let v = *c + delta;
+            *c = if v < self.l_min {
+                self.l_min
+            } else if v > self.l_max {
+                self.l_max
+            } else {
+                v
+            };
             // Columns only grow along the row.
             if row_lo == i64::MAX {
                 row_lo = ix;
@@ -1026,12 +1124,38 @@ fn floor_i64(x: f64) -> i64 {
     t - i64::from((t as f64) > x)
 }
 
-/// ⌈x⌉ as an integer, saturating far outside the i64 range (callers clamp to the grid box).
+/// 1.5 · 2⁵²: a number of [−10¹⁵, 10¹⁵] plus this lies in [2⁵², 2⁵³), where the spacing of
+/// doubles is 1, so the sum is rounded to an integer and its bits count in units.
+const ROUND_SHIFT: f64 = 6_755_399_441_055_744.0;
+
+/// x rounded to the nearest integer, as an integer and as a double, for |x| ≤ 10¹⁵.
 #[inline(always)]
-fn ceil_i64(x: f64) -> i64 {
-    let x = x.clamp(-1e15, 1e15);
-    let t = x as i64;
-    t + i64::from((t as f64) < x)
+fn round_shifted(x: f64) -> (i64, f64) {
+    let y = x + ROUND_SHIFT;
+    (
+        y.to_bits() as i64 - ROUND_SHIFT.to_bits() as i64,
+        y - ROUND_SHIFT,
+    )
+}
+
+/// [`floor_i64`] of a number that is not NaN (the same value).
+#[inline(always)]
+fn floor_i64_not_nan(x: f64) -> i64 {
+    // PERF: plain compares instead of the NaN-aware clamp, and the rounding by the shift
+    // instead of the saturating float-to-integer conversion; once per end of every row of
+    // every sonar cone.
+    let x = fmin(fmax(x, -1e15), 1e15);
+    let (n, r) = round_shifted(x);
+    n - i64::from(r > x)
+}
+
+/// ⌈x⌉ as an integer of a number that is not NaN, saturating at ±10¹⁵ like
+/// [`floor_i64_not_nan`].
+#[inline(always)]
+fn ceil_i64_not_nan(x: f64) -> i64 {
+    let x = fmin(fmax(x, -1e15), 1e15);
+    let (n, r) = round_shifted(x);
+    n + i64::from(r < x)
 }
 
 #[cfg(test)]
@@ -1317,6 +1441,81 @@ mod tests {
         }
     }
 
+    /// ⌈x⌉ as an integer, saturating far outside the i64 range: the general form of
+    /// `ceil_i64_not_nan` (the row loop's before it), kept as its reference.
+    fn ceil_i64(x: f64) -> i64 {
+        let x = x.clamp(-1e15, 1e15);
+        let t = x as i64;
+        t + i64::from((t as f64) < x)
+    }
+
+    #[test]
+    fn floor_and_ceil_without_nan_match_the_general_ones() {
+        let mut rng = crate::rng::Rng::new(23);
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5,
+            -2.5,
+            1e15,
+            -1e15,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            9.99e14 + 0.25,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            4_503_599_627_370_496.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        for _ in 0..20_000 {
+            let scale = [1.0, 1e3, 1e9, 1e14, 1e16][rng.below(5) as usize];
+            xs.push(rng.range(-scale, scale));
+            let n = rng.range(-1e6, 1e6).round();
+            xs.extend([n, n + 1e-9, n - 1e-9, n + 0.5, n - 0.5]);
+        }
+        for x in xs {
+            assert_eq!(floor_i64_not_nan(x), floor_i64(x), "floor {x:e}");
+            assert_eq!(ceil_i64_not_nan(x), ceil_i64(x), "ceil {x:e}");
+        }
+    }
+
+    #[test]
+    fn a_shared_beam_shape_makes_the_same_updates() {
+        let mut rng = crate::rng::Rng::new(17);
+        let beam = BeamShape::new(0.35);
+        let (mut shared, mut plain) = (grid(), grid());
+        for k in 0..300 {
+            // Every fifth reading has another width: it must not take the shared shape's.
+            let fov = if k % 5 == 0 {
+                rng.range(0.01, 1.2)
+            } else {
+                0.35
+            };
+            let r = SonarReading {
+                fov,
+                ..reading(
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                    rng.range(-4.0, 4.0),
+                    rng.range(0.0, 3.5),
+                )
+            };
+            assert_eq!(
+                shared.integrate_beam(&r, &beam),
+                plain.integrate(&r),
+                "{r:?}"
+            );
+            assert!(shared == plain, "grids differ after {r:?}");
+        }
+    }
+
     #[test]
     fn a_single_oblique_reading_does_not_mark_the_edges_of_a_wide_arc() {
         let mut g = grid();
@@ -1469,6 +1668,71 @@ mod tests {
         g.integrate(&r).unwrap();
         let (ex, ey) = g.cell_of(0.05 + 0.9 * 0.7f64.cos(), 0.05 + 0.9 * 0.7f64.sin());
         assert!(g.is_obstacle(ex, ey));
+    }
+
+    #[test]
+    fn f32_below_compares_as_the_f64_threshold() {
+        let mut rng = crate::rng::Rng::new(29);
+        let mut ts = vec![
+            0.5, -2.0, 1.5, 0.1, 0.3, -0.0, 0.0, 1e300, -1e300, 1e-45, -1e-45,
+        ];
+        ts.extend((0..200).map(|_| rng.range(-3.0, 3.0)));
+        for t in ts {
+            let b = f32_below(t);
+            assert!(b as f64 <= t, "{t}");
+            for c in [
+                b,
+                b.next_up(),
+                b.next_down(),
+                b.next_up().next_up(),
+                0.0,
+                -0.0,
+            ] {
+                assert_eq!(c > b, c as f64 > t, "{c} against {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn for_each_obstacle_in_lists_what_obstacles_in_lists() {
+        let mut rng = crate::rng::Rng::new(5);
+        let mut g = grid();
+        let rect = |ix0, iy0, width, height| CellRect {
+            ix0,
+            iy0,
+            width,
+            height,
+        };
+        let listed = |g: &OccupancyGrid, r: CellRect| {
+            let mut v = Vec::new();
+            g.for_each_obstacle_in(r, |ix, iy| v.push((ix, iy)));
+            v
+        };
+        // An empty grid has no obstacle anywhere.
+        assert!(listed(&g, rect(-5, -5, 10, 10)).is_empty());
+        for _ in 0..60 {
+            let r = SonarReading {
+                origin_x: rng.range(-2.0, 2.0),
+                origin_y: rng.range(-2.0, 2.0),
+                direction: rng.range(-4.0, 4.0),
+                ..reading(0.0, 0.0, 0.0, rng.range(0.2, 2.0))
+            };
+            g.integrate(&r).unwrap();
+            // Rectangles inside, across and outside the grid, and empty ones.
+            for _ in 0..10 {
+                let r = rect(
+                    rng.range(-40.0, 30.0) as i64,
+                    rng.range(-40.0, 30.0) as i64,
+                    rng.range(0.0, 40.0) as usize,
+                    rng.range(0.0, 40.0) as usize,
+                );
+                let want: Vec<_> = g.obstacles_in(r).collect();
+                assert_eq!(listed(&g, r), want, "{r:?}");
+            }
+        }
+        let all = rect(-1000, -1000, 2000, 2000);
+        assert!(!listed(&g, all).is_empty());
+        assert_eq!(listed(&g, all), g.obstacles_in(all).collect::<Vec<_>>());
     }
 
     #[test]
