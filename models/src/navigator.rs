@@ -24,6 +24,12 @@
 //!   anywhere in the front half (±90°), not only in the front cone, also stops the forward
 //!   motion.
 //!
+//! A robot inside an inflation may leave it through inflated (not obstacle) cells at a high
+//! cost, in the window and in the whole-map plan; so may a robot whose free cells lead to no
+//! local goal, or to no whole-map path, because overlapping inflations close them in (without
+//! it, that robot stands still for good with the same map in front of it: 81.3 -> 85.0 % of
+//! the BARN arenas direct, 86.3 -> 88.3 % through the runtime).
+//!
 //! The default planner enters fallback mode when no window cell on the local-goal rule can be
 //! reached, or after `traps.stall_time` without progress: from then on a potential from the goal
 //! over the whole known map (replanned every `traps.replan_period`) tells the window which of its
@@ -712,12 +718,13 @@ impl Navigator {
             &mut sc.costs,
         );
         let ck = self.config.cost.ck;
-        if !sc.costs[ri].is_finite() {
-            // The robot is inside an inflation (it came close to an obstacle): as in the
-            // window, it may leave through the inflated cells around it at a high cost, or no
-            // path would start from its cell at all.
-            let escape = self.config.cost.escape_cost();
-            for (idx, c) in sc.costs.iter_mut().enumerate() {
+        let escape = self.config.cost.escape_cost();
+        // As in the window, a robot inside an inflation (it came close to an obstacle) may leave
+        // through the inflated cells around it at a high cost, or no path would start from its
+        // cell at all; so may a robot that no path leaves otherwise (overlapping inflations
+        // close it in).
+        let leave_through_inflation = |costs: &mut [f64]| {
+            for (idx, c) in costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
                 if !c.is_finite()
                     && (ix - robot.0).abs() <= guard
@@ -727,38 +734,50 @@ impl Navigator {
                     *c = escape;
                 }
             }
-        }
-        // The robot's own cell is a ground node even inside the inflation or marked (the robot
-        // is there), and so is the goal's cell inside the inflation but not inside an obstacle
-        // (the goal counts within its tolerance).
-        for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
-            if !sc.costs[idx].is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
-                sc.costs[idx] = ck;
-            }
-        }
-        if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
-            return;
+        };
+        let mut escaped = !sc.costs[ri].is_finite();
+        if escaped {
+            leave_through_inflation(&mut sc.costs);
         }
         let mut potential = Vec::new();
-        if sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok() && potential[ri].is_finite()
-        {
-            let mut path = vec![robot];
-            let mut idx = ri;
-            while potential[idx] > 0.0 {
-                match descend(&potential, &rect, idx) {
-                    Some(next) => {
-                        idx = next;
-                        path.push(rect.cell(idx));
-                    }
-                    None => break,
+        loop {
+            // The robot's own cell is a ground node even inside the inflation or marked (the
+            // robot is there), and so is the goal's cell inside the inflation but not inside an
+            // obstacle (the goal counts within its tolerance).
+            for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
+                if !sc.costs[idx].is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
+                    sc.costs[idx] = ck;
                 }
             }
-            self.mem.plan = Some(GlobalPlan {
-                rect,
-                potential,
-                path,
-            });
+            if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
+                return;
+            }
+            let ok = sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok();
+            if ok && potential[ri].is_finite() {
+                break;
+            }
+            if !ok || escaped {
+                return;
+            }
+            escaped = true;
+            leave_through_inflation(&mut sc.costs);
         }
+        let mut path = vec![robot];
+        let mut idx = ri;
+        while potential[idx] > 0.0 {
+            match descend(&potential, &rect, idx) {
+                Some(next) => {
+                    idx = next;
+                    path.push(rect.cell(idx));
+                }
+                None => break,
+            }
+        }
+        self.mem.plan = Some(GlobalPlan {
+            rect,
+            potential,
+            path,
+        });
     }
 
     /// The fallback local goal: the farthest cell of the plan's path that lies in the window
@@ -817,77 +836,93 @@ impl Navigator {
             |ix, iy| (ix, iy) != robot && map.is_obstacle(ix, iy),
             &mut sc.costs,
         );
-        if !sc.costs[ri].is_finite() {
-            // The robot is inside an inflation (a close echo): let it leave through inflated cells
-            // at a high cost; obstacle cells stay impassable.
-            let escape = self.config.cost.escape_cost();
-            for (idx, c) in sc.costs.iter_mut().enumerate() {
+        let escape = self.config.cost.escape_cost();
+        let leave_through_inflation = |costs: &mut [f64]| {
+            for (idx, c) in costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
                 if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
                     *c = escape;
                 }
             }
-        }
-        let same_grid = sc.win_grid.width() == rect.width
-            && sc.win_grid.height() == rect.height
-            && same_bits(sc.win_grid.costs(), &sc.costs);
-        if !same_grid {
-            sc.va_source = None;
-            sc.vb_source = None;
-            sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
+        };
+        // The robot inside an inflation (a close echo) may leave through inflated cells at a
+        // high cost; obstacle cells stay impassable. So may a robot whose free cells in the
+        // window hold no local goal (overlapping inflations close it in): standing still, it
+        // would see the same map, and stay there for good.
+        let mut escaped = !sc.costs[ri].is_finite();
+        if escaped {
+            leave_through_inflation(&mut sc.costs);
         }
         let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
         let wp = &self.config.window;
         let parallel = wp.parallel_min_cells > 0 && rect.n_cells() >= wp.parallel_min_cells;
-        if sc.va_source != Some(ri) {
-            sc.va_source = None;
-            // A large window computes VB beside VA on a second thread, from a guess of the
-            // local goal made with every traversable cell counted reachable. The local goal is
-            // then chosen from VA as always; when the guess was right (the usual case) its VB
-            // is ready, otherwise VB is computed again below.
-            let guess = if parallel {
-                let grid = &sc.win_grid;
-                choose_local_goal(
-                    plan,
-                    &rect,
-                    pose,
-                    goal,
-                    s,
-                    |i| grid.is_traversable(i),
-                    &mut sc.border,
-                )
-            } else {
-                None
-            };
-            match guess {
-                Some(g) => {
-                    sc.vb_source = None;
-                    sc.dijkstra
-                        .potentials_pair(
-                            &mut sc.dijkstra_b,
-                            &sc.win_grid,
-                            ri,
-                            g,
-                            &mut sc.va,
-                            &mut sc.vb,
-                        )
-                        .ok()?;
-                    sc.vb_source = Some(g);
-                }
-                None => sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?,
+        let lg = loop {
+            let same_grid = sc.win_grid.width() == rect.width
+                && sc.win_grid.height() == rect.height
+                && same_bits(sc.win_grid.costs(), &sc.costs);
+            if !same_grid {
+                sc.va_source = None;
+                sc.vb_source = None;
+                sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
             }
-            sc.va_source = Some(ri);
-        }
-        let va = &sc.va;
-        let lg = choose_local_goal(
-            plan,
-            &rect,
-            pose,
-            goal,
-            s,
-            |i| va[i].is_finite(),
-            &mut sc.border,
-        )?;
+            if sc.va_source != Some(ri) {
+                sc.va_source = None;
+                // A large window computes VB beside VA on a second thread, from a guess of the
+                // local goal made with every traversable cell counted reachable. The local goal
+                // is then chosen from VA as always; when the guess was right (the usual case)
+                // its VB is ready, otherwise VB is computed again below.
+                let guess = if parallel {
+                    let grid = &sc.win_grid;
+                    choose_local_goal(
+                        plan,
+                        &rect,
+                        pose,
+                        goal,
+                        s,
+                        |i| grid.is_traversable(i),
+                        &mut sc.border,
+                    )
+                } else {
+                    None
+                };
+                match guess {
+                    Some(g) => {
+                        sc.vb_source = None;
+                        sc.dijkstra
+                            .potentials_pair(
+                                &mut sc.dijkstra_b,
+                                &sc.win_grid,
+                                ri,
+                                g,
+                                &mut sc.va,
+                                &mut sc.vb,
+                            )
+                            .ok()?;
+                        sc.vb_source = Some(g);
+                    }
+                    None => sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?,
+                }
+                sc.va_source = Some(ri);
+            }
+            let va = &sc.va;
+            let found = choose_local_goal(
+                plan,
+                &rect,
+                pose,
+                goal,
+                s,
+                |i| va[i].is_finite(),
+                &mut sc.border,
+            );
+            match found {
+                Some(lg) => break lg,
+                None if !escaped => {
+                    escaped = true;
+                    leave_through_inflation(&mut sc.costs);
+                }
+                None => return None,
+            }
+        };
         if sc.vb_source != Some(lg) {
             sc.vb_source = None;
             sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;

@@ -465,3 +465,65 @@ fn held_by_an_obstacle_in_front_the_robot_turns_in_place_one_way() {
         "{outs:?}"
     );
 }
+
+/// A navigator whose map holds exactly `obstacles` (global cells) in a free 11 × 11 patch
+/// around cell (0, 0), as if the sonar had seen them, through its snapshot.
+fn navigator_with_map(cfg: &Config, obstacles: &[(i64, i64)]) -> Navigator {
+    let nav = Navigator::new(cfg.clone()).unwrap();
+    let mut snap = serde_json::to_value(nav.snapshot()).unwrap();
+    let (lo, side) = (-5i64, 11i64);
+    let cells: Vec<f32> = (0..side * side)
+        .map(|i| {
+            let (ix, iy) = (lo + i % side, lo + i / side);
+            if obstacles.contains(&(ix, iy)) {
+                cfg.grid.log_odds_max as f32
+            } else {
+                cfg.grid.log_odds_min as f32
+            }
+        })
+        .collect();
+    let map = &mut snap["map"];
+    map["ix0"] = lo.into();
+    map["iy0"] = lo.into();
+    map["width"] = side.into();
+    map["height"] = side.into();
+    map["cells"] = serde_json::to_value(cells).unwrap();
+    map["touched"] = serde_json::json!({
+        "ix_min": lo, "iy_min": lo, "ix_max": lo + side - 1, "iy_max": lo + side - 1
+    });
+    // JSON has no infinities; the first goal resets these two anyway.
+    snap["memory"]["best_progress"] = 0.0.into();
+    snap["memory"]["last_plan_time"] = 0.0.into();
+    Navigator::restore(serde_json::from_value(snap).unwrap()).unwrap()
+}
+
+#[test]
+fn a_robot_whose_free_cell_the_inflations_close_in_still_drives() {
+    // Four obstacle cells in a pinwheel around the robot's cell: none touches it, but their
+    // inflations cover its four side neighbours, so no move leaves it over traversable cells.
+    // It must still get a local goal and move (leaving through the inflation), not stand still
+    // for good with the same map in front of it.
+    let cfg = Config::default();
+    let mut nav = navigator_with_map(&cfg, &[(2, 1), (-2, -1), (1, 2), (-1, -2)]);
+    assert!(!nav.map().is_obstacle(0, 0));
+    let clear = no_echo(&cfg);
+    let outs: Vec<NavOutputs> = (0..20)
+        .map(|_| {
+            // No reading is integrated (the map stays as drawn); none limits the speed.
+            nav.step_with_fresh(
+                &NavInputs {
+                    pose: Pose::new(0.1, 0.1, 0.0),
+                    goal: Some((2.1, 0.1)),
+                    ranges: &clear,
+                },
+                0,
+                0.02,
+            )
+        })
+        .collect();
+    assert!(outs.iter().all(|o| o.local_goal.is_some()), "{outs:?}");
+    assert!(
+        outs.iter().all(|o| o.left != 0.0 || o.right != 0.0),
+        "{outs:?}"
+    );
+}
