@@ -120,7 +120,7 @@ pub struct SafetyParams {
     /// to ±90°.
     pub stop_distance: f64,
     /// Echoes farther than this do not limit the speed, in metres (default 0.6); in between the
-    /// cap grows linearly from 0 to `robot.max_wheel_speed`.
+    /// cap grows linearly from 0 to `robot.max_wheel_speed`, but not below `creep_speed`.
     pub slow_distance: f64,
     /// Sonars whose axis is within this angle of the robot's heading count as in front, in
     /// radians (default 1.0, about 57°).
@@ -129,6 +129,10 @@ pub struct SafetyParams {
     /// `robot.max_wheel_speed` (default 0.25), keeping the direction it turns in, until its
     /// front clears.
     pub held_turn: f64,
+    /// Echoes farther than `stop_distance` cap the speed at no less than this, in m/s (default
+    /// 0.05; at most `robot.max_wheel_speed`): on the linear cap alone a robot driving at an
+    /// obstacle slows down as fast as it comes nearer, and never reaches the stop distance.
+    pub creep_speed: f64,
 }
 
 impl Default for SafetyParams {
@@ -138,6 +142,7 @@ impl Default for SafetyParams {
             slow_distance: 0.6,
             front_half_angle: 1.0,
             held_turn: 0.25,
+            creep_speed: 0.05,
         }
     }
 }
@@ -273,6 +278,15 @@ impl Config {
             return Err(inv(format!(
                 "safety.held_turn must be in [0, 1] (got {})",
                 sa.held_turn
+            )));
+        }
+        if !(sa.creep_speed.is_finite()
+            && sa.creep_speed >= 0.0
+            && sa.creep_speed <= self.robot.max_wheel_speed)
+        {
+            return Err(inv(format!(
+                "safety.creep_speed must be in [0, robot.max_wheel_speed] (got {})",
+                sa.creep_speed
             )));
         }
         self.grid.validate().map_err(|e| inv(e.to_string()))?;

@@ -22,7 +22,10 @@
 //!   `safety.held_turn`, in the direction it was turning while held, until its front clears;
 //! - for 2 s after the stop last held the robot, an echo nearer than `safety.stop_distance`
 //!   anywhere in the front half (±90°), not only in the front cone, also stops the forward
-//!   motion.
+//!   motion;
+//! - short of the stop distance the sonar speed cap does not fall below `safety.creep_speed`,
+//!   so a robot driving at an obstacle reaches the stop distance (and turns away, by the rule
+//!   above) instead of creeping ever slower toward it.
 //!
 //! A robot inside an inflation may leave it through inflated (not obstacle) cells at a high
 //! cost, in the window and in the whole-map plan; so may a robot whose free cells lead to no
@@ -970,9 +973,18 @@ impl Navigator {
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
         let sa = &self.config.safety;
-        let cap = self.config.robot.max_wheel_speed
-            * ((sc.front_clearance - sa.stop_distance) / (sa.slow_distance - sa.stop_distance))
-                .clamp(0.0, 1.0);
+        let ramp = ((sc.front_clearance - sa.stop_distance)
+            / (sa.slow_distance - sa.stop_distance))
+            .clamp(0.0, 1.0);
+        // Short of the stop distance the cap does not fall below `safety.creep_speed`: on the
+        // linear ramp alone the speed shrinks with the distance left, the robot comes ever
+        // closer to the stop distance without reaching it, and it neither stops (and turns
+        // away, below) nor gets anywhere.
+        let cap = if ramp > 0.0 {
+            (self.config.robot.max_wheel_speed * ramp).max(sa.creep_speed)
+        } else {
+            0.0
+        };
         let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed).min(cap);
         // Held by the safety stop (nothing may move forward), the robot turns in place at
         // least at `safety.held_turn`, the way it was already turning while held, until its

@@ -42,6 +42,15 @@ fn corridor_with_doorway_is_reached() {
 }
 
 #[test]
+fn narrow_gap_is_reached() {
+    // One 0.8 m gap (twice the robot's diameter) in a wall across the room.
+    assert_reached(&sim(
+        &World::builtin("narrow-gap", 0).unwrap(),
+        PlannerKind::Fallback,
+    ));
+}
+
+#[test]
 fn twenty_clutter_worlds_are_reached() {
     let mut failed = Vec::new();
     for seed in 1..=20 {

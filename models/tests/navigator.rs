@@ -59,6 +59,7 @@ fn config_errors_name_the_key() {
         ("planner = \"astar\"\n", "astar"),
         ("[traps]\nstall_time = 0\n", "traps.stall_time"),
         ("[heading]\nn_samples = 1\n", "heading.n_samples"),
+        ("[safety]\ncreep_speed = 0.9\n", "safety.creep_speed"),
     ];
     for (text, key) in cases {
         let err = Config::from_toml(text).expect_err(text);
@@ -526,4 +527,27 @@ fn a_robot_whose_free_cell_the_inflations_close_in_still_drives() {
         outs.iter().all(|o| o.left != 0.0 || o.right != 0.0),
         "{outs:?}"
     );
+}
+
+#[test]
+fn short_of_the_stop_distance_the_robot_still_creeps_forward() {
+    // An echo straight ahead just beyond the stop distance, the goal beyond it: the linear cap
+    // alone would allow 5 mm/s (the robot would take ever longer to come nearer); the cap stays
+    // at `safety.creep_speed`, so the robot reaches the stop distance and turns away there.
+    let cfg = Config::default();
+    let front = front_sonar(&cfg);
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let mut ranges = no_echo(&cfg);
+    ranges[front] = cfg.safety.stop_distance + 0.005;
+    let outs: Vec<NavOutputs> = (0..10)
+        .map(|_| step(&mut nav, Pose::new(1.0, 1.0, 0.0), (4.0, 1.0), &ranges))
+        .collect();
+    for o in &outs[1..] {
+        assert!(o.speed >= cfg.safety.creep_speed - 1e-12, "{o:?}");
+        assert!(o.speed <= cfg.safety.creep_speed + 1e-12, "{o:?}");
+    }
+    // Nearer than the stop distance, nothing moves forward.
+    ranges[front] = cfg.safety.stop_distance - 0.005;
+    let o = step(&mut nav, Pose::new(1.0, 1.0, 0.0), (4.0, 1.0), &ranges);
+    assert_eq!(o.speed, 0.0, "{o:?}");
 }
