@@ -28,7 +28,7 @@
 //!   cleared by other beams passing through them. Cells with d < r − `hit_thickness`/2 gain
 //!   `log_odds_miss` (negative), across the whole cone: the nearest obstacle in the cone is at r,
 //!   so the beam went through them;
-//! - explained echoes (`explained_echoes`, off by default): before an echo at r ≥
+//! - explained echoes (`explained_echoes`, on by default): before an echo at r ≥
 //!   `explained_min_range` is added, the cells whose square may touch the arc (centre within
 //!   s/√2 of the arc's radius r and of the cone, s the cell size) are looked at; if one of them
 //!   is already an obstacle, the echo is explained by it, and the arc cells whose log-odds are
@@ -148,19 +148,21 @@ pub struct OccupancyParams {
     /// it, and cells of the arc that earlier readings saw through gain less or no hit evidence
     /// from it. Without it, a beam whose cone only grazes the edge of a gap marks the free cell
     /// on its axis inside the gap, and one such cell closes a gap of twice the robot's diameter
-    /// (0.8 m, four cells) for the planner. Default false: with it the default planner passes
-    /// the 0.8 m `narrow-gap` and reaches more BARN arenas with shorter paths, but in the
-    /// clutter room it is trapped more often (a real obstacle cell that grazing beams cleared
-    /// next to a marked one is not marked again, and the robot stops in front of it).
+    /// (0.8 m, four cells) for the planner. Default true: with it the default planner passes
+    /// the 0.8 m `narrow-gap` and reaches more BARN arenas. Its cost: a real obstacle cell that
+    /// grazing beams cleared next to a marked one is not marked again; `explained_free_below`
+    /// and `explained_min_range` keep that to cells seen through several times and to echoes
+    /// from farther away.
     pub explained_echoes: bool,
     /// With `explained_echoes`, the arc cells whose log-odds are below this count as seen
-    /// through; ≤ 0. Default 0.0.
+    /// through; ≤ 0. Default −1.0 (with the default evidence, three misses from unknown: a cell
+    /// that only one or two beams saw through does not count as seen through yet).
     pub explained_free_below: f64,
     /// With `explained_echoes`, the share of its hit evidence that a cell seen through still
     /// gains from an explained echo, in [0, 1]. Default 0.0 (none).
     pub explained_hit_scale: f64,
     /// With `explained_echoes`, echoes nearer than this, in metres, are never explained; ≥ 0.
-    /// Default 0.0.
+    /// Default 0.3 m (an echo that near comes from what the robot is about to touch).
     pub explained_min_range: f64,
 }
 
@@ -175,10 +177,10 @@ impl Default for OccupancyParams {
             occupied_threshold: 0.5,
             hit_thickness: 0.2,
             max_side_cells: 4096,
-            explained_echoes: false,
-            explained_free_below: 0.0,
+            explained_echoes: true,
+            explained_free_below: -1.0,
             explained_hit_scale: 0.0,
-            explained_min_range: 0.0,
+            explained_min_range: 0.3,
         }
     }
 }
@@ -1392,9 +1394,12 @@ mod tests {
 
     #[test]
     fn an_echo_explained_by_a_marked_cell_does_not_mark_a_cell_seen_through() {
+        // Any miss evidence counts as seen through here, and every echo may be explained.
         let with = |explained_echoes| {
             OccupancyGrid::new(OccupancyParams {
                 explained_echoes,
+                explained_free_below: 0.0,
+                explained_min_range: 0.0,
                 ..OccupancyParams::default()
             })
             .unwrap()
@@ -1428,8 +1433,44 @@ mod tests {
         g.integrate(&narrow(1.1, 1.0)).unwrap();
         g.integrate(&grazing).unwrap();
         assert!(g.is_obstacle(10, 6));
-        // Off by default: the model of the module docs without the explanation.
-        assert!(!OccupancyParams::default().explained_echoes);
+        // On by default.
+        assert!(OccupancyParams::default().explained_echoes);
+    }
+
+    #[test]
+    fn by_default_a_cell_counts_as_seen_through_after_more_than_two_misses() {
+        let narrow = |y: f64, range: f64| SonarReading {
+            fov: 0.1,
+            ..reading(1.1, y, 0.0, range)
+        };
+        let grazing = SonarReading {
+            fov: 0.26,
+            ..reading(1.1, 1.3, 0.0, 1.0)
+        };
+        // As in the test above, with the defaults: the gap's edge (10, 5) marked, then the gap's
+        // cell (10, 6) seen through `through` times; what the grazing echo adds to it.
+        let hit_from_grazing = |through: usize| {
+            let mut g = OccupancyGrid::new(OccupancyParams::default()).unwrap();
+            g.integrate(&narrow(1.1, 1.0)).unwrap();
+            for _ in 0..through {
+                g.integrate(&narrow(1.3, 3.0)).unwrap();
+            }
+            let before = g.log_odds(10, 6);
+            g.integrate(&grazing).unwrap();
+            (g.log_odds(10, 6) - before, g.is_obstacle(10, 6))
+        };
+        let hit = OccupancyParams::default().log_odds_hit;
+        assert_eq!(
+            hit_from_grazing(1),
+            (hit, true),
+            "seen through once: marked"
+        );
+        assert_eq!(
+            hit_from_grazing(2).0,
+            hit,
+            "at -1.0, not below: not explained"
+        );
+        assert_eq!(hit_from_grazing(3), (0.0, false), "below -1.0: explained");
     }
 
     #[test]

@@ -22,7 +22,7 @@ fn through_runtime(world: &World) -> SimOutcome {
 
 #[test]
 fn designed_worlds_are_reached_through_the_runtime() {
-    for name in ["paper", "corridor", "u-trap"] {
+    for name in ["paper", "corridor", "u-trap", "narrow-gap"] {
         let w = World::builtin(name, 0).unwrap();
         let out = through_runtime(&w);
         assert!(out.reached && !out.collided, "{name}: {out:?}");
