@@ -22,7 +22,16 @@
 //!   `safety.held_turn`, in the direction it was turning while held, until its front clears;
 //! - for 2 s after the stop last held the robot, an echo nearer than `safety.stop_distance`
 //!   anywhere in the front half (±90°), not only in the front cone, also stops the forward
-//!   motion.
+//!   motion;
+//! - short of the stop distance the sonar speed cap does not fall below `safety.creep_speed`,
+//!   so a robot driving at an obstacle reaches the stop distance (and turns away, by the rule
+//!   above) instead of creeping ever slower toward it.
+//!
+//! A robot inside an inflation may leave it through inflated (not obstacle) cells at a high
+//! cost, in the window and in the whole-map plan; so may a robot whose free cells lead to no
+//! local goal, or to no whole-map path, because overlapping inflations close them in (without
+//! it, that robot stands still for good with the same map in front of it: 81.3 -> 85.0 % of
+//! the BARN arenas direct, 86.3 -> 88.3 % through the runtime).
 //!
 //! The default planner enters fallback mode when no window cell on the local-goal rule can be
 //! reached, or after `traps.stall_time` without progress: from then on a potential from the goal
@@ -225,11 +234,13 @@ struct Scratch {
     /// The obstacle cells around this step's window or plan rectangle, as offsets from its
     /// first cell (see [`list_obstacles`]).
     obstacles: Vec<(i64, i64)>,
-    /// PERF: `win_grid` holds the costs of a window of this (width, height, robot cell index)
-    /// with the obstacles `win_obstacles` (`None` when unknown). The window's costs depend on
-    /// nothing else, so when a step finds the same, the cost map is not drawn again.
+    /// PERF: `win_costs` holds the cost map of a window of this (width, height, robot cell
+    /// index) with the obstacles `win_obstacles` (`None` when unknown), before any escape from
+    /// an inflation. The cost map depends on nothing else, so when a step finds the same, it is
+    /// copied instead of drawn again.
     win_key: Option<(usize, usize, usize)>,
     win_obstacles: Vec<(i64, i64)>,
+    win_costs: Vec<f64>,
     /// The window of the last step that computed V.
     window: Option<CellRect>,
     /// Nearest valid echo in front this step, m (infinity when none).
@@ -724,12 +735,13 @@ impl Navigator {
         self.kernel
             .fill_costs_listed(rect.width, rect.height, &sc.obstacles, &mut sc.costs);
         let ck = self.config.cost.ck;
-        if !sc.costs[ri].is_finite() {
-            // The robot is inside an inflation (it came close to an obstacle): as in the
-            // window, it may leave through the inflated cells around it at a high cost, or no
-            // path would start from its cell at all.
-            let escape = self.config.cost.escape_cost();
-            for (idx, c) in sc.costs.iter_mut().enumerate() {
+        let escape = self.config.cost.escape_cost();
+        // As in the window, a robot inside an inflation (it came close to an obstacle) may leave
+        // through the inflated cells around it at a high cost, or no path would start from its
+        // cell at all; so may a robot that no path leaves otherwise (overlapping inflations
+        // close it in).
+        let leave_through_inflation = |costs: &mut [f64]| {
+            for (idx, c) in costs.iter_mut().enumerate() {
                 let (ix, iy) = rect.cell(idx);
                 if !c.is_finite()
                     && (ix - robot.0).abs() <= guard
@@ -739,38 +751,50 @@ impl Navigator {
                     *c = escape;
                 }
             }
-        }
-        // The robot's own cell is a ground node even inside the inflation or marked (the robot
-        // is there), and so is the goal's cell inside the inflation but not inside an obstacle
-        // (the goal counts within its tolerance).
-        for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
-            if !sc.costs[idx].is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
-                sc.costs[idx] = ck;
-            }
-        }
-        if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
-            return;
+        };
+        let mut escaped = !sc.costs[ri].is_finite();
+        if escaped {
+            leave_through_inflation(&mut sc.costs);
         }
         let mut potential = Vec::new();
-        if sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok() && potential[ri].is_finite()
-        {
-            let mut path = vec![robot];
-            let mut idx = ri;
-            while potential[idx] > 0.0 {
-                match descend(&potential, &rect, idx) {
-                    Some(next) => {
-                        idx = next;
-                        path.push(rect.cell(idx));
-                    }
-                    None => break,
+        loop {
+            // The robot's own cell is a ground node even inside the inflation or marked (the
+            // robot is there), and so is the goal's cell inside the inflation but not inside an
+            // obstacle (the goal counts within its tolerance).
+            for (idx, (ix, iy)) in [(ri, robot), (gi, goal_cell)] {
+                if !sc.costs[idx].is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
+                    sc.costs[idx] = ck;
                 }
             }
-            self.mem.plan = Some(GlobalPlan {
-                rect,
-                potential,
-                path,
-            });
+            if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
+                return;
+            }
+            let ok = sc.dijkstra.potential(&sc.grid, gi, &mut potential).is_ok();
+            if ok && potential[ri].is_finite() {
+                break;
+            }
+            if !ok || escaped {
+                return;
+            }
+            escaped = true;
+            leave_through_inflation(&mut sc.costs);
         }
+        let mut path = vec![robot];
+        let mut idx = ri;
+        while potential[idx] > 0.0 {
+            match descend(&potential, &rect, idx) {
+                Some(next) => {
+                    idx = next;
+                    path.push(rect.cell(idx));
+                }
+                None => break,
+            }
+        }
+        self.mem.plan = Some(GlobalPlan {
+            rect,
+            potential,
+            path,
+        });
     }
 
     /// The fallback local goal: the farthest cell of the plan's path that lies in the window
@@ -834,19 +858,38 @@ impl Navigator {
         let key = (rect.width, rect.height, ri);
         if sc.win_key != Some(key) || sc.win_obstacles != sc.obstacles {
             sc.win_key = None;
-            self.kernel
-                .fill_costs_listed(rect.width, rect.height, &sc.obstacles, &mut sc.costs);
-            if !sc.costs[ri].is_finite() {
-                // The robot is inside an inflation (a close echo): let it leave through inflated
-                // cells at a high cost; obstacle cells stay impassable.
-                let escape = self.config.cost.escape_cost();
-                for (idx, c) in sc.costs.iter_mut().enumerate() {
-                    let (ix, iy) = rect.cell(idx);
-                    if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
-                        *c = escape;
-                    }
+            self.kernel.fill_costs_listed(
+                rect.width,
+                rect.height,
+                &sc.obstacles,
+                &mut sc.win_costs,
+            );
+            std::mem::swap(&mut sc.win_obstacles, &mut sc.obstacles);
+            sc.win_key = Some(key);
+        }
+        sc.costs.clear();
+        sc.costs.extend_from_slice(&sc.win_costs);
+        let escape = self.config.cost.escape_cost();
+        let leave_through_inflation = |costs: &mut [f64]| {
+            for (idx, c) in costs.iter_mut().enumerate() {
+                let (ix, iy) = rect.cell(idx);
+                if !c.is_finite() && (idx == ri || !map.is_obstacle(ix, iy)) {
+                    *c = escape;
                 }
             }
+        };
+        // The robot inside an inflation (a close echo) may leave through inflated cells at a
+        // high cost; obstacle cells stay impassable. So may a robot whose free cells in the
+        // window hold no local goal (overlapping inflations close it in): standing still, it
+        // would see the same map, and stay there for good.
+        let mut escaped = !sc.costs[ri].is_finite();
+        if escaped {
+            leave_through_inflation(&mut sc.costs);
+        }
+        let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
+        let wp = &self.config.window;
+        let parallel = wp.parallel_min_cells > 0 && rect.n_cells() >= wp.parallel_min_cells;
+        let lg = loop {
             let same_grid = sc.win_grid.width() == rect.width
                 && sc.win_grid.height() == rect.height
                 && same_bits(sc.win_grid.costs(), &sc.costs);
@@ -855,61 +898,64 @@ impl Navigator {
                 sc.vb_source = None;
                 sc.win_grid.reset(rect.width, rect.height, &sc.costs).ok()?;
             }
-            std::mem::swap(&mut sc.win_obstacles, &mut sc.obstacles);
-            sc.win_key = Some(key);
-        }
-        let plan = self.mem.plan.as_ref().filter(|_| self.mem.fallback);
-        let wp = &self.config.window;
-        let parallel = wp.parallel_min_cells > 0 && rect.n_cells() >= wp.parallel_min_cells;
-        if sc.va_source != Some(ri) {
-            sc.va_source = None;
-            // A large window computes VB beside VA on a second thread, from a guess of the
-            // local goal made with every traversable cell counted reachable. The local goal is
-            // then chosen from VA as always; when the guess was right (the usual case) its VB
-            // is ready, otherwise VB is computed again below.
-            let guess = if parallel {
-                let grid = &sc.win_grid;
-                choose_local_goal(
-                    plan,
-                    &rect,
-                    pose,
-                    goal,
-                    s,
-                    |i| grid.is_traversable(i),
-                    &mut sc.border,
-                )
-            } else {
-                None
-            };
-            match guess {
-                Some(g) => {
-                    sc.vb_source = None;
-                    sc.dijkstra
-                        .potentials_pair(
-                            &mut sc.dijkstra_b,
-                            &sc.win_grid,
-                            ri,
-                            g,
-                            &mut sc.va,
-                            &mut sc.vb,
-                        )
-                        .ok()?;
-                    sc.vb_source = Some(g);
+            if sc.va_source != Some(ri) {
+                sc.va_source = None;
+                // A large window computes VB beside VA on a second thread, from a guess of the
+                // local goal made with every traversable cell counted reachable. The local goal
+                // is then chosen from VA as always; when the guess was right (the usual case)
+                // its VB is ready, otherwise VB is computed again below.
+                let guess = if parallel {
+                    let grid = &sc.win_grid;
+                    choose_local_goal(
+                        plan,
+                        &rect,
+                        pose,
+                        goal,
+                        s,
+                        |i| grid.is_traversable(i),
+                        &mut sc.border,
+                    )
+                } else {
+                    None
+                };
+                match guess {
+                    Some(g) => {
+                        sc.vb_source = None;
+                        sc.dijkstra
+                            .potentials_pair(
+                                &mut sc.dijkstra_b,
+                                &sc.win_grid,
+                                ri,
+                                g,
+                                &mut sc.va,
+                                &mut sc.vb,
+                            )
+                            .ok()?;
+                        sc.vb_source = Some(g);
+                    }
+                    None => sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?,
                 }
-                None => sc.dijkstra.potential(&sc.win_grid, ri, &mut sc.va).ok()?,
+                sc.va_source = Some(ri);
             }
-            sc.va_source = Some(ri);
-        }
-        let va = &sc.va;
-        let lg = choose_local_goal(
-            plan,
-            &rect,
-            pose,
-            goal,
-            s,
-            |i| va[i].is_finite(),
-            &mut sc.border,
-        )?;
+            let va = &sc.va;
+            let found = choose_local_goal(
+                plan,
+                &rect,
+                pose,
+                goal,
+                s,
+                |i| va[i].is_finite(),
+                &mut sc.border,
+            );
+            match found {
+                Some(lg) => break lg,
+                None if !escaped => {
+                    escaped = true;
+                    leave_through_inflation(&mut sc.costs);
+                }
+                None => return None,
+            }
+        };
         if sc.vb_source != Some(lg) {
             sc.vb_source = None;
             sc.dijkstra.potential(&sc.win_grid, lg, &mut sc.vb).ok()?;
@@ -957,9 +1003,18 @@ impl Navigator {
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
         let sa = &self.config.safety;
-        let cap = self.config.robot.max_wheel_speed
-            * ((sc.front_clearance - sa.stop_distance) / (sa.slow_distance - sa.stop_distance))
-                .clamp(0.0, 1.0);
+        let ramp = ((sc.front_clearance - sa.stop_distance)
+            / (sa.slow_distance - sa.stop_distance))
+            .clamp(0.0, 1.0);
+        // Short of the stop distance the cap does not fall below `safety.creep_speed`: on the
+        // linear ramp alone the speed shrinks with the distance left, the robot comes ever
+        // closer to the stop distance without reaching it, and it neither stops (and turns
+        // away, below) nor gets anywhere.
+        let cap = if ramp > 0.0 {
+            (self.config.robot.max_wheel_speed * ramp).max(sa.creep_speed)
+        } else {
+            0.0
+        };
         let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed).min(cap);
         // Held by the safety stop (nothing may move forward), the robot turns in place at
         // least at `safety.held_turn`, the way it was already turning while held, until its
