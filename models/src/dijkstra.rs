@@ -666,52 +666,17 @@ impl Dijkstra {
                     let moves = &grid.moves[..];
                     let bucket = bucket_width(grid);
                     let uniform = grid.lo == grid.hi;
-                    match (bucket, q.prev) {
-                        (Some((delta, n)), false) if uniform => run_buckets_uniform(
-                            &mut q.ring,
-                            delta,
-                            n,
-                            half,
-                            moves,
-                            dist,
-                            src,
-                            stop,
-                            pw,
-                        ),
-                        (Some((delta, n)), false) => run_buckets::<false, false>(
-                            &mut q.ring,
-                            delta,
-                            n,
-                            half,
-                            moves,
-                            dist,
-                            src,
-                            stop,
-                            pw,
-                        ),
-                        (Some((delta, n)), true) if uniform => run_buckets::<true, true>(
-                            &mut q.ring,
-                            delta,
-                            n,
-                            half,
-                            moves,
-                            dist,
-                            src,
-                            stop,
-                            pw,
-                        ),
-                        (Some((delta, n)), true) => run_buckets::<false, true>(
-                            &mut q.ring,
-                            delta,
-                            n,
-                            half,
-                            moves,
-                            dist,
-                            src,
-                            stop,
-                            pw,
-                        ),
-                        (None, _) => run_radix(&mut q.fallback, half, dist, src, stop, pw),
+                    match bucket {
+                        Some((delta, n)) => {
+                            let run: BucketLoop = match (q.prev, uniform) {
+                                (false, true) => run_buckets_uniform,
+                                (false, false) => run_buckets::<false, false>,
+                                (true, true) => run_buckets::<true, true>,
+                                (true, false) => run_buckets::<false, true>,
+                            };
+                            run(&mut q.ring, delta, n, half, moves, dist, src, stop, pw)
+                        }
+                        None => run_radix(&mut q.fallback, half, dist, src, stop, pw),
                     }
                 }
                 Queue::Radix(q) => run_radix(q, half, dist, src, stop, pw),
@@ -846,8 +811,53 @@ impl Slot {
 struct Ring {
     slots: Vec<Slot>,
     /// Stands in for the data of the bucket being settled: pushes that are not kept may still
-    /// write to that slot, so it needs room for one entry.
+    /// write to that slot, so it needs room for them.
     spare: Vec<u32>,
+}
+
+impl Ring {
+    /// Empties the first `n_ring` slots, each with room for 16 cells, and the spare buffer;
+    /// returns them.
+    #[inline(always)]
+    fn prepare(&mut self, n_ring: usize) -> (&mut [Slot], &mut Vec<u32>) {
+        let Ring { slots, spare } = self;
+        if spare.len() < 16 {
+            spare.resize(16, 0);
+        }
+        // PERF: slots are kept when a later grid needs fewer, so that windows whose cost spread
+        // differs do not free and reallocate bucket buffers on every call.
+        if slots.len() < n_ring {
+            slots.resize_with(n_ring, Slot::default);
+        }
+        let slots = &mut slots[..n_ring];
+        for sl in slots.iter_mut() {
+            sl.len = 0;
+            if sl.data.len() < 16 {
+                sl.data.resize(16, 0);
+            }
+        }
+        (slots, spare)
+    }
+}
+
+/// The signature shared by the bucket loops, so that [`Dijkstra`] picks one and calls it.
+type BucketLoop = fn(&mut Ring, f64, usize, &[f64], &[u8], &mut [f64], usize, usize, usize);
+
+/// The bucket of `key` for buckets of width 1 / `inv`: the key in units of the width rounded to
+/// the nearest integer.
+///
+/// PERF: read from the mantissa after adding 2⁵² (an add, a move and a mask; the float-to-usize
+/// cast took about ten instructions). Rounding instead of truncating shifts every bucket by half
+/// a width, which keeps the two facts the loops rely on: the bucket never decreases with the
+/// key, and an edge (more than a width) always moves a key to a later bucket. +inf (unreached)
+/// clamps to 2⁵⁰, above every real bucket.
+#[inline(always)]
+fn bucket_index(key: f64, inv: f64) -> usize {
+    let x = key * inv;
+    // Keys are never NaN: a plain compare (one `minsd`) instead of `f64::min`.
+    let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
+    debug_assert!(x >= 0.0);
+    ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
 }
 
 /// Dijkstra with Dial's buckets of width `delta` (below every edge cost), in a ring of
@@ -879,42 +889,14 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
     assert!(moves.len() == dist.len() && half.len() == dist.len());
     let mask = n_ring - 1;
     let inv = 1.0 / delta;
-    // PERF: the bucket is the key in units of δ rounded to the nearest integer, read from the
-    // mantissa after adding 2⁵² (an add, a move and a mask; the float-to-usize cast took about
-    // ten instructions). Rounding instead of truncating shifts every bucket by half a width,
-    // which keeps the two facts the loop relies on: the bucket never decreases with the key,
-    // and an edge (more than δ) always moves a key to a later bucket. +inf (unreached) clamps
-    // to 2⁵⁰, above every real bucket.
-    let bucket_of = |key: f64| {
-        let x = key * inv;
-        // Keys are never NaN: a plain compare (one `minsd`) instead of `f64::min`.
-        let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
-        debug_assert!(x >= 0.0);
-        ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
-    };
-    let Ring { slots, spare } = ring;
-    if spare.is_empty() {
-        spare.resize(16, 0);
-    }
-    // PERF: slots are kept when a later grid needs fewer, so that windows whose cost spread
-    // differs do not free and reallocate bucket buffers on every call.
-    if slots.len() < n_ring {
-        slots.resize_with(n_ring, Slot::default);
-    }
-    let slots = &mut slots[..n_ring];
-    for sl in slots.iter_mut() {
-        sl.len = 0;
-        if sl.data.is_empty() {
-            sl.data.resize(16, 0);
-        }
-    }
+    let bucket_of = |key: f64| bucket_index(key, inv);
+    let (slots, cur) = ring.prepare(n_ring);
     let h = half[src];
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
     slots[0].push(src as u32, true);
     let mut pending = 1usize;
     let mut k = 0usize;
     let pw = pw as isize;
-    let cur = spare;
     while pending > 0 {
         let slot = k & mask;
         if slots[slot].len == 0 {
@@ -1021,34 +1003,13 @@ fn run_buckets_uniform(
     assert!(moves.len() == dist.len() && half.len() == dist.len());
     let mask = n_ring - 1;
     let inv = 1.0 / delta;
-    // As in `run_buckets`: the key in units of δ rounded to the nearest integer.
-    let bucket_of = |key: f64| {
-        let x = key * inv;
-        let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
-        ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
-    };
-    let Ring { slots, spare } = ring;
-    if spare.len() < 16 {
-        spare.resize(16, 0);
-    }
-    if slots.len() < n_ring {
-        slots.resize_with(n_ring, Slot::default);
-    }
-    let slots = &mut slots[..n_ring];
-    for sl in slots.iter_mut() {
-        sl.len = 0;
-        if sl.data.len() < 16 {
-            sl.data.resize(16, 0);
-        }
-    }
+    let bucket_of = |key: f64| bucket_index(key, inv);
+    let (slots, cur) = ring.prepare(n_ring);
     let h = half[src];
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
-    // PERF: an illegal move adds +inf to the key (`BAR`), so the update is a float minimum and
-    // a compare, with no select that the compiler would turn into a mispredicted branch.
     slots[0].push(src as u32, true);
     let mut pending = 1usize;
     let mut k = 0usize;
-    let cur = spare;
     while pending > 0 {
         let slot = k & mask;
         if slots[slot].len == 0 {
@@ -1068,7 +1029,8 @@ fn run_buckets_uniform(
             let d = dist[u];
             let (nd_orth, nd_diag) = (d + w_orth, d + w_diag);
             // Moves N, S, W, E, NW, NE, SW, SE are bits 0..8 of `m`; each gets its key, +inf
-            // when illegal.
+            // when illegal (`BAR`). PERF: so the update is a float minimum and a compare, with
+            // no select that the compiler would turn into a mispredicted branch.
             let nd = |bit: u8, base: f64| base + BAR[usize::from((m >> bit) & 1)];
             // Padding: a cell in a bucket is traversable and inside the grid, so its 3 × 3 block
             // is in bounds. PERF: each row of the block as a 3-array (one bounds check a row);
