@@ -86,7 +86,12 @@ pub fn bilinear(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f6
         if fy > 0.0 { j + 1 } else { j },
     );
     let at = |c: usize, r: usize| v[r * rect.width + c];
-    let (v00, v10, v01, v11) = (at(i, j), at(i1, j), at(i, j1), at(i1, j1));
+    blend([at(i, j), at(i1, j), at(i, j1), at(i1, j1)], fx, fy)
+}
+
+/// The interpolation of the corner potentials [v00, v10, v01, v11] at fractions (fx, fy) of
+/// the cell, over the finite corners only; `None` when no corner with a weight is finite.
+fn blend([v00, v10, v01, v11]: [f64; 4], fx: f64, fy: f64) -> Option<f64> {
     if v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite() {
         return Some(
             (v00 * (1.0 - fx) + v10 * fx) * (1.0 - fy) + (v01 * (1.0 - fx) + v11 * fx) * fy,
@@ -209,7 +214,7 @@ mod tests {
     }
 
     /// The interpolation as it was before its corners were bounded up front: the reference of
-    /// `bilinear`.
+    /// `bilinear`'s bounds and cell indices (the weighting of the corners, `blend`, is shared).
     fn bilinear_before(v: &[f64], rect: &CellRect, s: f64, x: f64, y: f64) -> Option<f64> {
         let u = x / s - 0.5 - rect.ix0 as f64;
         let w = y / s - 0.5 - rect.iy0 as f64;
@@ -226,26 +231,7 @@ mod tests {
             return None;
         }
         let at = |c: usize, r: usize| v[r * rect.width + c];
-        let (v00, v10, v01, v11) = (at(i, j), at(i1, j), at(i, j1), at(i1, j1));
-        if v00.is_finite() && v10.is_finite() && v01.is_finite() && v11.is_finite() {
-            return Some(
-                (v00 * (1.0 - fx) + v10 * fx) * (1.0 - fy) + (v01 * (1.0 - fx) + v11 * fx) * fy,
-            );
-        }
-        let corners = [
-            (v00, (1.0 - fx) * (1.0 - fy)),
-            (v10, fx * (1.0 - fy)),
-            (v01, (1.0 - fx) * fy),
-            (v11, fx * fy),
-        ];
-        let (mut sum, mut weight) = (0.0, 0.0);
-        for (val, w) in corners {
-            if val.is_finite() && w > 0.0 {
-                sum += val * w;
-                weight += w;
-            }
-        }
-        (weight > 0.0).then(|| sum / weight)
+        blend([at(i, j), at(i1, j), at(i, j1), at(i1, j1)], fx, fy)
     }
 
     #[test]
