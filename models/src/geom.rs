@@ -63,6 +63,14 @@ impl PoseFrame {
         let (s, c) = (self.sin, self.cos);
         (self.x + c * px - s * py, self.y + s * px + c * py)
     }
+
+    /// A direction given in the pose's frame as its cosine and sine, expressed in the world
+    /// frame as the sine and cosine of its world angle (by rotation, without trigonometry).
+    #[inline]
+    pub fn rotate(&self, cos: f64, sin: f64) -> (f64, f64) {
+        let (s, c) = (self.sin, self.cos);
+        (s * cos + c * sin, c * cos - s * sin)
+    }
 }
 
 /// Wraps an angle to (−π, π].
@@ -82,6 +90,21 @@ pub fn wrap_angle(a: f64) -> f64 {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn rotate_turns_a_robot_frame_direction_into_the_world_angle() {
+        for i in -40..=40 {
+            let theta = i as f64 * 0.173;
+            let frame = Pose::new(1.0, -2.0, theta).frame();
+            for k in 0..16 {
+                let m = -PI + k as f64 * PI / 8.0;
+                let (sin, cos) = frame.rotate(m.cos(), m.sin());
+                let (want_sin, want_cos) = (theta + m).sin_cos();
+                assert!((sin - want_sin).abs() < 1e-15 && (cos - want_cos).abs() < 1e-15);
+                assert!((sin * sin + cos * cos - 1.0).abs() < 1e-15);
+            }
+        }
+    }
 
     #[test]
     fn wrap_angle_keeps_range() {

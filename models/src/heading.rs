@@ -14,7 +14,7 @@
 //! When no arc sample is a candidate, φ points to the neighbour of the robot's cell with the least
 //! potential, clamped to ±90°.
 
-use crate::geom::{wrap_angle, Pose};
+use crate::geom::{wrap_angle, Pose, PoseFrame};
 use crate::grid::CellRect;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -118,7 +118,8 @@ fn blend([v00, v10, v01, v11]: [f64; 4], fx: f64, fy: f64) -> Option<f64> {
 /// φ, the angle from the robot's axis to the direction of minimum potential (rule in the module
 /// docs), or `None` when neither the arc nor the robot cell's neighbours have a finite potential.
 ///
-/// `goal_bearing` is the bearing of the local goal relative to the robot's axis.
+/// `goal_bearing` is the bearing of the local goal relative to the robot's axis. This is
+/// [`ArcSamples::min_potential_direction`] with the samples laid out for this one call.
 pub fn min_potential_direction(
     pose: &Pose,
     v: &[f64],
@@ -127,64 +128,102 @@ pub fn min_potential_direction(
     goal_bearing: f64,
     p: &HeadingParams,
 ) -> Option<f64> {
-    let preferred = wrap_angle(goal_bearing).clamp(-FRAC_PI_2, FRAC_PI_2);
-    let n = p.n_samples;
-    let mut best: Option<(f64, f64)> = None; // (value, angle)
-    for k in 0..n {
-        let a = -FRAC_PI_2 + PI * k as f64 / (n - 1) as f64;
-        let dir = pose.theta + a;
-        let (x, y) = (
-            pose.x + p.lookahead * dir.cos(),
-            pose.y + p.lookahead * dir.sin(),
-        );
-        let Some(val) = bilinear(v, rect, s, x, y) else {
-            continue;
-        };
-        best = Some(match best {
-            None => (val, a),
-            Some((bv, ba)) => {
-                let tol = p.tie_tolerance * bv.abs().max(val.abs()).max(1.0);
-                if val < bv - tol {
-                    (val, a)
-                } else if val <= bv + tol {
-                    // A tie: the angle nearer the goal bearing wins, keeping the lower value.
-                    let keep = (ba - preferred).abs() <= (a - preferred).abs();
-                    if keep {
-                        (bv.min(val), ba)
-                    } else {
-                        (bv.min(val), a)
-                    }
-                } else {
-                    (bv, ba)
-                }
-            }
-        });
-    }
-    if let Some((_, a)) = best {
-        return Some(a);
-    }
-    // No arc sample: descend from the robot's cell.
-    let (ix, iy) = ((pose.x / s).floor() as i64, (pose.y / s).floor() as i64);
-    let mut best_n: Option<(f64, f64)> = None;
-    for (dx, dy) in [
-        (1, 0),
-        (1, 1),
-        (0, 1),
-        (-1, 1),
-        (-1, 0),
-        (-1, -1),
-        (0, -1),
-        (1, -1),
-    ] {
-        if let Some(idx) = rect.idx(ix + dx, iy + dy) {
-            let val = v[idx];
-            if val.is_finite() && best_n.is_none_or(|(bv, _)| val < bv) {
-                let a = wrap_angle((dy as f64).atan2(dx as f64) - pose.theta);
-                best_n = Some((val, a.clamp(-FRAC_PI_2, FRAC_PI_2)));
-            }
+    ArcSamples::new(p).min_potential_direction(pose, &pose.frame(), v, rect, s, goal_bearing)
+}
+
+/// The arc's samples in the robot's frame: each one's angle from the robot's axis and its point
+/// at the lookahead distance, laid out once for a configuration.
+///
+/// PERF: a sample's world point is its robot-frame point rotated by the pose, so a step takes no
+/// sine or cosine per sample (37 of them by default, a sixth of the step's time).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArcSamples {
+    /// (angle, lookahead · cos angle, lookahead · sin angle) per sample, from −90° to +90°.
+    samples: Vec<(f64, f64, f64)>,
+    tie_tolerance: f64,
+}
+
+impl ArcSamples {
+    /// The samples of `p` (`n_samples` from −90° to +90°, at `lookahead`).
+    pub fn new(p: &HeadingParams) -> Self {
+        let n = p.n_samples.max(2);
+        let samples = (0..n)
+            .map(|k| {
+                let a = -FRAC_PI_2 + PI * k as f64 / (n - 1) as f64;
+                let (sin, cos) = a.sin_cos();
+                (a, p.lookahead * cos, p.lookahead * sin)
+            })
+            .collect();
+        ArcSamples {
+            samples,
+            tie_tolerance: p.tie_tolerance,
         }
     }
-    best_n.map(|(_, a)| a)
+
+    /// φ as [`min_potential_direction`] defines it, for the robot at `pose`, whose frame is
+    /// `frame` (`pose.frame()`).
+    pub fn min_potential_direction(
+        &self,
+        pose: &Pose,
+        frame: &PoseFrame,
+        v: &[f64],
+        rect: &CellRect,
+        s: f64,
+        goal_bearing: f64,
+    ) -> Option<f64> {
+        let preferred = wrap_angle(goal_bearing).clamp(-FRAC_PI_2, FRAC_PI_2);
+        let mut best: Option<(f64, f64)> = None; // (value, angle)
+        for &(a, px, py) in &self.samples {
+            let (x, y) = frame.point(px, py);
+            let Some(val) = bilinear(v, rect, s, x, y) else {
+                continue;
+            };
+            best = Some(match best {
+                None => (val, a),
+                Some((bv, ba)) => {
+                    let tol = self.tie_tolerance * bv.abs().max(val.abs()).max(1.0);
+                    if val < bv - tol {
+                        (val, a)
+                    } else if val <= bv + tol {
+                        // A tie: the angle nearer the goal bearing wins, keeping the lower value.
+                        let keep = (ba - preferred).abs() <= (a - preferred).abs();
+                        if keep {
+                            (bv.min(val), ba)
+                        } else {
+                            (bv.min(val), a)
+                        }
+                    } else {
+                        (bv, ba)
+                    }
+                }
+            });
+        }
+        if let Some((_, a)) = best {
+            return Some(a);
+        }
+        // No arc sample: descend from the robot's cell.
+        let (ix, iy) = ((pose.x / s).floor() as i64, (pose.y / s).floor() as i64);
+        let mut best_n: Option<(f64, f64)> = None;
+        for (dx, dy) in [
+            (1, 0),
+            (1, 1),
+            (0, 1),
+            (-1, 1),
+            (-1, 0),
+            (-1, -1),
+            (0, -1),
+            (1, -1),
+        ] {
+            if let Some(idx) = rect.idx(ix + dx, iy + dy) {
+                let val = v[idx];
+                if val.is_finite() && best_n.is_none_or(|(bv, _)| val < bv) {
+                    let a = wrap_angle((dy as f64).atan2(dx as f64) - pose.theta);
+                    best_n = Some((val, a.clamp(-FRAC_PI_2, FRAC_PI_2)));
+                }
+            }
+        }
+        best_n.map(|(_, a)| a)
+    }
 }
 
 #[cfg(test)]
@@ -297,6 +336,26 @@ mod tests {
             w[k] = f64::INFINITY;
         }
         assert_eq!(bilinear(&w, &r, S, 3.25 * S, 4.75 * S), None);
+    }
+
+    #[test]
+    fn arc_samples_lie_on_the_arc_at_their_angles() {
+        let p = HeadingParams::default();
+        let arc = ArcSamples::new(&p);
+        assert_eq!(arc.samples.len(), p.n_samples);
+        assert_eq!(arc.samples[0].0, -FRAC_PI_2);
+        assert_eq!(arc.samples[p.n_samples - 1].0, FRAC_PI_2);
+        let pose = Pose::new(1.3, 0.7, 2.1);
+        let frame = pose.frame();
+        for &(a, px, py) in &arc.samples {
+            let (x, y) = frame.point(px, py);
+            let dir = pose.theta + a;
+            let (wx, wy) = (
+                pose.x + p.lookahead * dir.cos(),
+                pose.y + p.lookahead * dir.sin(),
+            );
+            assert!((x - wx).abs() < 1e-15 && (y - wy).abs() < 1e-15, "{a}");
+        }
     }
 
     #[test]

@@ -52,7 +52,7 @@ use crate::dijkstra::{CostGrid, Dijkstra};
 use crate::fuzzy::FuzzyController;
 use crate::geom::{wrap_angle, Pose};
 use crate::grid::{cell_center, cell_of_point, CellRect};
-use crate::heading::min_potential_direction;
+use crate::heading::ArcSamples;
 use crate::occupancy::{BeamShape, OccupancyGrid, SonarReading};
 use crate::vff::{Vff, VffSetup, VffState};
 use crate::window::{local_goal, window_rect, Facing};
@@ -277,6 +277,11 @@ pub struct Navigator {
     heading_ctl: FuzzyController,
     speed_ctl: FuzzyController,
     kernel: CostKernel,
+    /// The arc scan's samples in the robot frame.
+    arc: ArcSamples,
+    /// The cosine and sine of each sonar's mounting angle: a beam's world direction is this
+    /// rotated by the pose.
+    mount_axes: Vec<(f64, f64)>,
     map: OccupancyGrid,
     mem: Memory,
     scratch: Scratch,
@@ -298,11 +303,23 @@ impl Navigator {
         let map = OccupancyGrid::new(config.grid.clone()).map_err(|e| inv(e.to_string()))?;
         let vff =
             (config.planner == PlannerKind::Vff).then(|| Vff::new(VffSetup::from_config(&config)));
+        let arc = ArcSamples::new(&config.heading);
+        let mount_axes = config
+            .sonar
+            .mounts
+            .iter()
+            .map(|m| {
+                let (sin, cos) = m.angle.sin_cos();
+                (cos, sin)
+            })
+            .collect();
         Ok(Navigator {
             config,
             heading_ctl,
             speed_ctl,
             kernel,
+            arc,
+            mount_axes,
             map,
             mem: Memory::new(),
             scratch: Scratch::default(),
@@ -453,6 +470,9 @@ impl Navigator {
                 continue;
             }
             let (ox, oy) = frame.point(m.x, m.y);
+            // PERF: the beam's axis by rotating the mounting direction, not `sin_cos` per beam.
+            let (cos_m, sin_m) = self.mount_axes[i];
+            let axis = frame.rotate(cos_m, sin_m);
             // An echo beyond the marking range only clears the cone in front of it: far away,
             // a wide beam cannot say where across its arc the obstacle is.
             let mark = self.config.sonar_marking_range;
@@ -471,7 +491,11 @@ impl Navigator {
                 min_range: sp.min_range,
                 max_range,
             };
-            if self.map.integrate_beam(&reading, &beam).is_err() {
+            if self
+                .map
+                .integrate_beam_along(&reading, &beam, axis)
+                .is_err()
+            {
                 invalid += 1;
                 let bit = 1u64 << i;
                 if self.mem.invalid_seen & bit == 0 {
@@ -998,7 +1022,9 @@ impl Navigator {
                     FRAC_PI_2.copysign(path_bearing)
                 }
             } else {
-                min_potential_direction(pose, &sc.v, &rect, s, goal_bearing, &self.config.heading)?
+                let frame = pose.frame();
+                self.arc
+                    .min_potential_direction(pose, &frame, &sc.v, &rect, s, goal_bearing)?
             }
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);

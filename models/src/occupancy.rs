@@ -538,13 +538,14 @@ impl OccupancyGrid {
     /// Whether a cell already marked as an obstacle may touch the arc of echo `r`: its centre
     /// ahead of the sensor, within s/√2 of the range radially and of the cone sideways (the
     /// cell's circumscribed circle meets the arc, roughly). Cells outside the grid are unknown.
-    fn arc_explained(&self, r: &SonarReading) -> bool {
+    ///
+    /// `(sin, cos)` is the beam's axis and `tan_half` is `(0.5 * r.fov).tan()`, which the caller
+    /// has at hand.
+    fn arc_explained(&self, r: &SonarReading, sin: f64, cos: f64, tan_half: f64) -> bool {
         let p = &self.params;
         let s = p.cell_size;
         let rho = s * std::f64::consts::FRAC_1_SQRT_2;
         let band = 0.5 * p.hit_thickness + rho;
-        let (sin, cos) = r.direction.sin_cos();
-        let tan_half = (0.5 * r.fov).tan();
         // Bounding box of the arc's band: the arc's chord ends and the axis point, at the
         // outer radius, grown by the sideways margin.
         let outer = r.range + band;
@@ -601,7 +602,7 @@ impl OccupancyGrid {
     /// An invalid reading changes nothing and is returned as the error, so the caller can
     /// report it (once) and go on.
     pub fn integrate(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::Spans, None)
+        self.integrate_with(r, CellLoop::Spans, None, None)
     }
 
     /// [`OccupancyGrid::integrate`] of a reading whose beam width is `beam`'s, with the beam's
@@ -612,7 +613,20 @@ impl OccupancyGrid {
         r: &SonarReading,
         beam: &BeamShape,
     ) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::Spans, Some(beam))
+        self.integrate_with(r, CellLoop::Spans, Some(beam), None)
+    }
+
+    /// [`OccupancyGrid::integrate_beam`] with the sine and cosine of the beam's axis given as
+    /// `axis` = (sin, cos), in place of `r.direction.sin_cos()`: for beams whose axis is
+    /// computed by rotation (a pose's heading and a mounting angle). `axis` must be the unit
+    /// vector at `r.direction` to within rounding; the beam updates the cells of that axis.
+    pub fn integrate_beam_along(
+        &mut self,
+        r: &SonarReading,
+        beam: &BeamShape,
+        axis: (f64, f64),
+    ) -> Result<Integrated, InvalidReading> {
+        self.integrate_with(r, CellLoop::Spans, Some(beam), Some(axis))
     }
 
     /// [`OccupancyGrid::integrate`] with the previous cell loop, which tests every cell of a
@@ -620,7 +634,7 @@ impl OccupancyGrid {
     /// baseline of the `integrate` benchmark.
     #[doc(hidden)]
     pub fn integrate_row_scan(&mut self, r: &SonarReading) -> Result<Integrated, InvalidReading> {
-        self.integrate_with(r, CellLoop::RowScan, None)
+        self.integrate_with(r, CellLoop::RowScan, None, None)
     }
 
     fn integrate_with(
@@ -628,6 +642,7 @@ impl OccupancyGrid {
         r: &SonarReading,
         cell_loop: CellLoop,
         beam: Option<&BeamShape>,
+        axis: Option<(f64, f64)>,
     ) -> Result<Integrated, InvalidReading> {
         Self::check(r)?;
         let p = &self.params;
@@ -635,10 +650,15 @@ impl OccupancyGrid {
         let echo = r.range < r.max_range;
         let half_t = 0.5 * p.hit_thickness;
         let reach = if echo { r.range + half_t } else { r.max_range };
-        let (sin, cos) = r.direction.sin_cos();
-        let (sin_h, cos_h) = match beam {
-            Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h),
-            _ => BeamShape::half_sin_cos(r.fov),
+        let (sin, cos) = axis.unwrap_or_else(|| r.direction.sin_cos());
+        // PERF: `tan_arc` is `(0.5 * fov).tan()` for the explained-echo check, which used to
+        // compute it (and the axis's sine and cosine) again for every reading.
+        let (sin_h, cos_h, tan_arc) = match beam {
+            Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h, b.tan_h),
+            _ => {
+                let (sin_h, cos_h) = BeamShape::half_sin_cos(r.fov);
+                (sin_h, cos_h, (0.5 * r.fov).tan())
+            }
         };
         let tan_half = sin_h / cos_h;
         // The edge rays at direction ± fov/2, by rotation rather than more trigonometry.
@@ -734,7 +754,7 @@ impl OccupancyGrid {
             explained: echo
                 && p.explained_echoes
                 && r.range >= p.explained_min_range
-                && self.arc_explained(r),
+                && self.arc_explained(r, sin, cos, tan_arc),
             free_below: p.explained_free_below as f32,
             explained_scale: p.explained_hit_scale,
         };
@@ -878,13 +898,20 @@ pub struct BeamShape {
     fov: f64,
     sin_h: f64,
     cos_h: f64,
+    /// The tangent of half the width, as `tan` gives it (not `sin_h / cos_h`).
+    tan_h: f64,
 }
 
 impl BeamShape {
     /// The shape of beams `fov` radians wide.
     pub fn new(fov: f64) -> Self {
         let (sin_h, cos_h) = Self::half_sin_cos(fov);
-        BeamShape { fov, sin_h, cos_h }
+        BeamShape {
+            fov,
+            sin_h,
+            cos_h,
+            tan_h: (0.5 * fov).tan(),
+        }
     }
 
     /// The sine and cosine of half the width.
@@ -1441,6 +1468,46 @@ mod tests {
                 assert!(fast == slow, "case {case}: grids differ after {r:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_rotated_axis_updates_the_cells_of_the_beam_direction() {
+        // The navigator gives each beam the axis of its pose and mounting by rotation; over a
+        // ring of 16 sonars on random poses, the grids match those of the direction's sin_cos.
+        let mut rng = crate::rng::Rng::new(5);
+        let p = OccupancyParams::default();
+        let beam = BeamShape::new(0.26);
+        let (mut rotated, mut direct) = (
+            OccupancyGrid::new(p.clone()).unwrap(),
+            OccupancyGrid::new(p).unwrap(),
+        );
+        for _ in 0..300 {
+            let pose = crate::geom::Pose::new(
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+                rng.range(-PI, PI),
+            );
+            let frame = pose.frame();
+            for k in 0..16 {
+                let m = k as f64 * PI / 8.0;
+                let r = SonarReading {
+                    origin_x: pose.x,
+                    origin_y: pose.y,
+                    direction: pose.theta + m,
+                    fov: 0.26,
+                    range: rng.range(0.05, 3.5),
+                    min_range: 0.05,
+                    max_range: 3.0,
+                };
+                let axis = frame.rotate(m.cos(), m.sin());
+                assert_eq!(
+                    rotated.integrate_beam_along(&r, &beam, axis),
+                    direct.integrate_beam(&r, &beam),
+                    "{r:?}"
+                );
+            }
+        }
+        assert!(rotated == direct);
     }
 
     /// ⌈x⌉ as an integer, saturating far outside the i64 range: the general form of
