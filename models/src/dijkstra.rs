@@ -463,6 +463,8 @@ pub struct Dijkstra {
     /// Flood-fill buffers of [`Dijkstra::reachable`]: padded marks and the cell stack.
     seen: Vec<bool>,
     stack: Vec<u32>,
+    /// The padded traversability of [`Dijkstra::reaches_free`].
+    pad: Vec<u8>,
 }
 
 impl Default for Dijkstra {
@@ -501,6 +503,7 @@ impl Dijkstra {
             queue,
             seen: Vec::new(),
             stack: Vec::new(),
+            pad: Vec::new(),
         }
     }
 
@@ -576,6 +579,88 @@ impl Dijkstra {
         check_cell(grid, source)?;
         check_cell(grid, target)?;
         Ok(self.flood(grid, source, grid.padded(target)))
+    }
+
+    /// [`Dijkstra::reaches`] on the `width × height` grid whose traversable cells are those
+    /// where `free` (row-major) is not 0, with the same moves and corner rule, without building
+    /// a [`CostGrid`]: for a check of reachability alone, as on the whole known map.
+    pub fn reaches_free(
+        &mut self,
+        width: usize,
+        height: usize,
+        free: &[u8],
+        source: usize,
+        target: usize,
+    ) -> Result<bool, DijkstraError> {
+        let n = width.checked_mul(height);
+        if n != Some(free.len()) {
+            return Err(DijkstraError::LengthMismatch {
+                width,
+                height,
+                expected: n.unwrap_or(usize::MAX),
+                found: free.len(),
+            });
+        }
+        for cell in [source, target] {
+            if cell >= free.len() {
+                return Err(DijkstraError::CellOutOfRange {
+                    cell_idx: cell,
+                    n_cells: free.len(),
+                });
+            }
+        }
+        let pw = width + 2;
+        let padded_len = pw
+            .checked_mul(height + 2)
+            .filter(|&n| n <= u32::MAX as usize)
+            .ok_or(DijkstraError::TooLarge { width, height })?;
+        // A ring of blocked cells around the grid, so that no move needs a bounds test.
+        let pad = &mut self.pad;
+        pad.clear();
+        pad.resize(padded_len, 0);
+        for (row, cells) in free.chunks_exact(width.max(1)).enumerate().take(height) {
+            let start = (row + 1) * pw + 1;
+            for (p, &f) in pad[start..start + width].iter_mut().zip(cells) {
+                *p = u8::from(f != 0);
+            }
+        }
+        let at = |i: usize| (i / width + 1) * pw + i % width + 1;
+        let (src, stop) = (at(source), at(target));
+        let seen = &mut self.seen;
+        seen.clear();
+        seen.resize(padded_len, false);
+        let stack = &mut self.stack;
+        stack.clear();
+        if pad[src] != 0 {
+            seen[src] = true;
+            stack.push(src as u32);
+        }
+        let pw = pw as isize;
+        while let Some(u) = stack.pop() {
+            let u = u as usize;
+            if u == stop {
+                return Ok(true);
+            }
+            let free_at = |off: isize| pad[u.wrapping_add_signed(off)] != 0;
+            let (n, s, w, e) = (free_at(-pw), free_at(pw), free_at(-1), free_at(1));
+            for (ok, off) in [
+                (n, -pw),
+                (s, pw),
+                (w, -1),
+                (e, 1),
+                (n && w && free_at(-pw - 1), -pw - 1),
+                (n && e && free_at(-pw + 1), -pw + 1),
+                (s && w && free_at(pw - 1), pw - 1),
+                (s && e && free_at(pw + 1), pw + 1),
+            ] {
+                let v = u.wrapping_add_signed(off);
+                if ok && !seen[v] {
+                    seen[v] = true;
+                    stack.push(v as u32);
+                }
+            }
+        }
+        Ok(false)
     }
 
     /// Marks in `self.seen` (padded) the cells reached from `source`; true when padded cell
@@ -1301,8 +1386,13 @@ mod tests {
                 solver.reachable(&grid, source, &mut r).unwrap();
                 let finite: Vec<bool> = v.iter().map(|x| x.is_finite()).collect();
                 assert_eq!(r, finite, "case {case}, source {source}");
+                let free: Vec<u8> = (0..w * h)
+                    .map(|i| u8::from(grid.is_traversable(i)))
+                    .collect();
                 for target in [0, w - 1, w * h / 3, w * h - 1] {
                     let got = solver.reaches(&grid, source, target).unwrap();
+                    assert_eq!(got, finite[target], "case {case}, {source} -> {target}");
+                    let got = solver.reaches_free(w, h, &free, source, target).unwrap();
                     assert_eq!(got, finite[target], "case {case}, {source} -> {target}");
                 }
                 let n = finite.iter().filter(|&&f| f).count();
@@ -1311,6 +1401,8 @@ mod tests {
             }
         }
         assert!(split, "some grid should have unreachable free cells");
+        assert!(solver.reaches_free(2, 2, &[1; 4], 0, 4).is_err());
+        assert!(solver.reaches_free(2, 2, &[1; 3], 0, 1).is_err());
         assert!(solver
             .reachable(&CostGrid::new(2, 2, vec![1.0; 4]).unwrap(), 4, &mut r)
             .is_err());

@@ -135,7 +135,7 @@ pub fn min_potential_direction(
 /// at the lookahead distance, laid out once for a configuration.
 ///
 /// PERF: a sample's world point is its robot-frame point rotated by the pose, so a step takes no
-/// sine or cosine per sample (37 of them by default, a sixth of the step's time).
+/// sine or cosine per sample (37 samples by default).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArcSamples {
     /// (angle, lookahead · cos angle, lookahead · sin angle) per sample, from −90° to +90°.

@@ -216,6 +216,8 @@ struct Scratch {
     /// The second solver of large windows, where VB is computed beside VA on another thread.
     dijkstra_b: Dijkstra,
     costs: Vec<f64>,
+    /// The traversable cells (1) of the enclosed-goal check.
+    free: Vec<u8>,
     /// The grid of the whole-map checks and plans.
     grid: CostGrid,
     /// The window's cost grid, as last built by `drive`.
@@ -679,20 +681,20 @@ impl Navigator {
             return false;
         };
         let sc = &mut self.scratch;
-        sc.costs.clear();
-        sc.costs.resize(rect.n_cells(), 1.0);
-        let costs = &mut sc.costs;
+        let free = &mut sc.free;
+        free.clear();
+        free.resize(rect.n_cells(), 1);
         // PERF: the obstacles are read row by row from the map, not asked for cell by cell.
         self.map.for_each_obstacle_in(rect, |ix, iy| {
-            costs[(iy - rect.iy0) as usize * rect.width + (ix - rect.ix0) as usize] = f64::INFINITY;
+            free[(iy - rect.iy0) as usize * rect.width + (ix - rect.ix0) as usize] = 0;
         });
-        costs[ri] = 1.0;
-        costs[gi] = 1.0;
-        if sc.grid.reset(rect.width, rect.height, &sc.costs).is_err() {
-            return false;
-        }
-        // PERF: only whether the robot is reached matters: a flood fill, no potentials.
-        sc.dijkstra.reaches(&sc.grid, gi, ri).unwrap_or(false)
+        free[ri] = 1;
+        free[gi] = 1;
+        // PERF: only whether the robot is reached matters: a flood fill over the free cells,
+        // with no cost grid and no potentials.
+        sc.dijkstra
+            .reaches_free(rect.width, rect.height, free, gi, ri)
+            .unwrap_or(false)
     }
 
     /// Whether the fallback plan can still be followed: part of its path lies near the robot,
