@@ -795,8 +795,14 @@ impl OccupancyGrid {
                 let rr2 = rr * rr;
                 let inv_s = 1.0 / s;
                 let ox_cells = r.origin_x * inv_s - 0.5;
+                // PERF: only the rows whose centre can hold an accepted cell: the cone lies in
+                // the box [by_lo, by_hi] and the axis band reaches half a cell beyond the axis,
+                // which the box holds; the box rows padded for the grid are two more, which
+                // had to work out an empty span.
+                let row_lo = y_lo.max(ceil_i64_not_nan((by_lo - half_cell - eps) / s - 0.5));
+                let row_hi = y_hi.min(floor_i64_not_nan((by_hi + half_cell + eps) / s - 0.5));
                 #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
-                for iy in y_lo..y_hi + 1 {
+                for iy in row_lo..row_hi + 1 {
                     let vy = (iy as f64 + 0.5) * s - r.origin_y;
                     let w2 = rr2 - vy * vy;
                     if w2 < 0.0 {
