@@ -16,30 +16,38 @@ from fmuhelp import NAV_REPLAY, NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERE
 OUTPUTS = ["wheel_speed_left", "wheel_speed_right", "phi"]
 
 
-def per_step(path, rows, repeats):
-    """Seconds per (setReal, doStep, getReal, getBoolean) over the recorded inputs, best of repeats."""
-    s = Slave(path, "bench")
-    vin, vout, vflag = s.vr(*NAV_INPUTS), s.vr(*OUTPUTS), s.vr("reached", "trapped")
-    best = float("inf")
+def one_pass(s, ids, rows):
+    """Seconds per (setReal, doStep, getReal, getBoolean) over the recorded inputs, from reset."""
+    vin, vout, vflag = ids
+    s.fmu.reset()
+    s.init()
+    t0 = time.perf_counter()
+    for k, row in enumerate(rows):
+        s.fmu.setReal(vin, row)
+        s.fmu.doStep(k * 0.02, 0.02)
+        s.fmu.getReal(vout)
+        s.fmu.getBoolean(vflag)
+    return (time.perf_counter() - t0) / len(rows)
+
+
+def side_by_side(rows, repeats):
+    """Best seconds per step of the navigator and of the trivial FMU, their passes alternating so
+    that both see the same machine load."""
+    slaves = [Slave(NAV_FMU, "bench"), Slave(PASS_FMU, "bench")]
+    ids = [(s.vr(*NAV_INPUTS), s.vr(*OUTPUTS), s.vr("reached", "trapped")) for s in slaves]
+    best = [float("inf"), float("inf")]
     for _ in range(repeats):
-        s.fmu.reset()
-        s.init()
-        t0 = time.perf_counter()
-        for k, row in enumerate(rows):
-            s.fmu.setReal(vin, row)
-            s.fmu.doStep(k * 0.02, 0.02)
-            s.fmu.getReal(vout)
-            s.fmu.getBoolean(vflag)
-        best = min(best, (time.perf_counter() - t0) / len(rows))
-    s.free()
+        for i, s in enumerate(slaves):
+            best[i] = min(best[i], one_pass(s, ids[i], rows))
+    for s in slaves:
+        s.free()
     return best
 
 
 def main():
     table = read_csv(str(REFERENCE / "agvnav_in.csv"))
     rows = [[float(table[n][k]) for n in NAV_INPUTS] for k in range(len(table))]
-    nav = per_step(NAV_FMU, rows, 5)
-    trivial = per_step(PASS_FMU, rows, 5)
+    nav, trivial = side_by_side(rows, 10)
     print(f"navigator doStep loop: {nav * 1e6:.1f} us/step; trivial FMU: {trivial * 1e6:.1f} us/step; "
           f"ratio {nav / trivial:.2f}")
     core = subprocess.run([str(NAV_REPLAY), "time", str(REFERENCE / "agvnav_in.csv"), "5"],
