@@ -139,12 +139,7 @@ impl CostGrid {
                 found: cost.len(),
             });
         }
-        let padded_len = (width + 2)
-            .checked_mul(height + 2)
-            .filter(|&n| n <= u32::MAX as usize);
-        let Some(padded_len) = padded_len else {
-            return Err(DijkstraError::TooLarge { width, height });
-        };
+        let padded_len = padded_len(width, height)?;
         if let Some(i) = cost.iter().position(|&c| c.is_nan() || c < 0.0) {
             return Err(DijkstraError::BadCost {
                 row: i / width,
@@ -170,8 +165,7 @@ impl CostGrid {
         // PERF: the corner rule and blocked neighbours are folded into one byte per cell here,
         // once per grid, so the bucket queue's inner loop selects moves without branching on
         // neighbour costs. The byte is bit logic on the eight neighbours' traversability.
-        // PERF: traversability as one byte per padded cell, then the move bytes row by row as
-        // byte arithmetic on shifted slices, which the compiler turns into 16-byte vector ops.
+        // Traversability as one byte per padded cell, then the move bytes from it.
         let free = &mut self.free;
         free.clear();
         free.extend(
@@ -179,40 +173,7 @@ impl CostGrid {
                 .iter()
                 .map(|&h| u8::from(h < f64::INFINITY)),
         );
-        self.moves.clear();
-        self.moves.resize(padded_len, 0);
-        for row in 1..=height {
-            let (up, mid, down) = (
-                &free[(row - 1) * pw..row * pw],
-                &free[row * pw..(row + 1) * pw],
-                &free[(row + 1) * pw..(row + 2) * pw],
-            );
-            let moves = &mut self.moves[row * pw + 1..row * pw + 1 + width];
-            // Column c of `moves` is padded column c + 1; each slice below starts at the
-            // neighbour column it reads (c, c + 1 or c + 2).
-            let cols = moves
-                .iter_mut()
-                .zip(&mid[1..=width])
-                .zip(
-                    up[..width]
-                        .iter()
-                        .zip(&up[1..=width])
-                        .zip(&up[2..width + 2]),
-                )
-                .zip(mid[..width].iter().zip(&mid[2..width + 2]))
-                .zip(
-                    down[..width]
-                        .iter()
-                        .zip(&down[1..=width])
-                        .zip(&down[2..width + 2]),
-                );
-            for ((((m, &c), ((&u_w, &u), &u_e)), (&w, &e)), ((&d_w, &d), &d_e)) in cols {
-                let (nw, ne, sw, se) = (u_w & u & w, u_e & u & e, d_w & d & w, d_e & d & e);
-                // Bit i is move MOVES[i]: N, S, W, E, NW, NE, SW, SE.
-                let bits = u | d << 1 | w << 2 | e << 3 | nw << 4 | ne << 5 | sw << 6 | se << 7;
-                *m = bits * c;
-            }
-        }
+        lay_out_moves(free, width, height, &mut self.moves);
         self.lo = lo;
         self.hi = hi;
         self.width = width;
@@ -294,6 +255,100 @@ impl CostGrid {
     fn padded(&self, cell_idx: usize) -> usize {
         (cell_idx / self.width + 1) * (self.width + 2) + cell_idx % self.width + 1
     }
+}
+
+/// (width + 2) × (height + 2), the length of a grid's padded layout, when it fits u32 indices.
+fn padded_len(width: usize, height: usize) -> Result<usize, DijkstraError> {
+    (width + 2)
+        .checked_mul(height + 2)
+        .filter(|&n| n <= u32::MAX as usize)
+        .ok_or(DijkstraError::TooLarge { width, height })
+}
+
+/// The move bytes of a `width × height` grid from its padded traversability `free` (1 or 0 per
+/// padded cell): bit i of a cell's byte set when move `MOVES[i]` out of it is legal (both ends
+/// traversable, and for a diagonal both orthogonal cells it passes); 0 on blocked cells.
+///
+/// PERF: byte arithmetic on shifted slices, row by row, which the compiler turns into 16-byte
+/// vector ops.
+fn lay_out_moves(free: &[u8], width: usize, height: usize, moves: &mut Vec<u8>) {
+    let pw = width + 2;
+    moves.clear();
+    moves.resize(free.len(), 0);
+    for row in 1..=height {
+        let (up, mid, down) = (
+            &free[(row - 1) * pw..row * pw],
+            &free[row * pw..(row + 1) * pw],
+            &free[(row + 1) * pw..(row + 2) * pw],
+        );
+        let row_moves = &mut moves[row * pw + 1..row * pw + 1 + width];
+        // Column c of `moves` is padded column c + 1; each slice below starts at the
+        // neighbour column it reads (c, c + 1 or c + 2).
+        let cols = row_moves
+            .iter_mut()
+            .zip(&mid[1..=width])
+            .zip(
+                up[..width]
+                    .iter()
+                    .zip(&up[1..=width])
+                    .zip(&up[2..width + 2]),
+            )
+            .zip(mid[..width].iter().zip(&mid[2..width + 2]))
+            .zip(
+                down[..width]
+                    .iter()
+                    .zip(&down[1..=width])
+                    .zip(&down[2..width + 2]),
+            );
+        for ((((m, &c), ((&u_w, &u), &u_e)), (&w, &e)), ((&d_w, &d), &d_e)) in cols {
+            let (nw, ne, sw, se) = (u_w & u & w, u_e & u & e, d_w & d & w, d_e & d & e);
+            // Bit i is move MOVES[i]: N, S, W, E, NW, NE, SW, SE.
+            let bits = u | d << 1 | w << 2 | e << 3 | nw << 4 | ne << 5 | sw << 6 | se << 7;
+            *m = bits * c;
+        }
+    }
+}
+
+/// Depth-first flood fill over the move bytes of a padded grid (row length `pw`) from padded
+/// cell `src`, when `src_free`, marking `seen`; true when padded cell `stop` was reached (the
+/// fill stops there).
+fn flood_moves(
+    moves: &[u8],
+    src_free: bool,
+    src: usize,
+    stop: usize,
+    pw: usize,
+    seen: &mut Vec<bool>,
+    stack: &mut Vec<u32>,
+) -> bool {
+    seen.clear();
+    seen.resize(moves.len(), false);
+    stack.clear();
+    if src_free {
+        seen[src] = true;
+        stack.push(src as u32);
+    }
+    let pw = pw as isize;
+    // Bit i of a cell's `moves` byte is `MOVES[i]`.
+    let offsets = MOVES.map(|m| m.dr * pw + m.dc);
+    while let Some(u) = stack.pop() {
+        let u = u as usize;
+        if u == stop {
+            return true;
+        }
+        let m = moves[u];
+        for (bit, &off) in offsets.iter().enumerate() {
+            if (m >> bit) & 1 != 0 {
+                // Padding keeps a legal move's target inside the padded grid.
+                let v = u.wrapping_add_signed(off);
+                if !seen[v] {
+                    seen[v] = true;
+                    stack.push(v as u32);
+                }
+            }
+        }
+    }
+    false
 }
 
 struct Move {
@@ -463,8 +518,9 @@ pub struct Dijkstra {
     /// Flood-fill buffers of [`Dijkstra::reachable`]: padded marks and the cell stack.
     seen: Vec<bool>,
     stack: Vec<u32>,
-    /// The padded traversability of [`Dijkstra::reaches_free`].
+    /// The padded traversability and move bytes of [`Dijkstra::reaches_free`].
     pad: Vec<u8>,
+    pad_moves: Vec<u8>,
 }
 
 impl Default for Dijkstra {
@@ -504,6 +560,7 @@ impl Dijkstra {
             seen: Vec::new(),
             stack: Vec::new(),
             pad: Vec::new(),
+            pad_moves: Vec::new(),
         }
     }
 
@@ -610,94 +667,44 @@ impl Dijkstra {
             }
         }
         let pw = width + 2;
-        let padded_len = pw
-            .checked_mul(height + 2)
-            .filter(|&n| n <= u32::MAX as usize)
-            .ok_or(DijkstraError::TooLarge { width, height })?;
-        // A ring of blocked cells around the grid, so that no move needs a bounds test.
+        // A ring of blocked cells around the grid, then the same move bytes as a cost grid's,
+        // so the fill follows the same moves and corner rule.
         let pad = &mut self.pad;
         pad.clear();
-        pad.resize(padded_len, 0);
+        pad.resize(padded_len(width, height)?, 0);
         for (row, cells) in free.chunks_exact(width.max(1)).enumerate().take(height) {
             let start = (row + 1) * pw + 1;
             for (p, &f) in pad[start..start + width].iter_mut().zip(cells) {
                 *p = u8::from(f != 0);
             }
         }
+        lay_out_moves(pad, width, height, &mut self.pad_moves);
         let at = |i: usize| (i / width + 1) * pw + i % width + 1;
         let (src, stop) = (at(source), at(target));
-        let seen = &mut self.seen;
-        seen.clear();
-        seen.resize(padded_len, false);
-        let stack = &mut self.stack;
-        stack.clear();
-        if pad[src] != 0 {
-            seen[src] = true;
-            stack.push(src as u32);
-        }
-        let pw = pw as isize;
-        while let Some(u) = stack.pop() {
-            let u = u as usize;
-            if u == stop {
-                return Ok(true);
-            }
-            let free_at = |off: isize| pad[u.wrapping_add_signed(off)] != 0;
-            let (n, s, w, e) = (free_at(-pw), free_at(pw), free_at(-1), free_at(1));
-            for (ok, off) in [
-                (n, -pw),
-                (s, pw),
-                (w, -1),
-                (e, 1),
-                (n && w && free_at(-pw - 1), -pw - 1),
-                (n && e && free_at(-pw + 1), -pw + 1),
-                (s && w && free_at(pw - 1), pw - 1),
-                (s && e && free_at(pw + 1), pw + 1),
-            ] {
-                let v = u.wrapping_add_signed(off);
-                if ok && !seen[v] {
-                    seen[v] = true;
-                    stack.push(v as u32);
-                }
-            }
-        }
-        Ok(false)
+        Ok(flood_moves(
+            &self.pad_moves,
+            pad[src] != 0,
+            src,
+            stop,
+            pw,
+            &mut self.seen,
+            &mut self.stack,
+        ))
     }
 
     /// Marks in `self.seen` (padded) the cells reached from `source`; true when padded cell
     /// `stop` was among them (the fill stops there).
     fn flood(&mut self, grid: &CostGrid, source: usize, stop: usize) -> bool {
-        let moves = &grid.moves[..];
-        let seen = &mut self.seen;
-        seen.clear();
-        seen.resize(moves.len(), false);
-        let stack = &mut self.stack;
-        stack.clear();
         let src = grid.padded(source);
-        if grid.padded_half[src] < f64::INFINITY {
-            seen[src] = true;
-            stack.push(src as u32);
-        }
-        let pw = (grid.width + 2) as isize;
-        // Bit i of a cell's `moves` byte is `MOVES[i]`.
-        let offsets = MOVES.map(|m| m.dr * pw + m.dc);
-        while let Some(u) = stack.pop() {
-            let u = u as usize;
-            if u == stop {
-                return true;
-            }
-            let m = moves[u];
-            for (bit, &off) in offsets.iter().enumerate() {
-                if (m >> bit) & 1 != 0 {
-                    // Padding keeps a legal move's target inside the padded grid.
-                    let v = u.wrapping_add_signed(off);
-                    if !seen[v] {
-                        seen[v] = true;
-                        stack.push(v as u32);
-                    }
-                }
-            }
-        }
-        false
+        flood_moves(
+            &grid.moves,
+            grid.padded_half[src] < f64::INFINITY,
+            src,
+            stop,
+            grid.width + 2,
+            &mut self.seen,
+            &mut self.stack,
+        )
     }
 
     /// VA and VB at once: the potential from `a` into `va` with this solver, and from `b` into
