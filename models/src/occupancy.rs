@@ -388,10 +388,9 @@ impl OccupancyGrid {
         self.touched
     }
 
-    /// The obstacle cells inside `rect`, bottom row first, left to right.
-    pub fn obstacles_in(&self, rect: CellRect) -> impl Iterator<Item = (i64, i64)> + '_ {
-        let x_lo = rect.ix0.max(self.ix0);
-        let y_lo = rect.iy0.max(self.iy0);
+    /// The cells of `rect` that lie in the grid, as half-open column and row ranges
+    /// (x_lo, y_lo, x_hi, y_hi): columns x_lo..x_hi, rows y_lo..y_hi (empty when none).
+    fn clip(&self, rect: CellRect) -> (i64, i64, i64, i64) {
         let x_hi = rect
             .ix0
             .saturating_add(rect.width as i64)
@@ -400,6 +399,12 @@ impl OccupancyGrid {
             .iy0
             .saturating_add(rect.height as i64)
             .min(self.iy0 + self.height);
+        (rect.ix0.max(self.ix0), rect.iy0.max(self.iy0), x_hi, y_hi)
+    }
+
+    /// The obstacle cells inside `rect`, bottom row first, left to right.
+    pub fn obstacles_in(&self, rect: CellRect) -> impl Iterator<Item = (i64, i64)> + '_ {
+        let (x_lo, y_lo, x_hi, y_hi) = self.clip(rect);
         (y_lo..y_hi)
             .flat_map(move |iy| (x_lo..x_hi).map(move |ix| (ix, iy)))
             .filter(|&(ix, iy)| self.is_obstacle(ix, iy))
@@ -410,16 +415,7 @@ impl OccupancyGrid {
     pub fn for_each_obstacle_in(&self, rect: CellRect, mut f: impl FnMut(i64, i64)) {
         // PERF: a row of the grid is read as one slice, with no per-cell bounds test; the
         // navigator asks this for every cell around its window each step.
-        let x_lo = rect.ix0.max(self.ix0);
-        let y_lo = rect.iy0.max(self.iy0);
-        let x_hi = rect
-            .ix0
-            .saturating_add(rect.width as i64)
-            .min(self.ix0 + self.width);
-        let y_hi = rect
-            .iy0
-            .saturating_add(rect.height as i64)
-            .min(self.iy0 + self.height);
+        let (x_lo, y_lo, x_hi, y_hi) = self.clip(rect);
         if x_lo >= x_hi {
             return;
         }
