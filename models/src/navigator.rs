@@ -50,7 +50,7 @@ use crate::config::{Config, ConfigError, PlannerKind};
 use crate::costmap::CostKernel;
 use crate::dijkstra::{CostGrid, Dijkstra};
 use crate::fuzzy::FuzzyController;
-use crate::geom::{wrap_angle, Pose};
+use crate::geom::{wrap_angle, Pose, PoseFrame};
 use crate::grid::{cell_center, cell_of_point, CellRect};
 use crate::heading::ArcSamples;
 use crate::occupancy::{BeamShape, OccupancyGrid, SonarReading};
@@ -436,15 +436,23 @@ impl Navigator {
             self.mem.state = out.state;
             return out;
         }
-        let (invalid, newly) = self.integrate_sonar(&pose, inp.ranges, fresh);
-        let mut out = self.navigate(&pose, inp.goal);
+        // The pose's sine and cosine, for the beams and the arc scan alike.
+        let frame = pose.frame();
+        let (invalid, newly) = self.integrate_sonar(&pose, &frame, inp.ranges, fresh);
+        let mut out = self.navigate(&pose, &frame, inp.goal);
         out.invalid_readings = invalid;
         out.newly_invalid = newly;
         out.fallback = self.mem.fallback;
         out
     }
 
-    fn integrate_sonar(&mut self, pose: &Pose, ranges: &[f64], fresh: u64) -> (u32, u64) {
+    fn integrate_sonar(
+        &mut self,
+        pose: &Pose,
+        frame: &PoseFrame,
+        ranges: &[f64],
+        fresh: u64,
+    ) -> (u32, u64) {
         let sp = &self.config.sonar;
         let (mut invalid, mut newly) = (0u32, 0u64);
         let mut front = f64::INFINITY;
@@ -453,9 +461,8 @@ impl Navigator {
         // the front (up to ±90°) stops the forward motion too: having turned in place next to
         // an obstacle, driving on at once would sweep the disc's side into it.
         let side_watch = self.mem.side_watch_until.is_some_and(|t| self.mem.time < t);
-        // PERF: the pose's sine and cosine and the beam's half-width trigonometry are the same
-        // for every sonar: computed once per step, not once per reading.
-        let frame = pose.frame();
+        // PERF: the pose's sine and cosine (`frame`) and the beam's half-width trigonometry are
+        // the same for every sonar: computed once per step, not once per reading.
         let beam = BeamShape::new(sp.fov);
         for (i, m) in sp.mounts.iter().enumerate() {
             let Some(&range) = ranges.get(i) else {
@@ -518,7 +525,7 @@ impl Navigator {
         NavOutputs::stopped(state)
     }
 
-    fn navigate(&mut self, pose: &Pose, goal: Option<(f64, f64)>) -> NavOutputs {
+    fn navigate(&mut self, pose: &Pose, frame: &PoseFrame, goal: Option<(f64, f64)>) -> NavOutputs {
         let goal = goal.filter(|g| g.0.is_finite() && g.1.is_finite());
         let Some(goal) = goal else {
             self.mem.goal = None;
@@ -538,7 +545,7 @@ impl Navigator {
             return self.stop(NavState::Trapped(reason));
         }
         self.mem.state = NavState::Navigating;
-        match self.drive(pose, goal) {
+        match self.drive(pose, frame, goal) {
             Some(out) => out,
             None => {
                 // Nowhere to go inside the window: stand still this step.
@@ -857,7 +864,7 @@ impl Navigator {
 
     /// The window step: costs, VA, local goal, VB, φ, fuzzy, wheels. `None` when no local goal
     /// or direction can be found.
-    fn drive(&mut self, pose: &Pose, goal: (f64, f64)) -> Option<NavOutputs> {
+    fn drive(&mut self, pose: &Pose, frame: &PoseFrame, goal: (f64, f64)) -> Option<NavOutputs> {
         let s = self.config.grid.cell_size;
         let bearing = (goal.1 - pose.y).atan2(goal.0 - pose.x);
         let facing = Facing::choose(
@@ -1024,9 +1031,8 @@ impl Navigator {
                     FRAC_PI_2.copysign(path_bearing)
                 }
             } else {
-                let frame = pose.frame();
                 self.arc
-                    .min_potential_direction(pose, &frame, &sc.v, &rect, s, goal_bearing)?
+                    .min_potential_direction(pose, frame, &sc.v, &rect, s, goal_bearing)?
             }
         };
         let dw = self.heading_ctl.evaluate(phi, self.mem.prev_delta_omega);
