@@ -67,6 +67,9 @@ pub enum TrapReason {
     GoalEnclosed,
     /// The robot came no nearer the goal for `traps.no_progress_time`.
     NoProgress,
+    /// The robot, the goal and the known map span more than `grid.max_side_cells` cells in x
+    /// or y: beyond what the map can hold, so no path over it can be laid out.
+    OutOfReach,
 }
 
 impl TrapReason {
@@ -76,6 +79,7 @@ impl TrapReason {
             TrapReason::GoalBlocked => "goal inside an obstacle",
             TrapReason::GoalEnclosed => "goal enclosed: no path over the known map",
             TrapReason::NoProgress => "no progress toward the goal",
+            TrapReason::OutOfReach => "goal out of reach: beyond the map's limit",
         }
     }
 }
@@ -541,6 +545,9 @@ impl Navigator {
         if dist <= self.config.goal.tolerance {
             return self.stop(NavState::Reached);
         }
+        if !self.within_map_limit(pose, goal) {
+            return self.stop(NavState::Trapped(TrapReason::OutOfReach));
+        }
         if let Some(reason) = self.check_traps(pose, goal, dist) {
             return self.stop(NavState::Trapped(reason));
         }
@@ -649,6 +656,26 @@ impl Navigator {
         let (ix, iy) = cell_of_point(x, y, s);
         let v = plan.potential[plan.rect.idx(ix, iy)?];
         v.is_finite().then(|| v * s / self.config.cost.ck)
+    }
+
+    /// Whether the robot's cell, the goal's and the known map fit in `grid.max_side_cells` cells
+    /// in x and in y: the whole-map checks and plans lay out that rectangle (see
+    /// [`Self::known_rect`]), which must stay as bounded as the map itself.
+    fn within_map_limit(&self, pose: &Pose, goal: (f64, f64)) -> bool {
+        let s = self.config.grid.cell_size;
+        // Cells of far points saturate at the ends of i64; their spans are taken in i128.
+        let (rx, ry) = cell_of_point(pose.x, pose.y, s);
+        let (gx, gy) = cell_of_point(goal.0, goal.1, s);
+        let (mut x_lo, mut x_hi) = (rx.min(gx) as i128, rx.max(gx) as i128);
+        let (mut y_lo, mut y_hi) = (ry.min(gy) as i128, ry.max(gy) as i128);
+        if let Some(b) = self.map.bounds() {
+            x_lo = x_lo.min(b.ix_min as i128);
+            x_hi = x_hi.max(b.ix_max as i128);
+            y_lo = y_lo.min(b.iy_min as i128);
+            y_hi = y_hi.max(b.iy_max as i128);
+        }
+        let max = self.config.grid.max_side_cells as i128;
+        x_hi - x_lo < max && y_hi - y_lo < max
     }
 
     /// The rectangle of the known map (every cell the sonar touched), the robot and the goal,

@@ -331,5 +331,6 @@ pub fn trap_name(reason: TrapReason) -> &'static str {
         TrapReason::GoalBlocked => "goal_blocked",
         TrapReason::GoalEnclosed => "goal_enclosed",
         TrapReason::NoProgress => "no_progress",
+        TrapReason::OutOfReach => "out_of_reach",
     }
 }

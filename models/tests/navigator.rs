@@ -551,3 +551,37 @@ fn short_of_the_stop_distance_the_robot_still_creeps_forward() {
     let o = step(&mut nav, Pose::new(1.0, 1.0, 0.0), (4.0, 1.0), &ranges);
     assert_eq!(o.speed, 0.0, "{o:?}");
 }
+
+#[test]
+fn a_goal_beyond_the_maps_limit_is_out_of_reach_and_stops_the_wheels() {
+    let cfg = Config::default();
+    let limit = cfg.grid.max_side_cells as f64 * cfg.grid.cell_size;
+    let ranges = no_echo(&cfg);
+    let pose = Pose::new(1.0, 1.0, 0.0);
+    // Far beyond the map's limit, as a mistyped or wrong-frame goal would be: no whole-map
+    // rectangle is laid out for it (it would not fit in memory), the robot stops and says why.
+    for goal in [(1.0 + 1.5 * limit, 1.0), (1.0, -1e9), (1e308, 1e308)] {
+        let mut nav = Navigator::new(cfg.clone()).unwrap();
+        let out = step(&mut nav, pose, goal, &ranges);
+        assert_eq!(
+            out.state,
+            NavState::Trapped(TrapReason::OutOfReach),
+            "{goal:?}"
+        );
+        assert_eq!((out.left, out.right), (0.0, 0.0));
+        // A new goal within reach is taken up again.
+        let out = step(&mut nav, pose, (3.0, 1.0), &ranges);
+        assert_eq!(out.state, NavState::Navigating, "after {goal:?}");
+        assert!(out.left > 0.0 && out.right > 0.0);
+    }
+    // Far, but within the limit: driven toward as before.
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let out = step(&mut nav, pose, (1.0 + 0.9 * limit, 1.0), &ranges);
+    assert_eq!(out.state, NavState::Navigating);
+    // A pose far from the map the robot has built counts too: the span includes the map.
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    step(&mut nav, pose, (3.0, 1.0), &ranges);
+    let far = Pose::new(1e12, 1.0, 0.0);
+    let out = step(&mut nav, far, (1e12 + 2.0, 1.0), &ranges);
+    assert_eq!(out.state, NavState::Trapped(TrapReason::OutOfReach));
+}
