@@ -191,11 +191,40 @@ impl CertaintyGrid {
 
     /// The certainty of cell (ix, iy) (0 for cells never touched).
     pub fn get(&self, ix: i64, iy: i64) -> u8 {
-        let (cx, cy) = (ix - self.ix0, iy - self.iy0);
-        if cx < 0 || cy < 0 || cx >= self.width || cy >= self.height {
+        // One unsigned compare per axis; a far cell's difference wraps far above the size (the
+        // grid stays within ±2⁶¹, see `fits`).
+        let (cx, cy) = (
+            ix.wrapping_sub(self.ix0) as u64,
+            iy.wrapping_sub(self.iy0) as u64,
+        );
+        if cx >= self.width as u64 || cy >= self.height as u64 {
             return 0;
         }
-        self.cells[(cy * self.width + cx) as usize]
+        self.cells[(cy * self.width as u64 + cx) as usize]
+    }
+
+    /// Whether the grid, grown to hold the cells of the box [lo, hi] (inclusive, each corner
+    /// (ix, iy)) with its growth margin, would still span at most `max` cells in x and y, with
+    /// every cell within ±2⁶¹.
+    pub fn fits(&self, lo: (i64, i64), hi: (i64, i64), max: i64) -> bool {
+        // Cells of far points saturate at the ends of i64; spans are taken in i128.
+        let chunk = GROW_CHUNK as i128;
+        let span = |lo: i64, hi: i64, g0: i64, n: i64| {
+            let (mut a, mut b) = (lo as i128 - chunk, hi as i128 + chunk);
+            if n > 0 {
+                a = a.min(g0 as i128);
+                b = b.max(g0 as i128 + n as i128);
+            }
+            b - a
+        };
+        // Cells stay within ±2⁶¹, so that the growth arithmetic never overflows.
+        let near = |v: i64| v.unsigned_abs() < 1 << 61;
+        near(lo.0)
+            && near(lo.1)
+            && near(hi.0)
+            && near(hi.1)
+            && span(lo.0, hi.0, self.ix0, self.width) <= max as i128
+            && span(lo.1, hi.1, self.iy0, self.height) <= max as i128
     }
 
     /// Sets the certainty of cell (ix, iy).
@@ -293,6 +322,9 @@ pub struct VffSetup {
     pub no_progress_time: f64,
     /// Progress is a gain of at least this much, m.
     pub progress_distance: f64,
+    /// Largest number of cells the certainty grid may span in x or in y (the occupancy grid's
+    /// `max_side_cells`): a reading that would grow it further is ignored and counted invalid.
+    pub max_side_cells: i64,
 }
 
 impl VffSetup {
@@ -306,6 +338,7 @@ impl VffSetup {
             goal_tolerance: cfg.goal.tolerance,
             no_progress_time: cfg.traps.no_progress_time,
             progress_distance: cfg.traps.progress_distance,
+            max_side_cells: cfg.grid.max_side_cells,
         }
     }
 }
@@ -381,6 +414,23 @@ impl Vff {
             let (ux, uy) = (a.cos(), a.sin());
             let reach = if echo { r } else { p.clear_range.min(r) };
             let grid = &mut self.st.grid;
+            // A beam whose cells would take the grid past its limit (a pose far from where the
+            // grid was built) is ignored, as the occupancy grid ignores it.
+            let (a0, a1) = (
+                grid.cell_of(ox, oy),
+                grid.cell_of(ox + reach * ux, oy + reach * uy),
+            );
+            let lo = (a0.0.min(a1.0), a0.1.min(a1.1));
+            let hi = (a0.0.max(a1.0), a0.1.max(a1.1));
+            if !grid.fits(lo, hi, self.setup.max_side_cells) {
+                invalid += 1;
+                let bit = 1u64 << i;
+                if self.st.invalid_seen & bit == 0 {
+                    self.st.invalid_seen |= bit;
+                    newly |= bit;
+                }
+                continue;
+            }
             let hit = if echo {
                 Some(grid.cell_of(ox + r * ux, oy + r * uy))
             } else {
@@ -415,8 +465,9 @@ impl Vff {
         let half = (p.window_cells / 2) as i64;
         let d_min = 0.5 * p.cell_size;
         let (mut fx, mut fy) = (0.0, 0.0);
-        for iy in ry - half..=ry + half {
-            for ix in rx - half..=rx + half {
+        // Saturating: the cells of a far pose lie at the ends of i64.
+        for iy in ry.saturating_sub(half)..=ry.saturating_add(half) {
+            for ix in rx.saturating_sub(half)..=rx.saturating_add(half) {
                 let c = g.get(ix, iy);
                 if c == 0 {
                     continue;
@@ -660,6 +711,26 @@ mod tests {
         // Invalid readings are counted once per sonar.
         assert_eq!(v.integrate(&pose, &[f64::NAN]), (1, 1));
         assert_eq!(v.integrate(&pose, &[-1.0]), (1, 0));
+    }
+
+    #[test]
+    fn readings_far_from_the_grid_are_ignored_not_grown_into() {
+        let mut v = Vff::new(setup());
+        let pose = Pose::new(0.05, 0.05, 0.0);
+        assert_eq!(v.integrate(&pose, &[0.7]), (0, 0));
+        let before = v.grid().clone();
+        // A pose 1000 km away (a bad input): the grid would need 10⁷ cells a side.
+        for far in [Pose::new(1e6, 0.05, 0.0), Pose::new(-1e300, 1e300, 0.0)] {
+            assert_eq!(v.integrate(&far, &[0.7]).0, 1, "{far:?}");
+            assert_eq!(v.grid(), &before);
+            // The forces and the step still come out, with no panic.
+            let out = v.step(&far, Some((0.0, 0.0)), &[0.7], 0.0, 0.02);
+            assert!(out.left.is_finite() && out.right.is_finite());
+        }
+        // Within the limit the grid grows as before.
+        let near = Pose::new(0.05 + 100.0, 0.05, 0.0);
+        assert_eq!(v.integrate(&near, &[0.7]), (0, 0));
+        assert_eq!(v.grid().get(1007, 0), setup().params.increment);
     }
 
     #[test]
