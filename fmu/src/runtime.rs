@@ -4,7 +4,7 @@
 use crate::spec::{ModelSpec, NavRefs, PlantRefs, Refs, Start};
 use models::config::{Config, SonarMount};
 use models::geom::Pose;
-use models::navigator::{NavInputs, NavSnapshot, NavState, Navigator};
+use models::navigator::{NavInputs, NavSnapshot, NavState, Navigator, TrapReason};
 use models::odometry::Odometry;
 use models::plant::world::{World, BUILTIN_WORLDS};
 use models::plant::{Plant, PlantConfig};
@@ -153,6 +153,10 @@ pub struct NavRuntime {
 pub struct NavFlags {
     pose_warned: bool,
     goal_warned: bool,
+    /// The navigator is trapped with the goal out of reach (states saved before this flag
+    /// existed read it as false).
+    #[serde(default)]
+    reach_warned: bool,
 }
 
 /// The plant with the dead reckoning that makes its pose outputs.
@@ -370,6 +374,14 @@ impl NavRuntime {
             ));
         }
         self.flags.pose_warned = out.invalid_pose;
+        let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
+        if out_of_reach && !self.flags.reach_warned {
+            warnings.push(format!(
+                "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
+                self.nav.config().grid.max_side_cells
+            ));
+        }
+        self.flags.reach_warned = out_of_reach;
         for (vr, value, name) in [
             (r.wheels[0], out.left, "wheel_speed_left"),
             (r.wheels[1], out.right, "wheel_speed_right"),

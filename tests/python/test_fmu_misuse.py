@@ -116,6 +116,26 @@ def test_nan_and_inf_inputs_keep_outputs_finite_and_are_reported_once(nav):
     assert any("goal" in m and "not finite" in m for m in nav.warnings())
 
 
+@pytest.mark.parametrize("goal_x", [1e9, 1e308, -3.0e38])
+def test_a_goal_beyond_the_maps_limit_traps_with_a_warning_instead_of_exhausting_memory(nav, goal_x):
+    nav.init()
+    vrs = nav.vr(*NAV_INPUTS)
+    row = [1.0, 1.0, 0.0, goal_x, 1.0] + [3.0] * 16
+    for k in range(30):
+        nav.fmu.setReal(vrs, row)
+        nav.fmu.doStep(k * 0.02, 0.02)
+    assert nav.get("trapped")
+    assert nav.get("wheel_speed_left") == 0.0 and nav.get("wheel_speed_right") == 0.0
+    warned = [m for m in nav.warnings() if "out of reach" in m]
+    assert len(warned) == 1 and "grid.max_side_cells" in warned[0], nav.warnings()
+    # A goal within reach is taken up again.
+    row[3] = 3.0
+    nav.fmu.setReal(vrs, row)
+    nav.fmu.doStep(0.6, 0.02)
+    assert not nav.get("trapped")
+    assert nav.get("wheel_speed_left") > 0.0
+
+
 def test_plant_with_non_finite_wheel_speeds_stops_and_warns():
     p = Slave(PLANT_FMU, "plant")
     p.init()
