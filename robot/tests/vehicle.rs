@@ -431,6 +431,38 @@ fn a_trap_holds_with_a_statustext_and_no_item_reached() {
 }
 
 #[test]
+fn a_goal_beyond_the_maps_limit_is_refused_with_a_statustext_and_a_good_one_is_taken_after() {
+    let (mut lb, w) = setup("paper", Config::default());
+    // A goal in the wrong frame or with a typo: a million kilometres away.
+    guided_to(&mut lb, (1e9, 0.0));
+    run_with_heartbeats(&mut lb, 5.0, |lb| has_text(lb, "out of reach"));
+    assert!(
+        has_text(&lb, "trapped: goal out of reach"),
+        "{:?}",
+        texts(&lb)
+    );
+    lb.run_until(lb.now + 1.0, |_| false);
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(20)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0));
+    // The robot is still there and takes the next goal.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
+    let until = lb.now + 3.0;
+    run_with_heartbeats(&mut lb, until, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert!(lb
+        .commands
+        .iter()
+        .rev()
+        .take(20)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+}
+
+#[test]
 fn garbage_on_the_board_line_is_survived_and_counted() {
     let (mut lb, w) = setup("paper", Config::default());
     let mut rng = models::rng::Rng::new(7);
