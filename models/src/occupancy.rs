@@ -60,6 +60,10 @@ use serde::{Deserialize, Serialize};
 /// weight 1 − (tan θ / tan(fov/2))² across the beam is about ⅔.
 pub const ARC_WEIGHT: f64 = 2.0 / 3.0;
 
+/// The largest `max_side_cells` accepted: a map of 1 GiB, whose whole-map plans take about 5
+/// GiB more. Beyond it a far goal or pose could ask for more memory than a machine has.
+pub const MAX_SIDE_CELLS: i64 = 16384;
+
 /// Minimum number of cells added on a side when the grid grows.
 pub const GROW_CHUNK: i64 = 16;
 
@@ -140,8 +144,9 @@ pub struct OccupancyParams {
     /// Radial thickness of the band of cells marked at the echo distance, in metres, ≥ 0.
     /// Default 0.2 m (one cell: centres within half a cell of the range).
     pub hit_thickness: f64,
-    /// Largest number of cells the grid may span in x or in y, ≥ 1 (readings that would grow it
-    /// further are rejected). Default 4096 (819 m at 0.2 m cells, 64 MiB at most).
+    /// Largest number of cells the grid may span in x or in y, in [1, [`MAX_SIDE_CELLS`]]
+    /// (readings that would grow it further are rejected, and goals that would take the whole-map
+    /// plans further are out of reach). Default 4096 (819 m at 0.2 m cells, 64 MiB at most).
     pub max_side_cells: i64,
     /// Explained echoes: when a cell already marked as an obstacle lies on a reading's arc
     /// (its square within reach of the arc, see the module docs), the echo is taken to come from
@@ -262,11 +267,11 @@ impl OccupancyParams {
                 "must be finite and not negative",
             );
         }
-        if p.max_side_cells < 1 {
+        if !(1..=MAX_SIDE_CELLS).contains(&p.max_side_cells) {
             return bad(
                 "max_side_cells",
                 p.max_side_cells as f64,
-                "must be at least 1",
+                "must be in [1, 16384]",
             );
         }
         Ok(())
@@ -1860,6 +1865,15 @@ mod tests {
             ..OccupancyParams::default()
         };
         assert_eq!(p.validate().unwrap_err().key, "occupied_threshold");
+        for n in [0, MAX_SIDE_CELLS + 1, i64::MAX] {
+            let p = OccupancyParams {
+                max_side_cells: n,
+                ..OccupancyParams::default()
+            };
+            let e = p.validate().unwrap_err();
+            assert_eq!(e.key, "max_side_cells", "{n}");
+            assert!(e.expected.contains(&MAX_SIDE_CELLS.to_string()), "{e}");
+        }
         let text = toml::to_string(&OccupancyParams::default()).unwrap();
         assert_eq!(
             toml::from_str::<OccupancyParams>(&text).unwrap(),
