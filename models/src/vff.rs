@@ -281,6 +281,19 @@ impl CertaintyGrid {
     }
 }
 
+/// Marks sonar `i` in `seen` as having given an invalid reading; returns its bit when this was
+/// its first (to be reported once), else 0.
+fn first_invalid(seen: &mut u64, i: usize) -> u64 {
+    let bit = 1u64 << i;
+    let first = *seen & bit == 0;
+    *seen |= bit;
+    if first {
+        bit
+    } else {
+        0
+    }
+}
+
 /// The forces acting on the robot at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Forces {
@@ -401,11 +414,7 @@ impl Vff {
             };
             if !(r.is_finite() && r >= sp.min_range) {
                 invalid += 1;
-                let bit = 1u64 << i;
-                if self.st.invalid_seen & bit == 0 {
-                    self.st.invalid_seen |= bit;
-                    newly |= bit;
-                }
+                newly |= first_invalid(&mut self.st.invalid_seen, i);
                 continue;
             }
             let echo = r < sp.max_range;
@@ -424,11 +433,7 @@ impl Vff {
             let hi = (a0.0.max(a1.0), a0.1.max(a1.1));
             if !grid.fits(lo, hi, self.setup.max_side_cells) {
                 invalid += 1;
-                let bit = 1u64 << i;
-                if self.st.invalid_seen & bit == 0 {
-                    self.st.invalid_seen |= bit;
-                    newly |= bit;
-                }
+                newly |= first_invalid(&mut self.st.invalid_seen, i);
                 continue;
             }
             let hit = if echo {
