@@ -52,6 +52,24 @@ fn has_text(lb: &Loopback, s: &str) -> bool {
     texts(lb).iter().any(|t| t.contains(s))
 }
 
+/// Whether the last `n` wheel commands were all zero.
+fn stopped_lately(lb: &Loopback, n: usize) -> bool {
+    lb.commands
+        .iter()
+        .rev()
+        .take(n)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0)
+}
+
+/// Whether one of the last `n` wheel commands turned a wheel.
+fn moving_lately(lb: &Loopback, n: usize) -> bool {
+    lb.commands
+        .iter()
+        .rev()
+        .take(n)
+        .any(|c| c.1 != 0.0 || c.2 != 0.0)
+}
+
 /// Board up, then GUIDED, armed, goal sent; a ground heartbeat every second while running.
 fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
     lb.run_until(0.2, |_| false);
@@ -307,12 +325,7 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
     run_with_heartbeats(&mut lb, 4.0, |_| false);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(10)
-        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(moving_lately(&lb, 10));
     let lost = lb.now;
     lb.board.go_silent(lost + 2.0);
     run_with_heartbeats(&mut lb, lost + 2.0, |_| false);
@@ -334,12 +347,7 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     run_with_heartbeats(&mut lb, lost + 4.0, |_| false);
     assert!(lb.vehicle.board_ok());
     assert!(has_text(&lb, "board readings back"));
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(10)
-        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(moving_lately(&lb, 10));
     assert_eq!(lb.vehicle.stats().board_failsafes, 1);
 }
 
@@ -361,22 +369,12 @@ fn ground_silence_holds_and_the_heartbeat_resumes() {
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
     assert!(has_text(&lb, "ground link lost"));
     lb.run_until(last_hb + 6.0, |_| false);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(20)
-        .all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(stopped_lately(&lb, 20));
     lb.send_ground(&heartbeat());
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
     assert!(has_text(&lb, "GUIDED resumed"));
     run_with_heartbeats(&mut lb, last_hb + 8.0, |_| false);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(10)
-        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(moving_lately(&lb, 10));
 }
 
 #[test]
@@ -394,12 +392,7 @@ fn ground_silence_with_continue_carries_on() {
     guided_to(&mut lb, w.goal);
     lb.run_until(8.0, |_| false);
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(10)
-        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(moving_lately(&lb, 10));
 }
 
 #[test]
@@ -422,12 +415,7 @@ fn a_trap_holds_with_a_statustext_and_no_item_reached() {
         .iter()
         .any(|(_, m)| matches!(m, MavMessage::MISSION_ITEM_REACHED(_))));
     lb.run_until(lb.now + 1.0, |_| false);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(20)
-        .all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(stopped_lately(&lb, 20));
 }
 
 #[test]
@@ -442,24 +430,14 @@ fn a_goal_beyond_the_maps_limit_is_refused_with_a_statustext_and_a_good_one_is_t
         texts(&lb)
     );
     lb.run_until(lb.now + 1.0, |_| false);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(20)
-        .all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(stopped_lately(&lb, 20));
     // The robot is still there and takes the next goal.
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
     lb.send_ground(&position_target(w.goal.0, w.goal.1));
     let until = lb.now + 3.0;
     run_with_heartbeats(&mut lb, until, |_| false);
     assert_eq!(lb.vehicle.mode(), Mode::Guided);
-    assert!(lb
-        .commands
-        .iter()
-        .rev()
-        .take(20)
-        .any(|c| c.1 != 0.0 || c.2 != 0.0));
+    assert!(moving_lately(&lb, 20));
 }
 
 #[test]
