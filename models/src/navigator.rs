@@ -659,13 +659,18 @@ impl Navigator {
     }
 
     /// Whether the robot's cell, the goal's and the known map fit in `grid.max_side_cells` cells
-    /// in x and in y: the whole-map checks and plans lay out that rectangle (see
-    /// [`Self::known_rect`]), which must stay as bounded as the map itself.
+    /// in x and in y, with the robot and the goal within ±2⁶¹ cells of the origin as the map's
+    /// readings are: the whole-map checks and plans lay out that rectangle (see
+    /// [`Self::known_rect`]), which must stay as bounded as the map itself, and its cell
+    /// arithmetic must not overflow.
     fn within_map_limit(&self, pose: &Pose, goal: (f64, f64)) -> bool {
         let s = self.config.grid.cell_size;
         // Cells of far points saturate at the ends of i64; their spans are taken in i128.
         let (rx, ry) = cell_of_point(pose.x, pose.y, s);
         let (gx, gy) = cell_of_point(goal.0, goal.1, s);
+        if [rx, ry, gx, gy].iter().any(|v| v.unsigned_abs() >= 1 << 61) {
+            return false;
+        }
         let (mut x_lo, mut x_hi) = (rx.min(gx) as i128, rx.max(gx) as i128);
         let (mut y_lo, mut y_hi) = (ry.min(gy) as i128, ry.max(gy) as i128);
         if let Some(b) = self.map.bounds() {

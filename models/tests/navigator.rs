@@ -584,4 +584,9 @@ fn a_goal_beyond_the_maps_limit_is_out_of_reach_and_stops_the_wheels() {
     let far = Pose::new(1e12, 1.0, 0.0);
     let out = step(&mut nav, far, (1e12 + 2.0, 1.0), &ranges);
     assert_eq!(out.state, NavState::Trapped(TrapReason::OutOfReach));
+    // So does a robot and goal together at the far end of the coordinates, with no map yet
+    // (its readings there are refused): no cell arithmetic may overflow.
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    let out = step(&mut nav, Pose::new(1e300, 0.0, 0.0), (1e300, 1.0), &ranges);
+    assert_eq!(out.state, NavState::Trapped(TrapReason::OutOfReach));
 }
