@@ -1187,8 +1187,12 @@ fn descend(potential: &[f64], rect: &CellRect, idx: usize) -> Option<usize> {
 }
 
 /// left = speed − Δω, right = speed + Δω, limited to ±`max` keeping the turn: the average speed
-/// gives way first, then Δω itself is clamped to ±`max`.
+/// gives way first, then Δω itself is clamped to ±`max`. A speed or Δω that is not finite (or a
+/// `max` that is not a finite non-negative number) stops both wheels.
 pub fn mix(speed: f64, delta_omega: f64, max: f64) -> (f64, f64) {
+    if !(speed.is_finite() && delta_omega.is_finite() && max.is_finite() && max >= 0.0) {
+        return (0.0, 0.0);
+    }
     let dw = delta_omega.clamp(-max, max);
     let room = max - dw.abs();
     let v = speed.clamp(-room, room);

@@ -579,6 +579,11 @@ impl Vff {
         }
         self.st.state = NavState::Navigating;
         let f = self.forces(pose.x, pose.y, goal);
+        if !(f.resultant.0.is_finite() && f.resultant.1.is_finite()) {
+            // The forces overflowed (a pose and a goal at far ends of the coordinates): stop,
+            // and keep the steering filter finite, rather than steer on NaN.
+            return self.stopped(NavState::Navigating);
+        }
         let (omega, v, err) = self.steer(pose, &f, dt);
         let dw = omega * 0.5 * self.setup.wheel_base;
         let (left, right) = mix(v, dw, self.setup.max_wheel_speed);
