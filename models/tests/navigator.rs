@@ -278,6 +278,16 @@ fn mix_keeps_the_turn() {
     // Even the turn alone is too much: clamp it.
     assert!(close(mix(0.3, 0.9, 0.5), (-0.5, 0.5)));
     assert!(close(mix(0.0, -0.2, 0.5), (0.2, -0.2)));
+    // Unsure: both wheels stop, whichever input is not a number.
+    for (v, dw, max) in [
+        (f64::NAN, 0.1, 0.5),
+        (0.1, f64::NAN, 0.5),
+        (f64::INFINITY, 0.0, 0.5),
+        (0.1, 0.1, f64::NAN),
+        (0.1, 0.1, -1.0),
+    ] {
+        assert_eq!(mix(v, dw, max), (0.0, 0.0), "{v} {dw} {max}");
+    }
 }
 
 #[test]
@@ -589,4 +599,92 @@ fn a_goal_beyond_the_maps_limit_is_out_of_reach_and_stops_the_wheels() {
     let mut nav = Navigator::new(cfg.clone()).unwrap();
     let out = step(&mut nav, Pose::new(1e300, 0.0, 0.0), (1e300, 1.0), &ranges);
     assert_eq!(out.state, NavState::Trapped(TrapReason::OutOfReach));
+}
+
+/// A value as a faulty source may send it: ordinary most of the time, else NaN, ±∞ or huge.
+fn faulty(rng: &mut models::rng::Rng, ordinary: f64) -> f64 {
+    match rng.below(40) {
+        0 => f64::NAN,
+        1 => f64::INFINITY,
+        2 => f64::NEG_INFINITY,
+        3 => [1e308, -1e308, 1e12, -5e-324][rng.below(4) as usize],
+        _ => ordinary,
+    }
+}
+
+#[test]
+fn random_and_faulty_inputs_give_bounded_wheel_speeds_and_repeat_exactly() {
+    for planner in [PlannerKind::Fallback, PlannerKind::Paper, PlannerKind::Vff] {
+        let cfg = Config {
+            planner,
+            ..Config::default()
+        };
+        let vmax = cfg.robot.max_wheel_speed;
+        for seed in 0..12u64 {
+            let mut rng = models::rng::Rng::new(0x5EED + seed);
+            // A wandering pose with jumps, goals that change, ranges with dropouts.
+            let (mut x, mut y, mut th) = (2.0, 2.0, 0.0);
+            let mut goal = (6.0, 5.0);
+            let mut frames = Vec::new();
+            for _ in 0..300 {
+                x += rng.range(-0.02, 0.02);
+                y += rng.range(-0.02, 0.02);
+                th += rng.range(-0.1, 0.1);
+                if rng.chance(0.01) {
+                    goal = (rng.range(-20.0, 20.0), rng.range(-20.0, 20.0));
+                }
+                let pose = Pose::new(
+                    faulty(&mut rng, x),
+                    faulty(&mut rng, y),
+                    faulty(&mut rng, th),
+                );
+                let g = (faulty(&mut rng, goal.0), faulty(&mut rng, goal.1));
+                let ranges: Vec<f64> = (0..cfg.sonar.mounts.len())
+                    .map(|_| {
+                        let r = rng.range(0.0, cfg.sonar.max_range * 1.2);
+                        faulty(&mut rng, r)
+                    })
+                    .collect();
+                frames.push((pose, g, ranges));
+            }
+            let run = || {
+                let mut nav = Navigator::new(cfg.clone()).unwrap();
+                frames
+                    .iter()
+                    .map(|(pose, g, ranges)| step(&mut nav, *pose, *g, ranges))
+                    .collect::<Vec<_>>()
+            };
+            let outs = run();
+            for (k, (out, (pose, _, _))) in outs.iter().zip(&frames).enumerate() {
+                let at = format!("{planner:?} seed {seed} step {k}: {out:?}");
+                for v in [out.left, out.right, out.phi, out.speed, out.delta_omega] {
+                    assert!(v.is_finite(), "{at}");
+                }
+                assert!(
+                    out.left.abs() <= vmax + 1e-9 && out.right.abs() <= vmax + 1e-9,
+                    "{at}"
+                );
+                if !pose.is_finite() {
+                    assert!(
+                        out.invalid_pose && out.left == 0.0 && out.right == 0.0,
+                        "{at}"
+                    );
+                }
+                if matches!(
+                    out.state,
+                    NavState::Idle | NavState::Reached | NavState::Trapped(_)
+                ) {
+                    assert!(out.left == 0.0 && out.right == 0.0, "{at}");
+                }
+            }
+            let bits = |o: &NavOutputs| [o.left.to_bits(), o.right.to_bits(), o.phi.to_bits()];
+            let again = run();
+            assert!(
+                outs.iter()
+                    .zip(&again)
+                    .all(|(a, b)| bits(a) == bits(b) && a.state == b.state),
+                "{planner:?} seed {seed}: the same inputs gave other outputs"
+            );
+        }
+    }
 }
