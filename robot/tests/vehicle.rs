@@ -1,6 +1,6 @@
 //! The vehicle core in virtual time, coupled to the virtual board through the MAVLink codec:
-//! goals, missions, commands, failsafes, traps, garbage on the line, and the same wheel commands
-//! as the navigator fed the same readings directly.
+//! goals, missions, commands, failsafes, traps, garbage on the line, ground messages with wild
+//! fields, and the same wheel commands as the navigator fed the same readings directly.
 
 use mavlink::dialects::common::*;
 use models::config::{Config, PlannerKind};
@@ -598,4 +598,190 @@ fn two_board_cycles_read_together_make_two_steps_by_the_boards_clock() {
     assert_eq!(v.stats().steps, 3, "5 ms after the last step is too soon");
     v.handle_board(0.070, 1, 158, &wheel(0, 0.004));
     assert_eq!(v.stats().steps, 4);
+}
+
+/// An f32 as a faulty or hostile ground station may send it.
+fn wild_f32(rng: &mut models::rng::Rng) -> f32 {
+    match rng.below(8) {
+        0 => f32::NAN,
+        1 => [f32::INFINITY, f32::NEG_INFINITY][rng.below(2) as usize],
+        2 => [f32::MAX, -f32::MAX, 1e9, -1e9][rng.below(4) as usize],
+        3 => rng.below(40) as f32 - 10.0,
+        _ => rng.range(-10.0, 10.0) as f32,
+    }
+}
+
+/// An i32 field (a scaled coordinate) as such a station may send it.
+fn wild_i32(rng: &mut models::rng::Rng) -> i32 {
+    match rng.below(4) {
+        0 => [i32::MIN, i32::MAX][rng.below(2) as usize],
+        1 => rng.next_u64() as i32,
+        _ => rng.range(-100_000.0, 100_000.0) as i32,
+    }
+}
+
+/// A well-formed ground message with fields drawn at random: the commands, modes, targets and
+/// mission messages the robot handles, with NaN, infinities, extremes and wrong frames.
+#[allow(deprecated)] // SET_MODE, MISSION_ITEM and older frames and commands: peers still send them.
+fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
+    let pick = |rng: &mut models::rng::Rng, n: usize| rng.below(n as u64) as usize;
+    let frames = [
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        MavFrame::MAV_FRAME_GLOBAL,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MavFrame::MAV_FRAME_BODY_NED,
+        MavFrame::MAV_FRAME_MISSION,
+    ];
+    let cmds = [
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        MavCmd::MAV_CMD_MISSION_START,
+        MavCmd::MAV_CMD_GET_HOME_POSITION,
+        MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        MavCmd::MAV_CMD_NAV_WAYPOINT,
+        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MavCmd::MAV_CMD_DO_REPOSITION,
+    ];
+    match rng.below(11) {
+        0 => heartbeat(),
+        1 | 2 => MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            // Half the time the flag that arms or selects a custom mode, so that the robot is
+            // often armed and navigating while the rest goes on.
+            param1: if rng.chance(0.5) { 1.0 } else { wild_f32(rng) },
+            param2: if rng.chance(0.5) {
+                [4.0, 10.0, 15.0, 0.0, 21196.0][pick(rng, 5)]
+            } else {
+                wild_f32(rng)
+            },
+            param3: wild_f32(rng),
+            param4: wild_f32(rng),
+            param5: wild_f32(rng),
+            param6: wild_f32(rng),
+            param7: wild_f32(rng),
+            command: cmds[pick(rng, cmds.len())],
+            target_system: 1,
+            target_component: 1,
+            confirmation: rng.below(3) as u8,
+        }),
+        3 => MavMessage::SET_MODE(SET_MODE_DATA {
+            custom_mode: [0, 4, 10, 15, 11, u32::MAX][pick(rng, 6)],
+            target_system: 1,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        }),
+        4 | 5 => {
+            let mut m = position_target(0.0, 0.0);
+            if let MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) = &mut m {
+                t.x = wild_f32(rng);
+                t.y = wild_f32(rng);
+                t.z = wild_f32(rng);
+                if rng.chance(0.2) {
+                    t.type_mask = PositionTargetTypemask::from_bits_truncate(rng.next_u64() as u16);
+                }
+                if rng.chance(0.2) {
+                    t.coordinate_frame = frames[pick(rng, frames.len())];
+                }
+            }
+            m
+        }
+        6 => MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+            x: rng.next_u64() as i16,
+            y: rng.next_u64() as i16,
+            z: rng.next_u64() as i16,
+            r: rng.next_u64() as i16,
+            buttons: 0,
+            target: 1,
+        }),
+        7 => MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: [0, 1, 3, 65535, rng.next_u64() as u16][pick(rng, 5)],
+            target_system: 1,
+            target_component: 1,
+        }),
+        8 => MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            seq: rng.below(5) as u16,
+            frame: frames[pick(rng, frames.len())],
+            command: cmds[pick(rng, cmds.len())],
+            x: wild_i32(rng),
+            y: wild_i32(rng),
+            z: wild_f32(rng),
+            param1: wild_f32(rng),
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+        9 => MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+            seq: rng.below(5) as u16,
+            frame: frames[pick(rng, frames.len())],
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            x: wild_f32(rng),
+            y: wild_f32(rng),
+            z: wild_f32(rng),
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+        _ => match rng.below(4) {
+            0 => MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+                seq: rng.next_u64() as u16,
+                target_system: 1,
+                target_component: 1,
+            }),
+            1 => MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq: rng.next_u64() as u16,
+                target_system: 1,
+                target_component: 1,
+            }),
+            2 => MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+                target_system: 1,
+                target_component: 1,
+            }),
+            _ => MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            }),
+        },
+    }
+}
+
+#[test]
+fn wild_ground_messages_never_stop_the_robot_answering_or_give_bad_wheel_commands() {
+    for seed in 0..6u64 {
+        let (mut lb, w) = setup("paper", Config::default());
+        lb.run_until(0.2, |_| false);
+        let mut rng = models::rng::Rng::new(0xBAD + seed);
+        // Forty seconds of a message every 50 ms on average, with ground heartbeats.
+        while lb.now < 40.0 {
+            for _ in 0..rng.below(3) {
+                let m = wild_message(&mut rng);
+                lb.send_ground(&m);
+            }
+            let t = lb.now + 0.05;
+            lb.run_until(t, |_| false);
+            if lb.now.fract() < 0.05 {
+                lb.send_ground(&heartbeat());
+            }
+        }
+        let at = format!("seed {seed}");
+        assert!(
+            lb.commands.iter().all(|c| c.1.is_finite()
+                && c.2.is_finite()
+                && c.1.abs() <= 1.0
+                && c.2.abs() <= 1.0),
+            "{at}: a wheel command out of range"
+        );
+        let beats = |lb: &Loopback| {
+            lb.ground_rx
+                .iter()
+                .filter(|(_, m)| matches!(m, MavMessage::HEARTBEAT(_)))
+                .count()
+        };
+        assert!(beats(&lb) >= 35, "{at}: {} heartbeats in 40 s", beats(&lb));
+        // After all that, a clean goal still drives the robot.
+        lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+        lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+        lb.send_ground(&position_target(w.goal.0, w.goal.1));
+        let until = lb.now + 3.0;
+        run_with_heartbeats(&mut lb, until, |_| false);
+        assert_eq!(lb.vehicle.mode(), Mode::Guided, "{at}");
+        assert!(moving_lately(&lb, 20), "{at}: {:?}", texts(&lb).last());
+    }
 }
