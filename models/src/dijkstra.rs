@@ -130,15 +130,7 @@ impl CostGrid {
     /// Checks `self.cost` against the size and lays out the padded half-costs.
     fn fill_padded(&mut self, width: usize, height: usize) -> Result<(), DijkstraError> {
         let cost = &self.cost;
-        let expected = width.checked_mul(height);
-        if expected != Some(cost.len()) {
-            return Err(DijkstraError::LengthMismatch {
-                width,
-                height,
-                expected: expected.unwrap_or(usize::MAX),
-                found: cost.len(),
-            });
-        }
+        check_len(width, height, cost.len())?;
         let padded_len = padded_len(width, height)?;
         if let Some(i) = cost.iter().position(|&c| c.is_nan() || c < 0.0) {
             return Err(DijkstraError::BadCost {
@@ -253,7 +245,27 @@ impl CostGrid {
 
     #[inline]
     fn padded(&self, cell_idx: usize) -> usize {
-        (cell_idx / self.width + 1) * (self.width + 2) + cell_idx % self.width + 1
+        padded_index(self.width, cell_idx)
+    }
+}
+
+/// The padded index of row-major cell `cell_idx` of a grid `width` cells wide.
+fn padded_index(width: usize, cell_idx: usize) -> usize {
+    (cell_idx / width + 1) * (width + 2) + cell_idx % width + 1
+}
+
+/// That a row-major array of `len` values is a `width × height` grid.
+fn check_len(width: usize, height: usize, len: usize) -> Result<(), DijkstraError> {
+    let expected = width.checked_mul(height);
+    if expected == Some(len) {
+        Ok(())
+    } else {
+        Err(DijkstraError::LengthMismatch {
+            width,
+            height,
+            expected: expected.unwrap_or(usize::MAX),
+            found: len,
+        })
     }
 }
 
@@ -649,23 +661,9 @@ impl Dijkstra {
         source: usize,
         target: usize,
     ) -> Result<bool, DijkstraError> {
-        let n = width.checked_mul(height);
-        if n != Some(free.len()) {
-            return Err(DijkstraError::LengthMismatch {
-                width,
-                height,
-                expected: n.unwrap_or(usize::MAX),
-                found: free.len(),
-            });
-        }
-        for cell in [source, target] {
-            if cell >= free.len() {
-                return Err(DijkstraError::CellOutOfRange {
-                    cell_idx: cell,
-                    n_cells: free.len(),
-                });
-            }
-        }
+        check_len(width, height, free.len())?;
+        check_index(source, free.len())?;
+        check_index(target, free.len())?;
         let pw = width + 2;
         // A ring of blocked cells around the grid, then the same move bytes as a cost grid's,
         // so the fill follows the same moves and corner rule.
@@ -679,8 +677,7 @@ impl Dijkstra {
             }
         }
         lay_out_moves(pad, width, height, &mut self.pad_moves);
-        let at = |i: usize| (i / width + 1) * pw + i % width + 1;
-        let (src, stop) = (at(source), at(target));
+        let (src, stop) = (padded_index(width, source), padded_index(width, target));
         Ok(flood_moves(
             &self.pad_moves,
             pad[src] != 0,
@@ -1226,13 +1223,15 @@ fn relax(half: &[f64], dist: &mut [f64], u: usize, pw: usize, mut push: impl FnM
 }
 
 fn check_cell(grid: &CostGrid, cell_idx: usize) -> Result<(), DijkstraError> {
-    if cell_idx < grid.n_cells() {
+    check_index(cell_idx, grid.n_cells())
+}
+
+/// That `cell_idx` is one of `n_cells` cells.
+fn check_index(cell_idx: usize, n_cells: usize) -> Result<(), DijkstraError> {
+    if cell_idx < n_cells {
         Ok(())
     } else {
-        Err(DijkstraError::CellOutOfRange {
-            cell_idx,
-            n_cells: grid.n_cells(),
-        })
+        Err(DijkstraError::CellOutOfRange { cell_idx, n_cells })
     }
 }
 
