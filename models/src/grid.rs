@@ -261,6 +261,11 @@ impl CellRect {
     }
 }
 
+/// How far from the origin, in cells along x or y, anything may lie: readings, robots and goals
+/// beyond are refused, so that the cell arithmetic of spans, growth and padding never overflows
+/// an i64.
+pub const CELL_COORD_LIMIT: i64 = 1 << 61;
+
 /// The global cell that contains world point (x, y) for cell size `s`.
 #[inline]
 pub fn cell_of_point(x: f64, y: f64, s: f64) -> (i64, i64) {

@@ -51,7 +51,7 @@ use crate::costmap::CostKernel;
 use crate::dijkstra::{CostGrid, Dijkstra};
 use crate::fuzzy::FuzzyController;
 use crate::geom::{wrap_angle, Pose, PoseFrame};
-use crate::grid::{cell_center, cell_of_point, CellRect};
+use crate::grid::{cell_center, cell_of_point, CellRect, CELL_COORD_LIMIT};
 use crate::heading::ArcSamples;
 use crate::occupancy::{BeamShape, OccupancyGrid, SonarReading};
 use crate::vff::{Vff, VffSetup, VffState};
@@ -510,11 +510,7 @@ impl Navigator {
                 .is_err()
             {
                 invalid += 1;
-                let bit = 1u64 << i;
-                if self.mem.invalid_seen & bit == 0 {
-                    self.mem.invalid_seen |= bit;
-                    newly |= bit;
-                }
+                newly |= first_invalid(&mut self.mem.invalid_seen, i);
             }
         }
         self.scratch.front_clearance = front;
@@ -659,8 +655,8 @@ impl Navigator {
     }
 
     /// Whether the robot's cell, the goal's and the known map fit in `grid.max_side_cells` cells
-    /// in x and in y, with the robot and the goal within ±2⁶¹ cells of the origin as the map's
-    /// readings are: the whole-map checks and plans lay out that rectangle (see
+    /// in x and in y, with the robot and the goal within [`CELL_COORD_LIMIT`] of the origin as
+    /// the map's readings are: the whole-map checks and plans lay out that rectangle (see
     /// [`Self::known_rect`]), which must stay as bounded as the map itself, and its cell
     /// arithmetic must not overflow.
     fn within_map_limit(&self, pose: &Pose, goal: (f64, f64)) -> bool {
@@ -668,7 +664,10 @@ impl Navigator {
         // Cells of far points saturate at the ends of i64; their spans are taken in i128.
         let (rx, ry) = cell_of_point(pose.x, pose.y, s);
         let (gx, gy) = cell_of_point(goal.0, goal.1, s);
-        if [rx, ry, gx, gy].iter().any(|v| v.unsigned_abs() >= 1 << 61) {
+        if [rx, ry, gx, gy]
+            .iter()
+            .any(|v| v.unsigned_abs() >= CELL_COORD_LIMIT as u64)
+        {
             return false;
         }
         let (mut x_lo, mut x_hi) = (rx.min(gx) as i128, rx.max(gx) as i128);
@@ -1184,6 +1183,19 @@ fn descend(potential: &[f64], rect: &CellRect, idx: usize) -> Option<usize> {
         }
     }
     best.1
+}
+
+/// Marks sonar `i` in `seen` as having given an invalid reading; returns its bit when this was
+/// its first (to be reported once), else 0.
+pub(crate) fn first_invalid(seen: &mut u64, i: usize) -> u64 {
+    let bit = 1u64 << i;
+    let first = *seen & bit == 0;
+    *seen |= bit;
+    if first {
+        bit
+    } else {
+        0
+    }
 }
 
 /// left = speed − Δω, right = speed + Δω, limited to ±`max` keeping the turn: the average speed

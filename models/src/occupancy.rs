@@ -368,7 +368,7 @@ impl OccupancyGrid {
     #[inline]
     fn local_idx(&self, ix: i64, iy: i64) -> Option<usize> {
         // PERF: one unsigned compare per axis (the map is queried for every cell around the
-        // window each step). The origin stays within ±2⁶² (readings beyond i64::MAX / 4 are
+        // window each step). The origin stays within ±2⁶² (readings beyond `CELL_COORD_LIMIT` are
         // refused), so a difference that wraps lands far above any width, as it must.
         let x = ix.wrapping_sub(self.ix0) as u64;
         let y = iy.wrapping_sub(self.iy0) as u64;
@@ -694,7 +694,7 @@ impl OccupancyGrid {
         let lo_y = floor_f64(by_lo / s) - 1.0;
         let hi_y = floor_f64(by_hi / s) + 1.0;
         let max = p.max_side_cells;
-        let limit = i64::MAX as f64 / 4.0;
+        let limit = crate::grid::CELL_COORD_LIMIT as f64;
         for (lo, hi) in [(lo_x, hi_x), (lo_y, hi_y)] {
             if !(lo.abs() < limit && hi.abs() < limit && hi - lo + 1.0 <= max as f64) {
                 return Err(InvalidReading::TooFar { lo, hi, max });

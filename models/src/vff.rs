@@ -48,7 +48,7 @@
 //! stronger attraction drove it into the cylinders of the BARN arenas.
 
 use crate::geom::{wrap_angle, Pose};
-use crate::navigator::{mix, NavOutputs, NavState, TrapReason};
+use crate::navigator::{first_invalid, mix, NavOutputs, NavState, TrapReason};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the VFF baseline (`[vff]` in the configuration).
@@ -192,7 +192,7 @@ impl CertaintyGrid {
     /// The certainty of cell (ix, iy) (0 for cells never touched).
     pub fn get(&self, ix: i64, iy: i64) -> u8 {
         // One unsigned compare per axis; a far cell's difference wraps far above the size (the
-        // grid stays within ±2⁶¹, see `fits`).
+        // grid stays within `CELL_COORD_LIMIT`, see `fits`).
         let (cx, cy) = (
             ix.wrapping_sub(self.ix0) as u64,
             iy.wrapping_sub(self.iy0) as u64,
@@ -205,7 +205,7 @@ impl CertaintyGrid {
 
     /// Whether the grid, grown to hold the cells of the box [lo, hi] (inclusive, each corner
     /// (ix, iy)) with its growth margin, would still span at most `max` cells in x and y, with
-    /// every cell within ±2⁶¹.
+    /// every cell within [`crate::grid::CELL_COORD_LIMIT`].
     pub fn fits(&self, lo: (i64, i64), hi: (i64, i64), max: i64) -> bool {
         // Cells of far points saturate at the ends of i64; spans are taken in i128.
         let chunk = GROW_CHUNK as i128;
@@ -217,8 +217,7 @@ impl CertaintyGrid {
             }
             b - a
         };
-        // Cells stay within ±2⁶¹, so that the growth arithmetic never overflows.
-        let near = |v: i64| v.unsigned_abs() < 1 << 61;
+        let near = |v: i64| v.unsigned_abs() < crate::grid::CELL_COORD_LIMIT as u64;
         near(lo.0)
             && near(lo.1)
             && near(hi.0)
@@ -278,19 +277,6 @@ impl CertaintyGrid {
         let i = self.index_growing(ix, iy);
         let v = (self.cells[i] as i16 + delta).clamp(0, c_max as i16);
         self.cells[i] = v as u8;
-    }
-}
-
-/// Marks sonar `i` in `seen` as having given an invalid reading; returns its bit when this was
-/// its first (to be reported once), else 0.
-fn first_invalid(seen: &mut u64, i: usize) -> u64 {
-    let bit = 1u64 << i;
-    let first = *seen & bit == 0;
-    *seen |= bit;
-    if first {
-        bit
-    } else {
-        0
     }
 }
 
