@@ -73,6 +73,11 @@ impl Default for GoalParams {
     }
 }
 
+/// The widest free ring kept around the known map when planning over it, in cells: the plans
+/// and the enclosed-goal check lay out the known map grown by it on every side, which must stay
+/// as bounded as the map (`grid.max_side_cells`).
+pub const MAX_PLAN_MARGIN: usize = 256;
+
 /// Trap detection and the whole-map fallback.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -89,7 +94,8 @@ pub struct TrapParams {
     pub stall_time: f64,
     /// Period of whole-map planning (and of the enclosed-goal check), in seconds (default 0.5).
     pub replan_period: f64,
-    /// Free cells kept around the known map when planning over it (default 3).
+    /// Free cells kept around the known map when planning over it (default 3, at most
+    /// [`MAX_PLAN_MARGIN`]).
     pub plan_margin: usize,
     /// Whole-map paths that may be replaced (because the sonar found them blocked) before the
     /// robot counts as trapped (default 20); each new path restarts the progress clock.
@@ -260,6 +266,12 @@ impl Config {
         positive("traps.goal_blocked_time", t.goal_blocked_time)?;
         positive("traps.stall_time", t.stall_time)?;
         positive("traps.replan_period", t.replan_period)?;
+        if t.plan_margin > MAX_PLAN_MARGIN {
+            return Err(inv(format!(
+                "traps.plan_margin must be at most {MAX_PLAN_MARGIN} cells (got {})",
+                t.plan_margin
+            )));
+        }
         let sa = &self.safety;
         if !(sa.stop_distance.is_finite() && sa.stop_distance >= 0.0) {
             return Err(inv(format!(

@@ -60,6 +60,7 @@ fn config_errors_name_the_key() {
         ("[traps]\nstall_time = 0\n", "traps.stall_time"),
         ("[heading]\nn_samples = 1\n", "heading.n_samples"),
         ("[safety]\ncreep_speed = 0.9\n", "safety.creep_speed"),
+        ("[traps]\nplan_margin = 257\n", "traps.plan_margin"),
     ];
     for (text, key) in cases {
         let err = Config::from_toml(text).expect_err(text);
