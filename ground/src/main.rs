@@ -28,7 +28,7 @@ struct Cli {
     #[arg(long)]
     signing_key: Option<PathBuf>,
     /// Seconds to wait for the robot's first heartbeat.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = robot::args::seconds)]
     connect_timeout: f64,
     #[command(subcommand)]
     command: Cmd,
@@ -46,7 +46,7 @@ enum Cmd {
         #[arg(long)]
         no_wait: bool,
         /// Give up after this many seconds.
-        #[arg(long, default_value_t = 300.0)]
+        #[arg(long, default_value_t = 300.0, value_parser = robot::args::seconds)]
         timeout: f64,
     },
     /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
@@ -57,7 +57,7 @@ enum Cmd {
         #[arg(long)]
         no_wait: bool,
         /// Give up after this many seconds.
-        #[arg(long, default_value_t = 600.0)]
+        #[arg(long, default_value_t = 600.0, value_parser = robot::args::seconds)]
         timeout: f64,
     },
     /// Print telemetry as it arrives.
@@ -147,7 +147,7 @@ impl Station {
     }
 
     async fn connect(&mut self, timeout: f64, what: &str) -> std::result::Result<(), Failure> {
-        let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+        let deadline = Instant::now() + robot::args::duration(timeout);
         while self.robot.is_none() {
             if self.next(deadline).await.is_none() {
                 let extra = if self.refused > 0 {
@@ -224,7 +224,7 @@ async fn follow(
     goal: Option<(f64, f64)>,
     mut done: impl FnMut(&MavMessage) -> bool,
 ) -> std::result::Result<(), Failure> {
-    let deadline = Instant::now() + Duration::from_secs_f64(timeout);
+    let deadline = Instant::now() + robot::args::duration(timeout);
     let mut last_print = Instant::now();
     let mut last_heard = Instant::now();
     let mut pos = None;
@@ -397,6 +397,16 @@ async fn upload(
 }
 
 async fn run(cli: Cli) -> std::result::Result<(), Failure> {
+    if let Cmd::Goto { x, y, .. } = cli.command {
+        // Checked before connecting. The goal goes out as MAVLink's f32: 1e39 m is finite
+        // here but not there.
+        if !((x as f32).is_finite() && (y as f32).is_finite()) {
+            return fail(
+                2,
+                format!("the goal ({x}, {y}) must be finite, within ±3.4e38 m (MAVLink's f32)"),
+            );
+        }
+    }
     let conn: Conn = cli.link.parse().or_else(|e: String| fail(2, e))?;
     let link = Link::open(&conn)
         .await
@@ -427,9 +437,6 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             no_wait,
             timeout,
         } => {
-            if !(x.is_finite() && y.is_finite()) {
-                return fail(2, "the goal must be finite");
-            }
             st.set_mode(Mode::Guided).await?;
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
                 .await?;

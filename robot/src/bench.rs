@@ -82,7 +82,7 @@ pub struct BenchArgs {
     #[arg(long)]
     jobs: Option<usize>,
     /// Control rate in Hz.
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
     rate: f64,
     /// Configuration file (TOML); its planner is replaced by each of `--planners`.
     #[arg(long)]
@@ -934,9 +934,6 @@ fn figures(
 
 /// Runs `robot bench`.
 pub fn run(args: &BenchArgs) -> Result<ExitCode> {
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be positive (got {})", args.rate);
-    }
     let cfg = crate::load_config(args.config.as_deref())?;
     let planners = parse_planners(&args.planners)?;
     if planners.is_empty() {

@@ -3,6 +3,7 @@
 //! ground link.
 #![deny(missing_docs)]
 
+pub mod args;
 pub mod board;
 pub mod codec;
 pub mod conn;

@@ -29,7 +29,7 @@ pub struct RunArgs {
     #[arg(long)]
     tlog: Option<PathBuf>,
     /// Stop after this many seconds (default: run until interrupted).
-    #[arg(long)]
+    #[arg(long, value_parser = robot::args::seconds)]
     duration: Option<f64>,
 }
 
@@ -52,10 +52,10 @@ pub struct BoardArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Board cycle rate, Hz.
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
     rate: f64,
     /// Stop after this many seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = robot::args::seconds)]
     duration: Option<f64>,
 }
 
@@ -127,9 +127,6 @@ fn make_board(
 pub fn board(args: &BoardArgs) -> Result<ExitCode> {
     if !args.pty {
         bail!("robot board needs --pty (the board is exposed on a pseudo-terminal)");
-    }
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be positive");
     }
     let (cfg, _) = crate::load_all(args.config.as_deref())?;
     let world = crate::maps::load_world(&args.world, args.seed, 0.2)?;

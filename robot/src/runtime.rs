@@ -160,13 +160,11 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let mut bbuf = vec![0u8; 4096];
     let mut gbuf = vec![0u8; 65536];
     let mut reopen = tokio::time::interval(Duration::from_millis(500));
-    let end = opts
-        .duration
-        .map(|d| t0 + Duration::from_secs_f64(d.max(0.0)));
+    let end = opts.duration.map(|d| t0 + crate::args::duration(d));
     let ctrl_c = tokio::signal::ctrl_c();
     tokio::pin!(ctrl_c);
     loop {
-        let wake = t0 + Duration::from_secs_f64(vehicle.poll_timeout().max(now() + 2e-4));
+        let wake = t0 + crate::args::duration(vehicle.poll_timeout().max(now() + 2e-4));
         let wake = end.map_or(wake, |e| wake.min(e));
         let event = tokio::select! {
             r = read_board(&mut board, &mut bbuf) => Event::Board(r),
@@ -301,9 +299,9 @@ pub async fn run_board<S: AsyncRead + AsyncWrite + Unpin>(
     let mut enc = Encoder::new(SYSTEM_ID, BOARD_COMPONENT);
     let mut dec = Decoder::new();
     let mut buf = vec![0u8; 4096];
-    let end = duration.map(|d| t0 + Duration::from_secs_f64(d.max(0.0)));
+    let end = duration.map(|d| t0 + crate::args::duration(d));
     loop {
-        let wake = t0 + Duration::from_secs_f64(board.poll_timeout().max(now()));
+        let wake = t0 + crate::args::duration(board.poll_timeout().max(now()));
         let wake = end.map_or(wake, |e| wake.min(e));
         tokio::select! {
             r = io.read(&mut buf) => {

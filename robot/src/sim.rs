@@ -40,7 +40,7 @@ pub struct SimArgs {
     #[arg(long)]
     noise: bool,
     /// Control rate in Hz.
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
     rate: f64,
     /// Time limit in seconds (default: the world's).
     #[arg(long)]
@@ -107,9 +107,6 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     }
     if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
         bail!("--cell-size must be positive (got {})", args.cell_size);
-    }
-    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 10_000.0) {
-        bail!("--rate must be in (0, 10000] Hz (got {})", args.rate);
     }
     if let Some(t) = args.time_limit {
         if !(t.is_finite() && t > 0.0 && t <= 86_400.0) {

@@ -225,6 +225,43 @@ fn sim_errors_name_what_was_wrong() {
 }
 
 #[test]
+fn bad_rates_and_durations_are_refused_with_their_bounds() {
+    // Each once reached a timer: a huge duration panicked, NaN and negatives ended the run at
+    // once, and a huge board rate spun without end.
+    let cases: [(&[&str], &str, &str); 7] = [
+        (
+            &["board", "--pty", "--duration=1e300"],
+            "--duration",
+            "(0, 1e9] s",
+        ),
+        (
+            &["board", "--pty", "--duration=nan"],
+            "--duration",
+            "(0, 1e9] s",
+        ),
+        (
+            &["board", "--pty", "--rate=1e300"],
+            "--rate",
+            "(0, 10000] Hz",
+        ),
+        (
+            &["run", "--board", "serial:/dev/null:115200", "--duration=-1"],
+            "--duration",
+            "(0, 1e9] s",
+        ),
+        (&["sim", "--rate=0"], "--rate", "(0, 10000] Hz"),
+        (&["sim", "--rate=inf"], "--rate", "(0, 10000] Hz"),
+        (&["bench", "--rate=nan"], "--rate", "(0, 10000] Hz"),
+    ];
+    for (args, flag, range) in cases {
+        let o = robot(args);
+        let err = text(&o).1;
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
+    }
+}
+
+#[test]
 fn sim_barn_arena_file() {
     let o = robot(&[
         "sim",
