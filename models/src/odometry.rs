@@ -74,6 +74,22 @@ impl Odometry {
         true
     }
 
+    /// The wheel travels (left, right) since the reference that `left_total` and `right_total`
+    /// mean, or `None` before the first reading or for a non-finite one.
+    pub fn increment(&self, left_total: f64, right_total: f64) -> Option<(f64, f64)> {
+        let (l0, r0) = self.last?;
+        let (dl, dr) = (left_total - l0, right_total - r0);
+        (dl.is_finite() && dr.is_finite()).then_some((dl, dr))
+    }
+
+    /// Takes `left_total` and `right_total` as the new encoder reference without moving the
+    /// pose (a board that restarted its counters); non-finite readings are ignored.
+    pub fn rebase(&mut self, left_total: f64, right_total: f64) {
+        if left_total.is_finite() && right_total.is_finite() {
+            self.last = Some((left_total, right_total));
+        }
+    }
+
     /// Restarts dead reckoning at `pose`, keeping the encoder reference.
     pub fn reset_pose(&mut self, pose: Pose) {
         self.pose = pose;
@@ -89,6 +105,23 @@ mod tests {
         (a.x - b.x).abs() < tol
             && (a.y - b.y).abs() < tol
             && wrap_angle(a.theta - b.theta).abs() < tol
+    }
+
+    #[test]
+    fn rebase_keeps_the_pose() {
+        let mut o = Odometry::new(Pose::new(1.0, 2.0, 0.0), 0.4);
+        assert_eq!(o.increment(5.0, 5.0), None, "no reference yet");
+        o.update(10.0, 10.0);
+        assert_eq!(o.increment(10.5, 10.25), Some((0.5, 0.25)));
+        assert_eq!(o.increment(f64::NAN, 10.0), None);
+        o.rebase(0.0, 0.0);
+        assert_eq!(o.pose(), Pose::new(1.0, 2.0, 0.0));
+        o.update(1.0, 1.0);
+        assert!(
+            close(o.pose(), Pose::new(2.0, 2.0, 0.0), 1e-12),
+            "{:?}",
+            o.pose()
+        );
     }
 
     #[test]

@@ -26,6 +26,9 @@ pub struct VirtualBoard {
     outbox: VecDeque<MavMessage>,
     cycles: u64,
     watchdog_stops: u64,
+    /// Where the board's clock and wheel-distance counters start from (moved by a restart).
+    clock_base: f64,
+    distance_base: (f64, f64),
 }
 
 impl VirtualBoard {
@@ -42,6 +45,8 @@ impl VirtualBoard {
             outbox: VecDeque::new(),
             cycles: 0,
             watchdog_stops: 0,
+            clock_base: 0.0,
+            distance_base: (0.0, 0.0),
         }
     }
 
@@ -71,6 +76,15 @@ impl VirtualBoard {
     /// Makes the board send nothing until `until` (a fault for tests); the plant keeps moving.
     pub fn go_silent(&mut self, until: f64) {
         self.silent_until = until;
+    }
+
+    /// Restarts the board at `now`, as after a brown-out (a fault for tests): its clock and
+    /// its wheel-distance counters start again from zero and the last command is forgotten;
+    /// the plant keeps its pose.
+    pub fn restart(&mut self, now: f64) {
+        self.clock_base = now;
+        self.distance_base = self.plant.wheel_distances();
+        self.command = None;
     }
 
     /// Takes a message from the robot.
@@ -144,6 +158,7 @@ impl VirtualBoard {
         if silent {
             return;
         }
+        let t = t - self.clock_base;
         let ms = (t.max(0.0) * 1000.0) as u32;
         let sonar = self.plant.config().sonar.clone();
         let ranges = self.plant.sonar_ranges().to_vec();
@@ -171,8 +186,8 @@ impl VirtualBoard {
         }
         let (dl, dr) = self.plant.wheel_distances();
         let mut distance = [0.0; 16];
-        distance[0] = dl;
-        distance[1] = dr;
+        distance[0] = dl - self.distance_base.0;
+        distance[1] = dr - self.distance_base.1;
         self.outbox
             .push_back(MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
                 time_usec: (t.max(0.0) * 1e6) as u64,

@@ -33,6 +33,9 @@ pub const ROBOT_COMPONENT: u8 = 1;
 /// The board's component id.
 pub const BOARD_COMPONENT: u8 = 158;
 const COMMAND_LONG_ID: u32 = 76;
+/// Wheel travel allowed between two WHEEL_DISTANCE readings on top of what the top speed
+/// explains, m: readings that arrive together, and the encoders' own steps.
+pub const WHEEL_TRAVEL_SLACK: f64 = 0.05;
 
 /// Driving modes, with ArduPilot Rover's custom_mode numbers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -129,6 +132,9 @@ pub struct Stats {
     pub link_errors: u64,
     /// DISTANCE_SENSOR readings with an id outside the sonar layout.
     pub unknown_sonar_ids: u64,
+    /// WHEEL_DISTANCE readings whose travel since the last one no wheel could make (a board
+    /// that restarted its counters, a glitch): taken as a new reference, the pose kept.
+    pub odometry_jumps: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -155,6 +161,8 @@ pub struct Vehicle {
     /// The board's clock (WHEEL_DISTANCE.time_usec, s) at the last control step.
     last_step_board: Option<f64>,
     last_wheel: Option<f64>,
+    /// The board's clock at the last WHEEL_DISTANCE, s (none when it sends no time).
+    last_wheel_board: Option<f64>,
     last_sonar: Option<f64>,
     last_board_hb: Option<f64>,
     board_ok: bool,
@@ -220,6 +228,7 @@ impl Vehicle {
             fresh: 0,
             last_step_board: None,
             last_wheel: None,
+            last_wheel_board: None,
             last_sonar: None,
             last_board_hb: None,
             board_ok: false,
@@ -399,8 +408,24 @@ impl Vehicle {
                 if w.count < 2 {
                     return;
                 }
+                let (l, r) = (w.distance[0], w.distance[1]);
+                let jump = self
+                    .odo
+                    .increment(l, r)
+                    .map(|(dl, dr)| dl.abs().max(dr.abs()))
+                    .filter(|&d| d > self.max_wheel_travel(now, w.time_usec));
+                if let Some(d) = jump {
+                    self.odo.rebase(l, r);
+                    self.stats.odometry_jumps += 1;
+                    self.say(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("odometry jump {d:.2} m: new reference, pose kept"),
+                    );
+                } else {
+                    self.odo.update(l, r);
+                }
                 self.last_wheel = Some(now);
-                self.odo.update(w.distance[0], w.distance[1]);
+                self.last_wheel_board = (w.time_usec > 0).then_some(w.time_usec as f64 * 1e-6);
                 self.check_board(now);
                 // Steps follow the board's cycles by its own clock, so that two cycles that
                 // arrive together (a late read) still make two steps, each with its own dt;
@@ -422,6 +447,18 @@ impl Vehicle {
             }
             _ => {}
         }
+    }
+
+    /// The farthest a wheel can have turned since the last WHEEL_DISTANCE: twice the top wheel
+    /// speed over the time since then (by the board's clock or by arrival, whichever is
+    /// longer), plus [`WHEEL_TRAVEL_SLACK`] for readings that arrive together.
+    fn max_wheel_travel(&self, now: f64, time_usec: u64) -> f64 {
+        let board = self
+            .last_wheel_board
+            .filter(|_| time_usec > 0)
+            .map_or(0.0, |b| time_usec as f64 * 1e-6 - b);
+        let arrival = self.last_wheel.map_or(0.0, |t| now - t);
+        2.0 * self.cfg.robot.max_wheel_speed * board.max(arrival).max(0.0) + WHEEL_TRAVEL_SLACK
     }
 
     fn readings_fresh(&self, now: f64) -> bool {
@@ -713,7 +750,7 @@ impl Vehicle {
                 errors_count1: self.stats.board_failsafes.min(u16::MAX as u64) as u16,
                 errors_count2: self.stats.ground_failsafes.min(u16::MAX as u64) as u16,
                 errors_count3: self.stats.unknown_sonar_ids.min(u16::MAX as u64) as u16,
-                errors_count4: 0,
+                errors_count4: self.stats.odometry_jumps.min(u16::MAX as u64) as u16,
                 battery_remaining: -1,
             }),
         );

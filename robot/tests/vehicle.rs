@@ -352,6 +352,30 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
 }
 
 #[test]
+fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 8.0, |_| false);
+    assert!(moving_lately(&lb, 10));
+    let travelled = lb.board.plant().wheel_distances();
+    assert!(travelled.0 > 1.0 && travelled.1 > 1.0, "{travelled:?}");
+    // The board reboots: its clock and wheel-distance counters start again from zero. Taken
+    // as travel, that would put the believed pose metres back along the path.
+    lb.board.restart(lb.now);
+    run_with_heartbeats(&mut lb, 120.0, |lb| has_text(lb, "goal reached"));
+    assert!(has_text(&lb, "odometry jump"), "texts: {:?}", texts(&lb));
+    assert_eq!(lb.vehicle.stats().odometry_jumps, 1);
+    assert!(has_text(&lb, "goal reached"), "texts: {:?}", texts(&lb));
+    let (p, b) = (lb.board.plant().true_pose(), lb.vehicle.pose());
+    assert!(
+        p.distance_to(b.x, b.y) < 0.1,
+        "believed {b:?}, true {p:?}: the restart moved the dead reckoning"
+    );
+    assert!(p.distance_to(w.goal.0, w.goal.1) < 0.5, "true pose {p:?}");
+    assert!(!lb.board.plant().collided());
+}
+
+#[test]
 fn ground_silence_holds_and_the_heartbeat_resumes() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
