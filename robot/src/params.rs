@@ -69,20 +69,35 @@ impl Default for RuntimeParams {
 impl RuntimeParams {
     /// Checks every value; the error names the key.
     pub fn validate(&self) -> Result<(), String> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        // The bounds of the command lines' seconds and rates: a rate of 1e300 Hz would send
+        // telemetry on every wake-up, one of 1e-300 Hz would never step.
+        let within = |name: &str, v: f64, max: f64, unit: &str| {
+            if v.is_finite() && v > 0.0 && v <= max {
                 Ok(())
             } else {
-                Err(format!("runtime.{name} must be positive (got {v})"))
+                Err(format!(
+                    "runtime.{name} must be in (0, {max}] {unit} (got {v})"
+                ))
             }
         };
-        pos("control_rate_hz", self.control_rate_hz)?;
-        pos("board_timeout_s", self.board_timeout_s)?;
-        pos("board_heartbeat_timeout_s", self.board_heartbeat_timeout_s)?;
-        pos("ground_timeout_s", self.ground_timeout_s)?;
-        pos("manual_timeout_s", self.manual_timeout_s)?;
-        pos("mission_item_timeout_s", self.mission_item_timeout_s)?;
-        pos("telemetry_rate_hz", self.telemetry_rate_hz)?;
+        let (secs, hz) = (crate::args::MAX_SECONDS, crate::args::MAX_RATE_HZ);
+        within("control_rate_hz", self.control_rate_hz, hz, "Hz")?;
+        within("board_timeout_s", self.board_timeout_s, secs, "s")?;
+        within(
+            "board_heartbeat_timeout_s",
+            self.board_heartbeat_timeout_s,
+            secs,
+            "s",
+        )?;
+        within("ground_timeout_s", self.ground_timeout_s, secs, "s")?;
+        within("manual_timeout_s", self.manual_timeout_s, secs, "s")?;
+        within(
+            "mission_item_timeout_s",
+            self.mission_item_timeout_s,
+            secs,
+            "s",
+        )?;
+        within("telemetry_rate_hz", self.telemetry_rate_hz, hz, "Hz")?;
         if self.mission_retries == 0 {
             return Err("runtime.mission_retries must be at least 1".into());
         }
@@ -140,6 +155,13 @@ mod tests {
         assert!(e.contains("bogus"), "{e}");
         let e = parse_config("[runtime]\nboard_timeout_s = -1\n").unwrap_err();
         assert!(e.contains("board_timeout_s"), "{e}");
+        let e = parse_config("[runtime]\ntelemetry_rate_hz = 1e300\n").unwrap_err();
+        assert!(
+            e.contains("telemetry_rate_hz") && e.contains("10000"),
+            "{e}"
+        );
+        let e = parse_config("[runtime]\nground_timeout_s = 1e12\n").unwrap_err();
+        assert!(e.contains("ground_timeout_s"), "{e}");
         let e = parse_config("[robot]\nwheelbase = 1\n").unwrap_err();
         assert!(e.contains("wheelbase"), "{e}");
     }
