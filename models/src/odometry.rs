@@ -57,29 +57,33 @@ impl Odometry {
 
     /// Takes new cumulative wheel distances (metres, forward positive) and returns the new pose.
     ///
-    /// Non-finite readings are ignored (the pose stays where it was) and reported as `false`.
+    /// Non-finite readings are ignored (the pose stays where it was) and reported as `false`;
+    /// so are readings whose travel or pose would not be finite (totals at the ends of the
+    /// f64 range), which become the new reference.
     pub fn update(&mut self, left_total: f64, right_total: f64) -> bool {
         if !(left_total.is_finite() && right_total.is_finite()) {
             return false;
         }
-        if let Some((l0, r0)) = self.last {
-            self.pose = integrate_arc(
+        let old = self.last.replace((left_total, right_total));
+        if let Some((l0, r0)) = old {
+            let pose = integrate_arc(
                 self.pose,
                 left_total - l0,
                 right_total - r0,
                 self.wheel_base,
             );
+            if !pose.is_finite() {
+                return false;
+            }
+            self.pose = pose;
         }
-        self.last = Some((left_total, right_total));
         true
     }
 
-    /// The wheel travels (left, right) since the reference that `left_total` and `right_total`
-    /// mean, or `None` before the first reading or for a non-finite one.
-    pub fn increment(&self, left_total: f64, right_total: f64) -> Option<(f64, f64)> {
-        let (l0, r0) = self.last?;
-        let (dl, dr) = (left_total - l0, right_total - r0);
-        (dl.is_finite() && dr.is_finite()).then_some((dl, dr))
+    /// The cumulative wheel distances of the last reading taken (the encoder reference), or
+    /// `None` before the first.
+    pub fn reference(&self) -> Option<(f64, f64)> {
+        self.last
     }
 
     /// Takes `left_total` and `right_total` as the new encoder reference without moving the
@@ -108,12 +112,32 @@ mod tests {
     }
 
     #[test]
+    fn travel_that_overflows_keeps_the_pose() {
+        let mut o = Odometry::new(Pose::new(1.0, 2.0, 0.5), 0.4);
+        o.update(f64::MAX, -f64::MAX);
+        assert!(!o.update(-f64::MAX, f64::MAX), "the travel overflows");
+        assert_eq!(o.pose(), Pose::new(1.0, 2.0, 0.5));
+        // The refused reading is the new reference: the same totals again are no travel.
+        assert!(o.update(-f64::MAX, f64::MAX));
+        assert_eq!(o.pose(), Pose::new(1.0, 2.0, 0.5));
+        let mut o = Odometry::new(Pose::new(0.0, 0.0, 0.0), 0.4);
+        o.update(0.0, 0.0);
+        assert!(o.update(1.0, 1.0));
+        assert!(close(o.pose(), Pose::new(1.0, 0.0, 0.0), 1e-12));
+    }
+
+    #[test]
     fn rebase_keeps_the_pose() {
         let mut o = Odometry::new(Pose::new(1.0, 2.0, 0.0), 0.4);
-        assert_eq!(o.increment(5.0, 5.0), None, "no reference yet");
+        assert_eq!(o.reference(), None, "no reference yet");
         o.update(10.0, 10.0);
-        assert_eq!(o.increment(10.5, 10.25), Some((0.5, 0.25)));
-        assert_eq!(o.increment(f64::NAN, 10.0), None);
+        assert_eq!(o.reference(), Some((10.0, 10.0)));
+        o.rebase(f64::NAN, 0.0);
+        assert_eq!(
+            o.reference(),
+            Some((10.0, 10.0)),
+            "a non-finite one is ignored"
+        );
         o.rebase(0.0, 0.0);
         assert_eq!(o.pose(), Pose::new(1.0, 2.0, 0.0));
         o.update(1.0, 1.0);

@@ -132,9 +132,9 @@ pub struct Stats {
     pub link_errors: u64,
     /// DISTANCE_SENSOR readings with an id outside the sonar layout.
     pub unknown_sonar_ids: u64,
-    /// WHEEL_DISTANCE readings whose travel since the last one no wheel could make (a board
-    /// that restarted its counters, a glitch): taken as a new reference, the pose kept.
-    pub odometry_jumps: u64,
+    /// WHEEL_DISTANCE readings refused by dead reckoning: not finite, or more travel since the
+    /// last one than the wheels can make (a glitch, a board that restarted its counters).
+    pub odometry_refused: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -161,8 +161,9 @@ pub struct Vehicle {
     /// The board's clock (WHEEL_DISTANCE.time_usec, s) at the last control step.
     last_step_board: Option<f64>,
     last_wheel: Option<f64>,
-    /// The board's clock at the last WHEEL_DISTANCE, s (none when it sends no time).
-    last_wheel_board: Option<f64>,
+    /// A refused WHEEL_DISTANCE's totals, taken as the reference if the next reading follows
+    /// on from them (the board restarted its counters).
+    odo_candidate: Option<(f64, f64)>,
     last_sonar: Option<f64>,
     last_board_hb: Option<f64>,
     board_ok: bool,
@@ -228,7 +229,7 @@ impl Vehicle {
             fresh: 0,
             last_step_board: None,
             last_wheel: None,
-            last_wheel_board: None,
+            odo_candidate: None,
             last_sonar: None,
             last_board_hb: None,
             board_ok: false,
@@ -408,24 +409,8 @@ impl Vehicle {
                 if w.count < 2 {
                     return;
                 }
-                let (l, r) = (w.distance[0], w.distance[1]);
-                let jump = self
-                    .odo
-                    .increment(l, r)
-                    .map(|(dl, dr)| dl.abs().max(dr.abs()))
-                    .filter(|&d| d > self.max_wheel_travel(now, w.time_usec));
-                if let Some(d) = jump {
-                    self.odo.rebase(l, r);
-                    self.stats.odometry_jumps += 1;
-                    self.say(
-                        MavSeverity::MAV_SEVERITY_WARNING,
-                        &format!("odometry jump {d:.2} m: new reference, pose kept"),
-                    );
-                } else {
-                    self.odo.update(l, r);
-                }
+                self.take_wheel_distances(now, w.distance[0], w.distance[1]);
                 self.last_wheel = Some(now);
-                self.last_wheel_board = (w.time_usec > 0).then_some(w.time_usec as f64 * 1e-6);
                 self.check_board(now);
                 // Steps follow the board's cycles by its own clock, so that two cycles that
                 // arrive together (a late read) still make two steps, each with its own dt;
@@ -449,16 +434,45 @@ impl Vehicle {
         }
     }
 
-    /// The farthest a wheel can have turned since the last WHEEL_DISTANCE: twice the top wheel
-    /// speed over the time since then (by the board's clock or by arrival, whichever is
-    /// longer), plus [`WHEEL_TRAVEL_SLACK`] for readings that arrive together.
-    fn max_wheel_travel(&self, now: f64, time_usec: u64) -> f64 {
-        let board = self
-            .last_wheel_board
-            .filter(|_| time_usec > 0)
-            .map_or(0.0, |b| time_usec as f64 * 1e-6 - b);
-        let arrival = self.last_wheel.map_or(0.0, |t| now - t);
-        2.0 * self.cfg.robot.max_wheel_speed * board.max(arrival).max(0.0) + WHEEL_TRAVEL_SLACK
+    /// Dead reckoning from the cumulative wheel distances `l`, `r`, refusing travel that no
+    /// wheel could make. A refused reading becomes a candidate reference: when the next
+    /// reading is plausible from the candidate and not from the reference, the board restarted
+    /// its counters and the candidate is taken (the pose kept); a single glitch loses nothing.
+    fn take_wheel_distances(&mut self, now: f64, l: f64, r: f64) {
+        let limit = self.max_wheel_travel(now);
+        let plausible = |(l0, r0): (f64, f64)| {
+            let (dl, dr) = (l - l0, r - r0);
+            dl.is_finite() && dr.is_finite() && dl.abs().max(dr.abs()) <= limit
+        };
+        match self.odo.reference() {
+            Some(reference) if !plausible(reference) => match self.odo_candidate.take() {
+                Some(c) if plausible(c) => {
+                    self.odo.rebase(c.0, c.1);
+                    self.odo.update(l, r);
+                    self.say(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        "odometry: wheel counts restarted, pose kept",
+                    );
+                }
+                _ => {
+                    self.stats.odometry_refused += 1;
+                    self.odo_candidate = (l.is_finite() && r.is_finite()).then_some((l, r));
+                }
+            },
+            _ => {
+                self.odo_candidate = None;
+                self.odo.update(l, r);
+            }
+        }
+    }
+
+    /// The farthest a wheel can have turned since the last WHEEL_DISTANCE arrived: twice the
+    /// top wheel speed over the time since then, plus [`WHEEL_TRAVEL_SLACK`] for readings that
+    /// arrive together. The arrival time, not the board's clock, which a faulty board may
+    /// jump: readings delayed on the line come with the travel of their own cycles only.
+    fn max_wheel_travel(&self, now: f64) -> f64 {
+        let elapsed = self.last_wheel.map_or(0.0, |t| now - t).max(0.0);
+        2.0 * self.cfg.robot.max_wheel_speed * elapsed + WHEEL_TRAVEL_SLACK
     }
 
     fn readings_fresh(&self, now: f64) -> bool {
@@ -750,7 +764,7 @@ impl Vehicle {
                 errors_count1: self.stats.board_failsafes.min(u16::MAX as u64) as u16,
                 errors_count2: self.stats.ground_failsafes.min(u16::MAX as u64) as u16,
                 errors_count3: self.stats.unknown_sonar_ids.min(u16::MAX as u64) as u16,
-                errors_count4: self.stats.odometry_jumps.min(u16::MAX as u64) as u16,
+                errors_count4: self.stats.odometry_refused.min(u16::MAX as u64) as u16,
                 battery_remaining: -1,
             }),
         );

@@ -1,6 +1,7 @@
 //! The vehicle core in virtual time, coupled to the virtual board through the MAVLink codec:
-//! goals, missions, commands, failsafes, traps, garbage on the line, ground messages with wild
-//! fields, and the same wheel commands as the navigator fed the same readings directly.
+//! goals, missions, commands, failsafes, traps, garbage on the line, ground and board messages
+//! with wild fields, a board restart, and the same wheel commands as the navigator fed the same
+//! readings directly.
 
 use mavlink::dialects::common::*;
 use models::config::{Config, PlannerKind};
@@ -363,8 +364,12 @@ fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
     // as travel, that would put the believed pose metres back along the path.
     lb.board.restart(lb.now);
     run_with_heartbeats(&mut lb, 120.0, |lb| has_text(lb, "goal reached"));
-    assert!(has_text(&lb, "odometry jump"), "texts: {:?}", texts(&lb));
-    assert_eq!(lb.vehicle.stats().odometry_jumps, 1);
+    assert!(
+        has_text(&lb, "odometry: wheel counts restarted"),
+        "texts: {:?}",
+        texts(&lb)
+    );
+    assert_eq!(lb.vehicle.stats().odometry_refused, 1);
     assert!(has_text(&lb, "goal reached"), "texts: {:?}", texts(&lb));
     let (p, b) = (lb.board.plant().true_pose(), lb.vehicle.pose());
     assert!(
@@ -807,5 +812,83 @@ fn wild_ground_messages_never_stop_the_robot_answering_or_give_bad_wheel_command
         run_with_heartbeats(&mut lb, until, |_| false);
         assert_eq!(lb.vehicle.mode(), Mode::Guided, "{at}");
         assert!(moving_lately(&lb, 20), "{at}: {:?}", texts(&lb).last());
+    }
+}
+
+/// A well-formed board message with fields drawn at random, as a faulty board may send it:
+/// readings of unknown sonars, ranges beyond their limits, wheel distances that are NaN,
+/// infinite, huge or negative, clocks that jump both ways.
+fn wild_board_message(rng: &mut models::rng::Rng) -> MavMessage {
+    let wild_f64 = |rng: &mut models::rng::Rng| match rng.below(6) {
+        0 => f64::NAN,
+        1 => [f64::INFINITY, f64::NEG_INFINITY][rng.below(2) as usize],
+        2 => [f64::MAX, -f64::MAX, 1e9, -1e9, 0.0][rng.below(5) as usize],
+        _ => rng.range(-50.0, 50.0),
+    };
+    match rng.below(3) {
+        0 => MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA {
+            time_boot_ms: rng.next_u64() as u32,
+            min_distance: rng.next_u64() as u16,
+            max_distance: rng.next_u64() as u16,
+            current_distance: rng.next_u64() as u16,
+            mavtype: MavDistanceSensor::MAV_DISTANCE_SENSOR_ULTRASOUND,
+            id: [rng.below(16) as u8, rng.next_u64() as u8][rng.below(2) as usize],
+            orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
+            covariance: 0,
+        }),
+        1 => {
+            let mut distance = [0.0; 16];
+            for d in &mut distance {
+                *d = wild_f64(rng);
+            }
+            MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
+                time_usec: [0, u64::MAX, rng.next_u64(), rng.below(100_000_000)]
+                    [rng.below(4) as usize],
+                distance,
+                count: rng.below(17) as u8,
+            })
+        }
+        _ => heartbeat(),
+    }
+}
+
+#[test]
+fn wild_board_messages_never_give_bad_wheel_commands_nor_lose_the_pose() {
+    for seed in 0..6u64 {
+        let (mut lb, w) = setup("paper", Config::default());
+        guided_to(&mut lb, w.goal);
+        let mut rng = models::rng::Rng::new(0xB0A2D + seed);
+        // Twenty seconds of the board's own cycles with a faulty message among them every
+        // 100 ms on average.
+        while lb.now < 20.0 {
+            if rng.chance(0.2) {
+                let m = wild_board_message(&mut rng);
+                lb.vehicle.handle_board(lb.now, 1, 158, &m);
+            }
+            let t = lb.now + 0.02;
+            lb.run_until(t, |_| false);
+            if lb.now.fract() < 0.02 {
+                lb.send_ground(&heartbeat());
+            }
+        }
+        let at = format!("seed {seed}");
+        assert!(
+            lb.commands.iter().all(|c| c.1.is_finite()
+                && c.2.is_finite()
+                && c.1.abs() <= 1.0
+                && c.2.abs() <= 1.0),
+            "{at}: a wheel command out of range"
+        );
+        let b = lb.vehicle.pose();
+        assert!(b.is_finite(), "{at}: pose {b:?}");
+        // Every faulty travel was refused and no true one lost: dead reckoning kept to the true
+        // pose (taking them, or each as a new reference, strays 0.1 to 0.3 m here).
+        assert!(lb.vehicle.stats().odometry_refused > 20, "{at}");
+        let p = lb.board.plant().true_pose();
+        assert!(
+            p.distance_to(b.x, b.y) < 0.01,
+            "{at}: believed {b:?}, true {p:?}"
+        );
+        assert!(!lb.board.plant().collided(), "{at}");
     }
 }
