@@ -10,6 +10,7 @@ pub mod conn;
 pub mod frames;
 pub mod gcs;
 pub mod loopback;
+pub mod mavparams;
 pub mod params;
 pub mod pty;
 pub mod runtime;

@@ -17,6 +17,7 @@
 #![allow(deprecated)]
 
 use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
+use crate::mavparams::{self, PARAMS};
 use crate::params::{GroundLossAction, RuntimeParams};
 use mavlink::dialects::common::*;
 use mavlink::Message;
@@ -942,8 +943,51 @@ impl Vehicle {
                 }
                 self.send_mission_current();
             }
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..PARAMS.len() {
+                    self.send_param(i);
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                // By index, or by id when the index is -1; an unknown one gets no answer.
+                let i = match usize::try_from(r.param_index) {
+                    Ok(i) => (i < PARAMS.len()).then_some(i),
+                    Err(_) => r.param_id.to_str().ok().and_then(mavparams::index_of),
+                };
+                if let Some(i) = i {
+                    self.send_param(i);
+                }
+            }
+            MavMessage::PARAM_SET(p) => {
+                let Some(i) = p.param_id.to_str().ok().and_then(mavparams::index_of) else {
+                    return;
+                };
+                match PARAMS[i].set(&self.rt, p.param_value) {
+                    Ok(rt) => self.rt = rt,
+                    Err(e) => self.say(MavSeverity::MAV_SEVERITY_WARNING, &e),
+                }
+                // The value now held, set or not: the ground station sees whether it took.
+                self.send_param(i);
+            }
             _ => {}
         }
+    }
+
+    fn send_param(&mut self, i: usize) {
+        let p = &PARAMS[i];
+        let mut id = [0u8; 16];
+        id[..p.id.len()].copy_from_slice(p.id.as_bytes());
+        let value = p.value(&self.rt, &self.cfg);
+        self.send(
+            Dest::Ground,
+            MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                param_value: value,
+                param_count: PARAMS.len() as u16,
+                param_index: i as u16,
+                param_id: id.into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            }),
+        );
     }
 
     /// Takes a ground frame that the dialect could not decode: a COMMAND_LONG with a command id

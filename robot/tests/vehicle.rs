@@ -424,6 +424,108 @@ fn ground_silence_with_continue_carries_on() {
     assert!(moving_lately(&lb, 10));
 }
 
+/// The PARAM_VALUE messages the ground has received, as (index, id, value, count).
+fn param_values(lb: &Loopback) -> Vec<(u16, String, f32, u16)> {
+    lb.ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::PARAM_VALUE(p) => Some((
+                p.param_index,
+                p.param_id.to_str().unwrap_or("").to_string(),
+                p.param_value,
+                p.param_count,
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+fn param_id(id: &str) -> mavlink::types::CharArray<16> {
+    let mut b = [0u8; 16];
+    b[..id.len()].copy_from_slice(id.as_bytes());
+    b.into()
+}
+
+fn param_set(id: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: param_id(id),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+#[test]
+fn parameters_are_listed_read_and_set_and_a_set_timeout_acts() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }));
+    let list = param_values(&lb);
+    let n = robot::mavparams::PARAMS.len();
+    assert_eq!(list.len(), n);
+    for (i, (index, id, _, count)) in list.iter().enumerate() {
+        assert_eq!((*index as usize, *count as usize), (i, n));
+        assert_eq!(id, robot::mavparams::PARAMS[i].id);
+    }
+    let value = |lb: &Loopback, id: &str| {
+        param_values(lb)
+            .iter()
+            .rev()
+            .find(|p| p.1 == id)
+            .map(|p| p.2)
+    };
+    assert_eq!(value(&lb, "GCS_TIMEOUT"), Some(5.0));
+    assert_eq!(value(&lb, "WHEEL_BASE"), Some(0.4));
+    // Read by id (index -1) and by index; an unknown id gets no answer.
+    let read = |id: &str, index: i16| {
+        MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: index,
+            target_system: 1,
+            target_component: 1,
+            param_id: param_id(id),
+        })
+    };
+    lb.send_ground(&read("SONAR_COUNT", -1));
+    assert_eq!(param_values(&lb).last().map(|p| p.2), Some(16.0));
+    lb.send_ground(&read("", 0));
+    assert_eq!(
+        param_values(&lb).last().map(|p| p.1.as_str()),
+        Some("CTRL_RATE_HZ")
+    );
+    let before = param_values(&lb).len();
+    lb.send_ground(&read("NO_SUCH_PARAM", -1));
+    lb.send_ground(&read("", n as i16));
+    lb.send_ground(&param_set("NO_SUCH_PARAM", 1.0));
+    assert_eq!(param_values(&lb).len(), before);
+    // A bad value and a read-only parameter are refused with a STATUSTEXT; the answer holds
+    // the value kept.
+    lb.send_ground(&param_set("GCS_TIMEOUT", f32::NAN));
+    assert_eq!(value(&lb, "GCS_TIMEOUT"), Some(5.0));
+    assert!(
+        has_text(&lb, "GCS_TIMEOUT: NaN is out of range"),
+        "{:?}",
+        texts(&lb)
+    );
+    lb.send_ground(&param_set("WHEEL_BASE", 0.5));
+    assert_eq!(value(&lb, "WHEEL_BASE"), Some(0.4));
+    assert!(has_text(&lb, "WHEEL_BASE is read-only"));
+    // A good value is taken and acts: the ground failsafe now holds after 2 s of silence.
+    lb.send_ground(&param_set("GCS_TIMEOUT", 2.0));
+    assert_eq!(value(&lb, "GCS_TIMEOUT"), Some(2.0));
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 3.0, |_| false);
+    let last_hb = lb.now;
+    lb.run_until(last_hb + 1.8, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    lb.run_until(last_hb + 2.2, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(has_text(&lb, "ground link lost"));
+}
+
 #[test]
 fn a_trap_holds_with_a_statustext_and_no_item_reached() {
     let cfg = Config {

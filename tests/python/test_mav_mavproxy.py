@@ -1,6 +1,7 @@
 """MAVProxy as the ground station of a simulated robot (`robot sim --ground`): `wp load` uploads
 a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and `wp list` reads
-the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED."""
+the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED.
+MAVProxy's param module fetches the robot's parameters on connecting and sets one."""
 
 import math
 import queue
@@ -23,10 +24,10 @@ class MavProxy:
     (MAVProxy runs `--cmd` before the link is up, and udpin cannot send before it heard the
     robot), its output lines read by a thread."""
 
-    def __init__(self, port, workdir):
+    def __init__(self, port, workdir, modules="wp"):
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
-             f"--state-basedir={workdir}", "--default-modules=wp"],
+             f"--state-basedir={workdir}", f"--default-modules={modules}"],
             cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True)
         self.lines = queue.Queue()
@@ -109,5 +110,41 @@ def test_mavproxy_uploads_a_waypoint_and_the_robot_reaches_it(tmp_path):
             assert reached is not None and reached.seq == 0, st.texts
             p = st.recv({"LOCAL_POSITION_NED"}, 2)
             assert p is not None and math.hypot(p.y - WAYPOINT[0], p.x - WAYPOINT[1]) < 0.4
+        finally:
+            st.close()
+
+
+def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
+    port = free_udp_port()
+    with simulated_robot(port, seconds=60):
+        mp = MavProxy(port, tmp_path, modules="param")
+        try:
+            assert mp.expect("online system 1", 20), mp.seen
+            # On connecting MAVProxy asks for the whole list (PARAM_REQUEST_LIST).
+            assert mp.expect("Received 18 parameters", 20), mp.seen
+            mp.send("param set GCS_TIMEOUT 7")
+            # The set is answered by PARAM_VALUE in the background: ask until it shows.
+            shown = False
+            for _ in range(10):
+                mp.send("param show GCS_TIMEOUT")
+                if mp.expect(f"{'GCS_TIMEOUT':<16} 7.0", 1):
+                    shown = True
+                    break
+            assert shown, "\n".join(mp.seen)
+            # A read-only one keeps its value, and the robot says why.
+            mp.send("param set WHEEL_BASE 1")
+            assert mp.expect("WHEEL_BASE is read-only", 10), "\n".join(mp.seen)
+        finally:
+            mp.close()
+        # The robot holds the new value: read back with pymavlink by id.
+        st = Station(port)
+        try:
+            st.wait_heartbeat()
+            st.mav.mav.param_request_read_send(1, 1, b"GCS_TIMEOUT", -1)
+            v = st.recv({"PARAM_VALUE"}, 5)
+            assert v is not None and v.param_id == "GCS_TIMEOUT" and v.param_value == 7.0, v
+            st.mav.mav.param_request_read_send(1, 1, b"WHEEL_BASE", -1)
+            v = st.recv({"PARAM_VALUE"}, 5)
+            assert v is not None and abs(v.param_value - 0.4) < 1e-6, v
         finally:
             st.close()
