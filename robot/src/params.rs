@@ -71,33 +71,32 @@ impl RuntimeParams {
     pub fn validate(&self) -> Result<(), String> {
         // The bounds of the command lines' seconds and rates: a rate of 1e300 Hz would send
         // telemetry on every wake-up, one of 1e-300 Hz would never step.
-        let within = |name: &str, v: f64, max: f64, unit: &str| {
-            if v.is_finite() && v > 0.0 && v <= max {
-                Ok(())
-            } else {
-                Err(format!(
-                    "runtime.{name} must be in (0, {max}] {unit} (got {v})"
-                ))
-            }
-        };
         let (secs, hz) = (crate::args::MAX_SECONDS, crate::args::MAX_RATE_HZ);
-        within("control_rate_hz", self.control_rate_hz, hz, "Hz")?;
-        within("board_timeout_s", self.board_timeout_s, secs, "s")?;
-        within(
-            "board_heartbeat_timeout_s",
-            self.board_heartbeat_timeout_s,
-            secs,
-            "s",
-        )?;
-        within("ground_timeout_s", self.ground_timeout_s, secs, "s")?;
-        within("manual_timeout_s", self.manual_timeout_s, secs, "s")?;
-        within(
-            "mission_item_timeout_s",
-            self.mission_item_timeout_s,
-            secs,
-            "s",
-        )?;
-        within("telemetry_rate_hz", self.telemetry_rate_hz, hz, "Hz")?;
+        for (name, v, max, unit) in [
+            ("control_rate_hz", self.control_rate_hz, hz, "Hz"),
+            ("board_timeout_s", self.board_timeout_s, secs, "s"),
+            (
+                "board_heartbeat_timeout_s",
+                self.board_heartbeat_timeout_s,
+                secs,
+                "s",
+            ),
+            ("ground_timeout_s", self.ground_timeout_s, secs, "s"),
+            ("manual_timeout_s", self.manual_timeout_s, secs, "s"),
+            (
+                "mission_item_timeout_s",
+                self.mission_item_timeout_s,
+                secs,
+                "s",
+            ),
+            ("telemetry_rate_hz", self.telemetry_rate_hz, hz, "Hz"),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return Err(format!(
+                    "runtime.{name} must be in (0, {max}] {unit} (got {v})"
+                ));
+            }
+        }
         if self.mission_retries == 0 {
             return Err("runtime.mission_retries must be at least 1".into());
         }

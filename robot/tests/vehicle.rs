@@ -71,6 +71,26 @@ fn moving_lately(lb: &Loopback, n: usize) -> bool {
         .any(|c| c.1 != 0.0 || c.2 != 0.0)
 }
 
+/// Whether every wheel command so far was finite and within ±1.
+fn commands_in_range(lb: &Loopback) -> bool {
+    lb.commands
+        .iter()
+        .all(|c| c.1.is_finite() && c.2.is_finite() && c.1.abs() <= 1.0 && c.2.abs() <= 1.0)
+}
+
+/// Runs until `until` in steps of `dt`, calling `inject` before each step, with a ground
+/// heartbeat at each whole second.
+fn run_injecting(lb: &mut Loopback, until: f64, dt: f64, mut inject: impl FnMut(&mut Loopback)) {
+    while lb.now < until {
+        inject(lb);
+        let t = lb.now + dt;
+        lb.run_until(t, |_| false);
+        if lb.now.fract() < dt {
+            lb.send_ground(&heartbeat());
+        }
+    }
+}
+
 /// Board up, then GUIDED, armed, goal sent; a ground heartbeat every second while running.
 fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
     lb.run_until(0.2, |_| false);
@@ -134,10 +154,7 @@ fn guided_goal_in_the_paper_world_is_reached() {
     let b = lb.vehicle.pose();
     assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
     // No wheel command left the control range.
-    assert!(lb
-        .commands
-        .iter()
-        .all(|c| c.1.abs() <= 1.0 && c.2.abs() <= 1.0));
+    assert!(commands_in_range(&lb));
 }
 
 #[test]
@@ -880,25 +897,14 @@ fn wild_ground_messages_never_stop_the_robot_answering_or_give_bad_wheel_command
         lb.run_until(0.2, |_| false);
         let mut rng = models::rng::Rng::new(0xBAD + seed);
         // Forty seconds of a message every 50 ms on average, with ground heartbeats.
-        while lb.now < 40.0 {
+        run_injecting(&mut lb, 40.0, 0.05, |lb| {
             for _ in 0..rng.below(3) {
                 let m = wild_message(&mut rng);
                 lb.send_ground(&m);
             }
-            let t = lb.now + 0.05;
-            lb.run_until(t, |_| false);
-            if lb.now.fract() < 0.05 {
-                lb.send_ground(&heartbeat());
-            }
-        }
+        });
         let at = format!("seed {seed}");
-        assert!(
-            lb.commands.iter().all(|c| c.1.is_finite()
-                && c.2.is_finite()
-                && c.1.abs() <= 1.0
-                && c.2.abs() <= 1.0),
-            "{at}: a wheel command out of range"
-        );
+        assert!(commands_in_range(&lb), "{at}: a wheel command out of range");
         let beats = |lb: &Loopback| {
             lb.ground_rx
                 .iter()
@@ -962,25 +968,14 @@ fn wild_board_messages_never_give_bad_wheel_commands_nor_lose_the_pose() {
         let mut rng = models::rng::Rng::new(0xB0A2D + seed);
         // Twenty seconds of the board's own cycles with a faulty message among them every
         // 100 ms on average.
-        while lb.now < 20.0 {
+        run_injecting(&mut lb, 20.0, 0.02, |lb| {
             if rng.chance(0.2) {
                 let m = wild_board_message(&mut rng);
                 lb.vehicle.handle_board(lb.now, 1, 158, &m);
             }
-            let t = lb.now + 0.02;
-            lb.run_until(t, |_| false);
-            if lb.now.fract() < 0.02 {
-                lb.send_ground(&heartbeat());
-            }
-        }
+        });
         let at = format!("seed {seed}");
-        assert!(
-            lb.commands.iter().all(|c| c.1.is_finite()
-                && c.2.is_finite()
-                && c.1.abs() <= 1.0
-                && c.2.abs() <= 1.0),
-            "{at}: a wheel command out of range"
-        );
+        assert!(commands_in_range(&lb), "{at}: a wheel command out of range");
         let b = lb.vehicle.pose();
         assert!(b.is_finite(), "{at}: pose {b:?}");
         // Every faulty travel was refused and no true one lost: dead reckoning kept to the true
