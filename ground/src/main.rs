@@ -347,6 +347,7 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
             frame,
             current: (seq == 0) as u8,
             autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         });
     }
     if items.is_empty() {
@@ -367,6 +368,8 @@ async fn upload(
             count: items.len() as u16,
             target_system: SYSTEM_ID,
             target_component: ROBOT_COMPONENT,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..Default::default()
         }))
         .await;
         let mut deadline = Instant::now() + Duration::from_secs(3);

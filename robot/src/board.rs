@@ -182,6 +182,9 @@ impl VirtualBoard {
                     id: id as u8,
                     orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
                     covariance: 0,
+                    horizontal_fov: sonar.fov as f32,
+                    vertical_fov: sonar.fov as f32,
+                    ..Default::default()
                 }));
         }
         let (dl, dr) = self.plant.wheel_distances();

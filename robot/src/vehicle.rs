@@ -200,7 +200,26 @@ fn text(severity: MavSeverity, s: &str) -> MavMessage {
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity,
         text: t.into(),
+        ..Default::default()
     })
+}
+
+/// The mission type of a mission-protocol message when it is not the mission (geofence,
+/// rally points; "all" only matters for a clear, which clears the mission too).
+fn other_mission_type(msg: &MavMessage) -> Option<MavMissionType> {
+    use MavMissionType::*;
+    let t = match msg {
+        MavMessage::MISSION_COUNT(m) => m.mission_type,
+        MavMessage::MISSION_REQUEST_LIST(m) => m.mission_type,
+        MavMessage::MISSION_ITEM_INT(m) => m.mission_type,
+        MavMessage::MISSION_ITEM(m) => m.mission_type,
+        MavMessage::MISSION_REQUEST_INT(m) => m.mission_type,
+        MavMessage::MISSION_REQUEST(m) => m.mission_type,
+        MavMessage::MISSION_CLEAR_ALL(m) if m.mission_type == MAV_MISSION_TYPE_ALL => return None,
+        MavMessage::MISSION_CLEAR_ALL(m) => m.mission_type,
+        _ => return None,
+    };
+    (t != MAV_MISSION_TYPE_MISSION).then_some(t)
 }
 
 fn finite_or(v: f64, d: f64) -> f64 {
@@ -746,10 +765,12 @@ impl Vehicle {
     fn send_sys_status(&mut self) {
         let s = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY
             | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        // A sensor the robot does not have is reported as not in error (health bit set), as
+        // ground stations read a cleared bit as a fault (a missing geofence as a breach).
         let health = if self.board_ok {
-            s
+            MavSysStatusSensor::all()
         } else {
-            MavSysStatusSensor::empty()
+            MavSysStatusSensor::all() - s
         };
         self.send(
             Dest::Ground,
@@ -767,6 +788,7 @@ impl Vehicle {
                 errors_count3: self.stats.unknown_sonar_ids.min(u16::MAX as u64) as u16,
                 errors_count4: self.stats.odometry_refused.min(u16::MAX as u64) as u16,
                 battery_remaining: -1,
+                ..Default::default()
             }),
         );
     }
@@ -776,6 +798,9 @@ impl Vehicle {
             Dest::Ground,
             MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                 seq: self.mission_seq as u16,
+                total: self.mission.len() as u16,
+                // The mission's state is not reported (UNKNOWN).
+                ..Default::default()
             }),
         );
     }
@@ -853,6 +878,7 @@ impl Vehicle {
                 approach_x: 0.0,
                 approach_y: 0.0,
                 approach_z: 0.0,
+                ..Default::default()
             }),
         );
     }
@@ -866,6 +892,10 @@ impl Vehicle {
             if t != 0 && t != SYSTEM_ID {
                 return;
             }
+        }
+        if let Some(t) = other_mission_type(msg) {
+            self.other_mission_type((sys, comp), msg, t);
+            return;
         }
         match msg {
             MavMessage::HEARTBEAT(_) => {
@@ -923,18 +953,21 @@ impl Vehicle {
                         count: self.mission.len() as u16,
                         target_system: sys,
                         target_component: comp,
+                        ..Default::default()
                     }),
                 );
             }
             MavMessage::MISSION_REQUEST_INT(r) => self.send_item(sys, comp, r.seq, true),
             MavMessage::MISSION_REQUEST(r) => self.send_item(sys, comp, r.seq, false),
-            MavMessage::MISSION_CLEAR_ALL(_) => {
+            MavMessage::MISSION_CLEAR_ALL(c) => {
+                // The mission, or all types (which holds no other).
                 self.mission.clear();
                 self.mission_seq = 0;
                 if self.mode == Mode::Auto {
                     self.set_mode(Mode::Hold);
                 }
-                self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_ACCEPTED);
+                let to = (sys, comp);
+                self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type);
             }
             MavMessage::MISSION_SET_CURRENT(s) => {
                 if (s.seq as usize) < self.mission.len() {
@@ -1031,14 +1064,20 @@ impl Vehicle {
         });
     }
 
-    fn ack(&mut self, command: MavCmd, result: MavResult) {
+    fn ack(&mut self, to: (u8, u8), command: MavCmd, result: MavResult) {
         self.send(
             Dest::Ground,
-            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command, result }),
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                target_system: to.0,
+                target_component: to.1,
+                ..Default::default()
+            }),
         );
     }
 
-    fn command(&mut self, now: f64, _sys: u8, _comp: u8, c: &COMMAND_LONG_DATA) {
+    fn command(&mut self, now: f64, sys: u8, comp: u8, c: &COMMAND_LONG_DATA) {
         use MavResult::*;
         let result = match c.command {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
@@ -1111,7 +1150,7 @@ impl Vehicle {
             },
             _ => MAV_RESULT_UNSUPPORTED,
         };
-        self.ack(c.command, result);
+        self.ack((sys, comp), c.command, result);
     }
 
     fn send_version(&mut self) {
@@ -1132,6 +1171,7 @@ impl Vehicle {
                 flight_custom_version: [0; 8],
                 middleware_custom_version: [0; 8],
                 os_custom_version: [0; 8],
+                ..Default::default()
             }),
         );
     }
@@ -1190,14 +1230,45 @@ impl Vehicle {
     // ----- mission protocol -----
 
     fn mission_ack(&mut self, to: (u8, u8), r: MavMissionResult) {
+        self.mission_ack_of(to, r, MavMissionType::MAV_MISSION_TYPE_MISSION);
+    }
+
+    fn mission_ack_of(&mut self, to: (u8, u8), r: MavMissionResult, mission_type: MavMissionType) {
         self.send(
             Dest::Ground,
             MavMessage::MISSION_ACK(MISSION_ACK_DATA {
                 target_system: to.0,
                 target_component: to.1,
                 mavtype: r,
+                mission_type,
+                ..Default::default()
             }),
         );
+    }
+
+    /// A mission-protocol message for geofence or rally points, which the robot does not hold:
+    /// a list of none, an empty upload or a clear is accepted, anything else unsupported; the
+    /// mission itself is not touched.
+    fn other_mission_type(&mut self, to: (u8, u8), msg: &MavMessage, t: MavMissionType) {
+        match msg {
+            MavMessage::MISSION_REQUEST_LIST(_) => self.send(
+                Dest::Ground,
+                MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count: 0,
+                    target_system: to.0,
+                    target_component: to.1,
+                    mission_type: t,
+                    ..Default::default()
+                }),
+            ),
+            MavMessage::MISSION_COUNT(c) if c.count == 0 => {
+                self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, t)
+            }
+            MavMessage::MISSION_CLEAR_ALL(_) => {
+                self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, t)
+            }
+            _ => self.mission_ack_of(to, MavMissionResult::MAV_MISSION_UNSUPPORTED, t),
+        }
     }
 
     fn request_item(&mut self, to: (u8, u8), seq: u16) {
@@ -1207,6 +1278,7 @@ impl Vehicle {
                 seq,
                 target_system: to.0,
                 target_component: to.1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             }),
         );
     }
@@ -1322,6 +1394,7 @@ impl Vehicle {
                 frame: MavFrame::MAV_FRAME_LOCAL_NED,
                 current,
                 autocontinue: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             })
         } else {
             MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
@@ -1339,6 +1412,7 @@ impl Vehicle {
                 frame: MavFrame::MAV_FRAME_LOCAL_NED,
                 current,
                 autocontinue: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             })
         };
         self.send(Dest::Ground, msg);

@@ -232,6 +232,7 @@ fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
         count: points.len() as u16,
         target_system: 1,
         target_component: 1,
+        ..Default::default()
     }));
     let mut served = 0;
     for _ in 0..(points.len() * 3) {
@@ -261,6 +262,7 @@ fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
             frame: MavFrame::MAV_FRAME_LOCAL_NED,
             current: 0,
             autocontinue: 1,
+            ..Default::default()
         }));
         served = r.seq as usize + 1;
     }
@@ -303,9 +305,95 @@ fn a_mission_of_three_waypoints_reaches_each() {
         MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
+            ..Default::default()
         },
     ));
     assert!(matches!(lb.ground_rx.last(), Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 3));
+}
+
+#[test]
+#[allow(deprecated)] // MISSION_SET_CURRENT: ground stations still send it.
+fn geofence_and_rally_transactions_leave_the_mission_alone() {
+    use MavMissionType::*;
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    let s = w.start;
+    upload(&mut lb, &[(s.x + 1.0, s.y), (s.x + 1.0, s.y + 1.0)]);
+    assert_eq!(lb.vehicle.mission().len(), 2);
+    let last_ack = |lb: &Loopback| match lb.ground_rx.last() {
+        Some((_, MavMessage::MISSION_ACK(a))) => Some((a.mavtype, a.mission_type)),
+        _ => None,
+    };
+    // A ground station's plan upload sends an empty fence and an empty rally list after the
+    // mission, and clears them: each is accepted for its own type and the mission stays.
+    for t in [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY] {
+        lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 0,
+            target_system: 1,
+            target_component: 1,
+            mission_type: t,
+            ..Default::default()
+        }));
+        assert_eq!(
+            last_ack(&lb),
+            Some((MavMissionResult::MAV_MISSION_ACCEPTED, t))
+        );
+        lb.send_ground(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: t,
+        }));
+        assert_eq!(
+            last_ack(&lb),
+            Some((MavMissionResult::MAV_MISSION_ACCEPTED, t))
+        );
+        // Downloading them gives none, not the mission's waypoints.
+        lb.send_ground(&MavMessage::MISSION_REQUEST_LIST(
+            MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+                mission_type: t,
+            },
+        ));
+        assert!(matches!(lb.ground_rx.last(),
+            Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 0 && c.mission_type == t));
+        // Points of them are refused.
+        lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 3,
+            target_system: 1,
+            target_component: 1,
+            mission_type: t,
+            ..Default::default()
+        }));
+        assert_eq!(
+            last_ack(&lb),
+            Some((MavMissionResult::MAV_MISSION_UNSUPPORTED, t))
+        );
+        assert_eq!(lb.vehicle.mission().len(), 2, "{t:?}");
+    }
+    // MISSION_CURRENT carries the mission's length.
+    lb.send_ground(&MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+        seq: 1,
+        target_system: 1,
+        target_component: 1,
+    }));
+    assert!(matches!(lb.ground_rx.last(),
+        Some((_, MavMessage::MISSION_CURRENT(c))) if c.seq == 1 && c.total == 2));
+    // Clearing all types clears the mission too.
+    lb.send_ground(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MAV_MISSION_TYPE_ALL,
+    }));
+    assert!(lb.vehicle.mission().is_empty());
+    assert_eq!(
+        last_ack(&lb),
+        Some((MavMissionResult::MAV_MISSION_ACCEPTED, MAV_MISSION_TYPE_ALL))
+    );
+    // A COMMAND_ACK is addressed to the station that sent the command.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
+    assert!(matches!(lb.ground_rx.last(),
+        Some((_, MavMessage::COMMAND_ACK(a))) if (a.target_system, a.target_component) == (255, 190)));
 }
 
 #[test]
@@ -316,6 +404,7 @@ fn mission_upload_retries_then_gives_up() {
         count: 2,
         target_system: 1,
         target_component: 1,
+        ..Default::default()
     }));
     lb.run_until(20.0, |_| false);
     let requests: Vec<(f64, u16)> = lb
@@ -724,6 +813,7 @@ fn two_board_cycles_read_together_make_two_steps_by_the_boards_clock() {
                     id: id as u8,
                     orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
                     covariance: 0,
+                    ..Default::default()
                 }),
             );
         }
@@ -838,11 +928,13 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
             r: rng.next_u64() as i16,
             buttons: 0,
             target: 1,
+            ..Default::default()
         }),
         7 => MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
             count: [0, 1, 3, 65535, rng.next_u64() as u16][pick(rng, 5)],
             target_system: 1,
             target_component: 1,
+            ..Default::default()
         }),
         8 => MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
             seq: rng.below(5) as u16,
@@ -877,14 +969,17 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
                 seq: rng.next_u64() as u16,
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
             2 => MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
             _ => MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
         },
     }
@@ -943,6 +1038,7 @@ fn wild_board_message(rng: &mut models::rng::Rng) -> MavMessage {
             id: [rng.below(16) as u8, rng.next_u64() as u8][rng.below(2) as usize],
             orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
             covariance: 0,
+            ..Default::default()
         }),
         1 => {
             let mut distance = [0.0; 16];
