@@ -86,6 +86,7 @@ struct Station {
     robot: Option<(u8, u8)>,
     mode: Option<u32>,
     refused: u64,
+    texts: robot::gcs::TextJoiner,
 }
 
 fn unix_now() -> f64 {
@@ -105,6 +106,14 @@ impl Station {
         if Instant::now() >= self.next_hb {
             self.next_hb = Instant::now() + Duration::from_secs(1);
             self.send(&robot::gcs::heartbeat()).await;
+        }
+    }
+
+    /// The text a STATUSTEXT completes (chunks joined again), if any.
+    fn text_of(&mut self, m: &MavMessage) -> Option<String> {
+        match m {
+            MavMessage::STATUSTEXT(t) => self.texts.push(t),
+            _ => None,
         }
     }
 
@@ -204,25 +213,12 @@ impl Station {
     }
 }
 
-fn text_of(m: &MavMessage) -> Option<String> {
-    match m {
-        MavMessage::STATUSTEXT(t) => Some(
-            t.text
-                .to_str()
-                .unwrap_or("")
-                .trim_end_matches('\0')
-                .to_string(),
-        ),
-        _ => None,
-    }
-}
-
 /// Follows the robot until `done` says so; reports progress on stderr once a second.
 async fn follow(
     st: &mut Station,
     timeout: f64,
     goal: Option<(f64, f64)>,
-    mut done: impl FnMut(&MavMessage) -> bool,
+    mut done: impl FnMut(&MavMessage, Option<&str>) -> bool,
 ) -> std::result::Result<(), Failure> {
     let deadline = Instant::now() + robot::args::duration(timeout);
     let mut last_print = Instant::now();
@@ -246,13 +242,14 @@ async fn follow(
         if let MavMessage::LOCAL_POSITION_NED(p) = &m {
             pos = Some(ned_to_enu(p.x as f64, p.y as f64));
         }
-        if let Some(t) = text_of(&m) {
+        let text = st.text_of(&m);
+        if let Some(t) = &text {
             eprintln!("robot: {t}");
             if t.starts_with("trapped") {
-                return fail(3, t);
+                return fail(3, t.clone());
             }
         }
-        if done(&m) {
+        if done(&m, text.as_deref()) {
             return Ok(());
         }
         if last_print.elapsed() >= Duration::from_secs(1) {
@@ -431,6 +428,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         robot: None,
         mode: None,
         refused: 0,
+        texts: robot::gcs::TextJoiner::default(),
     };
     st.connect(cli.connect_timeout, &cli.link).await?;
     match cli.command {
@@ -465,8 +463,8 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             if no_wait {
                 return Ok(());
             }
-            follow(&mut st, timeout, Some((x, y)), |m| {
-                text_of(m).is_some_and(|t| t.starts_with("goal reached"))
+            follow(&mut st, timeout, Some((x, y)), |_, text| {
+                text.is_some_and(|t| t.starts_with("goal reached"))
             })
             .await?;
             println!("reached {x} {y}");
@@ -489,7 +487,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 return Ok(());
             }
             let last = items.len() as u16 - 1;
-            follow(&mut st, timeout, None, |m| {
+            follow(&mut st, timeout, None, |m, _| {
                 if let MavMessage::MISSION_ITEM_REACHED(r) = m {
                     eprintln!("reached waypoint {}", r.seq);
                     return r.seq == last;
@@ -508,7 +506,8 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         Cmd::Watch { json } => loop {
             let deadline = Instant::now() + Duration::from_secs(3600);
             if let Some(m) = st.next(deadline).await {
-                print_telemetry(&m, json);
+                let text = st.text_of(&m);
+                print_telemetry(&m, text, json);
             }
         },
     }
@@ -531,7 +530,8 @@ fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
         .with_context(|| format!("signing key file {} is empty", p.display()))
 }
 
-fn print_telemetry(m: &MavMessage, json: bool) {
+/// Prints one message; a STATUSTEXT once its text is whole (`text`), not chunk by chunk.
+fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
     use serde_json::json;
     let v = match m {
         MavMessage::HEARTBEAT(h) => json!({
@@ -549,7 +549,10 @@ fn print_telemetry(m: &MavMessage, json: bool) {
             "type": "NAV_CONTROLLER_OUTPUT", "wp_dist": n.wp_dist,
             "nav_bearing": n.nav_bearing, "target_bearing": n.target_bearing,
         }),
-        MavMessage::STATUSTEXT(_) => json!({"type": "STATUSTEXT", "text": text_of(m)}),
+        MavMessage::STATUSTEXT(_) => match text {
+            Some(t) => json!({"type": "STATUSTEXT", "text": t}),
+            None => return,
+        },
         MavMessage::MISSION_CURRENT(c) => json!({"type": "MISSION_CURRENT", "seq": c.seq}),
         MavMessage::MISSION_ITEM_REACHED(r) => {
             json!({"type": "MISSION_ITEM_REACHED", "seq": r.seq})

@@ -1,4 +1,5 @@
-//! The messages a ground station sends the robot, built in one place for `ground` and the tests.
+//! The messages a ground station sends the robot, built in one place for `ground` and the tests,
+//! and the joining of the robot's chunked STATUSTEXTs.
 
 use crate::frames::enu_to_ned;
 use crate::vehicle::{ROBOT_COMPONENT, SYSTEM_ID};
@@ -58,4 +59,85 @@ pub fn position_target(x: f64, y: f64) -> MavMessage {
         target_component: ROBOT_COMPONENT,
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
     })
+}
+
+/// Joins STATUSTEXT chunks again (MAVLink 2: a text longer than 50 bytes comes in chunks under
+/// one non-zero `id`, numbered by `chunk_seq`, the last shorter than 50 bytes).
+#[derive(Debug, Default)]
+pub struct TextJoiner {
+    /// Texts begun: id, next chunk_seq, the text so far.
+    open: Vec<(u16, u8, String)>,
+}
+
+impl TextJoiner {
+    /// Most texts begun at once; the oldest is dropped beyond (its last chunk was lost).
+    const MAX_OPEN: usize = 8;
+
+    /// The whole text once `t` completes one: at once for an unchunked text (id 0), at the
+    /// last chunk for a chunked one. A chunk out of order drops what was begun under its id
+    /// (a chunk was lost) and shows what it carries, marked by "…".
+    pub fn push(&mut self, t: &STATUSTEXT_DATA) -> Option<String> {
+        let part = t.text.to_str().unwrap_or("").trim_end_matches('\0');
+        let complete = part.len() < 50;
+        if t.id == 0 {
+            return Some(part.to_string());
+        }
+        let i = match self.open.iter().position(|o| o.0 == t.id) {
+            Some(i) if self.open[i].1 == t.chunk_seq => i,
+            found => {
+                if let Some(i) = found {
+                    self.open.remove(i);
+                }
+                if self.open.len() == Self::MAX_OPEN {
+                    self.open.remove(0);
+                }
+                let text = if t.chunk_seq == 0 {
+                    String::new()
+                } else {
+                    "…".to_string()
+                };
+                self.open.push((t.id, t.chunk_seq, text));
+                self.open.len() - 1
+            }
+        };
+        let o = &mut self.open[i];
+        o.2.push_str(part);
+        o.1 = o.1.wrapping_add(1);
+        if complete {
+            Some(self.open.remove(i).2)
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chunk(text: &str, id: u16, chunk_seq: u8) -> STATUSTEXT_DATA {
+        let mut t = [0u8; 50];
+        t[..text.len()].copy_from_slice(text.as_bytes());
+        STATUSTEXT_DATA {
+            severity: MavSeverity::MAV_SEVERITY_INFO,
+            text: t.into(),
+            id,
+            chunk_seq,
+        }
+    }
+
+    #[test]
+    fn chunks_are_joined_and_a_lost_one_is_marked() {
+        let mut j = TextJoiner::default();
+        assert_eq!(j.push(&chunk("plain", 0, 0)).as_deref(), Some("plain"));
+        let fifty = "a".repeat(50);
+        assert_eq!(j.push(&chunk(&fifty, 3, 0)), None);
+        // Another text's chunks interleave.
+        assert_eq!(j.push(&chunk(&fifty, 4, 0)), None);
+        assert_eq!(j.push(&chunk("end", 3, 1)), Some(format!("{fifty}end")));
+        assert_eq!(j.push(&chunk("", 4, 1)), Some(fifty.clone()));
+        // Chunk 1 of id 5 lost: what chunk 2 carries is shown, marked.
+        assert_eq!(j.push(&chunk(&fifty, 5, 0)), None);
+        assert_eq!(j.push(&chunk("tail", 5, 2)).as_deref(), Some("…tail"));
+    }
 }

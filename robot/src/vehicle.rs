@@ -165,6 +165,8 @@ pub struct Vehicle {
     /// A refused WHEEL_DISTANCE's totals, taken as the reference if the next reading follows
     /// on from them (the board restarted its counters).
     odo_candidate: Option<(f64, f64)>,
+    /// The id of the last STATUSTEXT sent in chunks.
+    text_id: u16,
     last_sonar: Option<f64>,
     last_board_hb: Option<f64>,
     board_ok: bool,
@@ -192,16 +194,34 @@ pub struct Vehicle {
     stats: Stats,
 }
 
-fn text(severity: MavSeverity, s: &str) -> MavMessage {
-    let mut t = [0u8; 50];
+/// STATUSTEXT messages that carry `s`: one when it fits the 50 bytes, else chunks of 50 under
+/// the non-zero `id`, numbered by `chunk_seq`, the last one ended by a NUL (MAVLink 2), which
+/// ground stations join again.
+fn texts(severity: MavSeverity, s: &str, id: u16) -> Vec<MavMessage> {
     let b = s.as_bytes();
-    let n = b.len().min(50);
-    t[..n].copy_from_slice(&b[..n]);
-    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-        severity,
-        text: t.into(),
-        ..Default::default()
-    })
+    let chunk = |part: &[u8], id: u16, seq: u8| {
+        let mut t = [0u8; 50];
+        t[..part.len()].copy_from_slice(part);
+        MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity,
+            text: t.into(),
+            id,
+            chunk_seq: seq,
+        })
+    };
+    if b.len() <= 50 {
+        return vec![chunk(b, 0, 0)];
+    }
+    // A text that fills its last chunk gets an empty one to carry the NUL; at most 256 chunks.
+    let parts: Vec<&[u8]> = b.chunks(50).take(255).collect();
+    let mut out: Vec<MavMessage> = (0..)
+        .zip(&parts)
+        .map(|(seq, p)| chunk(p, id, seq))
+        .collect();
+    if parts.last().is_some_and(|p| p.len() == 50) {
+        out.push(chunk(&[], id, parts.len() as u8));
+    }
+    out
 }
 
 /// The mission type of a mission-protocol message when it is not the mission (geofence,
@@ -250,6 +270,7 @@ impl Vehicle {
             last_step_board: None,
             last_wheel: None,
             odo_candidate: None,
+            text_id: 0,
             last_sonar: None,
             last_board_hb: None,
             board_ok: false,
@@ -379,7 +400,13 @@ impl Vehicle {
     }
 
     fn say(&mut self, severity: MavSeverity, s: &str) {
-        self.send(Dest::Ground, text(severity, s));
+        // Ids of chunked texts run 1, 2, ... 65535, 1, ...: 0 means "not chunked".
+        if s.len() > 50 {
+            self.text_id = self.text_id % u16::MAX + 1;
+        }
+        for m in texts(severity, s, self.text_id) {
+            self.send(Dest::Ground, m);
+        }
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -1430,4 +1457,38 @@ fn is_global(f: MavFrame) -> bool {
             | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
             | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parts(ms: &[MavMessage]) -> Vec<(u16, u8, String)> {
+        ms.iter()
+            .map(|m| match m {
+                MavMessage::STATUSTEXT(t) => {
+                    (t.id, t.chunk_seq, t.text.to_str().unwrap_or("").to_string())
+                }
+                other => panic!("{other:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn long_texts_go_in_chunks_that_end_with_a_nul() {
+        let sev = MavSeverity::MAV_SEVERITY_INFO;
+        assert_eq!(parts(&texts(sev, "short", 7)), vec![(0, 0, "short".into())]);
+        let fifty = "x".repeat(50);
+        assert_eq!(parts(&texts(sev, &fifty, 7)), vec![(0, 0, fifty.clone())]);
+        let long = format!("{fifty}tail");
+        assert_eq!(
+            parts(&texts(sev, &long, 7)),
+            vec![(7, 0, fifty.clone()), (7, 1, "tail".into())]
+        );
+        // A text that fills its last chunk: an empty chunk carries the NUL.
+        let hundred = "y".repeat(100);
+        let p = parts(&texts(sev, &hundred, 9));
+        assert_eq!(p.len(), 3);
+        assert_eq!(p[2], (9, 2, String::new()));
+    }
 }

@@ -29,11 +29,13 @@ fn setup(world: &str, cfg: Config) -> (Loopback, World) {
     (Loopback::new(v, b, 0.0), w)
 }
 
+/// The STATUSTEXTs the ground has received, chunks joined again as a ground station does.
 fn texts(lb: &Loopback) -> Vec<String> {
+    let mut joiner = robot::gcs::TextJoiner::default();
     lb.ground_rx
         .iter()
         .filter_map(|(_, m)| match m {
-            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            MavMessage::STATUSTEXT(t) => joiner.push(t),
             _ => None,
         })
         .collect()
@@ -394,6 +396,35 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
     assert!(matches!(lb.ground_rx.last(),
         Some((_, MavMessage::COMMAND_ACK(a))) if (a.target_system, a.target_component) == (255, 190)));
+}
+
+#[test]
+fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 1,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+        seq: 0,
+        command: MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
+        frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    assert!(
+        matches!(lb.ground_rx.iter().rev().find(|(_, m)| matches!(m, MavMessage::MISSION_ACK(_))),
+        Some((_, MavMessage::MISSION_ACK(a))) if a.mavtype == MavMissionResult::MAV_MISSION_UNSUPPORTED)
+    );
+    // The reason is longer than one STATUSTEXT: it arrives in chunks, whole.
+    let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames";
+    assert!(why.len() > 50);
+    assert!(texts(&lb).iter().any(|t| t == why), "{:?}", texts(&lb));
+    assert!(lb.vehicle.mission().is_empty());
 }
 
 #[test]
