@@ -1003,6 +1003,7 @@ impl Vehicle {
                 }
                 self.send_mission_current();
             }
+            MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.refuse_ftp((sys, comp), f),
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..PARAMS.len() {
                     self.send_param(i);
@@ -1031,6 +1032,38 @@ impl Vehicle {
             }
             _ => {}
         }
+    }
+
+    /// The robot serves no files: every MAVLink FTP request gets a NAK (UnknownCommand) at
+    /// once, so that a ground station trying FTP first (for the parameters) falls back without
+    /// waiting for its timeout. Replies (ACK, NAK) are not answered.
+    fn refuse_ftp(&mut self, to: (u8, u8), f: &FILE_TRANSFER_PROTOCOL_DATA) {
+        const NAK: u8 = 129;
+        const ERR_UNKNOWN_COMMAND: u8 = 7;
+        let (seq, session, opcode) = (
+            u16::from_le_bytes([f.payload[0], f.payload[1]]),
+            f.payload[2],
+            f.payload[3],
+        );
+        if opcode >= 128 {
+            return;
+        }
+        let mut payload = [0u8; 251];
+        payload[..2].copy_from_slice(&seq.wrapping_add(1).to_le_bytes());
+        payload[2] = session;
+        payload[3] = NAK;
+        payload[4] = 1; // size of the data: the error code
+        payload[5] = opcode;
+        payload[12] = ERR_UNKNOWN_COMMAND;
+        self.send(
+            Dest::Ground,
+            MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: to.0,
+                target_component: to.1,
+                payload,
+            }),
+        );
     }
 
     fn send_param(&mut self, i: usize) {

@@ -664,6 +664,49 @@ fn parameters_are_listed_read_and_set_and_a_set_timeout_acts() {
 }
 
 #[test]
+fn file_transfer_requests_get_a_nak_at_once() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    // OpenFileRO (opcode 4) of the parameter file, sequence 7, session 2.
+    let mut payload = [0u8; 251];
+    payload[..2].copy_from_slice(&7u16.to_le_bytes());
+    payload[2] = 2;
+    payload[3] = 4;
+    let name = b"@PARAM/param.pck";
+    payload[4] = name.len() as u8;
+    payload[12..12 + name.len()].copy_from_slice(name);
+    let ftp = |payload| {
+        MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: 1,
+            target_component: 1,
+            payload,
+        })
+    };
+    lb.send_ground(&ftp(payload));
+    let Some((_, MavMessage::FILE_TRANSFER_PROTOCOL(r))) = lb.ground_rx.last() else {
+        panic!("no answer: {:?}", lb.ground_rx.last());
+    };
+    assert_eq!((r.target_system, r.target_component), (255, 190));
+    let p = &r.payload;
+    assert_eq!(
+        u16::from_le_bytes([p[0], p[1]]),
+        8,
+        "the next sequence number"
+    );
+    assert_eq!(
+        (p[2], p[3], p[4], p[5], p[12]),
+        (2, 129, 1, 4, 7),
+        "NAK UnknownCommand"
+    );
+    // A reply is not answered.
+    let n = lb.ground_rx.len();
+    payload[3] = 129;
+    lb.send_ground(&ftp(payload));
+    assert_eq!(lb.ground_rx.len(), n);
+}
+
+#[test]
 fn a_trap_holds_with_a_statustext_and_no_item_reached() {
     let cfg = Config {
         planner: PlannerKind::Paper,

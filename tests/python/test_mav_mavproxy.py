@@ -1,7 +1,8 @@
 """MAVProxy as the ground station of a simulated robot (`robot sim --ground`): `wp load` uploads
 a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and `wp list` reads
 the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED.
-MAVProxy's param module fetches the robot's parameters on connecting and sets one."""
+With its default modules MAVProxy fetches the robot's parameters on connecting, sets one, and
+reads no fence breach into the robot's status."""
 
 import math
 import queue
@@ -25,9 +26,11 @@ class MavProxy:
     robot), its output lines read by a thread."""
 
     def __init__(self, port, workdir, modules="wp"):
+        """`modules`: MAVProxy's --default-modules, or None for its own default set."""
+        chosen = [] if modules is None else [f"--default-modules={modules}"]
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
-             f"--state-basedir={workdir}", f"--default-modules={modules}"],
+             f"--state-basedir={workdir}", *chosen],
             cwd=workdir, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True)
         self.lines = queue.Queue()
@@ -117,11 +120,13 @@ def test_mavproxy_uploads_a_waypoint_and_the_robot_reaches_it(tmp_path):
 def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
     port = free_udp_port()
     with simulated_robot(port, seconds=60):
-        mp = MavProxy(port, tmp_path, modules="param")
+        # MAVProxy's own modules: it tries the parameter file over MAVLink FTP first, which the
+        # robot refuses at once (NAK), then asks for the list (PARAM_REQUEST_LIST).
+        mp = MavProxy(port, tmp_path, modules=None)
         try:
             assert mp.expect("online system 1", 20), mp.seen
-            # On connecting MAVProxy asks for the whole list (PARAM_REQUEST_LIST).
-            assert mp.expect("Received 18 parameters", 20), mp.seen
+            assert mp.expect("Received 18 parameters", 10), "\n".join(mp.seen)
+            assert not any("timed out" in line for line in mp.seen), "\n".join(mp.seen)
             mp.send("param set GCS_TIMEOUT 7")
             # The set is answered by PARAM_VALUE in the background: ask until it shows.
             shown = False
@@ -134,6 +139,7 @@ def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
             # A read-only one keeps its value, and the robot says why.
             mp.send("param set WHEEL_BASE 1")
             assert mp.expect("WHEEL_BASE is read-only", 10), "\n".join(mp.seen)
+            assert not any("fence breach" in line for line in mp.seen), "\n".join(mp.seen)
         finally:
             mp.close()
         # The robot holds the new value: read back with pymavlink by id.
