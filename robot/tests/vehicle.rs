@@ -1033,7 +1033,62 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
             target_component: 1,
             ..Default::default()
         }),
-        _ => match rng.below(4) {
+        _ => match rng.below(8) {
+            4 => {
+                let params = robot::mavparams::PARAMS;
+                let id = if rng.chance(0.8) {
+                    params[pick(rng, params.len())].id.to_string()
+                } else {
+                    (0..rng.below(17))
+                        .map(|_| (rng.below(256) as u8) as char)
+                        .collect()
+                };
+                let mut b = [0u8; 16];
+                let n = id.len().min(16);
+                b[..n].copy_from_slice(&id.as_bytes()[..n]);
+                MavMessage::PARAM_SET(PARAM_SET_DATA {
+                    param_value: wild_f32(rng),
+                    target_system: 1,
+                    target_component: 1,
+                    param_id: b.into(),
+                    param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                })
+            }
+            5 => {
+                let mut b = [0u8; 16];
+                for c in &mut b {
+                    *c = rng.below(256) as u8;
+                }
+                MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                    param_index: rng.next_u64() as i16,
+                    target_system: 1,
+                    target_component: 1,
+                    param_id: b.into(),
+                })
+            }
+            6 => {
+                let mut payload = [0u8; 251];
+                for c in &mut payload {
+                    *c = rng.below(256) as u8;
+                }
+                MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                    target_network: 0,
+                    target_system: 1,
+                    target_component: 1,
+                    payload,
+                })
+            }
+            7 => MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count: rng.below(4) as u16,
+                target_system: 1,
+                target_component: 1,
+                mission_type: [
+                    MavMissionType::MAV_MISSION_TYPE_FENCE,
+                    MavMissionType::MAV_MISSION_TYPE_RALLY,
+                    MavMissionType::MAV_MISSION_TYPE_ALL,
+                ][pick(rng, 3)],
+                ..Default::default()
+            }),
             0 => MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
                 seq: rng.next_u64() as u16,
                 target_system: 1,
@@ -1081,7 +1136,12 @@ fn wild_ground_messages_never_stop_the_robot_answering_or_give_bad_wheel_command
                 .count()
         };
         assert!(beats(&lb) >= 35, "{at}: {} heartbeats in 40 s", beats(&lb));
-        // After all that, a clean goal still drives the robot.
+        // After all that, the operator sets the parameters back and a clean goal still drives
+        // the robot.
+        let (defaults, cfg) = (RuntimeParams::default(), Config::default());
+        for p in robot::mavparams::PARAMS.iter().filter(|p| p.writable()) {
+            lb.send_ground(&param_set(p.id, p.value(&defaults, &cfg)));
+        }
         lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
         lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
         lb.send_ground(&position_target(w.goal.0, w.goal.1));
