@@ -1,5 +1,6 @@
-//! `ground`: the ground station: sends goals and missions to the robot and shows its telemetry,
-//! over the same framing, signing and links as the robot (robot's library).
+//! `ground`: the ground station: sends goals and missions to the robot, shows its telemetry, and
+//! lists and sets its parameters, over the same framing, signing and links as the robot (robot's
+//! library).
 //!
 //! Exit status: 0 done (goal reached, mission complete, command accepted), 2 bad usage or
 //! input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot refused,
@@ -68,6 +69,14 @@ enum Cmd {
     },
     /// Switch to HOLD.
     Stop,
+    /// List the robot's parameters, show one (NAME), or set one (NAME VALUE).
+    Param {
+        /// The parameter's id, as the list prints it.
+        name: Option<String>,
+        /// The value to set.
+        #[arg(allow_negative_numbers = true)]
+        value: Option<f32>,
+    },
 }
 
 struct Failure(u8, String);
@@ -397,6 +406,14 @@ async fn upload(
 }
 
 async fn run(cli: Cli) -> std::result::Result<(), Failure> {
+    if let Cmd::Param { name: Some(n), .. } = &cli.command {
+        if n.is_empty() || n.len() > 16 || !n.is_ascii() {
+            return fail(
+                2,
+                format!("parameter id {n:?} must be 1 to 16 ASCII characters"),
+            );
+        }
+    }
     if let Cmd::Goto { x, y, .. } = cli.command {
         // Checked before connecting. The goal goes out as MAVLink's f32: 1e39 m is finite
         // here but not there.
@@ -503,6 +520,20 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             println!("holding");
             Ok(())
         }
+        Cmd::Param { name: None, .. } => {
+            for (id, value) in param_list(&mut st).await? {
+                println!("{id:<16} {value}");
+            }
+            Ok(())
+        }
+        Cmd::Param {
+            name: Some(name),
+            value,
+        } => {
+            let (id, v) = param_one(&mut st, &name, value).await?;
+            println!("{id:<16} {v}");
+            Ok(())
+        }
         Cmd::Watch { json } => loop {
             let deadline = Instant::now() + Duration::from_secs(3600);
             if let Some(m) = st.next(deadline).await {
@@ -511,6 +542,120 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             }
         },
     }
+}
+
+fn param_id(name: &str) -> mavlink::types::CharArray<16> {
+    let mut b = [0u8; 16];
+    b[..name.len()].copy_from_slice(name.as_bytes());
+    b.into()
+}
+
+/// Every parameter, by index: the list asked for, then the missing ones one by one (3 tries).
+async fn param_list(st: &mut Station) -> std::result::Result<Vec<(String, f32)>, Failure> {
+    let mut got: Vec<Option<(String, f32)>> = Vec::new();
+    for attempt in 0..3 {
+        let missing: Vec<usize> = (0..got.len()).filter(|&i| got[i].is_none()).collect();
+        if attempt == 0 || got.is_empty() {
+            st.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+                target_system: SYSTEM_ID,
+                target_component: ROBOT_COMPONENT,
+            }))
+            .await;
+        } else {
+            for i in missing {
+                st.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                    param_index: i as i16,
+                    target_system: SYSTEM_ID,
+                    target_component: ROBOT_COMPONENT,
+                    param_id: param_id(""),
+                }))
+                .await;
+            }
+        }
+        // Until a second passes with no new value.
+        let mut deadline = Instant::now() + Duration::from_secs(1);
+        while let Some(m) = st.next(deadline).await {
+            if let MavMessage::PARAM_VALUE(p) = m {
+                let n = p.param_count as usize;
+                if got.len() != n {
+                    got.resize(n, None);
+                }
+                if let Some(slot) = got.get_mut(p.param_index as usize) {
+                    *slot = Some((p.param_id.to_str().unwrap_or("").to_string(), p.param_value));
+                }
+                deadline = Instant::now() + Duration::from_secs(1);
+            }
+            if !got.is_empty() && got.iter().all(Option::is_some) {
+                return Ok(got.into_iter().flatten().collect());
+            }
+        }
+    }
+    match got.iter().filter(|g| g.is_none()).count() {
+        n if got.is_empty() || n == got.len() => fail(4, "the robot sent no parameters (3 tries)"),
+        n => fail(
+            4,
+            format!("{n} of {} parameters did not come (3 tries)", got.len()),
+        ),
+    }
+}
+
+/// One parameter read (`value` None) or set, as the robot then holds it; a set the robot
+/// refuses fails with its reason (status 5).
+async fn param_one(
+    st: &mut Station,
+    name: &str,
+    value: Option<f32>,
+) -> std::result::Result<(String, f32), Failure> {
+    let request = match value {
+        None => MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: SYSTEM_ID,
+            target_component: ROBOT_COMPONENT,
+            param_id: param_id(name),
+        }),
+        Some(v) => MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: v,
+            target_system: SYSTEM_ID,
+            target_component: ROBOT_COMPONENT,
+            param_id: param_id(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+    };
+    let mut reason = None;
+    for _ in 0..3 {
+        st.send(&request).await;
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while let Some(m) = st.next(deadline).await {
+            if let Some(t) = st.text_of(&m) {
+                if t.starts_with(name) {
+                    reason = Some(t);
+                }
+            }
+            let MavMessage::PARAM_VALUE(p) = m else {
+                continue;
+            };
+            if p.param_id.to_str().unwrap_or("") != name {
+                continue;
+            }
+            return match value {
+                Some(v) if p.param_value.to_bits() != v.to_bits() && p.param_value != v => {
+                    // The refusal's STATUSTEXT goes out just before the answer.
+                    let why = reason.unwrap_or_else(|| "no reason given".into());
+                    fail(
+                        5,
+                        format!("the robot kept {name} = {}: {why}", p.param_value),
+                    )
+                }
+                _ => Ok((name.to_string(), p.param_value)),
+            };
+        }
+    }
+    fail(
+        4,
+        format!(
+            "the robot did not answer for parameter {name} (3 tries; an unknown id gets no answer)"
+        ),
+    )
 }
 
 fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {

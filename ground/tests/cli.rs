@@ -52,3 +52,90 @@ fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
         "it did not wait for the robot"
     );
 }
+
+/// `robot sim --ground` on a free port for at most 60 s; killed when dropped.
+struct SimulatedRobot(std::process::Child, u16);
+
+impl SimulatedRobot {
+    fn start() -> Self {
+        let port = std::net::UdpSocket::bind("127.0.0.1:0")
+            .and_then(|s| s.local_addr())
+            .expect("a free port")
+            .port();
+        // The workspace's binaries are built side by side (`cargo build --workspace --bins`).
+        let robot = std::path::PathBuf::from(env!("CARGO_BIN_EXE_ground")).with_file_name("robot");
+        assert!(
+            robot.exists(),
+            "build the robot binary first: {}",
+            robot.display()
+        );
+        let child = Command::new(robot)
+            .args(["sim", "--ground", &format!("udpout:127.0.0.1:{port}")])
+            .args(["--time-limit", "60"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("robot sim runs");
+        SimulatedRobot(child, port)
+    }
+
+    fn ground(&self, args: &[&str]) -> (Option<i32>, String, String) {
+        let link = format!("udpin:127.0.0.1:{}", self.1);
+        let mut all = vec!["--link", &link, "--connect-timeout", "20"];
+        all.extend_from_slice(args);
+        let o = ground(&all);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into(),
+            String::from_utf8_lossy(&o.stderr).into(),
+        )
+    }
+}
+
+impl Drop for SimulatedRobot {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn param_lists_shows_and_sets_the_robots_parameters() {
+    let robot = SimulatedRobot::start();
+    let (code, out, err) = robot.ground(&["param"]);
+    assert_eq!(code, Some(0), "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 18, "{out}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.split_whitespace().eq(["GCS_TIMEOUT", "5"])),
+        "{out}"
+    );
+    let (code, out, err) = robot.ground(&["param", "GCS_TIMEOUT", "7.5"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(
+        out.split_whitespace().collect::<Vec<_>>(),
+        ["GCS_TIMEOUT", "7.5"]
+    );
+    let (code, out, _) = robot.ground(&["param", "GCS_TIMEOUT"]);
+    assert_eq!(
+        (code, out.split_whitespace().nth(1)),
+        (Some(0), Some("7.5"))
+    );
+    // Refused: read-only, and out of range; the robot's reason is passed on (status 5).
+    let (code, _, err) = robot.ground(&["param", "WHEEL_BASE", "1"]);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("WHEEL_BASE is read-only"), "{err}");
+    let (code, _, err) = robot.ground(&["param", "GCS_TIMEOUT", "-3"]);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(
+        err.contains("kept GCS_TIMEOUT = 7.5") && err.contains("out of range"),
+        "{err}"
+    );
+    // An unknown id gets no answer (status 4); a malformed one is refused at once (status 2).
+    let (code, _, err) = robot.ground(&["param", "NO_SUCH_PARAM"]);
+    assert_eq!(code, Some(4), "{err}");
+    let (code, _, err) = robot.ground(&["param", "A_NAME_LONGER_THAN_16"]);
+    assert_eq!(code, Some(2), "{err}");
+}
