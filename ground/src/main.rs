@@ -300,7 +300,18 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 .filter(|v| v.is_finite())
                 .with_context(|| format!("line {}: field {} is not a number: {l:?}", i + 1, k + 1))
         };
-        let seq = items.len() as u16;
+        let Ok(seq) = u16::try_from(items.len()) else {
+            bail!("line {}: a mission holds at most 65535 waypoints", i + 1);
+        };
+        // A coordinate as MISSION_ITEM_INT's scaled i32, refused beyond its range.
+        let scaled = |v: f64, scale: f64, what: &str, max: f64| -> Result<i32> {
+            if v.abs() > max {
+                bail!("line {}: {what} {v} must be within ±{max}", i + 1);
+            }
+            Ok((v * scale).round() as i32)
+        };
+        // Metres as i32 × 1e4: up to about 214 km.
+        let local_max = i32::MAX as f64 / 1e4;
         let (frame, x, y) = if wpl {
             if f.len() < 12 {
                 bail!("line {}: a QGC WPL line has 12 fields: {l:?}", i + 1);
@@ -311,13 +322,13 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
             match num(2)? as u32 {
                 1 => (
                     MavFrame::MAV_FRAME_LOCAL_NED,
-                    (num(8)? * 1e4).round() as i32,
-                    (num(9)? * 1e4).round() as i32,
+                    scaled(num(8)?, 1e4, "x (north, m)", local_max)?,
+                    scaled(num(9)?, 1e4, "y (east, m)", local_max)?,
                 ),
                 0 | 3 => (
                     MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                    (num(8)? * 1e7).round() as i32,
-                    (num(9)? * 1e7).round() as i32,
+                    scaled(num(8)?, 1e7, "latitude", 90.0)?,
+                    scaled(num(9)?, 1e7, "longitude", 180.0)?,
                 ),
                 other => bail!(
                     "line {}: frame {other} is not supported (1 local NED, 0 or 3 global)",
@@ -334,8 +345,8 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
             let (n, e) = enu_to_ned(num(0)?, num(1)?);
             (
                 MavFrame::MAV_FRAME_LOCAL_NED,
-                (n * 1e4).round() as i32,
-                (e * 1e4).round() as i32,
+                scaled(n, 1e4, "y (north, m)", local_max)?,
+                scaled(e, 1e4, "x (east, m)", local_max)?,
             )
         };
         items.push(MISSION_ITEM_INT_DATA {
@@ -424,6 +435,17 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             );
         }
     }
+    // The mission file is read and checked before connecting, so that a bad one fails at once.
+    let mission = match &cli.command {
+        Cmd::Mission { file, .. } => {
+            let text = std::fs::read_to_string(file)
+                .or_else(|e| fail(2, format!("cannot read {}: {e}", file.display())))?;
+            let items =
+                parse_mission(&text).or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
+            Some(items)
+        }
+        _ => None,
+    };
     let conn: Conn = cli.link.parse().or_else(|e: String| fail(2, e))?;
     let link = Link::open(&conn)
         .await
@@ -488,14 +510,9 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             Ok(())
         }
         Cmd::Mission {
-            file,
-            no_wait,
-            timeout,
+            no_wait, timeout, ..
         } => {
-            let text = std::fs::read_to_string(&file)
-                .or_else(|e| fail(2, format!("cannot read {}: {e}", file.display())))?;
-            let items =
-                parse_mission(&text).or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
+            let items = mission.unwrap_or_default();
             upload(&mut st, &items).await?;
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
                 .await?;

@@ -53,6 +53,50 @@ fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
     );
 }
 
+#[test]
+fn a_bad_mission_file_is_refused_before_connecting_with_its_line() {
+    let dir = std::env::temp_dir().join(format!("agvnav-ground-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases = [
+        ("1 2\nnan 1\n", "line 2: field 1 is not a number"),
+        (
+            "1e30 2\n",
+            "line 1: x (east, m) 1000000000000000000000000000000 must be within",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t3\t16\t0\t0\t0\t0\t1000\t20\t0\t1\n",
+            "line 2: latitude 1000 must be within ±90",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t300000\t2\t0\t1\n",
+            "line 2: x (north, m) 300000 must be within",
+        ),
+        ("# nothing\n", "no waypoints"),
+    ];
+    for (i, (text, why)) in cases.iter().enumerate() {
+        let file = dir.join(format!("mission{i}.txt"));
+        std::fs::write(&file, text).unwrap();
+        // No robot listens: a check after connecting would wait the 30 s first.
+        let start = std::time::Instant::now();
+        let o = ground(&[
+            "--link",
+            "udpin:127.0.0.1:0",
+            "--connect-timeout",
+            "30",
+            "mission",
+            file.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{text:?}: {err}");
+        assert!(err.contains(why), "{text:?}: {err}");
+        assert!(
+            start.elapsed().as_secs() < 20,
+            "{text:?}: it waited for the robot"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `robot sim --ground` on a free port for at most 60 s; killed when dropped.
 struct SimulatedRobot(std::process::Child, u16);
 
