@@ -715,7 +715,10 @@ fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
             Some(t) => json!({"type": "STATUSTEXT", "text": t}),
             None => return,
         },
-        MavMessage::MISSION_CURRENT(c) => json!({"type": "MISSION_CURRENT", "seq": c.seq}),
+        MavMessage::MISSION_CURRENT(c) => json!({
+            "type": "MISSION_CURRENT", "seq": c.seq, "total": c.total,
+            "state": format!("{:?}", c.mission_state).trim_start_matches("MISSION_STATE_").to_lowercase(),
+        }),
         MavMessage::MISSION_ITEM_REACHED(r) => {
             json!({"type": "MISSION_ITEM_REACHED", "seq": r.seq})
         }

@@ -167,6 +167,8 @@ pub struct Vehicle {
     odo_candidate: Option<(f64, f64)>,
     /// The id of the last STATUSTEXT sent in chunks.
     text_id: u16,
+    /// Where the mission stands when not in AUTO: not started, paused or complete.
+    mission_phase: MissionState,
     last_sonar: Option<f64>,
     last_board_hb: Option<f64>,
     board_ok: bool,
@@ -271,6 +273,7 @@ impl Vehicle {
             last_wheel: None,
             odo_candidate: None,
             text_id: 0,
+            mission_phase: MissionState::MISSION_STATE_NOT_STARTED,
             last_sonar: None,
             last_board_hb: None,
             board_ok: false,
@@ -411,6 +414,10 @@ impl Vehicle {
 
     fn set_mode(&mut self, mode: Mode) {
         if mode != self.mode {
+            if self.mode == Mode::Auto && self.mission_phase != MissionState::MISSION_STATE_COMPLETE
+            {
+                self.mission_phase = MissionState::MISSION_STATE_PAUSED;
+            }
             self.mode = mode;
             self.announced = false;
             self.resume_mode = None;
@@ -659,6 +666,7 @@ impl Vehicle {
                         self.send_mission_current();
                     } else {
                         self.say(MavSeverity::MAV_SEVERITY_INFO, "mission complete");
+                        self.mission_phase = MissionState::MISSION_STATE_COMPLETE;
                         self.set_mode(Mode::Hold);
                     }
                 } else {
@@ -826,7 +834,15 @@ impl Vehicle {
             MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                 seq: self.mission_seq as u16,
                 total: self.mission.len() as u16,
-                // The mission's state is not reported (UNKNOWN).
+                mission_state: if self.mission.is_empty() {
+                    MissionState::MISSION_STATE_NO_MISSION
+                } else if self.mode == Mode::Auto {
+                    MissionState::MISSION_STATE_ACTIVE
+                } else {
+                    self.mission_phase
+                },
+                // 1: in the mode that runs the mission, 2: not (suspended).
+                mission_mode: if self.mode == Mode::Auto { 1 } else { 2 },
                 ..Default::default()
             }),
         );
@@ -989,6 +1005,7 @@ impl Vehicle {
             MavMessage::MISSION_CLEAR_ALL(c) => {
                 // The mission, or all types (which holds no other).
                 self.mission.clear();
+                self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
                 self.mission_seq = 0;
                 if self.mode == Mode::Auto {
                     self.set_mode(Mode::Hold);
@@ -1347,6 +1364,7 @@ impl Vehicle {
         if count == 0 {
             self.upload = None;
             self.mission.clear();
+            self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
             self.mission_seq = 0;
             if self.mode == Mode::Auto {
                 self.set_mode(Mode::Hold);
@@ -1418,6 +1436,7 @@ impl Vehicle {
             self.upload = None;
             let n = items.len();
             self.mission = items;
+            self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
             self.mission_seq = 0;
             self.announced = false;
             self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);

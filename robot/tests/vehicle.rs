@@ -300,6 +300,33 @@ fn a_mission_of_three_waypoints_reaches_each() {
         .collect();
     assert_eq!(reached, vec![0, 1, 2]);
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    // MISSION_CURRENT told the mission's length and where it stood: not started after the
+    // upload, active in AUTO, complete at the end.
+    lb.run_until(lb.now + 1.5, |_| false);
+    let mut states: Vec<MissionState> = Vec::new();
+    for (_, m) in &lb.ground_rx {
+        match m {
+            // Before the upload: no mission.
+            MavMessage::MISSION_CURRENT(c) if c.total == 0 => {
+                assert_eq!(c.mission_state, MissionState::MISSION_STATE_NO_MISSION);
+            }
+            MavMessage::MISSION_CURRENT(c) => {
+                assert_eq!(c.total, 3);
+                if states.last() != Some(&c.mission_state) {
+                    states.push(c.mission_state);
+                }
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(
+        states,
+        [
+            MissionState::MISSION_STATE_NOT_STARTED,
+            MissionState::MISSION_STATE_ACTIVE,
+            MissionState::MISSION_STATE_COMPLETE
+        ]
+    );
     let p = lb.board.plant().true_pose();
     assert!(p.distance_to(pts[2].0, pts[2].1) < 0.5, "{p:?}");
     // The mission downloads back as it was sent.
