@@ -111,6 +111,14 @@ fn apply_barn_meta(world: &mut World, meta: &Path) -> Result<()> {
             meta.display()
         );
     }
+    let max = crate::sim::MAX_TIME_LIMIT_S;
+    if m.time_limit_s > max {
+        bail!(
+            "{}: time_limit_s must be at most {max} s, as --time-limit (got {})",
+            meta.display(),
+            m.time_limit_s
+        );
+    }
     world.start = models::geom::Pose::new(m.start_world[0], m.start_world[1], m.start_world[2]);
     world.goal = (m.goal_world[0], m.goal_world[1]);
     world.goal_radius = m.success_radius_m;

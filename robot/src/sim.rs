@@ -13,6 +13,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// The longest simulated run, s (a day): `--time-limit` and a BARN arena's own limit.
+pub const MAX_TIME_LIMIT_S: f64 = 86_400.0;
+
 /// Arguments of `robot sim`.
 #[derive(clap::Args, Debug)]
 pub struct SimArgs {
@@ -109,8 +112,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         bail!("--cell-size must be positive (got {})", args.cell_size);
     }
     if let Some(t) = args.time_limit {
-        if !(t.is_finite() && t > 0.0 && t <= 86_400.0) {
-            bail!("--time-limit must be in (0, 86400] s (got {t})");
+        if !(t.is_finite() && t > 0.0 && t <= MAX_TIME_LIMIT_S) {
+            bail!("--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {t})");
         }
     }
     let mut world = load_world(&args.world, args.seed, args.cell_size)?;

@@ -262,6 +262,31 @@ fn bad_rates_and_durations_are_refused_with_their_bounds() {
 }
 
 #[test]
+fn a_barn_time_limit_beyond_a_day_is_refused() {
+    let dir = scratch("barnmeta");
+    std::fs::copy(
+        repo().join("tests/data/barn/world_0_arena.txt"),
+        dir.join("world_0_arena.txt"),
+    )
+    .unwrap();
+    let meta = std::fs::read_to_string(repo().join("tests/data/barn/arena_meta.json")).unwrap();
+    let meta = meta.replace("\"time_limit_s\": 100", "\"time_limit_s\": 1e9");
+    assert!(meta.contains("1e9"));
+    std::fs::write(dir.join("arena_meta.json"), meta).unwrap();
+    let o = robot(&[
+        "sim",
+        "--world",
+        dir.join("world_0_arena.txt").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = text(&o).1;
+    assert!(
+        err.contains("arena_meta.json") && err.contains("time_limit_s"),
+        "{err}"
+    );
+}
+
+#[test]
 fn sim_barn_arena_file() {
     let o = robot(&[
         "sim",
