@@ -725,6 +725,7 @@ fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
         MavMessage::SYS_STATUS(s) => json!({
             "type": "SYS_STATUS", "errors_comm": s.errors_comm,
             "board_failsafes": s.errors_count1, "ground_failsafes": s.errors_count2,
+            "unknown_sonar_ids": s.errors_count3, "odometry_refused": s.errors_count4,
         }),
         other => json!({"type": other.message_name()}),
     };
