@@ -183,3 +183,57 @@ fn param_lists_shows_and_sets_the_robots_parameters() {
     let (code, _, err) = robot.ground(&["param", "A_NAME_LONGER_THAN_16"]);
     assert_eq!(code, Some(2), "{err}");
 }
+
+#[test]
+fn watch_prints_the_robots_telemetry_as_json_lines() {
+    use std::io::BufRead;
+    let robot = SimulatedRobot::start();
+    let link = format!("udpin:127.0.0.1:{}", robot.1);
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
+        .args([
+            "--link",
+            &link,
+            "--connect-timeout",
+            "20",
+            "watch",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("ground watch runs");
+    let out = watch.stdout.take().unwrap();
+    let mut seen = std::collections::BTreeMap::new();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    for line in std::io::BufReader::new(out).lines() {
+        let line = line.expect("a line");
+        let v: serde_json::Value =
+            serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"));
+        let kind = v["type"].as_str().unwrap_or("").to_string();
+        seen.insert(kind, v);
+        let wanted = [
+            "HEARTBEAT",
+            "LOCAL_POSITION_NED",
+            "SYS_STATUS",
+            "MISSION_CURRENT",
+        ];
+        if wanted.iter().all(|k| seen.contains_key(*k)) || std::time::Instant::now() > deadline {
+            break;
+        }
+    }
+    let _ = watch.kill();
+    let _ = watch.wait();
+    assert_eq!(seen["HEARTBEAT"]["mode"], "HOLD", "{seen:?}");
+    let p = &seen["LOCAL_POSITION_NED"];
+    let (x, y) = (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    assert!(
+        (x - 0.9).abs() < 0.05 && (y - 0.9).abs() < 0.05,
+        "the paper world's start: {p}"
+    );
+    assert_eq!(seen["SYS_STATUS"]["odometry_refused"], 0, "{seen:?}");
+    let m = &seen["MISSION_CURRENT"];
+    assert_eq!(
+        (m["total"].as_u64(), m["state"].as_str()),
+        (Some(0), Some("no_mission"))
+    );
+}
