@@ -279,7 +279,66 @@ async fn follow(
     }
 }
 
+/// A coordinate as MISSION_ITEM_INT's scaled i32 (`scale` 1e4 for metres, 1e7 for degrees),
+/// refused beyond ±`max` so that it neither saturates nor wraps.
+fn scaled(v: f64, scale: f64, what: &str, max: f64) -> Result<i32> {
+    if v.is_nan() || v.abs() > max {
+        bail!("{what} {v} must be within ±{max}");
+    }
+    Ok((v * scale).round() as i32)
+}
+
+/// Metres as i32 × 1e4 reach about 214 km.
+const LOCAL_MAX_M: f64 = i32::MAX as f64 / 1e4;
+
+/// A waypoint's frame and scaled coordinates: frame 1 (local NED, metres north and east) or
+/// 0 and 3 (global, latitude and longitude in degrees), as QGC WPL and `.plan` files number them.
+fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
+    Ok(match frame {
+        1 => (
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            scaled(a, 1e4, "x (north, m)", LOCAL_MAX_M)?,
+            scaled(b, 1e4, "y (east, m)", LOCAL_MAX_M)?,
+        ),
+        0 | 3 => (
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            scaled(a, 1e7, "latitude", 90.0)?,
+            scaled(b, 1e7, "longitude", 180.0)?,
+        ),
+        other => bail!("frame {other} is not supported (1 local NED, 0 or 3 global)"),
+    })
+}
+
+/// The `seq`-th NAV_WAYPOINT of an upload.
+fn waypoint(seq: usize, (frame, x, y): (MavFrame, i32, i32)) -> Result<MISSION_ITEM_INT_DATA> {
+    let Ok(seq) = u16::try_from(seq) else {
+        bail!("a mission holds at most 65535 waypoints");
+    };
+    Ok(MISSION_ITEM_INT_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        x,
+        y,
+        z: 0.0,
+        seq,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        frame,
+        current: (seq == 0) as u8,
+        autocontinue: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+/// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
+/// (metres, world frame); `#` starts a comment line.
 fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
+    if text.trim_start().starts_with('{') {
+        return parse_plan(text);
+    }
     let mut items = Vec::new();
     let mut lines = text.lines().enumerate().peekable();
     let wpl = lines
@@ -294,81 +353,81 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
             continue;
         }
         let f: Vec<&str> = l.split_whitespace().collect();
-        let num = |k: usize| -> Result<f64> {
-            f.get(k)
-                .and_then(|s| s.parse::<f64>().ok())
-                .filter(|v| v.is_finite())
-                .with_context(|| format!("line {}: field {} is not a number: {l:?}", i + 1, k + 1))
-        };
-        let Ok(seq) = u16::try_from(items.len()) else {
-            bail!("line {}: a mission holds at most 65535 waypoints", i + 1);
-        };
-        // A coordinate as MISSION_ITEM_INT's scaled i32, refused beyond its range.
-        let scaled = |v: f64, scale: f64, what: &str, max: f64| -> Result<i32> {
-            if v.abs() > max {
-                bail!("line {}: {what} {v} must be within ±{max}", i + 1);
-            }
-            Ok((v * scale).round() as i32)
-        };
-        // Metres as i32 × 1e4: up to about 214 km.
-        let local_max = i32::MAX as f64 / 1e4;
-        let (frame, x, y) = if wpl {
-            if f.len() < 12 {
-                bail!("line {}: a QGC WPL line has 12 fields: {l:?}", i + 1);
-            }
-            if num(3)? as u32 != 16 {
-                bail!("line {}: only NAV_WAYPOINT (16) items are supported", i + 1);
-            }
-            match num(2)? as u32 {
-                1 => (
+        let item = || -> Result<MISSION_ITEM_INT_DATA> {
+            let num = |k: usize| -> Result<f64> {
+                f.get(k)
+                    .and_then(|s| s.parse::<f64>().ok())
+                    .filter(|v| v.is_finite())
+                    .with_context(|| format!("field {} is not a number: {l:?}", k + 1))
+            };
+            let fxy = if wpl {
+                if f.len() < 12 {
+                    bail!("a QGC WPL line has 12 fields: {l:?}");
+                }
+                if num(3)? as u32 != 16 {
+                    bail!("only NAV_WAYPOINT (16) items are supported");
+                }
+                frame_xy(num(2)? as u64, num(8)?, num(9)?)?
+            } else {
+                if f.len() != 2 {
+                    bail!("expected `x y` (metres, world frame): {l:?}");
+                }
+                let (n, e) = enu_to_ned(num(0)?, num(1)?);
+                (
                     MavFrame::MAV_FRAME_LOCAL_NED,
-                    scaled(num(8)?, 1e4, "x (north, m)", local_max)?,
-                    scaled(num(9)?, 1e4, "y (east, m)", local_max)?,
-                ),
-                0 | 3 => (
-                    MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                    scaled(num(8)?, 1e7, "latitude", 90.0)?,
-                    scaled(num(9)?, 1e7, "longitude", 180.0)?,
-                ),
-                other => bail!(
-                    "line {}: frame {other} is not supported (1 local NED, 0 or 3 global)",
-                    i + 1
-                ),
-            }
-        } else {
-            if f.len() != 2 {
-                bail!(
-                    "line {}: expected `x y` (metres, world frame): {l:?}",
-                    i + 1
-                );
-            }
-            let (n, e) = enu_to_ned(num(0)?, num(1)?);
-            (
-                MavFrame::MAV_FRAME_LOCAL_NED,
-                scaled(n, 1e4, "y (north, m)", local_max)?,
-                scaled(e, 1e4, "x (east, m)", local_max)?,
-            )
+                    scaled(n, 1e4, "y (north, m)", LOCAL_MAX_M)?,
+                    scaled(e, 1e4, "x (east, m)", LOCAL_MAX_M)?,
+                )
+            };
+            waypoint(items.len(), fxy)
         };
-        items.push(MISSION_ITEM_INT_DATA {
-            param1: 0.0,
-            param2: 0.0,
-            param3: 0.0,
-            param4: 0.0,
-            x,
-            y,
-            z: 0.0,
-            seq,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            target_system: SYSTEM_ID,
-            target_component: ROBOT_COMPONENT,
-            frame,
-            current: (seq == 0) as u8,
-            autocontinue: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        });
+        items.push(item().with_context(|| format!("line {}", i + 1))?);
     }
     if items.is_empty() {
         bail!("the mission file has no waypoints");
+    }
+    Ok(items)
+}
+
+/// A QGroundControl `.plan` file: the SimpleItem NAV_WAYPOINTs (command 16) of its mission, in a
+/// global (0, 3) or local NED (1) frame, latitude and longitude (or x, y) in `params[4..6]`.
+/// Its geofence and rally points are not sent (the robot keeps none).
+fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
+    let v: serde_json::Value = serde_json::from_str(text).context("not a JSON .plan file")?;
+    if v["fileType"] != "Plan" {
+        bail!("a .plan file says \"fileType\": \"Plan\"");
+    }
+    let plan_items = v["mission"]["items"]
+        .as_array()
+        .context("the .plan file has no mission.items")?;
+    let mut items = Vec::new();
+    for (k, it) in plan_items.iter().enumerate() {
+        let item = || -> Result<MISSION_ITEM_INT_DATA> {
+            if it["type"] != "SimpleItem" {
+                bail!(
+                    "only SimpleItem waypoints are supported (got {})",
+                    it["type"]
+                );
+            }
+            if it["command"].as_u64() != Some(16) {
+                bail!(
+                    "only NAV_WAYPOINT (16) items are supported (got {})",
+                    it["command"]
+                );
+            }
+            let frame = it["frame"].as_u64().context("no frame")?;
+            let p = it["params"].as_array().filter(|p| p.len() == 7);
+            let coord = |i: usize| {
+                p.and_then(|p| p[i].as_f64())
+                    .filter(|v| v.is_finite())
+                    .context("params must be 7 numbers, [4] and [5] the position")
+            };
+            waypoint(items.len(), frame_xy(frame, coord(4)?, coord(5)?)?)
+        };
+        items.push(item().with_context(|| format!("mission item {}", k + 1))?);
+    }
+    if items.is_empty() {
+        bail!("the .plan file's mission has no waypoints");
     }
     Ok(items)
 }
@@ -756,5 +815,79 @@ fn main() -> ExitCode {
             eprintln!("error: {msg}");
             ExitCode::from(code)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A plan as QGroundControl saves it: two waypoints of a rover mission, an empty geofence.
+    const PLAN: &str = r#"{
+    "fileType": "Plan",
+    "geoFence": { "circles": [], "polygons": [], "version": 2 },
+    "groundStation": "QGroundControl",
+    "mission": {
+        "cruiseSpeed": 1,
+        "firmwareType": 3,
+        "globalPlanAltitudeMode": 1,
+        "hoverSpeed": 5,
+        "items": [
+            { "AMSLAltAboveTerrain": null, "Altitude": 0, "AltitudeMode": 1, "autoContinue": true,
+              "command": 16, "doJumpId": 1, "frame": 3,
+              "params": [0, 0, 0, null, 47.3977419, 8.5455939, 0], "type": "SimpleItem" },
+            { "autoContinue": true, "command": 16, "doJumpId": 2, "frame": 3,
+              "params": [0, 0, 0, null, 47.3978, 8.5457, 0], "type": "SimpleItem" }
+        ],
+        "plannedHomePosition": [47.3977, 8.5456, 0],
+        "vehicleType": 10,
+        "version": 2
+    },
+    "rallyPoints": { "points": [], "version": 2 },
+    "version": 1
+}"#;
+
+    #[test]
+    fn a_qgroundcontrol_plan_gives_its_waypoints() {
+        let items = parse_mission(PLAN).expect("the plan parses");
+        assert_eq!(items.len(), 2);
+        assert_eq!(items[0].frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
+        assert_eq!((items[0].x, items[0].y), (473_977_419, 85_455_939));
+        assert_eq!((items[1].seq, items[1].current), (1, 0));
+        assert_eq!(items[0].current, 1);
+    }
+
+    #[test]
+    fn plan_errors_name_the_item() {
+        let survey = PLAN.replacen("\"SimpleItem\"", "\"ComplexItem\"", 1);
+        let e = format!("{:#}", parse_mission(&survey).unwrap_err());
+        assert!(
+            e.contains("mission item 1") && e.contains("SimpleItem"),
+            "{e}"
+        );
+        let loiter = PLAN.replacen("\"command\": 16", "\"command\": 17", 1);
+        let e = format!("{:#}", parse_mission(&loiter).unwrap_err());
+        assert!(
+            e.contains("mission item 1") && e.contains("NAV_WAYPOINT"),
+            "{e}"
+        );
+        let far = PLAN.replacen("47.3978", "147.3978", 1);
+        let e = format!("{:#}", parse_mission(&far).unwrap_err());
+        assert!(
+            e.contains("mission item 2: latitude 147.3978 must be within ±90"),
+            "{e}"
+        );
+        let e = format!(
+            "{:#}",
+            parse_mission("{ \"fileType\": \"Plan\" ").unwrap_err()
+        );
+        assert!(e.contains("not a JSON .plan file"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse_mission("{\"fileType\": \"Other\"}").unwrap_err()
+        );
+        assert!(e.contains("fileType"), "{e}");
+        let empty = r#"{"fileType": "Plan", "mission": {"items": []}}"#;
+        assert!(format!("{:#}", parse_mission(empty).unwrap_err()).contains("no waypoints"));
     }
 }
