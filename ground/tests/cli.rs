@@ -30,27 +30,27 @@ fn bad_timeouts_are_refused_and_named() {
     }
 }
 
+/// `ground` on a link no robot listens on, with a 30 s connect timeout: for input that must be
+/// refused before connecting, which it checks by the time taken.
+fn unconnected(args: &[&str]) -> Output {
+    let start = std::time::Instant::now();
+    let mut all = vec!["--link", "udpin:127.0.0.1:0", "--connect-timeout", "30"];
+    all.extend_from_slice(args);
+    let o = ground(&all);
+    assert!(
+        start.elapsed().as_secs() < 20,
+        "{args:?}: it waited for the robot"
+    );
+    o
+}
+
 #[test]
 fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
-    // No robot listens on this link: the goal is refused before any wait for a heartbeat.
-    let start = std::time::Instant::now();
-    let o = ground(&[
-        "--link",
-        "udpin:127.0.0.1:0",
-        "--connect-timeout",
-        "30",
-        "goto",
-        "1e39",
-        "2",
-    ]);
+    let o = unconnected(&["goto", "1e39", "2"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("1e39") || err.contains("1000000000000000000000000000000000000000"));
     assert!(err.contains("f32"), "{err}");
-    assert!(
-        start.elapsed().as_secs() < 20,
-        "it did not wait for the robot"
-    );
 }
 
 #[test]
@@ -76,23 +76,10 @@ fn a_bad_mission_file_is_refused_before_connecting_with_its_line() {
     for (i, (text, why)) in cases.iter().enumerate() {
         let file = dir.join(format!("mission{i}.txt"));
         std::fs::write(&file, text).unwrap();
-        // No robot listens: a check after connecting would wait the 30 s first.
-        let start = std::time::Instant::now();
-        let o = ground(&[
-            "--link",
-            "udpin:127.0.0.1:0",
-            "--connect-timeout",
-            "30",
-            "mission",
-            file.to_str().unwrap(),
-        ]);
+        let o = unconnected(&["mission", file.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{text:?}: {err}");
         assert!(err.contains(why), "{text:?}: {err}");
-        assert!(
-            start.elapsed().as_secs() < 20,
-            "{text:?}: it waited for the robot"
-        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -353,16 +353,19 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
         Some((_, MavMessage::MISSION_ACK(a))) => Some((a.mavtype, a.mission_type)),
         _ => None,
     };
+    let count_of = |count: u16, mission_type: MavMissionType| {
+        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: 1,
+            target_component: 1,
+            mission_type,
+            ..Default::default()
+        })
+    };
     // A ground station's plan upload sends an empty fence and an empty rally list after the
     // mission, and clears them: each is accepted for its own type and the mission stays.
     for t in [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY] {
-        lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 0,
-            target_system: 1,
-            target_component: 1,
-            mission_type: t,
-            ..Default::default()
-        }));
+        lb.send_ground(&count_of(0, t));
         assert_eq!(
             last_ack(&lb),
             Some((MavMissionResult::MAV_MISSION_ACCEPTED, t))
@@ -387,13 +390,7 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
         assert!(matches!(lb.ground_rx.last(),
             Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 0 && c.mission_type == t));
         // Points of them are refused.
-        lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: 3,
-            target_system: 1,
-            target_component: 1,
-            mission_type: t,
-            ..Default::default()
-        }));
+        lb.send_ground(&count_of(3, t));
         assert_eq!(
             last_ack(&lb),
             Some((MavMissionResult::MAV_MISSION_UNSUPPORTED, t))
