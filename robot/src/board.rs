@@ -29,6 +29,7 @@ pub struct VirtualBoard {
     /// Where the board's clock and wheel-distance counters start from (moved by a restart).
     clock_base: f64,
     distance_base: (f64, f64),
+    garbled_until: f64,
 }
 
 impl VirtualBoard {
@@ -47,6 +48,7 @@ impl VirtualBoard {
             watchdog_stops: 0,
             clock_base: 0.0,
             distance_base: (0.0, 0.0),
+            garbled_until: f64::NEG_INFINITY,
         }
     }
 
@@ -76,6 +78,12 @@ impl VirtualBoard {
     /// Makes the board send nothing until `until` (a fault for tests); the plant keeps moving.
     pub fn go_silent(&mut self, until: f64) {
         self.silent_until = until;
+    }
+
+    /// Makes the board's wheel distances garbage until `until` (a fault for tests: a broken
+    /// encoder line); the plant keeps moving and the other readings stay good.
+    pub fn garble_wheels(&mut self, until: f64) {
+        self.garbled_until = until;
     }
 
     /// Restarts the board at `now`, as after a brown-out (a fault for tests): its clock and
@@ -158,6 +166,7 @@ impl VirtualBoard {
         if silent {
             return;
         }
+        let garbled = t < self.garbled_until;
         let t = t - self.clock_base;
         let ms = (t.max(0.0) * 1000.0) as u32;
         let sonar = self.plant.config().sonar.clone();
@@ -191,6 +200,12 @@ impl VirtualBoard {
         let mut distance = [0.0; 16];
         distance[0] = dl - self.distance_base.0;
         distance[1] = dr - self.distance_base.1;
+        if garbled {
+            // Thousands of metres, alternating in sign from cycle to cycle.
+            let g = if self.cycles.is_multiple_of(2) { 1e3 } else { -1e3 };
+            distance[0] = g * (1 + self.cycles % 7) as f64;
+            distance[1] = -distance[0];
+        }
         self.outbox
             .push_back(MavMessage::WHEEL_DISTANCE(WHEEL_DISTANCE_DATA {
                 time_usec: (t.max(0.0) * 1e6) as u64,

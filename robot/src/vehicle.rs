@@ -162,6 +162,9 @@ pub struct Vehicle {
     /// The board's clock (WHEEL_DISTANCE.time_usec, s) at the last control step.
     last_step_board: Option<f64>,
     last_wheel: Option<f64>,
+    /// When the last WHEEL_DISTANCE that dead reckoning took arrived: refused ones do not count
+    /// as fresh readings, so a board whose wheel readings are all refused stops the wheels.
+    last_wheel_taken: Option<f64>,
     /// A refused WHEEL_DISTANCE's totals, taken as the reference if the next reading follows
     /// on from them (the board restarted its counters).
     odo_candidate: Option<(f64, f64)>,
@@ -271,6 +274,7 @@ impl Vehicle {
             fresh: 0,
             last_step_board: None,
             last_wheel: None,
+            last_wheel_taken: None,
             odo_candidate: None,
             text_id: 0,
             mission_phase: MissionState::MISSION_STATE_NOT_STARTED,
@@ -382,7 +386,7 @@ impl Vehicle {
                 .map_or(f64::NEG_INFINITY, |c| c + period)
                 .max(overdue),
         );
-        if let (true, Some(w)) = (self.board_ok, self.last_wheel) {
+        if let (true, Some(w)) = (self.board_ok, self.last_wheel_taken) {
             // Just past the deadline, so that the check sees the readings as stale.
             t = t.min(w + self.rt.board_timeout_s + 1e-6);
         }
@@ -463,7 +467,9 @@ impl Vehicle {
                 if w.count < 2 {
                     return;
                 }
-                self.take_wheel_distances(now, w.distance[0], w.distance[1]);
+                if self.take_wheel_distances(now, w.distance[0], w.distance[1]) {
+                    self.last_wheel_taken = Some(now);
+                }
                 self.last_wheel = Some(now);
                 self.check_board(now);
                 // Steps follow the board's cycles by its own clock, so that two cycles that
@@ -492,7 +498,8 @@ impl Vehicle {
     /// wheel could make. A refused reading becomes a candidate reference: when the next
     /// reading is plausible from the candidate and not from the reference, the board restarted
     /// its counters and the candidate is taken (the pose kept); a single glitch loses nothing.
-    fn take_wheel_distances(&mut self, now: f64, l: f64, r: f64) {
+    /// Whether the reading was taken.
+    fn take_wheel_distances(&mut self, now: f64, l: f64, r: f64) -> bool {
         let limit = self.max_wheel_travel(now);
         let plausible = |(l0, r0): (f64, f64)| {
             let (dl, dr) = (l - l0, r - r0);
@@ -502,41 +509,50 @@ impl Vehicle {
             Some(reference) if !plausible(reference) => match self.odo_candidate.take() {
                 Some(c) if plausible(c) => {
                     self.odo.rebase(c.0, c.1);
-                    self.odo.update(l, r);
                     self.say(
                         MavSeverity::MAV_SEVERITY_WARNING,
                         "odometry: wheel counts restarted, pose kept",
                     );
+                    self.odo.update(l, r)
                 }
                 _ => {
                     self.stats.odometry_refused += 1;
                     self.odo_candidate = (l.is_finite() && r.is_finite()).then_some((l, r));
+                    false
                 }
             },
             _ => {
                 self.odo_candidate = None;
-                self.odo.update(l, r);
+                self.odo.update(l, r)
             }
         }
     }
 
-    /// The farthest a wheel can have turned since the last WHEEL_DISTANCE arrived: twice the
-    /// top wheel speed over the time since then, plus [`WHEEL_TRAVEL_SLACK`] for readings that
-    /// arrive together. The arrival time, not the board's clock, which a faulty board may
-    /// jump: readings delayed on the line come with the travel of their own cycles only.
+    /// The farthest a wheel can have turned since the last WHEEL_DISTANCE taken arrived: twice
+    /// the top wheel speed over the time since then, plus [`WHEEL_TRAVEL_SLACK`] for readings
+    /// that arrive together. By arrival time, not the board's clock, which a faulty board may
+    /// jump (readings delayed on the line come with the travel of their own cycles only); since
+    /// the last reading taken, as a refused one says nothing of where the wheels were.
     fn max_wheel_travel(&self, now: f64) -> f64 {
-        let elapsed = self.last_wheel.map_or(0.0, |t| now - t).max(0.0);
+        let elapsed = self.last_wheel_taken.map_or(0.0, |t| now - t).max(0.0);
         2.0 * self.cfg.robot.max_wheel_speed * elapsed + WHEEL_TRAVEL_SLACK
     }
 
-    fn readings_fresh(&self, now: f64) -> bool {
+    /// Whether everything but the wheel readings is fresh.
+    fn readings_fresh_but_wheels(&self, now: f64) -> bool {
         let to = self.rt.board_timeout_s;
         let hb = self
             .last_board_hb
             .is_some_and(|t| now - t <= self.rt.board_heartbeat_timeout_s);
-        let wheel = self.last_wheel.is_some_and(|t| now - t <= to);
         let sonar = self.ranges.is_empty() || self.last_sonar.is_some_and(|t| now - t <= to);
-        hb && wheel && sonar
+        hb && sonar
+    }
+
+    fn readings_fresh(&self, now: f64) -> bool {
+        let wheel = self
+            .last_wheel_taken
+            .is_some_and(|t| now - t <= self.rt.board_timeout_s);
+        wheel && self.readings_fresh_but_wheels(now)
     }
 
     fn check_board(&mut self, now: f64) {
@@ -550,9 +566,18 @@ impl Vehicle {
         } else if !ok && self.board_ok {
             self.board_ok = false;
             self.stats.board_failsafes += 1;
+            // Wheel readings that come but are all refused are no readings either.
+            let refused = self
+                .last_wheel
+                .is_some_and(|t| now - t <= self.rt.board_timeout_s)
+                && self.readings_fresh_but_wheels(now);
             self.say(
                 MavSeverity::MAV_SEVERITY_CRITICAL,
-                "failsafe: board silent, wheels stopped",
+                if refused {
+                    "failsafe: wheel readings refused, wheels stopped"
+                } else {
+                    "failsafe: board silent, wheels stopped"
+                },
             );
             self.command_wheels(now, 0.0, 0.0);
         }

@@ -542,6 +542,36 @@ fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
 }
 
 #[test]
+fn wheel_readings_that_are_all_refused_stop_the_wheels_and_the_pose_holds() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 4.0, |_| false);
+    assert!(moving_lately(&lb, 10));
+    // The encoder line breaks for 2 s: every WHEEL_DISTANCE is garbage, the rest is good.
+    let broke = lb.now;
+    lb.board.garble_wheels(broke + 2.0);
+    run_with_heartbeats(&mut lb, broke + 2.0, |_| false);
+    assert!(
+        has_text(&lb, "failsafe: wheel readings refused, wheels stopped"),
+        "{:?}",
+        texts(&lb)
+    );
+    // Stopped within the board timeout and a cycle, until the readings came back.
+    assert!(lb
+        .commands
+        .iter()
+        .filter(|c| c.0 > broke + 0.55 && c.0 < broke + 2.0)
+        .all(|c| c.1 == 0.0 && c.2 == 0.0));
+    assert!(lb.vehicle.stats().odometry_refused >= 90);
+    run_with_heartbeats(&mut lb, broke + 4.0, |_| false);
+    assert!(has_text(&lb, "board readings back"));
+    assert!(moving_lately(&lb, 10));
+    // The half second driven blind is taken from the first good reading: the pose holds.
+    let (p, b) = (lb.board.plant().true_pose(), lb.vehicle.pose());
+    assert!(p.distance_to(b.x, b.y) < 0.01, "believed {b:?}, true {p:?}");
+}
+
+#[test]
 fn ground_silence_holds_and_the_heartbeat_resumes() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
