@@ -202,7 +202,11 @@ impl VirtualBoard {
         distance[1] = dr - self.distance_base.1;
         if garbled {
             // Thousands of metres, alternating in sign from cycle to cycle.
-            let g = if self.cycles.is_multiple_of(2) { 1e3 } else { -1e3 };
+            let g = if self.cycles.is_multiple_of(2) {
+                1e3
+            } else {
+                -1e3
+            };
             distance[0] = g * (1 + self.cycles % 7) as f64;
             distance[1] = -distance[0];
         }
