@@ -231,7 +231,7 @@ fn texts(severity: MavSeverity, s: &str, id: u16) -> Vec<MavMessage> {
 
 /// The mission type of a mission-protocol message when it is not the mission (geofence,
 /// rally points; "all" only matters for a clear, which clears the mission too).
-fn other_mission_type(msg: &MavMessage) -> Option<MavMissionType> {
+fn non_mission_type(msg: &MavMessage) -> Option<MavMissionType> {
     use MavMissionType::*;
     let t = match msg {
         MavMessage::MISSION_COUNT(m) => m.mission_type,
@@ -961,7 +961,7 @@ impl Vehicle {
                 return;
             }
         }
-        if let Some(t) = other_mission_type(msg) {
+        if let Some(t) = non_mission_type(msg) {
             self.other_mission_type((sys, comp), msg, t);
             return;
         }
@@ -1029,12 +1029,7 @@ impl Vehicle {
             MavMessage::MISSION_REQUEST(r) => self.send_item(sys, comp, r.seq, false),
             MavMessage::MISSION_CLEAR_ALL(c) => {
                 // The mission, or all types (which holds no other).
-                self.mission.clear();
-                self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
-                self.mission_seq = 0;
-                if self.mode == Mode::Auto {
-                    self.set_mode(Mode::Hold);
-                }
+                self.clear_mission();
                 let to = (sys, comp);
                 self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type);
             }
@@ -1385,15 +1380,21 @@ impl Vehicle {
         );
     }
 
+    /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD.
+    fn clear_mission(&mut self) {
+        if self.mode == Mode::Auto {
+            self.set_mode(Mode::Hold);
+        }
+        // After leaving AUTO, which would have marked the mission paused.
+        self.mission.clear();
+        self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
+        self.mission_seq = 0;
+    }
+
     fn mission_count(&mut self, now: f64, sys: u8, comp: u8, count: u16) {
         if count == 0 {
             self.upload = None;
-            self.mission.clear();
-            self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
-            self.mission_seq = 0;
-            if self.mode == Mode::Auto {
-                self.set_mode(Mode::Hold);
-            }
+            self.clear_mission();
             self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_ACCEPTED);
             return;
         }
