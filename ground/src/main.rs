@@ -620,32 +620,16 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     }
 }
 
-fn param_id(name: &str) -> mavlink::types::CharArray<16> {
-    let mut b = [0u8; 16];
-    b[..name.len()].copy_from_slice(name.as_bytes());
-    b.into()
-}
-
 /// Every parameter, by index: the list asked for, then the missing ones one by one (3 tries).
 async fn param_list(st: &mut Station) -> std::result::Result<Vec<(String, f32)>, Failure> {
     let mut got: Vec<Option<(String, f32)>> = Vec::new();
     for attempt in 0..3 {
         let missing: Vec<usize> = (0..got.len()).filter(|&i| got[i].is_none()).collect();
         if attempt == 0 || got.is_empty() {
-            st.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
-                target_system: SYSTEM_ID,
-                target_component: ROBOT_COMPONENT,
-            }))
-            .await;
+            st.send(&robot::gcs::param_request_list()).await;
         } else {
             for i in missing {
-                st.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-                    param_index: i as i16,
-                    target_system: SYSTEM_ID,
-                    target_component: ROBOT_COMPONENT,
-                    param_id: param_id(""),
-                }))
-                .await;
+                st.send(&robot::gcs::param_request_read(i as i16, "")).await;
             }
         }
         // Until a second passes with no new value.
@@ -683,19 +667,8 @@ async fn param_one(
     value: Option<f32>,
 ) -> std::result::Result<(String, f32), Failure> {
     let request = match value {
-        None => MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-            param_index: -1,
-            target_system: SYSTEM_ID,
-            target_component: ROBOT_COMPONENT,
-            param_id: param_id(name),
-        }),
-        Some(v) => MavMessage::PARAM_SET(PARAM_SET_DATA {
-            param_value: v,
-            target_system: SYSTEM_ID,
-            target_component: ROBOT_COMPONENT,
-            param_id: param_id(name),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        }),
+        None => robot::gcs::param_request_read(-1, name),
+        Some(v) => robot::gcs::param_set(name, v),
     };
     let mut reason = None;
     for _ in 0..3 {

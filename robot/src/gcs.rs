@@ -61,6 +61,36 @@ pub fn position_target(x: f64, y: f64) -> MavMessage {
     })
 }
 
+/// PARAM_REQUEST_LIST to the robot: every parameter.
+pub fn param_request_list() -> MavMessage {
+    MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+    })
+}
+
+/// PARAM_REQUEST_READ to the robot: the parameter at `index`, or when it is -1 the one named
+/// `id`.
+pub fn param_request_read(index: i16, id: &str) -> MavMessage {
+    MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: index,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        param_id: crate::mavparams::param_id(id),
+    })
+}
+
+/// PARAM_SET to the robot: the REAL32 parameter `id` to `value`.
+pub fn param_set(id: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        param_id: crate::mavparams::param_id(id),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
 /// Joins STATUSTEXT chunks again (MAVLink 2: a text longer than 50 bytes comes in chunks under
 /// one non-zero `id`, numbered by `chunk_seq`, the last shorter than 50 bytes).
 #[derive(Debug, Default)]

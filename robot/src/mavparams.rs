@@ -160,6 +160,15 @@ pub const PARAMS: &[Param] = &[
     config!("SONAR_MAX_RANGE", |c| c.sonar.max_range),
 ];
 
+/// `id` as MAVLink's 16-byte param_id (NUL-padded; bytes beyond 16 are cut off, as the
+/// field holds no more).
+pub fn param_id(id: &str) -> mavlink::types::CharArray<16> {
+    let mut b = [0u8; 16];
+    let n = id.len().min(16);
+    b[..n].copy_from_slice(&id.as_bytes()[..n]);
+    b.into()
+}
+
 /// The index of the parameter `id` (compared up to its first NUL, as param_id is sent).
 pub fn index_of(id: &str) -> Option<usize> {
     let id = id.split('\0').next().unwrap_or("");

@@ -1105,8 +1105,6 @@ impl Vehicle {
 
     fn send_param(&mut self, i: usize) {
         let p = &PARAMS[i];
-        let mut id = [0u8; 16];
-        id[..p.id.len()].copy_from_slice(p.id.as_bytes());
         let value = p.value(&self.rt, &self.cfg);
         self.send(
             Dest::Ground,
@@ -1114,7 +1112,7 @@ impl Vehicle {
                 param_value: value,
                 param_count: PARAMS.len() as u16,
                 param_index: i as u16,
-                param_id: id.into(),
+                param_id: mavparams::param_id(p.id),
                 param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
             }),
         );

@@ -12,7 +12,9 @@ use models::plant::Plant;
 use robot::board::VirtualBoard;
 use robot::codec::Decoder;
 use robot::frames::enu_to_ned;
-use robot::gcs::{command, heartbeat, position_target};
+use robot::gcs::{
+    command, heartbeat, param_request_list, param_request_read, param_set, position_target,
+};
 use robot::loopback::Loopback;
 use robot::params::RuntimeParams;
 use robot::vehicle::{Mode, Vehicle};
@@ -631,30 +633,11 @@ fn param_values(lb: &Loopback) -> Vec<(u16, String, f32, u16)> {
         .collect()
 }
 
-fn param_id(id: &str) -> mavlink::types::CharArray<16> {
-    let mut b = [0u8; 16];
-    b[..id.len()].copy_from_slice(id.as_bytes());
-    b.into()
-}
-
-fn param_set(id: &str, value: f32) -> MavMessage {
-    MavMessage::PARAM_SET(PARAM_SET_DATA {
-        param_value: value,
-        target_system: 1,
-        target_component: 1,
-        param_id: param_id(id),
-        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-    })
-}
-
 #[test]
 fn parameters_are_listed_read_and_set_and_a_set_timeout_acts() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
-    lb.send_ground(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
-        target_system: 1,
-        target_component: 1,
-    }));
+    lb.send_ground(&param_request_list());
     let list = param_values(&lb);
     let n = robot::mavparams::PARAMS.len();
     assert_eq!(list.len(), n);
@@ -672,14 +655,7 @@ fn parameters_are_listed_read_and_set_and_a_set_timeout_acts() {
     assert_eq!(value(&lb, "GCS_TIMEOUT"), Some(5.0));
     assert_eq!(value(&lb, "WHEEL_BASE"), Some(0.4));
     // Read by id (index -1) and by index; an unknown id gets no answer.
-    let read = |id: &str, index: i16| {
-        MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-            param_index: index,
-            target_system: 1,
-            target_component: 1,
-            param_id: param_id(id),
-        })
-    };
+    let read = |id: &str, index: i16| param_request_read(index, id);
     lb.send_ground(&read("SONAR_COUNT", -1));
     assert_eq!(param_values(&lb).last().map(|p| p.2), Some(16.0));
     lb.send_ground(&read("", 0));
@@ -1097,16 +1073,7 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
                         .map(|_| (rng.below(256) as u8) as char)
                         .collect()
                 };
-                let mut b = [0u8; 16];
-                let n = id.len().min(16);
-                b[..n].copy_from_slice(&id.as_bytes()[..n]);
-                MavMessage::PARAM_SET(PARAM_SET_DATA {
-                    param_value: wild_f32(rng),
-                    target_system: 1,
-                    target_component: 1,
-                    param_id: b.into(),
-                    param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-                })
+                param_set(&id, wild_f32(rng))
             }
             5 => {
                 let mut b = [0u8; 16];
