@@ -314,23 +314,7 @@ fn waypoint(seq: usize, (frame, x, y): (MavFrame, i32, i32)) -> Result<MISSION_I
     let Ok(seq) = u16::try_from(seq) else {
         bail!("a mission holds at most 65535 waypoints");
     };
-    Ok(MISSION_ITEM_INT_DATA {
-        param1: 0.0,
-        param2: 0.0,
-        param3: 0.0,
-        param4: 0.0,
-        x,
-        y,
-        z: 0.0,
-        seq,
-        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-        target_system: SYSTEM_ID,
-        target_component: ROBOT_COMPONENT,
-        frame,
-        current: (seq == 0) as u8,
-        autocontinue: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    })
+    Ok(robot::gcs::waypoint(seq, frame, x, y))
 }
 
 /// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
@@ -440,13 +424,11 @@ async fn upload(
         if attempt > 0 {
             eprintln!("no answer to the mission upload; trying again");
         }
-        st.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: items.len() as u16,
-            target_system: SYSTEM_ID,
-            target_component: ROBOT_COMPONENT,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-            ..Default::default()
-        }))
+        let count = items.len() as u16;
+        st.send(&robot::gcs::mission_count(
+            count,
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ))
         .await;
         let mut deadline = Instant::now() + Duration::from_secs(3);
         while let Some(m) = st.next(deadline).await {

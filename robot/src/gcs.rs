@@ -61,6 +61,40 @@ pub fn position_target(x: f64, y: f64) -> MavMessage {
     })
 }
 
+/// MISSION_COUNT to the robot: an upload of `count` items of `mission_type`.
+pub fn mission_count(count: u16, mission_type: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        mission_type,
+        ..Default::default()
+    })
+}
+
+/// The mission's item `seq` for the robot: a NAV_WAYPOINT at `x`, `y` in MISSION_ITEM_INT's
+/// scaled units for `frame` (local NED: metres × 1e4; global: degrees × 1e7), the first one
+/// current.
+pub fn waypoint(seq: u16, frame: MavFrame, x: i32, y: i32) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        x,
+        y,
+        z: 0.0,
+        seq,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        frame,
+        current: (seq == 0) as u8,
+        autocontinue: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
+}
+
 /// PARAM_REQUEST_LIST to the robot: every parameter.
 pub fn param_request_list() -> MavMessage {
     MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {

@@ -13,7 +13,8 @@ use robot::board::VirtualBoard;
 use robot::codec::Decoder;
 use robot::frames::enu_to_ned;
 use robot::gcs::{
-    command, heartbeat, param_request_list, param_request_read, param_set, position_target,
+    command, heartbeat, mission_count, param_request_list, param_request_read, param_set,
+    position_target, waypoint,
 };
 use robot::loopback::Loopback;
 use robot::params::RuntimeParams;
@@ -232,12 +233,8 @@ fn every_command_long_is_answered() {
 }
 
 fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
-    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: points.len() as u16,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
+    lb.send_ground(&mission_count(points.len() as u16, mission));
     let mut served = 0;
     for _ in 0..(points.len() * 3) {
         let req = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
@@ -251,23 +248,12 @@ fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
         assert_eq!((r.target_system, r.target_component), (255, 190));
         let (x, y) = points[r.seq as usize];
         let (n, e) = enu_to_ned(x, y);
-        lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
-            param1: 0.0,
-            param2: 0.0,
-            param3: 0.0,
-            param4: 0.0,
-            x: (n * 1e4).round() as i32,
-            y: (e * 1e4).round() as i32,
-            z: 0.0,
-            seq: r.seq,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            target_system: 1,
-            target_component: 1,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            current: 0,
-            autocontinue: 1,
-            ..Default::default()
-        }));
+        lb.send_ground(&MavMessage::MISSION_ITEM_INT(waypoint(
+            r.seq,
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            (n * 1e4).round() as i32,
+            (e * 1e4).round() as i32,
+        )));
         served = r.seq as usize + 1;
     }
 }
@@ -355,19 +341,10 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
         Some((_, MavMessage::MISSION_ACK(a))) => Some((a.mavtype, a.mission_type)),
         _ => None,
     };
-    let count_of = |count: u16, mission_type: MavMissionType| {
-        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count,
-            target_system: 1,
-            target_component: 1,
-            mission_type,
-            ..Default::default()
-        })
-    };
     // A ground station's plan upload sends an empty fence and an empty rally list after the
     // mission, and clears them: each is accepted for its own type and the mission stays.
     for t in [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY] {
-        lb.send_ground(&count_of(0, t));
+        lb.send_ground(&mission_count(0, t));
         assert_eq!(
             last_ack(&lb),
             Some((MavMissionResult::MAV_MISSION_ACCEPTED, t))
@@ -392,7 +369,7 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
         assert!(matches!(lb.ground_rx.last(),
             Some((_, MavMessage::MISSION_COUNT(c))) if c.count == 0 && c.mission_type == t));
         // Points of them are refused.
-        lb.send_ground(&count_of(3, t));
+        lb.send_ground(&mission_count(3, t));
         assert_eq!(
             last_ack(&lb),
             Some((MavMissionResult::MAV_MISSION_UNSUPPORTED, t))
@@ -428,12 +405,7 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
 fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
-    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: 1,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    lb.send_ground(&mission_count(1, MavMissionType::MAV_MISSION_TYPE_MISSION));
     lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
         seq: 0,
         command: MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
@@ -457,12 +429,7 @@ fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
 fn mission_upload_retries_then_gives_up() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
-    lb.send_ground(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: 2,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    lb.send_ground(&mission_count(2, MavMissionType::MAV_MISSION_TYPE_MISSION));
     lb.run_until(20.0, |_| false);
     let requests: Vec<(f64, u16)> = lb
         .ground_rx
@@ -1034,12 +1001,10 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
             target: 1,
             ..Default::default()
         }),
-        7 => MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: [0, 1, 3, 65535, rng.next_u64() as u16][pick(rng, 5)],
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }),
+        7 => mission_count(
+            [0, 1, 3, 65535, rng.next_u64() as u16][pick(rng, 5)],
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ),
         8 => MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
             seq: rng.below(5) as u16,
             frame: frames[pick(rng, frames.len())],
@@ -1099,17 +1064,14 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
                     payload,
                 })
             }
-            7 => MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                count: rng.below(4) as u16,
-                target_system: 1,
-                target_component: 1,
-                mission_type: [
+            7 => mission_count(
+                rng.below(4) as u16,
+                [
                     MavMissionType::MAV_MISSION_TYPE_FENCE,
                     MavMissionType::MAV_MISSION_TYPE_RALLY,
                     MavMissionType::MAV_MISSION_TYPE_ALL,
                 ][pick(rng, 3)],
-                ..Default::default()
-            }),
+            ),
             0 => MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
                 seq: rng.next_u64() as u16,
                 target_system: 1,
