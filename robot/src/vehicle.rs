@@ -1015,15 +1015,8 @@ impl Vehicle {
                 self.mission_item(now, sys, comp, i.seq, i.command, xy);
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
-                self.send(
-                    Dest::Ground,
-                    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                        count: self.mission.len() as u16,
-                        target_system: sys,
-                        target_component: comp,
-                        ..Default::default()
-                    }),
-                );
+                let n = self.mission.len() as u16;
+                self.send_count((sys, comp), n, MavMissionType::MAV_MISSION_TYPE_MISSION);
             }
             MavMessage::MISSION_REQUEST_INT(r) => self.send_item(sys, comp, r.seq, true),
             MavMessage::MISSION_REQUEST(r) => self.send_item(sys, comp, r.seq, false),
@@ -1324,6 +1317,20 @@ impl Vehicle {
 
     // ----- mission protocol -----
 
+    /// The answer to a MISSION_REQUEST_LIST: `count` items of `mission_type`.
+    fn send_count(&mut self, to: (u8, u8), count: u16, mission_type: MavMissionType) {
+        self.send(
+            Dest::Ground,
+            MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count,
+                target_system: to.0,
+                target_component: to.1,
+                mission_type,
+                ..Default::default()
+            }),
+        );
+    }
+
     fn mission_ack(&mut self, to: (u8, u8), r: MavMissionResult) {
         self.mission_ack_of(to, r, MavMissionType::MAV_MISSION_TYPE_MISSION);
     }
@@ -1346,16 +1353,7 @@ impl Vehicle {
     /// mission itself is not touched.
     fn other_mission_type(&mut self, to: (u8, u8), msg: &MavMessage, t: MavMissionType) {
         match msg {
-            MavMessage::MISSION_REQUEST_LIST(_) => self.send(
-                Dest::Ground,
-                MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                    count: 0,
-                    target_system: to.0,
-                    target_component: to.1,
-                    mission_type: t,
-                    ..Default::default()
-                }),
-            ),
+            MavMessage::MISSION_REQUEST_LIST(_) => self.send_count(to, 0, t),
             MavMessage::MISSION_COUNT(c) if c.count == 0 => {
                 self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, t)
             }
