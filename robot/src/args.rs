@@ -24,10 +24,16 @@ pub fn duration(secs: f64) -> std::time::Duration {
     std::time::Duration::try_from_secs_f64(secs.clamp(0.0, MAX_SECONDS)).unwrap_or_default()
 }
 
+/// Whether `v` lies in (0, `max`] (NaN does not): the rule of every duration, timeout and rate
+/// taken from outside, on a command line or in `[runtime]`.
+pub fn within(v: f64, max: f64) -> bool {
+    v > 0.0 && v <= max
+}
+
 /// `s` as a number in (0, `max`]; `range` spells the interval for the error.
 fn bounded(s: &str, max: f64, range: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
-        Ok(v) if v > 0.0 && v <= max => Ok(v),
+        Ok(v) if within(v, max) => Ok(v),
         Ok(_) => Err(format!("must be in {range}")),
         Err(_) => Err(format!("expected a number in {range}")),
     }

@@ -91,7 +91,7 @@ impl RuntimeParams {
             ),
             ("telemetry_rate_hz", self.telemetry_rate_hz, hz, "Hz"),
         ] {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
+            if !crate::args::within(v, max) {
                 return Err(format!(
                     "runtime.{name} must be in (0, {max}] {unit} (got {v})"
                 ));

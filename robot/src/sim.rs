@@ -112,7 +112,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         bail!("--cell-size must be positive (got {})", args.cell_size);
     }
     if let Some(t) = args.time_limit {
-        if !(t.is_finite() && t > 0.0 && t <= MAX_TIME_LIMIT_S) {
+        if !robot::args::within(t, MAX_TIME_LIMIT_S) {
             bail!("--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {t})");
         }
     }
