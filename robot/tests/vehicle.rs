@@ -105,6 +105,16 @@ fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
     lb.send_ground(&position_target(goal.0, goal.1));
 }
 
+/// The robot driving to the `paper` world's goal in GUIDED for `secs` seconds, with ground
+/// heartbeats; asserts that it moves.
+fn driving_in_paper(secs: f64) -> (Loopback, World) {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, secs, |_| false);
+    assert!(moving_lately(&lb, 10), "driving after {secs} s");
+    (lb, w)
+}
+
 fn run_with_heartbeats(lb: &mut Loopback, until: f64, stop: impl Fn(&Loopback) -> bool) {
     while lb.now < until && !stop(lb) {
         let t = (lb.now + 1.0).min(until);
@@ -453,10 +463,7 @@ fn mission_upload_retries_then_gives_up() {
 
 #[test]
 fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
-    let (mut lb, w) = setup("paper", Config::default());
-    guided_to(&mut lb, w.goal);
-    run_with_heartbeats(&mut lb, 4.0, |_| false);
-    assert!(moving_lately(&lb, 10));
+    let (mut lb, _) = driving_in_paper(4.0);
     let lost = lb.now;
     lb.board.go_silent(lost + 2.0);
     run_with_heartbeats(&mut lb, lost + 2.0, |_| false);
@@ -484,10 +491,7 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
 
 #[test]
 fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
-    let (mut lb, w) = setup("paper", Config::default());
-    guided_to(&mut lb, w.goal);
-    run_with_heartbeats(&mut lb, 8.0, |_| false);
-    assert!(moving_lately(&lb, 10));
+    let (mut lb, w) = driving_in_paper(8.0);
     let travelled = lb.board.plant().wheel_distances();
     assert!(travelled.0 > 1.0 && travelled.1 > 1.0, "{travelled:?}");
     // The board reboots: its clock and wheel-distance counters start again from zero. Taken
@@ -512,10 +516,7 @@ fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
 
 #[test]
 fn wheel_readings_that_are_all_refused_stop_the_wheels_and_the_pose_holds() {
-    let (mut lb, w) = setup("paper", Config::default());
-    guided_to(&mut lb, w.goal);
-    run_with_heartbeats(&mut lb, 4.0, |_| false);
-    assert!(moving_lately(&lb, 10));
+    let (mut lb, _) = driving_in_paper(4.0);
     // The encoder line breaks for 2 s: every WHEEL_DISTANCE is garbage, the rest is good.
     let broke = lb.now;
     lb.board.garble_wheels(broke + 2.0);
