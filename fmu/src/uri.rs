@@ -17,8 +17,14 @@ pub enum UriError {
 }
 
 /// The directory named by `uri`: `file:/p`, `file:///p` and `file://localhost/p`, with
-/// percent escapes decoded.
+/// percent escapes decoded. On Windows a drive letter's path loses the slash before it, as
+/// importers there write `file:///C:/dir` for `C:/dir`.
 pub fn resource_dir(uri: &str) -> Result<PathBuf, UriError> {
+    resource_path(uri, cfg!(windows)).map(PathBuf::from)
+}
+
+/// The path of [`resource_dir`] as text, for Windows paths (`windows`) or POSIX ones.
+fn resource_path(uri: &str, windows: bool) -> Result<String, UriError> {
     let rest = uri
         .strip_prefix("file:")
         .ok_or_else(|| UriError::NotFile(uri.to_string()))?;
@@ -37,9 +43,16 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, UriError> {
     if !path.starts_with('/') {
         return Err(UriError::NotFile(uri.to_string()));
     }
-    percent_decode(path)
-        .map(PathBuf::from)
-        .ok_or_else(|| UriError::BadEscape(uri.to_string()))
+    let path = percent_decode(path).ok_or_else(|| UriError::BadEscape(uri.to_string()))?;
+    Ok(match path.as_bytes() {
+        // `/C:/dir` or `/C:` (RFC 8089's form of a drive letter), also as `/C|/dir`.
+        [b'/', d, b':' | b'|', rest @ ..]
+            if windows && d.is_ascii_alphabetic() && rest.first().is_none_or(|&c| c == b'/') =>
+        {
+            format!("{}:{}", *d as char, &path[3..])
+        }
+        _ => path,
+    })
 }
 
 fn percent_decode(s: &str) -> Option<String> {
@@ -64,11 +77,39 @@ mod tests {
     use super::*;
 
     fn check(uri: &str, expected: Result<&str, ()>) {
-        let got = resource_dir(uri).map(|p| p.to_string_lossy().into_owned());
+        check_on(uri, false, expected);
+    }
+
+    fn check_on(uri: &str, windows: bool, expected: Result<&str, ()>) {
+        let got = resource_path(uri, windows);
         match expected {
             Ok(p) => assert_eq!(got.as_deref(), Ok(p), "{uri}"),
             Err(()) => assert!(got.is_err(), "{uri} gave {got:?}"),
         }
+    }
+
+    #[test]
+    fn drive_letters_on_windows() {
+        // fmpy on Windows passes `Path.as_uri()`: file:///C:/Users/...
+        check_on(
+            "file:///C:/Users/a%20b/fmu/resources",
+            true,
+            Ok("C:/Users/a b/fmu/resources"),
+        );
+        check_on("file:/D:/fmu/", true, Ok("D:/fmu/"));
+        check_on("file://localhost/c:/fmu", true, Ok("c:/fmu"));
+        check_on("file:///C|/fmu", true, Ok("C:/fmu"));
+        check_on("file:///C:", true, Ok("C:"));
+        // Not a drive letter: kept as it is.
+        check_on("file:///C:x/fmu", true, Ok("/C:x/fmu"));
+        check_on("file:///CD:/fmu", true, Ok("/CD:/fmu"));
+        check_on("file:///tmp/fmu", true, Ok("/tmp/fmu"));
+        // A POSIX path that looks like one stays what it is.
+        check_on("file:///C:/fmu", false, Ok("/C:/fmu"));
+        assert_eq!(
+            resource_dir("file:///C:/fmu").unwrap(),
+            PathBuf::from(if cfg!(windows) { "C:/fmu" } else { "/C:/fmu" })
+        );
     }
 
     #[test]
