@@ -270,7 +270,7 @@ async fn follow(
             match (pos, goal) {
                 (Some((x, y)), Some((gx, gy))) => eprintln!(
                     "at {x:.2} {y:.2}, {:.2} m to go, {mode}",
-                    (gx - x).hypot(gy - y)
+                    models::fmath::hypot(gx - x, gy - y)
                 ),
                 (Some((x, y)), None) => eprintln!("at {x:.2} {y:.2}, {mode}"),
                 _ => {}

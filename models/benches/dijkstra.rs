@@ -83,7 +83,9 @@ fn window_256(bells: bool) -> CostGrid {
             let (x, y) = ((i % w) as f64, (i / w) as f64);
             let bell = centres
                 .iter()
-                .map(|&(cx, cy, s)| (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s)).exp())
+                .map(|&(cx, cy, s)| {
+                    models::fmath::exp(-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s))
+                })
                 .fold(0.0, f64::max);
             1.0 + 5.0 * bell
         })

@@ -64,8 +64,8 @@ fn occupancy(c: &mut Criterion) {
         .map(|i| {
             let a = i as f64 * std::f64::consts::TAU / 16.0;
             SonarReading {
-                origin_x: 5.0 + 0.2 * a.cos(),
-                origin_y: 3.0 + 0.2 * a.sin(),
+                origin_x: 5.0 + 0.2 * models::fmath::cos(a),
+                origin_y: 3.0 + 0.2 * models::fmath::sin(a),
                 direction: a,
                 fov: 0.35,
                 range: if i % 4 == 3 {

@@ -199,7 +199,7 @@ impl CostKernel {
                 let v = if d <= inflate + tol {
                     f64::INFINITY
                 } else if d <= bell_reach + tol {
-                    params.bell_amplitude * (-d2 / two_sigma2).exp()
+                    params.bell_amplitude * crate::fmath::exp(-d2 / two_sigma2)
                 } else {
                     0.0
                 };
@@ -370,14 +370,23 @@ mod tests {
             assert_eq!(at(x, y), f64::INFINITY, "({x},{y})");
         }
         // d = 0.4 m: 1 + 5·exp(−0.16/0.18).
-        assert!(close(at(2, 0), 1.0 + 5.0 * (-0.16f64 / 0.18).exp()));
+        assert!(close(
+            at(2, 0),
+            1.0 + 5.0 * crate::fmath::exp(-0.16f64 / 0.18)
+        ));
         assert!(close(at(2, 0), 1.0 + 2.055_561_452_535_937));
         // d = √0.2 ≈ 0.447 m: 1 + 5·exp(−0.2/0.18).
-        assert!(close(at(2, 1), 1.0 + 5.0 * (-0.2f64 / 0.18).exp()));
+        assert!(close(
+            at(2, 1),
+            1.0 + 5.0 * crate::fmath::exp(-0.2f64 / 0.18)
+        ));
         // d = 0.6 m: 1 + 5·e^−2.
-        assert!(close(at(0, 3), 1.0 + 5.0 * (-2.0f64).exp()));
+        assert!(close(at(0, 3), 1.0 + 5.0 * crate::fmath::exp(-2.0f64)));
         // d = 0.8 m is on the truncation radius, still inside.
-        assert!(close(at(-4, 0), 1.0 + 5.0 * (-0.64f64 / 0.18).exp()));
+        assert!(close(
+            at(-4, 0),
+            1.0 + 5.0 * crate::fmath::exp(-0.64f64 / 0.18)
+        ));
         // d = √0.68 ≈ 0.825 m is beyond: plain ck.
         assert_eq!(at(4, 1), 1.0);
         assert_eq!(at(5, 5), 1.0);
@@ -430,10 +439,13 @@ mod tests {
         // Obstacles at x = 0 and x = 6; the middle cell is 0.6 m from both.
         let both = costs(&p, rect, &[(0, 0), (6, 0)]);
         let one = costs(&p, rect, &[(0, 0)]);
-        assert!(close(both[3], 1.0 + 5.0 * (-2.0f64).exp()));
+        assert!(close(both[3], 1.0 + 5.0 * crate::fmath::exp(-2.0f64)));
         assert_eq!(both[3], one[3]);
         // x = 2: 0.4 m from the first, 0.8 m from the second; the nearer bell wins.
-        assert!(close(both[2], 1.0 + 5.0 * (-0.16f64 / 0.18).exp()));
+        assert!(close(
+            both[2],
+            1.0 + 5.0 * crate::fmath::exp(-0.16f64 / 0.18)
+        ));
     }
 
     #[test]
@@ -472,11 +484,11 @@ mod tests {
         assert_eq!(c[rect.idx(10, 0).unwrap()], f64::INFINITY);
         assert!(close(
             c[rect.idx(11, 0).unwrap()],
-            1.0 + 5.0 * (-0.16f64 / 0.18).exp()
+            1.0 + 5.0 * crate::fmath::exp(-0.16f64 / 0.18)
         ));
         assert!(close(
             c[rect.idx(15, 4).unwrap()],
-            1.0 + 5.0 * (-0.64f64 / 0.18).exp()
+            1.0 + 5.0 * crate::fmath::exp(-0.64f64 / 0.18)
         ));
         // Six cells above the top row is out of reach.
         let c = costs(&p, rect, &[(15, 10)]);
@@ -499,8 +511,11 @@ mod tests {
         assert_eq!(c.len(), 20);
         assert_eq!(c[0], f64::INFINITY);
         assert_eq!(c[5 + 1], f64::INFINITY);
-        assert!(close(c[2], 1.0 + 5.0 * (-0.16f64 / 0.18).exp()));
-        assert!(close(c[2 * 5], 1.0 + 5.0 * (-0.16f64 / 0.18).exp()));
+        assert!(close(c[2], 1.0 + 5.0 * crate::fmath::exp(-0.16f64 / 0.18)));
+        assert!(close(
+            c[2 * 5],
+            1.0 + 5.0 * crate::fmath::exp(-0.16f64 / 0.18)
+        ));
         // Row 3 column 4: d = √(0.6² + 0.8²) = 1 m, beyond the bell.
         assert_eq!(c[3 * 5 + 4], 1.0);
     }

@@ -1334,7 +1334,7 @@ mod tests {
                     } else {
                         match case % 3 {
                             0 => 1.0,
-                            1 => 1.0 + 5.0 * (((i % w) as f64 * 0.3).sin() + 1.0),
+                            1 => 1.0 + 5.0 * (crate::fmath::sin((i % w) as f64 * 0.3) + 1.0),
                             _ => rng.range(0.5, 60.0),
                         }
                     }

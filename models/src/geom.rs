@@ -31,7 +31,7 @@ impl Pose {
 
     /// This pose's frame with its rotation computed once, for many points.
     pub fn frame(&self) -> PoseFrame {
-        let (sin, cos) = self.theta.sin_cos();
+        let (sin, cos) = crate::fmath::sin_cos(self.theta);
         PoseFrame {
             x: self.x,
             y: self.y,
@@ -42,7 +42,7 @@ impl Pose {
 
     /// Euclidean distance between the positions of two poses.
     pub fn distance_to(&self, x: f64, y: f64) -> f64 {
-        (x - self.x).hypot(y - self.y)
+        crate::fmath::hypot(x - self.x, y - self.y)
     }
 }
 
@@ -98,8 +98,8 @@ mod tests {
             let frame = Pose::new(1.0, -2.0, theta).frame();
             for k in 0..16 {
                 let m = -PI + k as f64 * PI / 8.0;
-                let (sin, cos) = frame.rotate(m.cos(), m.sin());
-                let (want_sin, want_cos) = (theta + m).sin_cos();
+                let (sin, cos) = frame.rotate(crate::fmath::cos(m), crate::fmath::sin(m));
+                let (want_sin, want_cos) = crate::fmath::sin_cos(theta + m);
                 assert!((sin - want_sin).abs() < 1e-15 && (cos - want_cos).abs() < 1e-15);
                 assert!((sin * sin + cos * cos - 1.0).abs() < 1e-15);
             }

@@ -150,7 +150,7 @@ impl ArcSamples {
         let samples = (0..n)
             .map(|k| {
                 let a = -FRAC_PI_2 + PI * k as f64 / (n - 1) as f64;
-                let (sin, cos) = a.sin_cos();
+                let (sin, cos) = crate::fmath::sin_cos(a);
                 (a, p.lookahead * cos, p.lookahead * sin)
             })
             .collect();
@@ -217,7 +217,7 @@ impl ArcSamples {
             if let Some(idx) = rect.idx(ix + dx, iy + dy) {
                 let val = v[idx];
                 if val.is_finite() && best_n.is_none_or(|(bv, _)| val < bv) {
-                    let a = wrap_angle((dy as f64).atan2(dx as f64) - pose.theta);
+                    let a = wrap_angle(crate::fmath::atan2(dy as f64, dx as f64) - pose.theta);
                     best_n = Some((val, a.clamp(-FRAC_PI_2, FRAC_PI_2)));
                 }
             }
@@ -351,8 +351,8 @@ mod tests {
             let (x, y) = frame.point(px, py);
             let dir = pose.theta + a;
             let (wx, wy) = (
-                pose.x + p.lookahead * dir.cos(),
-                pose.y + p.lookahead * dir.sin(),
+                pose.x + p.lookahead * crate::fmath::cos(dir),
+                pose.y + p.lookahead * crate::fmath::sin(dir),
             );
             assert!((x - wx).abs() < 1e-15 && (y - wy).abs() < 1e-15, "{a}");
         }

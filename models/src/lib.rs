@@ -8,6 +8,7 @@
 pub mod config;
 pub mod costmap;
 pub mod dijkstra;
+pub mod fmath;
 pub mod fuzzy;
 pub mod geom;
 pub mod grid;

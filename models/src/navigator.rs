@@ -315,7 +315,7 @@ impl Navigator {
             .mounts
             .iter()
             .map(|m| {
-                let (sin, cos) = m.angle.sin_cos();
+                let (sin, cos) = crate::fmath::sin_cos(m.angle);
                 (cos, sin)
             })
             .collect();
@@ -897,7 +897,7 @@ impl Navigator {
     /// or direction can be found.
     fn drive(&mut self, pose: &Pose, frame: &PoseFrame, goal: (f64, f64)) -> Option<NavOutputs> {
         let s = self.config.grid.cell_size;
-        let bearing = (goal.1 - pose.y).atan2(goal.0 - pose.x);
+        let bearing = crate::fmath::atan2(goal.1 - pose.y, goal.0 - pose.x);
         let facing = Facing::choose(
             self.mem.facing,
             bearing,
@@ -1030,7 +1030,8 @@ impl Navigator {
         sc.window = Some(rect);
         let (lix, liy) = rect.cell(lg);
         let lgp = cell_center(lix, liy, s);
-        let goal_bearing = wrap_angle((lgp.1 - pose.y).atan2(lgp.0 - pose.x) - pose.theta);
+        let goal_bearing =
+            wrap_angle(crate::fmath::atan2(lgp.1 - pose.y, lgp.0 - pose.x) - pose.theta);
         use std::f64::consts::FRAC_PI_2;
         /// How long after the stop last held the robot echoes beside the front also stop it, s.
         const SIDE_WATCH_S: f64 = 2.0;
@@ -1050,7 +1051,8 @@ impl Navigator {
             }
             let (tix, tiy) = rect.cell(idx);
             let tp = cell_center(tix, tiy, s);
-            let path_bearing = wrap_angle((tp.1 - pose.y).atan2(tp.0 - pose.x) - pose.theta);
+            let path_bearing =
+                wrap_angle(crate::fmath::atan2(tp.1 - pose.y, tp.0 - pose.x) - pose.theta);
             if idx != ri && path_bearing.abs() > FRAC_PI_2 {
                 // A path behind: keep turning the way the robot already turns (the sign of the
                 // last Δω). Following the bearing's sign instead, the robot dithers on the spot

@@ -588,7 +588,7 @@ impl OccupancyGrid {
                 if along <= 0.0 {
                     continue;
                 }
-                let d = vx.hypot(vy);
+                let d = crate::fmath::hypot(vx, vy);
                 let lateral = (vy * cos - vx * sin).abs();
                 if (d - r.range).abs() <= band && lateral <= along * tan_half + rho {
                     return true;
@@ -651,14 +651,14 @@ impl OccupancyGrid {
         let echo = r.range < r.max_range;
         let half_t = 0.5 * p.hit_thickness;
         let reach = if echo { r.range + half_t } else { r.max_range };
-        let (sin, cos) = axis.unwrap_or_else(|| r.direction.sin_cos());
+        let (sin, cos) = axis.unwrap_or_else(|| crate::fmath::sin_cos(r.direction));
         // PERF: `tan_arc` is `(0.5 * fov).tan()` for the explained-echo check, which used to
         // compute it (and the axis's sine and cosine) again for every reading.
         let (sin_h, cos_h, tan_arc) = match beam {
             Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h, b.tan_h),
             _ => {
                 let (sin_h, cos_h) = BeamShape::half_sin_cos(r.fov);
-                (sin_h, cos_h, (0.5 * r.fov).tan())
+                (sin_h, cos_h, crate::fmath::tan(0.5 * r.fov))
             }
         };
         let tan_half = sin_h / cos_h;
@@ -917,13 +917,13 @@ impl BeamShape {
             fov,
             sin_h,
             cos_h,
-            tan_h: (0.5 * fov).tan(),
+            tan_h: crate::fmath::tan(0.5 * fov),
         }
     }
 
     /// The sine and cosine of half the width.
     fn half_sin_cos(fov: f64) -> (f64, f64) {
-        (0.5 * fov).sin_cos()
+        crate::fmath::sin_cos(0.5 * fov)
     }
 }
 
@@ -1374,8 +1374,8 @@ mod tests {
         let s = p.cell_size;
         let echo = r.range < r.max_range;
         let (ex, ey) = (
-            r.origin_x + r.range * r.direction.cos(),
-            r.origin_y + r.range * r.direction.sin(),
+            r.origin_x + r.range * crate::fmath::cos(r.direction),
+            r.origin_y + r.range * crate::fmath::sin(r.direction),
         );
         let hit_axis = p.log_odds_hit / (ARC_WEIGHT * r.range * r.fov / s).max(1.0);
         if echo && ((ex / s).floor() as i64, (ey / s).floor() as i64) == (ix, iy) {
@@ -1385,9 +1385,9 @@ mod tests {
             (ix as f64 + 0.5) * s - r.origin_x,
             (iy as f64 + 0.5) * s - r.origin_y,
         );
-        let d = vx.hypot(vy);
-        let off_axis = crate::geom::wrap_angle(vy.atan2(vx) - r.direction).abs();
-        let lateral = d * off_axis.sin();
+        let d = crate::fmath::hypot(vx, vy);
+        let off_axis = crate::geom::wrap_angle(crate::fmath::atan2(vy, vx) - r.direction).abs();
+        let lateral = d * crate::fmath::sin(off_axis);
         let ahead = off_axis < std::f64::consts::FRAC_PI_2;
         if !(ahead && (off_axis <= 0.5 * r.fov || lateral <= 0.5 * s)) {
             return 0.0;
@@ -1403,7 +1403,7 @@ mod tests {
         if d < r.range - half_t {
             p.log_odds_miss
         } else if (d - r.range).abs() <= half_t {
-            let q = off_axis.tan() / (0.5 * r.fov).tan();
+            let q = crate::fmath::tan(off_axis) / crate::fmath::tan(0.5 * r.fov);
             hit_axis * (1.0 - q * q).max(0.0)
         } else {
             0.0
@@ -1506,7 +1506,7 @@ mod tests {
                     min_range: 0.05,
                     max_range: 3.0,
                 };
-                let axis = frame.rotate(m.cos(), m.sin());
+                let axis = frame.rotate(crate::fmath::cos(m), crate::fmath::sin(m));
                 assert_eq!(
                     rotated.integrate_beam_along(&r, &beam, axis),
                     direct.integrate_beam(&r, &beam),
@@ -1607,7 +1607,10 @@ mod tests {
         assert!(marked.len() <= 1, "{marked:?}");
         // The cells at the arc's ends, about fov/2 off the axis, hold little evidence.
         for a in [0.35 - 0.16, 0.35 + 0.16] {
-            let (ix, iy) = g.cell_of(0.1 + 2.5 * f64::cos(a), 1.1 + 2.5 * f64::sin(a));
+            let (ix, iy) = g.cell_of(
+                0.1 + 2.5 * crate::fmath::cos(a),
+                1.1 + 2.5 * crate::fmath::sin(a),
+            );
             assert!(!g.is_obstacle(ix, iy), "({ix},{iy})");
             assert!(
                 g.log_odds(ix, iy) < 0.25,
@@ -1626,7 +1629,11 @@ mod tests {
         // Both beams have their echo at (2.1, 1.1), the centre of cell (10, 5).
         let (px, py) = (2.1, 1.1);
         let a = wide(px - 2.5, py, 0.0);
-        let b = wide(px - 2.5 * f64::cos(1.2), py - 2.5 * f64::sin(1.2), 1.2);
+        let b = wide(
+            px - 2.5 * crate::fmath::cos(1.2),
+            py - 2.5 * crate::fmath::sin(1.2),
+            1.2,
+        );
         for r in [a, b] {
             let mut g = grid();
             g.integrate(&r).unwrap();
@@ -1781,7 +1788,10 @@ mod tests {
         let mut r = reading(0.05, 0.05, 0.7, 0.9);
         r.fov = 1e-4;
         g.integrate(&r).unwrap();
-        let (ex, ey) = g.cell_of(0.05 + 0.9 * 0.7f64.cos(), 0.05 + 0.9 * 0.7f64.sin());
+        let (ex, ey) = g.cell_of(
+            0.05 + 0.9 * crate::fmath::cos(0.7f64),
+            0.05 + 0.9 * crate::fmath::sin(0.7f64),
+        );
         assert!(g.is_obstacle(ex, ey));
     }
 

@@ -14,7 +14,7 @@ fn sinc(x: f64) -> f64 {
         let x2 = x * x;
         1.0 - x2 / 6.0 + x2 * x2 / 120.0
     } else {
-        x.sin() / x
+        crate::fmath::sin(x) / x
     }
 }
 
@@ -26,8 +26,8 @@ pub fn integrate_arc(pose: Pose, dl: f64, dr: f64, wheel_base: f64) -> Pose {
     let chord = ds * sinc(half);
     let dir = pose.theta + half;
     Pose {
-        x: pose.x + chord * dir.cos(),
-        y: pose.y + chord * dir.sin(),
+        x: pose.x + chord * crate::fmath::cos(dir),
+        y: pose.y + chord * crate::fmath::sin(dir),
         theta: wrap_angle(pose.theta + dtheta),
     }
 }

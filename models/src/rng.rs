@@ -60,7 +60,7 @@ impl Rng {
     pub fn gaussian(&mut self) -> f64 {
         let u1 = 1.0 - self.uniform(); // (0, 1]
         let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        (-2.0 * crate::fmath::ln(u1)).sqrt() * crate::fmath::cos(std::f64::consts::TAU * u2)
     }
 
     /// True with probability `p`.

@@ -143,7 +143,7 @@ pub fn clearance(map: &KnownMap, x: f64, y: f64, limit: f64) -> f64 {
             let y0 = map.placement.origin_y + (h - 1 - r) as f64 * s;
             let dx = (x0 - x).max(0.0).max(x - (x0 + s));
             let dy = (y0 - y).max(0.0).max(y - (y0 + s));
-            best = best.min(dx.hypot(dy));
+            best = best.min(crate::fmath::hypot(dx, dy));
         }
     }
     best

@@ -406,7 +406,7 @@ impl Vff {
             let echo = r < sp.max_range;
             let (ox, oy) = pose.transform_point(m.x, m.y);
             let a = pose.theta + m.angle;
-            let (ux, uy) = (a.cos(), a.sin());
+            let (ux, uy) = (crate::fmath::cos(a), crate::fmath::sin(a));
             let reach = if echo { r } else { p.clear_range.min(r) };
             let grid = &mut self.st.grid;
             // A beam whose cells would take the grid past its limit (a pose far from where the
@@ -465,19 +465,19 @@ impl Vff {
                 }
                 let (cx, cy) = g.center(ix, iy);
                 let (dx, dy) = (x - cx, y - cy);
-                let d = dx.hypot(dy);
+                let d = crate::fmath::hypot(dx, dy);
                 let (ux, uy) = if d > 1e-12 {
                     (dx / d, dy / d)
                 } else {
                     (0.0, 0.0)
                 };
-                let mag = p.f_cr * c as f64 / d.max(d_min).powf(p.distance_exponent);
+                let mag = p.f_cr * c as f64 / crate::fmath::powf(d.max(d_min), p.distance_exponent);
                 fx += mag * ux;
                 fy += mag * uy;
             }
         }
         let (tx, ty) = (target.0 - x, target.1 - y);
-        let dt = tx.hypot(ty);
+        let dt = crate::fmath::hypot(tx, ty);
         let attractive = if dt > 1e-12 {
             (p.f_ct * tx / dt, p.f_ct * ty / dt)
         } else {
@@ -498,7 +498,7 @@ impl Vff {
         let err = if rx == 0.0 && ry == 0.0 {
             0.0
         } else {
-            wrap_angle(ry.atan2(rx) - pose.theta)
+            wrap_angle(crate::fmath::atan2(ry, rx) - pose.theta)
         };
         let vmax = self.setup.max_wheel_speed;
         let omega_max = 2.0 * vmax / self.setup.wheel_base;
@@ -509,8 +509,8 @@ impl Vff {
             1.0
         };
         self.st.omega += alpha * (target - self.st.omega);
-        let fr = f.repulsive.0.hypot(f.repulsive.1);
-        let v = vmax * (1.0 - (fr / p.slow_force).min(1.0)) * err.cos().max(0.0);
+        let fr = crate::fmath::hypot(f.repulsive.0, f.repulsive.1);
+        let v = vmax * (1.0 - (fr / p.slow_force).min(1.0)) * crate::fmath::cos(err).max(0.0);
         (self.st.omega, v, err)
     }
 
@@ -665,11 +665,14 @@ mod tests {
         let dt = 0.02;
         let (omega, speed, err) = v.steer(&pose, &f, dt);
         // The resultant (−15, 600) points 0.025 rad left of north.
-        let want_err = (15.0f64 / 600.0).atan();
+        let want_err = crate::fmath::atan(15.0f64 / 600.0);
         assert!(close(err, want_err), "{err}");
         let alpha = dt / (0.2 + dt);
         assert!(close(omega, alpha * 2.5 * want_err), "{omega}");
-        assert!(close(speed, 0.5 * (1.0 - 15.0 / 1500.0) * want_err.cos()));
+        assert!(close(
+            speed,
+            0.5 * (1.0 - 15.0 / 1500.0) * crate::fmath::cos(want_err)
+        ));
         // The filter keeps going toward the same target.
         let (omega2, _, _) = v.steer(&pose, &f, dt);
         assert!(close(omega2, omega + alpha * (2.5 * want_err - omega)));

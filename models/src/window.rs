@@ -359,7 +359,10 @@ mod tests {
         for k in 0..16 {
             let a = k as f64 * std::f64::consts::TAU / 16.0;
             let robot = (1.1, 1.1);
-            let goal = (robot.0 + 20.0 * a.cos(), robot.1 + 20.0 * a.sin());
+            let goal = (
+                robot.0 + 20.0 * crate::fmath::cos(a),
+                robot.1 + 20.0 * crate::fmath::sin(a),
+            );
             let facing = Facing::nearest(a);
             let rect = window_rect((5, 5), facing, &p);
             let g = local_goal(&rect, robot, goal, S, |_| true, &mut scratch).unwrap();
@@ -368,9 +371,12 @@ mod tests {
             let (cx, cy) = cell_center(ix, iy, S);
             // The local goal lies within a cell of the line and ahead of the robot.
             let (dx, dy) = (cx - robot.0, cy - robot.1);
-            let cross = (dx * a.sin() - dy * a.cos()).abs();
+            let cross = (dx * crate::fmath::sin(a) - dy * crate::fmath::cos(a)).abs();
             assert!(cross <= S, "k={k} cross={cross}");
-            assert!(dx * a.cos() + dy * a.sin() > 0.0, "k={k}");
+            assert!(
+                dx * crate::fmath::cos(a) + dy * crate::fmath::sin(a) > 0.0,
+                "k={k}"
+            );
         }
     }
 

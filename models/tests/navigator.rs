@@ -181,7 +181,7 @@ fn scripted(nav: &mut Navigator, from: usize, to: usize) -> Vec<NavOutputs> {
             let pose = Pose::new(
                 1.0 + 0.01 * k as f64,
                 1.0 + 0.004 * k as f64,
-                0.3 * (t * 0.7).sin(),
+                0.3 * models::fmath::sin(t * 0.7),
             );
             let ranges: Vec<f64> = (0..n)
                 .map(|i| 0.4 + ((i * 7 + k) % 23) as f64 * 0.12)

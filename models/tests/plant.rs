@@ -64,7 +64,11 @@ fn plant_follows_closed_form_motions() {
     run(&mut p, 0.4, 0.4, 5.0);
     assert_pose(
         p.true_pose(),
-        Pose::new(10.0 + 2.0 * 0.5f64.cos(), 10.0 + 2.0 * 0.5f64.sin(), 0.5),
+        Pose::new(
+            10.0 + 2.0 * models::fmath::cos(0.5f64),
+            10.0 + 2.0 * models::fmath::sin(0.5f64),
+            0.5,
+        ),
         1e-9,
     );
     // Turn in place: ω = 0.6/0.4 = 1.5 rad/s for 2 s.
@@ -77,8 +81,8 @@ fn plant_follows_closed_form_motions() {
     let t = (4.0 * PI / DT).round() * DT;
     let th = 0.5 + 0.5 * t;
     let want = Pose::new(
-        10.0 + 0.6 * (th.sin() - 0.5f64.sin()),
-        10.0 - 0.6 * (th.cos() - 0.5f64.cos()),
+        10.0 + 0.6 * (models::fmath::sin(th) - models::fmath::sin(0.5f64)),
+        10.0 - 0.6 * (models::fmath::cos(th) - models::fmath::cos(0.5f64)),
         th,
     );
     assert_pose(p.true_pose(), want, 1e-9);
@@ -200,14 +204,14 @@ fn sonars_read_hand_computed_wall_distances_in_the_paper_world() {
     // Sonar 6 (world −x−y diagonal) from (0.9 − 0.2 cos 45°, …): both walls at 45° ± half.
     let d = 0.7 - 0.2 * 0.5f64.sqrt();
     assert!(
-        (ranges[6] - d / (PI / 4.0 - half).cos()).abs() < 1e-12,
+        (ranges[6] - d / models::fmath::cos(PI / 4.0 - half)).abs() < 1e-12,
         "{}",
         ranges[6]
     );
     // Sonar 0 (world +y) at (0.9, 1.1): the obstacle x ∈ [1.0, 2.8], y ∈ [2.4, 3.0]; its
     // corner (1.0, 2.4) is at 4.4° off the axis, inside the cone: distance to the corner.
     assert!(
-        (ranges[0] - 0.1f64.hypot(1.3)).abs() < 1e-12,
+        (ranges[0] - models::fmath::hypot(0.1f64, 1.3)).abs() < 1e-12,
         "{}",
         ranges[0]
     );

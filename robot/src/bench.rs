@@ -264,9 +264,9 @@ pub fn optimal_length(world: &World, cfg: &Config, tolerance: f64) -> Option<(f6
     let mut cut: Option<f64> = None;
     for seg in pts.windows(2) {
         let (a, b) = (seg[0], seg[1]);
-        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let len = models::fmath::hypot(b.0 - a.0, b.1 - a.1);
         if cut.is_none() {
-            let db = (b.0 - gx).hypot(b.1 - gy);
+            let db = models::fmath::hypot(b.0 - gx, b.1 - gy);
             if db <= tolerance {
                 // Where the segment a→b enters the disc: solve |a + t(b−a) − g| = tolerance.
                 let (dx, dy) = (b.0 - a.0, b.1 - a.1);
@@ -311,7 +311,7 @@ pub fn barn_reference_length(text: &str, world: &World) -> Result<f64> {
     pts.push(world.goal);
     Ok(pts
         .windows(2)
-        .map(|s| (s[1].0 - s[0].0).hypot(s[1].1 - s[0].1))
+        .map(|s| models::fmath::hypot(s[1].0 - s[0].0, s[1].1 - s[0].1))
         .sum())
 }
 
@@ -355,7 +355,11 @@ pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Resu
     // Forward speed along the heading, then its differences.
     let v: Vec<f64> = poses
         .windows(2)
-        .map(|p| ((p[1].x - p[0].x) * p[0].theta.cos() + (p[1].y - p[0].y) * p[0].theta.sin()) / dt)
+        .map(|p| {
+            ((p[1].x - p[0].x) * models::fmath::cos(p[0].theta)
+                + (p[1].y - p[0].y) * models::fmath::sin(p[0].theta))
+                / dt
+        })
         .collect();
     let a: Vec<f64> = v.windows(2).map(|w| (w[1] - w[0]) / dt).collect();
     let jerks: Vec<f64> = a.windows(2).map(|w| ((w[1] - w[0]) / dt).abs()).collect();
@@ -546,7 +550,9 @@ fn movingai_scenarios(dir: &Path, n: usize, seed: u64) -> Result<Vec<Scenario>> 
         }
         let s = free[rng.below(free.len() as u64) as usize];
         let gpt = free[rng.below(free.len() as u64) as usize];
-        if (s.0 - gpt.0).hypot(s.1 - gpt.1) < 4.0 || !is_reachable(&map, s, gpt, margin) {
+        if models::fmath::hypot(s.0 - gpt.0, s.1 - gpt.1) < 4.0
+            || !is_reachable(&map, s, gpt, margin)
+        {
             continue;
         }
         let theta = rng.range(-std::f64::consts::PI, std::f64::consts::PI);

@@ -52,7 +52,7 @@ impl GeoOrigin {
         let north = (lat_deg - self.lat_deg).to_radians() * EARTH_RADIUS_M;
         let east = (lon_deg - self.lon_deg).to_radians()
             * EARTH_RADIUS_M
-            * self.lat_deg.to_radians().cos();
+            * models::fmath::cos(self.lat_deg.to_radians());
         ned_to_enu(north, east)
     }
 
@@ -60,7 +60,7 @@ impl GeoOrigin {
     pub fn to_geo(&self, x: f64, y: f64) -> (f64, f64) {
         let (north, east) = enu_to_ned(x, y);
         let lat = self.lat_deg + (north / EARTH_RADIUS_M).to_degrees();
-        let c = self.lat_deg.to_radians().cos().max(1e-9);
+        let c = models::fmath::cos(self.lat_deg.to_radians()).max(1e-9);
         let lon = self.lon_deg + (east / (EARTH_RADIUS_M * c)).to_degrees();
         (lat, lon)
     }

@@ -260,7 +260,7 @@ fn legend_corner(fig: &Figure<'_>) -> SeriesLabelPosition {
     for (c, pos) in corners {
         let d = marks
             .iter()
-            .map(|m| (m.0 - c.0).hypot(m.1 - c.1))
+            .map(|m| models::fmath::hypot(m.0 - c.0, m.1 - c.1))
             .fold(f64::INFINITY, f64::min);
         if d > best.0 {
             best = (d, pos);

@@ -230,7 +230,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
                 {
                     let (ox, oy) = rec.believed_pose.transform_point(m.x, m.y);
                     let a = rec.believed_pose.theta + m.angle;
-                    echoes.push((ox + r * a.cos(), oy + r * a.sin()));
+                    echoes.push((
+                        ox + r * models::fmath::cos(a),
+                        oy + r * models::fmath::sin(a),
+                    ));
                 }
             }
         }

@@ -904,8 +904,8 @@ impl Vehicle {
         );
         let (dist, bearing) = match self.goal() {
             Some((gx, gy)) => {
-                let b = theta_to_yaw((gy - p.y).atan2(gx - p.x));
-                ((gx - p.x).hypot(gy - p.y), b)
+                let b = theta_to_yaw(models::fmath::atan2(gy - p.y, gx - p.x));
+                (models::fmath::hypot(gx - p.x, gy - p.y), b)
             }
             None => (0.0, theta_to_yaw(p.theta)),
         };
@@ -942,7 +942,12 @@ impl Vehicle {
                 x: n as f32,
                 y: e as f32,
                 z: 0.0,
-                q: [(yaw / 2.0).cos() as f32, 0.0, 0.0, (yaw / 2.0).sin() as f32],
+                q: [
+                    models::fmath::cos(yaw / 2.0) as f32,
+                    0.0,
+                    0.0,
+                    models::fmath::sin(yaw / 2.0) as f32,
+                ],
                 approach_x: 0.0,
                 approach_y: 0.0,
                 approach_z: 0.0,

@@ -105,7 +105,7 @@ fn sinc(x: f64) -> f64 {
         let x2 = x * x;
         1.0 - x2 / 6.0 + x2 * x2 / 120.0
     } else {
-        x.sin() / x
+        crate::fmath::sin(x) / x
     }
 }
 
@@ -117,7 +117,7 @@ pub fn arc(pose: Pose, left: f64, right: f64, wheel_base: f64, dt: f64) -> Pose 
     // Chord length and direction of the arc: exact for any turn, well conditioned as ω → 0.
     let chord = v * dt * sinc(0.5 * dtheta);
     let mid = pose.theta + 0.5 * dtheta;
-    let (s, c) = mid.sin_cos();
+    let (s, c) = crate::fmath::sin_cos(mid);
     Pose::new(pose.x + chord * c, pose.y + chord * s, pose.theta + dtheta)
 }
 
@@ -161,7 +161,7 @@ fn linear_piece(
             let t = 0.5 * hp * (node + 1.0);
             let v = v0 + av * t;
             let th = pose.theta + w0 * t + 0.5 * alpha * t * t;
-            let (s, c) = th.sin_cos();
+            let (s, c) = crate::fmath::sin_cos(th);
             dx += weight * v * c;
             dy += weight * v * s;
         }
@@ -353,8 +353,8 @@ mod tests {
                 }
                 let th = start.theta + w * t;
                 let expected = Pose::new(
-                    start.x + v / w * (th.sin() - start.theta.sin()),
-                    start.y - v / w * (th.cos() - start.theta.cos()),
+                    start.x + v / w * (crate::fmath::sin(th) - crate::fmath::sin(start.theta)),
+                    start.y - v / w * (crate::fmath::cos(th) - crate::fmath::cos(start.theta)),
                     th,
                 );
                 assert!(

@@ -76,8 +76,8 @@ impl SonarLayout {
                 let angle = wrap_angle(std::f64::consts::TAU * k as f64 / n as f64);
                 SonarMount {
                     angle,
-                    x: radius * angle.cos(),
-                    y: radius * angle.sin(),
+                    x: radius * crate::fmath::cos(angle),
+                    y: radius * crate::fmath::sin(angle),
                 }
             })
             .collect()
@@ -218,8 +218,8 @@ fn cone_range_with(
     row_spans: bool,
 ) -> f64 {
     let (px, py) = apex;
-    let (s1, c1) = (axis - half_fov).sin_cos();
-    let (s2, c2) = (axis + half_fov).sin_cos();
+    let (s1, c1) = crate::fmath::sin_cos(axis - half_fov);
+    let (s2, c2) = crate::fmath::sin_cos(axis + half_fov);
     let r = max_range;
     // Bounding box of the sector: apex, the two arc ends and any axis-extreme point of the arc.
     let (mut x0, mut x1) = (
@@ -416,11 +416,11 @@ mod tests {
             // Straight at the y wall: 2 m.
             (PI / 2.0, 2.0),
             // Tilted 30° towards +y: the nearest wall point in the cone is on the lower edge ray.
-            (PI / 6.0, 1.0 / (PI / 6.0 - half).cos()),
+            (PI / 6.0, 1.0 / crate::fmath::cos(PI / 6.0 - half)),
             // Pointing away from both walls: the map edge at x = 0 is 5 m off, beyond 3 m.
             (PI, 3.0),
             // Down the diagonal: the lower edge ray hits the x wall at 1/cos(π/4 − half).
-            (PI / 4.0, 1.0 / (PI / 4.0 - half).cos()),
+            (PI / 4.0, 1.0 / crate::fmath::cos(PI / 4.0 - half)),
         ];
         for (axis, expected) in cases {
             let d = cone_range(&map, apex, axis, half, 3.0);
@@ -436,13 +436,13 @@ mod tests {
         // One cell at x ∈ [6.0, 6.1), y ∈ [5.1, 5.2): 5.7° off the axis from (5, 5).
         let map = open_map(&[(60, 51)]);
         let d = cone_range(&map, (5.0, 5.0), 0.0, 0.13, 3.0);
-        assert!((d - 1.0f64.hypot(0.1)).abs() < 1e-12, "{d}");
+        assert!((d - crate::fmath::hypot(1.0f64, 0.1)).abs() < 1e-12, "{d}");
         // A single ray along the axis, or a cone narrower than 5.7°, misses it.
         assert_eq!(cone_range(&map, (5.0, 5.0), 0.0, 0.05, 3.0), 3.0);
         // Seen with the cone's upper edge ray at 0.095 rad, below the cell's corner (0.0997 rad):
         // the nearest point in the cone is where that ray crosses the cell's bottom face.
         let d = cone_range(&map, (5.0, 5.0), 0.095 - 0.13, 0.13, 3.0);
-        assert!((d - 0.1 / 0.095f64.sin()).abs() < 1e-12, "{d}");
+        assert!((d - 0.1 / crate::fmath::sin(0.095f64)).abs() < 1e-12, "{d}");
     }
 
     #[test]
@@ -537,13 +537,15 @@ mod tests {
             for (r, c) in (0..h).flat_map(|r| (0..w).map(move |c| (r, c))) {
                 let (cx, cy) = map.cell_center(r, c);
                 let (x0, y0) = (cx - 0.5 * s - apex.0, cy - 0.5 * s - apex.1);
-                if map.blocked.data()[map.blocked.idx(r, c)] && x0.hypot(y0) < max + 2.0 * s {
+                if map.blocked.data()[map.blocked.idx(r, c)]
+                    && crate::fmath::hypot(x0, y0) < max + 2.0 * s
+                {
                     boxes.push((x0, y0));
                 }
             }
             let mut fan = max;
             for k in 0..=1000 {
-                let (dy, dx) = (axis - half + 2.0 * half * k as f64 / 1000.0).sin_cos();
+                let (dy, dx) = crate::fmath::sin_cos(axis - half + 2.0 * half * k as f64 / 1000.0);
                 for &(x0, y0) in &boxes {
                     fan = fan.min(ray_box(dx, dy, x0, x0 + s, y0, y0 + s));
                 }

@@ -239,7 +239,7 @@ impl World {
                 let near = |(px, py): (f64, f64)| {
                     let dx = (x0 - px).max(px - x1).max(0.0);
                     let dy = (y0 - py).max(py - y1).max(0.0);
-                    dx.hypot(dy) < keep_clear
+                    crate::fmath::hypot(dx, dy) < keep_clear
                 };
                 if near((start.x, start.y)) || near(goal) {
                     continue;
