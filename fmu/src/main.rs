@@ -2,9 +2,15 @@
 //! declared interfaces and writes `target/fmu/agvnav.fmu`, `agvplant.fmu`, `agvpass.fmu` (the
 //! benchmark model) and `agv_closed_loop.ssp`.
 //!
-//! Usage: `cargo run --release -p fmu [-- --no-build]`. Without `--no-build` it runs
-//! `cargo build --release -p fmu --lib` first (a no-op under `cargo run --release`, which has
-//! built the library already).
+//! Usage: `cargo run --release -p fmu [-- [--no-build] [--platforms LIST]]`.
+//!
+//! The FMUs carry binaries for `linux64` (this machine's build) and, when the Windows target
+//! can be built here (Rust's `x86_64-pc-windows-gnu` standard library and the
+//! `x86_64-w64-mingw32-gcc` linker; `scripts/cross-tools` installs both), for `win64`.
+//! `--platforms linux64,win64` requires the platforms listed and fails if one cannot be built.
+//! Without `--no-build` it runs `cargo build --release -p fmu --lib` first (a no-op for
+//! linux64 under `cargo run --release`, which has built the library already), and for win64
+//! the same with `--target x86_64-pc-windows-gnu`.
 
 use agvfmu::instance::{specs, CONFIG_FILE};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
@@ -65,7 +71,97 @@ fn documentation(spec: &ModelSpec) -> String {
     )
 }
 
-fn write_fmu(spec: &ModelSpec, lib: &[u8], root: &Path, out: &Path) -> Result<()> {
+/// The Rust target of the win64 binaries, and the linker it needs.
+const WIN64_TARGET: &str = "x86_64-pc-windows-gnu";
+const WIN64_LINKER: &str = "x86_64-w64-mingw32-gcc";
+
+/// A platform of the FMUs' `binaries/` folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Platform {
+    Linux64,
+    Win64,
+}
+
+impl Platform {
+    fn parse(name: &str) -> Result<Self> {
+        match name {
+            "linux64" => Ok(Platform::Linux64),
+            "win64" => Ok(Platform::Win64),
+            _ => bail!("unknown platform {name:?} (known: linux64, win64)"),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Platform::Linux64 => "linux64",
+            Platform::Win64 => "win64",
+        }
+    }
+
+    /// The binary's name in the FMU, for the model `id`.
+    fn binary(self, id: &str) -> String {
+        match self {
+            Platform::Linux64 => format!("binaries/linux64/{id}.so"),
+            Platform::Win64 => format!("binaries/win64/{id}.dll"),
+        }
+    }
+
+    /// Where cargo leaves the library.
+    fn built(self, target: &Path) -> PathBuf {
+        match self {
+            Platform::Linux64 => target.join("release/libagvfmu.so"),
+            Platform::Win64 => target.join(WIN64_TARGET).join("release/agvfmu.dll"),
+        }
+    }
+}
+
+/// Why the win64 binaries cannot be built here, if they cannot.
+fn win64_missing() -> Option<String> {
+    let rustc = std::env::var_os("RUSTC").unwrap_or_else(|| "rustc".into());
+    let sysroot = Command::new(rustc)
+        .args(["--print", "sysroot"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()));
+    let has_std = sysroot.is_some_and(|s| s.join("lib/rustlib").join(WIN64_TARGET).is_dir());
+    if !has_std {
+        return Some(format!(
+            "no Rust standard library for {WIN64_TARGET} (rustup target add {WIN64_TARGET})"
+        ));
+    }
+    let linker = Command::new(WIN64_LINKER).arg("--version").output();
+    if !linker.is_ok_and(|o| o.status.success()) {
+        return Some(format!(
+            "no {WIN64_LINKER} linker (Debian: gcc-mingw-w64-x86-64)"
+        ));
+    }
+    None
+}
+
+fn cargo_build(root: &Path, target: Option<&str>) -> Result<()> {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut args = vec!["build", "--release", "-p", "fmu", "--lib"];
+    if let Some(t) = target {
+        args.extend(["--target", t]);
+    }
+    let status = Command::new(cargo)
+        .args(&args)
+        .current_dir(root)
+        .status()
+        .context("cannot run cargo")?;
+    if !status.success() {
+        bail!("cargo {} failed", args.join(" "));
+    }
+    Ok(())
+}
+
+fn write_fmu(
+    spec: &ModelSpec,
+    libs: &[(Platform, Vec<u8>)],
+    root: &Path,
+    out: &Path,
+) -> Result<()> {
     let id = spec.model_identifier;
     let tool = format!("agvnav fmu {}", env!("CARGO_PKG_VERSION"));
     let mut files = vec![
@@ -73,7 +169,6 @@ fn write_fmu(spec: &ModelSpec, lib: &[u8], root: &Path, out: &Path) -> Result<()
             "modelDescription.xml".to_string(),
             model_description(spec, &tool).into_bytes(),
         ),
-        (format!("binaries/linux64/{id}.so"), lib.to_vec()),
         (
             format!("resources/{CONFIG_FILE}"),
             Config::default().to_toml().into_bytes(),
@@ -83,6 +178,9 @@ fn write_fmu(spec: &ModelSpec, lib: &[u8], root: &Path, out: &Path) -> Result<()
             documentation(spec).into_bytes(),
         ),
     ];
+    for (platform, lib) in libs {
+        files.push((platform.binary(id), lib.clone()));
+    }
     let reference = root.join("fmu/reference");
     for name in [format!("{id}_ref.csv"), format!("{id}_in.csv")] {
         let path = reference.join(&name);
@@ -176,35 +274,72 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
 }
 
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let build = match args.as_slice() {
-        [] => true,
-        [a] if a == "--no-build" => false,
-        _ => bail!("usage: fmu [--no-build]"),
-    };
-    let root = workspace_root();
-    let target = target_dir(&root);
-    if build {
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "-p", "fmu", "--lib"])
-            .current_dir(&root)
-            .status()
-            .context("cannot run cargo")?;
-        if !status.success() {
-            bail!("cargo build --release -p fmu --lib failed");
+    let mut build = true;
+    let mut required: Option<Vec<Platform>> = None;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--no-build" => build = false,
+            "--platforms" => {
+                let list = args
+                    .next()
+                    .context("--platforms needs a list, e.g. linux64,win64")?;
+                let platforms = list
+                    .split(',')
+                    .map(Platform::parse)
+                    .collect::<Result<Vec<_>>>()?;
+                required = Some(platforms);
+            }
+            _ => bail!("usage: fmu [--no-build] [--platforms linux64,win64]"),
         }
     }
-    let lib_path = target.join("release/libagvfmu.so");
-    let lib = std::fs::read(&lib_path)
-        .with_context(|| format!("cannot read {} (build it first)", lib_path.display()))?;
+    let root = workspace_root();
+    let target = target_dir(&root);
+    let win64 = match (&required, win64_missing()) {
+        (Some(p), Some(why)) if p.contains(&Platform::Win64) => {
+            bail!("win64 binaries cannot be built here: {why}")
+        }
+        (Some(p), _) => p.contains(&Platform::Win64),
+        (None, Some(why)) => {
+            println!("win64 binaries left out: {why}");
+            false
+        }
+        (None, None) => true,
+    };
+    let linux64 = required
+        .as_ref()
+        .is_none_or(|p| p.contains(&Platform::Linux64));
+    if !(linux64 || win64) {
+        bail!("--platforms names no platform");
+    }
+    let mut platforms = Vec::new();
+    if linux64 {
+        if build {
+            cargo_build(&root, None)?;
+        }
+        platforms.push(Platform::Linux64);
+    }
+    if win64 {
+        if build {
+            cargo_build(&root, Some(WIN64_TARGET))?;
+        }
+        platforms.push(Platform::Win64);
+    }
+    let mut libs = Vec::new();
+    for p in platforms {
+        let path = p.built(&target);
+        let lib = std::fs::read(&path)
+            .with_context(|| format!("cannot read {} (build it first)", path.display()))?;
+        libs.push((p, lib));
+    }
     let out = target.join("fmu");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let [nav, plant, pass] = specs();
+    let names: Vec<&str> = libs.iter().map(|(p, _)| p.name()).collect();
     for spec in [&nav, &plant, &pass] {
         let path = out.join(format!("{}.fmu", spec.model_identifier));
-        write_fmu(spec, &lib, &root, &path)?;
-        println!("wrote {}", path.display());
+        write_fmu(spec, &libs, &root, &path)?;
+        println!("wrote {} ({})", path.display(), names.join(", "));
     }
     let ssp = out.join("agv_closed_loop.ssp");
     let mut files = vec![(
