@@ -220,7 +220,16 @@ pub unsafe extern "C" fn fmi2Instantiate(
         };
         let resources = match uri.as_deref().map(resource_dir) {
             None => None,
-            Some(Ok(dir)) => Some(dir),
+            Some(Ok(dir)) if dir.is_dir() => Some(dir),
+            Some(Ok(dir)) => {
+                let msg = format!(
+                    "fmi2Instantiate: the resource location {:?} names no directory ({}); using the built-in configuration",
+                    uri.as_deref().unwrap_or(""),
+                    dir.display()
+                );
+                logger.log(&name, Status::Warning, "logStatusWarning", &msg);
+                None
+            }
             Some(Err(e)) => {
                 let msg = format!("fmi2Instantiate: {e}; using the built-in configuration");
                 logger.log(&name, Status::Warning, "logStatusWarning", &msg);
