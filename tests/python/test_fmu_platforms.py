@@ -1,0 +1,176 @@
+"""The FMUs' binaries on each platform they ship for, loaded by a second importer written in C
+(tests/fmi_host/fmi_host.c): it resolves every FMI 2.0 Co-Simulation function and replays the
+recorded inputs. On linux64 it loads the .so; the win64 DLL runs under a Windows layer. Both
+must give the Rust core's reference outputs bit for bit, so that the navigator behaves the same
+in an importer on Windows as in the robot.
+
+The win64 tests need the cross tools that `scripts/cross-tools` installs (a MinGW-w64 compiler
+and wine). Where they are missing the tests are skipped with the reason, except under CI
+(`CI` set), where a missing tool is a failure."""
+
+import csv
+import os
+import shutil
+import struct
+import subprocess
+import zipfile
+from pathlib import Path, PureWindowsPath
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.util import read_csv
+
+from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, N_SONARS
+
+HOST_SRC = ROOT / "tests" / "fmi_host" / "fmi_host.c"
+WINE_RUN = ROOT / "scripts" / "wine-run"
+MINGW = "x86_64-w64-mingw32-gcc"
+NAV_OUT = ["wheel_speed_left", "wheel_speed_right", "phi"]
+NAV_FLAGS = ["reached", "trapped"]
+PLANT_OUT = ["x", "y", "theta", "true_x", "true_y", "true_theta"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
+
+
+def missing(reason):
+    """Skips, or fails under CI, for a tool the win64 tests need."""
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}: run scripts/cross-tools")
+    pytest.skip(f"{reason}; scripts/cross-tools installs it")
+
+
+def has_wine():
+    return bool(shutil.which("wine64") or shutil.which("wine") or os.access("/usr/lib/wine/wine64", os.X_OK))
+
+
+def bits(x):
+    return "%016x" % struct.unpack("<Q", struct.pack("<d", float(x)))[0]
+
+
+def of_bits(h):
+    return struct.unpack("<d", struct.pack("<Q", int(h, 16)))[0]
+
+
+class Host:
+    """The C importer built for one platform, with what it takes to run it there."""
+
+    def __init__(self, platform, command, env, tmp):
+        self.platform, self.command, self.env, self.tmp = platform, command, env, tmp
+
+    def library(self, unzipdir, model):
+        if self.platform == "linux64":
+            return str(Path(unzipdir) / "binaries" / "linux64" / f"{model}.so")
+        return str(PureWindowsPath("Z:" + str(Path(unzipdir).resolve())) / "binaries" / "win64" / f"{model}.dll")
+
+    def uri(self, resources):
+        """The resource location as an importer on the platform writes it."""
+        if self.platform == "linux64":
+            return Path(resources).resolve().as_uri()
+        return PureWindowsPath("Z:" + str(Path(resources).resolve())).as_uri()
+
+    def replay(self, fmu, rows, inputs, reals, flags, resources=None):
+        """Instantiates the model of `fmu`, sets `inputs` from each row of `rows` before each
+        20 ms step, and returns the time, `reals` and `flags` after initialization and after
+        each step, decoded from their bits."""
+        md = read_model_description(str(fmu))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        unzipdir = extract(str(fmu), unzipdir=str(self.tmp / f"{md.coSimulation.modelIdentifier}-{self.platform}"))
+        model = md.coSimulation.modelIdentifier
+        vrs = lambda names: ",".join(str(vr[n]) for n in names) or "-"
+        args = [self.library(unzipdir, model), md.guid, self.uri(resources or Path(unzipdir) / "resources"),
+                "0.02", vrs(inputs), vrs(reals), vrs(flags)]
+        stdin = "".join(" ".join(bits(v) for v in row) + "\n" for row in rows)
+        p = subprocess.run(self.command + args, input=stdin, capture_output=True, text=True, env=self.env, timeout=300)
+        assert p.returncode == 0, f"{self.platform} host failed ({p.returncode}): {p.stderr[-3000:]}"
+        out = []
+        for line in p.stdout.replace("\r", "").splitlines():
+            f = line.split()
+            assert len(f) == 1 + len(reals) + len(flags), line
+            out.append([of_bits(f[0])] + [of_bits(h) for h in f[1:1 + len(reals)]] + [int(b) for b in f[1 + len(reals):]])
+        return out, p.stderr
+
+
+@pytest.fixture(scope="module", params=["linux64", "win64"])
+def host(request, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp(f"host-{request.param}")
+    if request.param == "linux64":
+        cc = shutil.which("cc") or shutil.which("gcc")
+        if not cc:
+            missing("no C compiler")
+        exe = tmp / "fmi_host"
+        subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+        return Host("linux64", [str(exe)], dict(os.environ), tmp)
+    with zipfile.ZipFile(NAV_FMU) as z:
+        if "binaries/win64/agvnav.dll" not in z.namelist():
+            missing("the FMUs were built without win64 binaries")
+    if not shutil.which(MINGW):
+        missing(f"no {MINGW}")
+    if not has_wine():
+        missing("no wine")
+    exe = tmp / "fmi_host.exe"
+    subprocess.run([MINGW, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST_SRC)], check=True)
+    # The project's wine prefix and the library wine lacks, as for cargo's win64 tests.
+    return Host("win64", [str(WINE_RUN), str(exe)], dict(os.environ), tmp)
+
+
+def recorded(name):
+    with open(REFERENCE / name) as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def test_the_fmus_carry_linux64_and_win64_binaries():
+    """Every FMU, and the SSP's copies, holds a binary per platform, named by its model."""
+    with zipfile.ZipFile(NAV_FMU) as z:
+        if "binaries/win64/agvnav.dll" not in z.namelist():
+            missing("the FMUs were built without win64 binaries")
+    for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
+        model = read_model_description(str(fmu)).coSimulation.modelIdentifier
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+        assert {f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll"} <= names, fmu
+        with zipfile.ZipFile(fmu) as z:
+            dll = z.read(f"binaries/win64/{model}.dll")
+        # A PE image for x86-64: "MZ", then at e_lfanew "PE\0\0" and machine 0x8664.
+        pe = struct.unpack_from("<I", dll, 0x3C)[0]
+        assert dll[:2] == b"MZ" and dll[pe:pe + 4] == b"PE\0\0" and struct.unpack_from("<H", dll, pe + 4)[0] == 0x8664
+
+
+def test_the_navigator_replays_the_core_bit_for_bit(host):
+    header, rows = recorded("agvnav_in.csv")
+    assert header[1:] == NAV_INPUTS
+    ref = read_csv(str(REFERENCE / "agvnav_ref.csv"))
+    # The reference steps on every input row but the last, at the stop time.
+    out, _ = host.replay(NAV_FMU, [r[1:] for r in rows[:len(ref)]], NAV_INPUTS, NAV_OUT, NAV_FLAGS)
+    # Row 0 is the state after initialization; row k + 1 that after the step on input row k.
+    assert len(out) == len(ref) + 1
+    for k, got in enumerate(out[1:]):
+        want = [ref["time"][k]] + [ref[n][k] for n in NAV_OUT] + [int(ref[n][k]) for n in NAV_FLAGS]
+        assert got == want, f"{host.platform}, step {k}: {got} against {want}"
+    assert max(abs(r[1]) for r in out) > 0.1, "the run drives"
+
+
+def test_the_plant_replays_the_core_bit_for_bit(host):
+    ref = read_csv(str(REFERENCE / "agvplant_ref.csv"))
+    # The reference drives at 0.3 and 0.25 m/s for 5 s.
+    out, _ = host.replay(PLANT_FMU, [[0.3, 0.25]] * (len(ref) - 1), ["wheel_speed_left", "wheel_speed_right"],
+                         PLANT_OUT, ["collided"])
+    assert len(out) == len(ref)
+    for k, got in enumerate(out):
+        want = [ref["time"][k]] + [ref[n][k] for n in PLANT_OUT] + [int(ref["collided"][k])]
+        assert got == want, f"{host.platform}, row {k}: {got} against {want}"
+
+
+def test_the_configuration_is_read_from_a_resource_path_that_needs_escapes(host):
+    """An edited configuration in a folder named with a space and a non-ASCII letter is the one
+    the instance starts from, through the URI the platform's importers write."""
+    unzipdir = extract(str(NAV_FMU), unzipdir=str(host.tmp / "edited"))
+    res = host.tmp / "my resources é"
+    shutil.copytree(Path(unzipdir) / "resources", res)
+    cfg = (res / "config.toml").read_text()
+    assert "wheel_base = 0.4\n" in cfg
+    (res / "config.toml").write_text(cfg.replace("wheel_base = 0.4\n", "wheel_base = 0.45\n"))
+    out, log = host.replay(NAV_FMU, [], [], ["wheel_base"], [], resources=res)
+    assert out == [[0.0, 0.45]], log
+    # And a location that names no folder is said, not passed over.
+    out, log = host.replay(NAV_FMU, [], [], ["wheel_base"], [], resources=host.tmp / "no such folder")
+    assert out == [[0.0, 0.4]]
+    assert "names no directory" in log, log
