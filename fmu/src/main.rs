@@ -8,6 +8,8 @@
 //! can be built here (Rust's `x86_64-pc-windows-gnu` standard library and the
 //! `x86_64-w64-mingw32-gcc` linker; `scripts/cross-tools` installs both), for `win64`.
 //! `--platforms linux64,win64` requires the platforms listed and fails if one cannot be built.
+//! The linux64 binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand
+//! (`scripts/cross-tools` installs it), so that they load on older Linux systems than this one.
 //! Without `--no-build` it runs `cargo build --release -p fmu --lib` first (a no-op for
 //! linux64 under `cargo run --release`, which has built the library already), and for win64
 //! the same with `--target x86_64-pc-windows-gnu`.
@@ -113,6 +115,57 @@ impl Platform {
             Platform::Win64 => target.join(WIN64_TARGET).join("release/agvfmu.dll"),
         }
     }
+}
+
+/// The glibc the linux64 binaries are linked against when cargo-zigbuild is at hand: they then
+/// load on every x86-64 Linux of the last decade, not only on those as new as this machine.
+const GLIBC_BASELINE: &str = "2.17";
+const LINUX64_TARGET: &str = "x86_64-unknown-linux-gnu";
+
+/// The cargo-zigbuild to link the linux64 binaries with, and the folder to put first on `PATH`
+/// for it (where zig sits beside it): the tools folder that `scripts/cross-tools` fills, or
+/// `PATH`.
+fn zigbuild(target: &Path) -> Option<(PathBuf, Option<PathBuf>)> {
+    let bin = target.join("cross-tools/venv/bin");
+    let exe = bin.join("cargo-zigbuild");
+    if exe.is_file() {
+        return Some((exe, Some(bin)));
+    }
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join("cargo-zigbuild"))
+        .find(|p| p.is_file())
+        .map(|p| (p, None))
+}
+
+/// Builds the linux64 library against glibc [`GLIBC_BASELINE`] with cargo-zigbuild.
+fn zig_build(root: &Path, exe: &Path, bin: Option<&Path>) -> Result<()> {
+    let target = format!("{LINUX64_TARGET}.{GLIBC_BASELINE}");
+    let mut cmd = Command::new(exe);
+    cmd.args([
+        "zigbuild",
+        "--release",
+        "-p",
+        "fmu",
+        "--lib",
+        "--target",
+        &target,
+    ])
+    .current_dir(root);
+    if let Some(bin) = bin {
+        let mut paths = vec![bin.to_path_buf()];
+        paths.extend(std::env::split_paths(
+            &std::env::var_os("PATH").unwrap_or_default(),
+        ));
+        cmd.env("PATH", std::env::join_paths(paths)?);
+    }
+    let status = cmd
+        .status()
+        .with_context(|| format!("cannot run {}", exe.display()))?;
+    if !status.success() {
+        bail!("cargo zigbuild --release -p fmu --lib --target {target} failed");
+    }
+    Ok(())
 }
 
 /// Why the win64 binaries cannot be built here, if they cannot.
@@ -313,9 +366,25 @@ fn main() -> Result<()> {
         bail!("--platforms names no platform");
     }
     let mut platforms = Vec::new();
+    // The linux64 library: linked against the glibc baseline where cargo-zigbuild is at hand,
+    // else this machine's build, which needs a glibc as new as this machine's.
+    let baseline_lib = target.join(LINUX64_TARGET).join("release/libagvfmu.so");
+    let mut linux_lib = Platform::Linux64.built(&target);
     if linux64 {
         if build {
             cargo_build(&root, None)?;
+            match zigbuild(&target) {
+                Some((exe, bin)) => {
+                    zig_build(&root, &exe, bin.as_deref())?;
+                    linux_lib = baseline_lib;
+                }
+                None => println!(
+                    "linux64 binaries linked against this machine's glibc, and need one as new: \
+                     no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline (scripts/cross-tools)"
+                ),
+            }
+        } else if baseline_lib.is_file() {
+            linux_lib = baseline_lib;
         }
         platforms.push(Platform::Linux64);
     }
@@ -327,7 +396,10 @@ fn main() -> Result<()> {
     }
     let mut libs = Vec::new();
     for p in platforms {
-        let path = p.built(&target);
+        let path = match p {
+            Platform::Linux64 => linux_lib.clone(),
+            Platform::Win64 => p.built(&target),
+        };
         let lib = std::fs::read(&path)
             .with_context(|| format!("cannot read {} (build it first)", path.display()))?;
         libs.push((p, lib));
