@@ -1,18 +1,20 @@
 """The FMUs' binaries on each platform they ship for, loaded by a second importer written in C
 (tests/fmi_host/fmi_host.c): it resolves every FMI 2.0 Co-Simulation function and replays the
-recorded inputs. On linux64 it loads the .so; the win64 DLL runs under a Windows layer. Both
-must give the Rust core's reference outputs bit for bit, so that the navigator behaves the same
-in an importer on Windows as in the robot.
+recorded inputs. It loads the linux64 .so on this machine and in a Debian 11 tree (an older
+glibc), and the win64 DLL under wine. Each must give the Rust core's reference outputs bit for
+bit, so that the navigator behaves the same in any importer as in the robot.
 
-The win64 tests need the cross tools that `scripts/cross-tools` installs (a MinGW-w64 compiler
-and wine). Where they are missing the tests are skipped with the reason, except under CI
+These tests need what `scripts/cross-tools` installs (zig, a MinGW-w64 compiler, wine, the
+Debian 11 tree). Where something is missing they are skipped with the reason, except under CI
 (`CI` set), where a missing tool is a failure."""
 
 import csv
 import os
+import re
 import shutil
 import struct
 import subprocess
+import tempfile
 import zipfile
 from pathlib import Path, PureWindowsPath
 
@@ -24,6 +26,8 @@ from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, N
 
 HOST_SRC = ROOT / "tests" / "fmi_host" / "fmi_host.c"
 WINE_RUN = ROOT / "scripts" / "wine-run"
+OLD_ROOT = ROOT / "target" / "cross-tools" / "debian11"
+ZIG = ROOT / "target" / "cross-tools" / "venv" / "bin" / "python-zig"
 MINGW = "x86_64-w64-mingw32-gcc"
 NAV_OUT = ["wheel_speed_left", "wheel_speed_right", "phi"]
 NAV_FLAGS = ["reached", "trapped"]
@@ -50,21 +54,28 @@ def of_bits(h):
 
 
 class Host:
-    """The C importer built for one platform, with what it takes to run it there."""
+    """The C importer built for one platform, with what it takes to run it there: `root` is the
+    root directory of the system it runs in (a Debian 11 tree, entered by chroot), if not this
+    machine's."""
 
-    def __init__(self, platform, command, env, tmp):
-        self.platform, self.command, self.env, self.tmp = platform, command, env, tmp
+    def __init__(self, platform, command, env, tmp, root=None):
+        self.platform, self.command, self.env, self.tmp, self.root = platform, command, env, tmp, root
+
+    def seen(self, path):
+        """`path` as the importer sees it."""
+        path = Path(path).resolve()
+        return Path("/") / path.relative_to(self.root) if self.root else path
 
     def library(self, unzipdir, model):
-        if self.platform == "linux64":
-            return str(Path(unzipdir) / "binaries" / "linux64" / f"{model}.so")
-        return str(PureWindowsPath("Z:" + str(Path(unzipdir).resolve())) / "binaries" / "win64" / f"{model}.dll")
+        if self.platform == "win64":
+            return str(PureWindowsPath("Z:" + str(Path(unzipdir).resolve())) / "binaries" / "win64" / f"{model}.dll")
+        return str(self.seen(Path(unzipdir) / "binaries" / "linux64" / f"{model}.so"))
 
     def uri(self, resources):
         """The resource location as an importer on the platform writes it."""
-        if self.platform == "linux64":
-            return Path(resources).resolve().as_uri()
-        return PureWindowsPath("Z:" + str(Path(resources).resolve())).as_uri()
+        if self.platform == "win64":
+            return PureWindowsPath("Z:" + str(Path(resources).resolve())).as_uri()
+        return self.seen(resources).as_uri()
 
     def replay(self, fmu, rows, inputs, reals, flags, resources=None):
         """Instantiates the model of `fmu`, sets `inputs` from each row of `rows` before each
@@ -88,8 +99,25 @@ class Host:
         return out, p.stderr
 
 
-@pytest.fixture(scope="module", params=["linux64", "win64"])
+@pytest.fixture(scope="module", params=["linux64", "linux64-debian11", "win64"])
 def host(request, tmp_path_factory):
+    if request.param == "linux64-debian11":
+        # Debian 11 has glibc 2.31: older than this machine's, as on many a simulation workstation.
+        if not (OLD_ROOT / ".complete").is_file():
+            missing("no Debian 11 tree")
+        if os.geteuid() != 0:
+            missing("entering the Debian 11 tree needs root")
+        if not ZIG.is_file():
+            missing("no zig")
+        tmp = Path(tempfile.mkdtemp(prefix="agvnav-test-", dir=OLD_ROOT / "tmp"))
+        request.addfinalizer(lambda: shutil.rmtree(tmp, ignore_errors=True))
+        exe = tmp / "fmi_host"
+        # Linked against glibc 2.17 too, so that it runs there.
+        subprocess.run([str(ZIG), "cc", "-target", "x86_64-linux-gnu.2.17", "-std=c99", "-O2", "-Wall", "-Werror",
+                        "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+        host = Host("linux64-debian11", [], dict(os.environ), tmp, root=OLD_ROOT.resolve())
+        host.command = ["chroot", str(OLD_ROOT), str(host.seen(exe))]
+        return host
     tmp = tmp_path_factory.mktemp(f"host-{request.param}")
     if request.param == "linux64":
         cc = shutil.which("cc") or shutil.which("gcc")
@@ -132,6 +160,29 @@ def test_the_fmus_carry_linux64_and_win64_binaries():
         # A PE image for x86-64: "MZ", then at e_lfanew "PE\0\0" and machine 0x8664.
         pe = struct.unpack_from("<I", dll, 0x3C)[0]
         assert dll[:2] == b"MZ" and dll[pe:pe + 4] == b"PE\0\0" and struct.unpack_from("<H", dll, pe + 4)[0] == 0x8664
+
+
+def glibc_versions(library):
+    """The glibc symbol versions a shared library needs, from its dynamic symbol table."""
+    out = subprocess.run(["objdump", "-T", str(library)], check=True, capture_output=True, text=True).stdout
+    return {tuple(int(p) for p in v.split(".")) for v in re.findall(r"\(GLIBC_([0-9.]+)\)", out)}
+
+
+def test_the_linux64_binaries_load_on_glibc_2_17_and_later(tmp_path):
+    """Linked against glibc 2.17 (by cargo-zigbuild), not this machine's: a library built here
+    needs glibc 2.34 and fails to load on Debian 11, Ubuntu 20.04 or RHEL 8."""
+    if not shutil.which("objdump"):
+        missing("no objdump")
+    for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
+        model = read_model_description(str(fmu)).coSimulation.modelIdentifier
+        with zipfile.ZipFile(fmu) as z:
+            lib = tmp_path / f"{model}.so"
+            lib.write_bytes(z.read(f"binaries/linux64/{model}.so"))
+        versions = glibc_versions(lib)
+        assert versions, "a library that uses glibc names its versions"
+        if max(versions) > (2, 17) and not os.environ.get("CI"):
+            pytest.skip(f"{model}.so was linked against this machine's glibc (no cargo-zigbuild); scripts/cross-tools installs it")
+        assert max(versions) <= (2, 17), f"{model}.so needs glibc {'.'.join(map(str, max(versions)))}"
 
 
 def test_the_navigator_replays_the_core_bit_for_bit(host):
