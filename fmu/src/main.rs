@@ -107,14 +107,6 @@ impl Platform {
             Platform::Win64 => format!("binaries/win64/{id}.dll"),
         }
     }
-
-    /// Where cargo leaves the library.
-    fn built(self, target: &Path) -> PathBuf {
-        match self {
-            Platform::Linux64 => target.join("release/libagvfmu.so"),
-            Platform::Win64 => target.join(WIN64_TARGET).join("release/agvfmu.dll"),
-        }
-    }
 }
 
 /// The glibc the linux64 binaries are linked against when cargo-zigbuild is at hand: they then
@@ -138,20 +130,10 @@ fn zigbuild(target: &Path) -> Option<(PathBuf, Option<PathBuf>)> {
         .map(|p| (p, None))
 }
 
-/// Builds the linux64 library against glibc [`GLIBC_BASELINE`] with cargo-zigbuild.
-fn zig_build(root: &Path, exe: &Path, bin: Option<&Path>) -> Result<()> {
-    let target = format!("{LINUX64_TARGET}.{GLIBC_BASELINE}");
+/// The cargo-zigbuild command that links the linux64 library against glibc
+/// [`GLIBC_BASELINE`], with the tools folder first on `PATH` where there is one.
+fn zigbuild_command(exe: &Path, bin: Option<&Path>) -> Result<Command> {
     let mut cmd = Command::new(exe);
-    cmd.args([
-        "zigbuild",
-        "--release",
-        "-p",
-        "fmu",
-        "--lib",
-        "--target",
-        &target,
-    ])
-    .current_dir(root);
     if let Some(bin) = bin {
         let mut paths = vec![bin.to_path_buf()];
         paths.extend(std::env::split_paths(
@@ -159,13 +141,7 @@ fn zig_build(root: &Path, exe: &Path, bin: Option<&Path>) -> Result<()> {
         ));
         cmd.env("PATH", std::env::join_paths(paths)?);
     }
-    let status = cmd
-        .status()
-        .with_context(|| format!("cannot run {}", exe.display()))?;
-    if !status.success() {
-        bail!("cargo zigbuild --release -p fmu --lib --target {target} failed");
-    }
-    Ok(())
+    Ok(cmd)
 }
 
 /// Why the win64 binaries cannot be built here, if they cannot.
@@ -192,19 +168,25 @@ fn win64_missing() -> Option<String> {
     None
 }
 
-fn cargo_build(root: &Path, target: Option<&str>) -> Result<()> {
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let mut args = vec!["build", "--release", "-p", "fmu", "--lib"];
+fn cargo() -> Command {
+    Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+}
+
+/// Runs `cmd` (cargo, or cargo-zigbuild) as `<sub> --release -p fmu --lib [--target T]` in the
+/// workspace.
+fn build_lib(root: &Path, mut cmd: Command, sub: &str, target: Option<&str>) -> Result<()> {
+    let mut args = vec![sub, "--release", "-p", "fmu", "--lib"];
     if let Some(t) = target {
         args.extend(["--target", t]);
     }
-    let status = Command::new(cargo)
+    let program = Path::new(cmd.get_program()).display().to_string();
+    let status = cmd
         .args(&args)
         .current_dir(root)
         .status()
-        .context("cannot run cargo")?;
+        .with_context(|| format!("cannot run {program}"))?;
     if !status.success() {
-        bail!("cargo {} failed", args.join(" "));
+        bail!("{program} {} failed", args.join(" "));
     }
     Ok(())
 }
@@ -348,58 +330,61 @@ fn main() -> Result<()> {
     }
     let root = workspace_root();
     let target = target_dir(&root);
-    let win64 = match (&required, win64_missing()) {
-        (Some(p), Some(why)) if p.contains(&Platform::Win64) => {
-            bail!("win64 binaries cannot be built here: {why}")
-        }
-        (Some(p), _) => p.contains(&Platform::Win64),
-        (None, Some(why)) => {
-            println!("win64 binaries left out: {why}");
-            false
-        }
-        (None, None) => true,
-    };
-    let linux64 = required
-        .as_ref()
-        .is_none_or(|p| p.contains(&Platform::Linux64));
+    let wanted = |p: Platform| required.as_ref().is_none_or(|r| r.contains(&p));
+    let win64 = wanted(Platform::Win64)
+        && match win64_missing() {
+            None => true,
+            Some(why) if required.is_some() => bail!("win64 binaries cannot be built here: {why}"),
+            Some(why) => {
+                println!("win64 binaries left out: {why}");
+                false
+            }
+        };
+    let linux64 = wanted(Platform::Linux64);
     if !(linux64 || win64) {
         bail!("--platforms names no platform");
     }
-    let mut platforms = Vec::new();
-    // The linux64 library: linked against the glibc baseline where cargo-zigbuild is at hand,
-    // else this machine's build, which needs a glibc as new as this machine's.
-    let baseline_lib = target.join(LINUX64_TARGET).join("release/libagvfmu.so");
-    let mut linux_lib = Platform::Linux64.built(&target);
+    // Each platform's library, as cargo leaves it.
+    let mut built = Vec::new();
     if linux64 {
+        // Linked against the glibc baseline where cargo-zigbuild is at hand, else this
+        // machine's build, which needs a glibc as new as this machine's.
+        let baseline = target.join(LINUX64_TARGET).join("release/libagvfmu.so");
+        let mut lib = target.join("release/libagvfmu.so");
         if build {
-            cargo_build(&root, None)?;
+            build_lib(&root, cargo(), "build", None)?;
             match zigbuild(&target) {
                 Some((exe, bin)) => {
-                    zig_build(&root, &exe, bin.as_deref())?;
-                    linux_lib = baseline_lib;
+                    let t = format!("{LINUX64_TARGET}.{GLIBC_BASELINE}");
+                    build_lib(
+                        &root,
+                        zigbuild_command(&exe, bin.as_deref())?,
+                        "zigbuild",
+                        Some(&t),
+                    )?;
+                    lib = baseline;
                 }
                 None => println!(
                     "linux64 binaries linked against this machine's glibc, and need one as new: \
                      no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline (scripts/cross-tools)"
                 ),
             }
-        } else if baseline_lib.is_file() {
-            linux_lib = baseline_lib;
+        } else if baseline.is_file() {
+            lib = baseline;
         }
-        platforms.push(Platform::Linux64);
+        built.push((Platform::Linux64, lib));
     }
     if win64 {
         if build {
-            cargo_build(&root, Some(WIN64_TARGET))?;
+            build_lib(&root, cargo(), "build", Some(WIN64_TARGET))?;
         }
-        platforms.push(Platform::Win64);
+        built.push((
+            Platform::Win64,
+            target.join(WIN64_TARGET).join("release/agvfmu.dll"),
+        ));
     }
     let mut libs = Vec::new();
-    for p in platforms {
-        let path = match p {
-            Platform::Linux64 => linux_lib.clone(),
-            Platform::Win64 => p.built(&target),
-        };
+    for (p, path) in built {
         let lib = std::fs::read(&path)
             .with_context(|| format!("cannot read {} (build it first)", path.display()))?;
         libs.push((p, lib));
