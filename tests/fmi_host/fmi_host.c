@@ -68,6 +68,16 @@ static const char *const FUNCTIONS[] = {
 };
 #define N_FUNCTIONS (sizeof FUNCTIONS / sizeof FUNCTIONS[0])
 
+/* The resolved function named `name`, from `fn` in the order of FUNCTIONS. */
+static AnyFunction function(AnyFunction *fn, const char *name) {
+    size_t i;
+    for (i = 0; i < N_FUNCTIONS; i++)
+        if (strcmp(FUNCTIONS[i], name) == 0)
+            return fn[i];
+    fprintf(stderr, "fmi_host: %s is not in the list of functions\n", name);
+    exit(3);
+}
+
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
     va_list args;
@@ -211,17 +221,18 @@ int main(int argc, char **argv) {
             return 3;
         }
     }
-    /* The functions by their place in FUNCTIONS. */
-    GetTypesPlatform get_types_platform = (GetTypesPlatform)fn[0];
-    GetTypesPlatform get_version = (GetTypesPlatform)fn[1];
-    Instantiate instantiate = (Instantiate)fn[3];
-    FreeInstance free_instance = (FreeInstance)fn[4];
-    SetupExperiment setup_experiment = (SetupExperiment)fn[5];
-    Plain enter_init = (Plain)fn[6], exit_init = (Plain)fn[7], terminate = (Plain)fn[8];
-    GetReal get_real = (GetReal)fn[10];
-    GetBoolean get_boolean = (GetBoolean)fn[12];
-    SetReal set_real = (SetReal)fn[14];
-    DoStep do_step = (DoStep)fn[27];
+    GetTypesPlatform get_types_platform = (GetTypesPlatform)function(fn, "fmi2GetTypesPlatform");
+    GetTypesPlatform get_version = (GetTypesPlatform)function(fn, "fmi2GetVersion");
+    Instantiate instantiate = (Instantiate)function(fn, "fmi2Instantiate");
+    FreeInstance free_instance = (FreeInstance)function(fn, "fmi2FreeInstance");
+    SetupExperiment setup_experiment = (SetupExperiment)function(fn, "fmi2SetupExperiment");
+    Plain enter_init = (Plain)function(fn, "fmi2EnterInitializationMode");
+    Plain exit_init = (Plain)function(fn, "fmi2ExitInitializationMode");
+    Plain terminate = (Plain)function(fn, "fmi2Terminate");
+    GetReal get_real = (GetReal)function(fn, "fmi2GetReal");
+    GetBoolean get_boolean = (GetBoolean)function(fn, "fmi2GetBoolean");
+    SetReal set_real = (SetReal)function(fn, "fmi2SetReal");
+    DoStep do_step = (DoStep)function(fn, "fmi2DoStep");
 
     version = get_version();
     if (strcmp(version, "2.0") != 0 || strcmp(get_types_platform(), "default") != 0) {
