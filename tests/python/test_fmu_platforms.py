@@ -41,6 +41,13 @@ def missing(reason):
     pytest.skip(f"{reason}; scripts/cross-tools installs it")
 
 
+def require_win64_binaries():
+    """Skips, or fails under CI, when the FMUs were packaged without win64 binaries."""
+    with zipfile.ZipFile(NAV_FMU) as z:
+        if "binaries/win64/agvnav.dll" not in z.namelist():
+            missing("the FMUs were built without win64 binaries")
+
+
 def has_wine():
     return bool(shutil.which("wine64") or shutil.which("wine") or os.access("/usr/lib/wine/wine64", os.X_OK))
 
@@ -126,9 +133,7 @@ def host(request, tmp_path_factory):
         exe = tmp / "fmi_host"
         subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
         return Host("linux64", [str(exe)], dict(os.environ), tmp)
-    with zipfile.ZipFile(NAV_FMU) as z:
-        if "binaries/win64/agvnav.dll" not in z.namelist():
-            missing("the FMUs were built without win64 binaries")
+    require_win64_binaries()
     if not shutil.which(MINGW):
         missing(f"no {MINGW}")
     if not has_wine():
@@ -147,15 +152,12 @@ def recorded(name):
 
 def test_the_fmus_carry_linux64_and_win64_binaries():
     """Every FMU, and the SSP's copies, holds a binary per platform, named by its model."""
-    with zipfile.ZipFile(NAV_FMU) as z:
-        if "binaries/win64/agvnav.dll" not in z.namelist():
-            missing("the FMUs were built without win64 binaries")
+    require_win64_binaries()
     for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
         model = read_model_description(str(fmu)).coSimulation.modelIdentifier
         with zipfile.ZipFile(fmu) as z:
             names = set(z.namelist())
-        assert {f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll"} <= names, fmu
-        with zipfile.ZipFile(fmu) as z:
+            assert {f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll"} <= names, fmu
             dll = z.read(f"binaries/win64/{model}.dll")
         # A PE image for x86-64: "MZ", then at e_lfanew "PE\0\0" and machine 0x8664.
         pe = struct.unpack_from("<I", dll, 0x3C)[0]
