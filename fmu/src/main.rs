@@ -4,15 +4,18 @@
 //!
 //! Usage: `cargo run --release -p fmu [-- [--no-build] [--platforms LIST]]`.
 //!
-//! The FMUs carry binaries for `linux64` (this machine's build) and, when the Windows target
-//! can be built here (Rust's `x86_64-pc-windows-gnu` standard library and the
-//! `x86_64-w64-mingw32-gcc` linker; `scripts/cross-tools` installs both), for `win64`.
-//! `--platforms linux64,win64` requires the platforms listed and fails if one cannot be built.
-//! The linux64 binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand
-//! (`scripts/cross-tools` installs it), so that they load on older Linux systems than this one.
+//! The FMUs carry binaries for `linux64` (this machine's build) and, when their targets can be
+//! built here (`scripts/cross-tools` installs what they need), for `win64` (Rust's
+//! `x86_64-pc-windows-gnu` standard library and the `x86_64-w64-mingw32-gcc` linker) and for
+//! `aarch64-linux` (64-bit ARM Linux: Rust's `aarch64-unknown-linux-gnu` standard library and
+//! cargo-zigbuild), the folder FMI 2.0.4 names for platforms that FMI 2.0 does not, after FMI 3.0's
+//! platform tuples. `--platforms linux64,win64,aarch64-linux` requires the platforms listed and
+//! fails if one cannot be built.
+//! The Linux binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand, so
+//! that they load on older Linux systems than this one.
 //! Without `--no-build` it runs `cargo build --release -p fmu --lib` first (a no-op for
-//! linux64 under `cargo run --release`, which has built the library already), and for win64
-//! the same with `--target x86_64-pc-windows-gnu`.
+//! linux64 under `cargo run --release`, which has built the library already), and for the other
+//! platforms the same with their `--target`.
 
 use agvfmu::instance::{specs, CONFIG_FILE};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
@@ -77,35 +80,42 @@ fn documentation(spec: &ModelSpec) -> String {
 const WIN64_TARGET: &str = "x86_64-pc-windows-gnu";
 const WIN64_LINKER: &str = "x86_64-w64-mingw32-gcc";
 
+/// The Rust target of the aarch64-linux binaries (linked by cargo-zigbuild).
+const AARCH64_TARGET: &str = "aarch64-unknown-linux-gnu";
+
 /// A platform of the FMUs' `binaries/` folder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Platform {
     Linux64,
     Win64,
+    Aarch64Linux,
 }
 
 impl Platform {
+    const ALL: [Platform; 3] = [Platform::Linux64, Platform::Win64, Platform::Aarch64Linux];
+
     fn parse(name: &str) -> Result<Self> {
-        match name {
-            "linux64" => Ok(Platform::Linux64),
-            "win64" => Ok(Platform::Win64),
-            _ => bail!("unknown platform {name:?} (known: linux64, win64)"),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .with_context(|| {
+                format!("unknown platform {name:?} (known: linux64, win64, aarch64-linux)")
+            })
     }
 
+    /// The platform's folder under `binaries/`.
     fn name(self) -> &'static str {
         match self {
             Platform::Linux64 => "linux64",
             Platform::Win64 => "win64",
+            Platform::Aarch64Linux => "aarch64-linux",
         }
     }
 
     /// The binary's name in the FMU, for the model `id`.
     fn binary(self, id: &str) -> String {
-        match self {
-            Platform::Linux64 => format!("binaries/linux64/{id}.so"),
-            Platform::Win64 => format!("binaries/win64/{id}.dll"),
-        }
+        let ext = if self == Platform::Win64 { "dll" } else { "so" };
+        format!("binaries/{}/{id}.{ext}", self.name())
     }
 }
 
@@ -144,8 +154,8 @@ fn zigbuild_command(exe: &Path, bin: Option<&Path>) -> Result<Command> {
     Ok(cmd)
 }
 
-/// Why the win64 binaries cannot be built here, if they cannot.
-fn win64_missing() -> Option<String> {
+/// Why Rust's standard library for `target` is missing, if it is.
+fn std_missing(target: &str) -> Option<String> {
     let rustc = std::env::var_os("RUSTC").unwrap_or_else(|| "rustc".into());
     let sysroot = Command::new(rustc)
         .args(["--print", "sysroot"])
@@ -153,11 +163,15 @@ fn win64_missing() -> Option<String> {
         .ok()
         .filter(|o| o.status.success())
         .map(|o| PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()));
-    let has_std = sysroot.is_some_and(|s| s.join("lib/rustlib").join(WIN64_TARGET).is_dir());
-    if !has_std {
-        return Some(format!(
-            "no Rust standard library for {WIN64_TARGET} (rustup target add {WIN64_TARGET})"
-        ));
+    let has_std = sysroot.is_some_and(|s| s.join("lib/rustlib").join(target).is_dir());
+    (!has_std)
+        .then(|| format!("no Rust standard library for {target} (rustup target add {target})"))
+}
+
+/// Why the win64 binaries cannot be built here, if they cannot.
+fn win64_missing() -> Option<String> {
+    if let Some(why) = std_missing(WIN64_TARGET) {
+        return Some(why);
     }
     let linker = Command::new(WIN64_LINKER).arg("--version").output();
     if !linker.is_ok_and(|o| o.status.success()) {
@@ -166,6 +180,15 @@ fn win64_missing() -> Option<String> {
         ));
     }
     None
+}
+
+/// Why the aarch64-linux binaries cannot be built here, if they cannot.
+fn aarch64_missing(target: &Path) -> Option<String> {
+    std_missing(AARCH64_TARGET).or_else(|| {
+        zigbuild(target)
+            .is_none()
+            .then(|| "no cargo-zigbuild to link them (scripts/cross-tools)".to_string())
+    })
 }
 
 fn cargo() -> Command {
@@ -325,23 +348,31 @@ fn main() -> Result<()> {
                     .collect::<Result<Vec<_>>>()?;
                 required = Some(platforms);
             }
-            _ => bail!("usage: fmu [--no-build] [--platforms linux64,win64]"),
+            _ => bail!("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux]"),
         }
     }
     let root = workspace_root();
     let target = target_dir(&root);
     let wanted = |p: Platform| required.as_ref().is_none_or(|r| r.contains(&p));
-    let win64 = wanted(Platform::Win64)
-        && match win64_missing() {
-            None => true,
-            Some(why) if required.is_some() => bail!("win64 binaries cannot be built here: {why}"),
-            Some(why) => {
-                println!("win64 binaries left out: {why}");
-                false
+    // A wanted cross platform is built where it can be; one that is required must be. (The
+    // probes run only for wanted platforms.)
+    let buildable = |p: Platform, missing: Option<String>| -> Result<bool> {
+        match missing {
+            None => Ok(true),
+            Some(why) if required.is_some() => {
+                bail!("{} binaries cannot be built here: {why}", p.name())
             }
-        };
+            Some(why) => {
+                println!("{} binaries left out: {why}", p.name());
+                Ok(false)
+            }
+        }
+    };
+    let win64 = wanted(Platform::Win64) && buildable(Platform::Win64, win64_missing())?;
+    let aarch64 = wanted(Platform::Aarch64Linux)
+        && buildable(Platform::Aarch64Linux, aarch64_missing(&target))?;
     let linux64 = wanted(Platform::Linux64);
-    if !(linux64 || win64) {
+    if !(linux64 || win64 || aarch64) {
         bail!("--platforms names no platform");
     }
     // Each platform's library, as cargo leaves it.
@@ -381,6 +412,23 @@ fn main() -> Result<()> {
         built.push((
             Platform::Win64,
             target.join(WIN64_TARGET).join("release/agvfmu.dll"),
+        ));
+    }
+    if aarch64 {
+        if build {
+            // `aarch64_missing` found cargo-zigbuild.
+            let (exe, bin) = zigbuild(&target).context("no cargo-zigbuild")?;
+            let t = format!("{AARCH64_TARGET}.{GLIBC_BASELINE}");
+            build_lib(
+                &root,
+                zigbuild_command(&exe, bin.as_deref())?,
+                "zigbuild",
+                Some(&t),
+            )?;
+        }
+        built.push((
+            Platform::Aarch64Linux,
+            target.join(AARCH64_TARGET).join("release/libagvfmu.so"),
         ));
     }
     let mut libs = Vec::new();

@@ -19,7 +19,8 @@ fn an_unknown_platform_is_named() {
     let (ok, err) = fmu(&["--no-build", "--platforms", "linux64,darwin64"]);
     assert!(!ok);
     assert!(
-        err.contains("unknown platform \"darwin64\"") && err.contains("linux64, win64"),
+        err.contains("unknown platform \"darwin64\"")
+            && err.contains("linux64, win64, aarch64-linux"),
         "{err}"
     );
 }
@@ -36,7 +37,7 @@ fn an_unknown_argument_shows_the_usage() {
     let (ok, err) = fmu(&["--bogus"]);
     assert!(!ok);
     assert!(
-        err.contains("usage: fmu [--no-build] [--platforms linux64,win64]"),
+        err.contains("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux]"),
         "{err}"
     );
 }
@@ -46,4 +47,27 @@ fn an_empty_platform_name_is_refused() {
     let (ok, err) = fmu(&["--no-build", "--platforms", ""]);
     assert!(!ok);
     assert!(err.contains("unknown platform \"\""), "{err}");
+}
+
+#[test]
+fn a_required_platform_that_cannot_be_built_says_why() {
+    // A compiler that cannot be run has no standard library for any target.
+    for (platform, target) in [
+        ("win64", "x86_64-pc-windows-gnu"),
+        ("aarch64-linux", "aarch64-unknown-linux-gnu"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_fmu"))
+            .args(["--no-build", "--platforms", platform])
+            .env("RUSTC", "/nonexistent/rustc")
+            .output()
+            .expect("the packager runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(
+            err.contains(&format!(
+                "{platform} binaries cannot be built here: no Rust standard library for {target}"
+            )),
+            "{err}"
+        );
+    }
 }
