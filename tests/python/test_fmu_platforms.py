@@ -1,11 +1,12 @@
 """The FMUs' binaries on each platform they ship for, loaded by a second importer written in C
 (tests/fmi_host/fmi_host.c): it resolves every FMI 2.0 Co-Simulation function and replays the
 recorded inputs. It loads the linux64 .so on this machine and in a Debian 11 tree (an older
-glibc), and the win64 DLL under wine. Each must give the Rust core's reference outputs bit for
-bit, so that the navigator behaves the same in any importer as in the robot.
+glibc), the win64 DLL under wine, and the aarch64-linux .so (64-bit ARM) under qemu. Each must
+give the Rust core's reference outputs bit for bit, so that the navigator behaves the same in
+any importer as in the robot.
 
-These tests need what `scripts/cross-tools` installs (zig, a MinGW-w64 compiler, wine, the
-Debian 11 tree). Where something is missing they are skipped with the reason, except under CI
+These tests need what `scripts/cross-tools` installs (zig, a MinGW-w64 compiler, wine, qemu and
+the arm64 C library, the Debian 11 tree). Where something is missing they are skipped with the reason, except under CI
 (`CI` set), where a missing tool is a failure."""
 
 import csv
@@ -29,6 +30,7 @@ WINE_RUN = ROOT / "scripts" / "wine-run"
 OLD_ROOT = ROOT / "target" / "cross-tools" / "debian11"
 ZIG = ROOT / "target" / "cross-tools" / "venv" / "bin" / "python-zig"
 MINGW = "x86_64-w64-mingw32-gcc"
+ARM_SYSROOT = "/usr/aarch64-linux-gnu"
 NAV_OUT = ["wheel_speed_left", "wheel_speed_right", "phi"]
 NAV_FLAGS = ["reached", "trapped"]
 PLANT_OUT = ["x", "y", "theta", "true_x", "true_y", "true_theta"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
@@ -41,11 +43,11 @@ def missing(reason):
     pytest.skip(f"{reason}; scripts/cross-tools installs it")
 
 
-def require_win64_binaries():
-    """Skips, or fails under CI, when the FMUs were packaged without win64 binaries."""
+def require_binaries(platform):
+    """Skips, or fails under CI, when the FMUs were packaged without `platform`'s binaries."""
     with zipfile.ZipFile(NAV_FMU) as z:
-        if "binaries/win64/agvnav.dll" not in z.namelist():
-            missing("the FMUs were built without win64 binaries")
+        if not any(n.startswith(f"binaries/{platform}/") for n in z.namelist()):
+            missing(f"the FMUs were built without {platform} binaries")
 
 
 def has_wine():
@@ -76,7 +78,8 @@ class Host:
     def library(self, unzipdir, model):
         if self.platform == "win64":
             return str(PureWindowsPath("Z:" + str(Path(unzipdir).resolve())) / "binaries" / "win64" / f"{model}.dll")
-        return str(self.seen(Path(unzipdir) / "binaries" / "linux64" / f"{model}.so"))
+        folder = "aarch64-linux" if self.platform == "aarch64-linux" else "linux64"
+        return str(self.seen(Path(unzipdir) / "binaries" / folder / f"{model}.so"))
 
     def uri(self, resources):
         """The resource location as an importer on the platform writes it."""
@@ -106,7 +109,7 @@ class Host:
         return out, p.stderr
 
 
-@pytest.fixture(scope="module", params=["linux64", "linux64-debian11", "win64"])
+@pytest.fixture(scope="module", params=["linux64", "linux64-debian11", "win64", "aarch64-linux"])
 def host(request, tmp_path_factory):
     if request.param == "linux64-debian11":
         # Debian 11 has glibc 2.31: older than this machine's, as on many a simulation workstation.
@@ -133,7 +136,16 @@ def host(request, tmp_path_factory):
         exe = tmp / "fmi_host"
         subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
         return Host("linux64", [str(exe)], dict(os.environ), tmp)
-    require_win64_binaries()
+    if request.param == "aarch64-linux":
+        require_binaries("aarch64-linux")
+        if not (ZIG.is_file() and shutil.which("qemu-aarch64") and os.path.isdir(ARM_SYSROOT)):
+            missing("no zig, qemu-aarch64 or arm64 C library")
+        exe = tmp / "fmi_host"
+        subprocess.run([str(ZIG), "cc", "-target", "aarch64-linux-gnu.2.17", "-std=c99", "-O2", "-Wall", "-Werror",
+                        "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+        # The ARM C library for the importer; the FMU's library is opened by its own path.
+        return Host("aarch64-linux", ["qemu-aarch64", "-L", ARM_SYSROOT, str(exe)], dict(os.environ), tmp)
+    require_binaries("win64")
     if not shutil.which(MINGW):
         missing(f"no {MINGW}")
     if not has_wine():
@@ -150,15 +162,26 @@ def recorded(name):
     return rows[0], rows[1:]
 
 
-def test_the_fmus_carry_linux64_and_win64_binaries():
-    """Every FMU, and the SSP's copies, holds a binary per platform, named by its model."""
-    require_win64_binaries()
+def elf_machine(lib):
+    """The e_machine of a 64-bit little-endian ELF file (62 x86-64, 183 AArch64)."""
+    assert lib[:4] == b"\x7fELF" and lib[4] == 2 and lib[5] == 1
+    return struct.unpack_from("<H", lib, 18)[0]
+
+
+def test_the_fmus_carry_binaries_for_linux64_win64_and_aarch64_linux():
+    """Every FMU, and the SSP's copies, holds a binary per platform, named by its model and
+    built for that platform's machine."""
+    require_binaries("win64")
+    require_binaries("aarch64-linux")
     for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
         model = read_model_description(str(fmu)).coSimulation.modelIdentifier
         with zipfile.ZipFile(fmu) as z:
             names = set(z.namelist())
-            assert {f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll"} <= names, fmu
-            dll = z.read(f"binaries/win64/{model}.dll")
+            so, dll, arm = (f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll",
+                            f"binaries/aarch64-linux/{model}.so")
+            assert {so, dll, arm} <= names, fmu
+            assert elf_machine(z.read(so)) == 62 and elf_machine(z.read(arm)) == 183
+            dll = z.read(dll)
         # A PE image for x86-64: "MZ", then at e_lfanew "PE\0\0" and machine 0x8664.
         pe = struct.unpack_from("<I", dll, 0x3C)[0]
         assert dll[:2] == b"MZ" and dll[pe:pe + 4] == b"PE\0\0" and struct.unpack_from("<H", dll, pe + 4)[0] == 0x8664
@@ -170,21 +193,24 @@ def glibc_versions(library):
     return {tuple(int(p) for p in v.split(".")) for v in re.findall(r"\(GLIBC_([0-9.]+)\)", out)}
 
 
-def test_the_linux64_binaries_load_on_glibc_2_17_and_later(tmp_path):
+@pytest.mark.parametrize("platform", ["linux64", "aarch64-linux"])
+def test_the_linux_binaries_load_on_glibc_2_17_and_later(tmp_path, platform):
     """Linked against glibc 2.17 (by cargo-zigbuild), not this machine's: a library built here
     needs glibc 2.34 and fails to load on Debian 11, Ubuntu 20.04 or RHEL 8."""
     if not shutil.which("objdump"):
         missing("no objdump")
+    if platform == "aarch64-linux":
+        require_binaries(platform)
     for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
         model = read_model_description(str(fmu)).coSimulation.modelIdentifier
         with zipfile.ZipFile(fmu) as z:
             lib = tmp_path / f"{model}.so"
-            lib.write_bytes(z.read(f"binaries/linux64/{model}.so"))
+            lib.write_bytes(z.read(f"binaries/{platform}/{model}.so"))
         versions = glibc_versions(lib)
         assert versions, "a library that uses glibc names its versions"
         if max(versions) > (2, 17) and not os.environ.get("CI"):
             pytest.skip(f"{model}.so was linked against this machine's glibc (no cargo-zigbuild); scripts/cross-tools installs it")
-        assert max(versions) <= (2, 17), f"{model}.so needs glibc {'.'.join(map(str, max(versions)))}"
+        assert max(versions) <= (2, 17), f"{platform} {model}.so needs glibc {'.'.join(map(str, max(versions)))}"
 
 
 def test_the_navigator_replays_the_core_bit_for_bit(host):
