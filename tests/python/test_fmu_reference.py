@@ -1,10 +1,13 @@
 """The FMUs against the Rust core: simulate_fmu with recorded inputs gives the core's outputs
 bit for bit, and the shipped reference results are what the core computes today."""
 
+import platform
 import subprocess
 
 import numpy as np
-from fmpy import simulate_fmu
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv
 
 from fmuhelp import NAV_FMU, NAV_REPLAY, PLANT_FMU, REFERENCE, N_SONARS
@@ -20,11 +23,29 @@ def test_shipped_references_are_what_the_core_computes():
     assert run_replay("plant", "0.3", "0.25", "5") == (REFERENCE / "agvplant_ref.csv").read_text()
 
 
-def test_navigator_fmu_matches_the_core_bit_for_bit():
+def by_library_path(tmp_path):
+    """The README's way for 64-bit ARM hosts, where fmpy 0.3 would load binaries/linux64: an
+    instance of the library named by its path, handed to simulate_fmu (here the folder of this
+    machine)."""
+    folder = "aarch64-linux" if platform.machine().lower() in ("aarch64", "arm64") else "linux64"
+    md = read_model_description(str(NAV_FMU))
+    unzipdir = extract(str(NAV_FMU), unzipdir=str(tmp_path / "agvnav"))
+    nav = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier="agvnav",
+                    libraryPath=f"{unzipdir}/binaries/{folder}/agvnav.so")
+    nav.instantiate()
+    return unzipdir, nav
+
+
+@pytest.mark.parametrize("loaded", ["by fmpy", "by library path"])
+def test_navigator_fmu_matches_the_core_bit_for_bit(loaded, tmp_path):
     inputs = read_csv(str(REFERENCE / "agvnav_in.csv"))
     ref = read_csv(str(REFERENCE / "agvnav_ref.csv"))
-    result = simulate_fmu(str(NAV_FMU), input=inputs, stop_time=float(inputs["time"][-1]), output_interval=0.02,
+    fmu, instance = (str(NAV_FMU), None) if loaded == "by fmpy" else by_library_path(tmp_path)
+    result = simulate_fmu(fmu, fmu_instance=instance, input=inputs, stop_time=float(inputs["time"][-1]),
+                          output_interval=0.02,
                           output=["wheel_speed_left", "wheel_speed_right", "phi", "reached", "trapped"])
+    if instance is not None:
+        instance.freeInstance()
     # Row 0 holds the outputs before the first step; row k + 1 those of the step on input row k.
     assert len(result) == len(ref) + 1
     assert np.array_equal(result["time"][1:], ref["time"])
