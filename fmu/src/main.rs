@@ -9,8 +9,10 @@
 //! `x86_64-pc-windows-gnu` standard library and the `x86_64-w64-mingw32-gcc` linker) and for
 //! `aarch64-linux` (64-bit ARM Linux: Rust's `aarch64-unknown-linux-gnu` standard library and
 //! cargo-zigbuild), the folder FMI 2.0.4 names for platforms that FMI 2.0 does not, after FMI 3.0's
-//! platform tuples. `--platforms linux64,win64,aarch64-linux` requires the platforms listed and
-//! fails if one cannot be built.
+//! platform tuples, and for `darwin64` (one universal library for Intel and Apple silicon Macs:
+//! Rust's two `apple-darwin` standard libraries and cargo-zigbuild).
+//! `--platforms linux64,win64,aarch64-linux,darwin64` requires the platforms listed and fails if
+//! one cannot be built.
 //! The Linux binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand, so
 //! that they load on older Linux systems than this one.
 //! Without `--no-build` it runs `cargo build --release -p fmu --lib` first (a no-op for
@@ -83,23 +85,38 @@ const WIN64_LINKER: &str = "x86_64-w64-mingw32-gcc";
 /// The Rust target of the aarch64-linux binaries (linked by cargo-zigbuild).
 const AARCH64_TARGET: &str = "aarch64-unknown-linux-gnu";
 
+/// The darwin64 binaries: one universal library for Intel and Apple silicon Macs, linked by
+/// cargo-zigbuild (zig supplies macOS's system library, so no macOS SDK is needed), for
+/// macOS 11 or later.
+const DARWIN_TARGET: &str = "universal2-apple-darwin";
+const DARWIN_SLICES: [&str; 2] = ["x86_64-apple-darwin", "aarch64-apple-darwin"];
+const MACOS_BASELINE: &str = "11.0";
+
 /// A platform of the FMUs' `binaries/` folder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Platform {
     Linux64,
     Win64,
     Aarch64Linux,
+    Darwin64,
 }
 
 impl Platform {
-    const ALL: [Platform; 3] = [Platform::Linux64, Platform::Win64, Platform::Aarch64Linux];
+    const ALL: [Platform; 4] = [
+        Platform::Linux64,
+        Platform::Win64,
+        Platform::Aarch64Linux,
+        Platform::Darwin64,
+    ];
 
     fn parse(name: &str) -> Result<Self> {
         Self::ALL
             .into_iter()
             .find(|p| p.name() == name)
             .with_context(|| {
-                format!("unknown platform {name:?} (known: linux64, win64, aarch64-linux)")
+                format!(
+                    "unknown platform {name:?} (known: linux64, win64, aarch64-linux, darwin64)"
+                )
             })
     }
 
@@ -109,12 +126,17 @@ impl Platform {
             Platform::Linux64 => "linux64",
             Platform::Win64 => "win64",
             Platform::Aarch64Linux => "aarch64-linux",
+            Platform::Darwin64 => "darwin64",
         }
     }
 
     /// The binary's name in the FMU, for the model `id`.
     fn binary(self, id: &str) -> String {
-        let ext = if self == Platform::Win64 { "dll" } else { "so" };
+        let ext = match self {
+            Platform::Win64 => "dll",
+            Platform::Darwin64 => "dylib",
+            Platform::Linux64 | Platform::Aarch64Linux => "so",
+        };
         format!("binaries/{}/{id}.{ext}", self.name())
     }
 }
@@ -182,9 +204,10 @@ fn win64_missing() -> Option<String> {
     None
 }
 
-/// Why the aarch64-linux binaries cannot be built here, if they cannot.
-fn aarch64_missing(target: &Path) -> Option<String> {
-    std_missing(AARCH64_TARGET).or_else(|| {
+/// Why the binaries of the Rust `targets`, linked by cargo-zigbuild, cannot be built here, if
+/// they cannot.
+fn zig_target_missing(target: &Path, targets: &[&str]) -> Option<String> {
+    targets.iter().find_map(|t| std_missing(t)).or_else(|| {
         zigbuild(target)
             .is_none()
             .then(|| "no cargo-zigbuild to link them (scripts/cross-tools)".to_string())
@@ -348,7 +371,9 @@ fn main() -> Result<()> {
                     .collect::<Result<Vec<_>>>()?;
                 required = Some(platforms);
             }
-            _ => bail!("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux]"),
+            _ => {
+                bail!("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux,darwin64]")
+            }
         }
     }
     let root = workspace_root();
@@ -370,9 +395,17 @@ fn main() -> Result<()> {
     };
     let win64 = wanted(Platform::Win64) && buildable(Platform::Win64, win64_missing())?;
     let aarch64 = wanted(Platform::Aarch64Linux)
-        && buildable(Platform::Aarch64Linux, aarch64_missing(&target))?;
+        && buildable(
+            Platform::Aarch64Linux,
+            zig_target_missing(&target, &[AARCH64_TARGET]),
+        )?;
+    let darwin = wanted(Platform::Darwin64)
+        && buildable(
+            Platform::Darwin64,
+            zig_target_missing(&target, &DARWIN_SLICES),
+        )?;
     let linux64 = wanted(Platform::Linux64);
-    if !(linux64 || win64 || aarch64) {
+    if !(linux64 || win64 || aarch64 || darwin) {
         bail!("--platforms names no platform");
     }
     // Each platform's library, as cargo leaves it.
@@ -429,6 +462,22 @@ fn main() -> Result<()> {
         built.push((
             Platform::Aarch64Linux,
             target.join(AARCH64_TARGET).join("release/libagvfmu.so"),
+        ));
+    }
+    if darwin {
+        if build {
+            let (exe, bin) = zigbuild(&target).context("no cargo-zigbuild")?;
+            let mut cmd = zigbuild_command(&exe, bin.as_deref())?;
+            cmd.env("MACOSX_DEPLOYMENT_TARGET", MACOS_BASELINE);
+            println!(
+                "darwin64: rustc's warnings that xcrun finds no macOS SDK do not matter here: \
+                 zig links against its own copy of macOS's system library"
+            );
+            build_lib(&root, cmd, "zigbuild", Some(DARWIN_TARGET))?;
+        }
+        built.push((
+            Platform::Darwin64,
+            target.join(DARWIN_TARGET).join("release/libagvfmu.dylib"),
         ));
     }
     let mut libs = Vec::new();

@@ -16,11 +16,11 @@ fn fmu(args: &[&str]) -> (bool, String) {
 
 #[test]
 fn an_unknown_platform_is_named() {
-    let (ok, err) = fmu(&["--no-build", "--platforms", "linux64,darwin64"]);
+    let (ok, err) = fmu(&["--no-build", "--platforms", "linux64,linux32"]);
     assert!(!ok);
     assert!(
-        err.contains("unknown platform \"darwin64\"")
-            && err.contains("linux64, win64, aarch64-linux"),
+        err.contains("unknown platform \"linux32\"")
+            && err.contains("linux64, win64, aarch64-linux, darwin64"),
         "{err}"
     );
 }
@@ -37,7 +37,7 @@ fn an_unknown_argument_shows_the_usage() {
     let (ok, err) = fmu(&["--bogus"]);
     assert!(!ok);
     assert!(
-        err.contains("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux]"),
+        err.contains("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux,darwin64]"),
         "{err}"
     );
 }
@@ -55,6 +55,7 @@ fn a_required_platform_that_cannot_be_built_says_why() {
     for (platform, target) in [
         ("win64", "x86_64-pc-windows-gnu"),
         ("aarch64-linux", "aarch64-unknown-linux-gnu"),
+        ("darwin64", "x86_64-apple-darwin"),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_fmu"))
             .args(["--no-build", "--platforms", platform])
