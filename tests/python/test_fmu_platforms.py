@@ -3,13 +3,15 @@
 recorded inputs. It loads the linux64 .so on this machine and in a Debian 11 tree (an older
 glibc), the win64 DLL under wine, and the aarch64-linux .so (64-bit ARM) under qemu. Each must
 give the Rust core's reference outputs bit for bit, so that the navigator behaves the same in
-any importer as in the robot.
+any importer as in the robot. The darwin64 library, which nothing here can load, is checked as
+macOS's loader reads it.
 
 These tests need what `scripts/cross-tools` installs (zig, a MinGW-w64 compiler, wine, qemu and
 the arm64 C library, the Debian 11 tree). Where something is missing they are skipped with the reason, except under CI
 (`CI` set), where a missing tool is a failure."""
 
 import csv
+import hashlib
 import os
 import re
 import shutil
@@ -211,6 +213,115 @@ def test_the_linux_binaries_load_on_glibc_2_17_and_later(tmp_path, platform):
         if max(versions) > (2, 17) and not os.environ.get("CI"):
             pytest.skip(f"{model}.so was linked against this machine's glibc (no cargo-zigbuild); scripts/cross-tools installs it")
         assert max(versions) <= (2, 17), f"{platform} {model}.so needs glibc {'.'.join(map(str, max(versions)))}"
+
+
+def macho_slices(lib):
+    """The (CPU type, bytes) of each architecture in a universal Mach-O file."""
+    assert struct.unpack_from(">I", lib, 0)[0] == 0xCAFEBABE, "a universal binary"
+    n = struct.unpack_from(">I", lib, 4)[0]
+    return [(cpu, lib[off:off + size])
+            for cpu, _, off, size, _ in (struct.unpack_from(">iiIII", lib, 8 + 20 * i) for i in range(n))]
+
+
+def macho_commands(image):
+    """The load commands of a 64-bit Mach-O image: (command, its bytes)."""
+    magic, _, _, filetype, ncmds = struct.unpack_from("<IiiII", image, 0)
+    assert magic == 0xFEEDFACF and filetype == 6, "a 64-bit dynamic library"
+    out, at = [], 32
+    for _ in range(ncmds):
+        cmd, size = struct.unpack_from("<II", image, at)
+        out.append((cmd, image[at:at + size]))
+        at += size
+    return out
+
+
+def cstr(b, at):
+    return b[at:b.index(b"\0", at)].decode()
+
+
+def uleb(b, at):
+    value, shift = 0, 0
+    while True:
+        byte = b[at]
+        at += 1
+        value |= (byte & 0x7F) << shift
+        shift += 7
+        if byte < 0x80:
+            return value, at
+
+
+def export_trie_names(trie):
+    """The names that dyld finds in a Mach-O export trie (what dlsym looks up)."""
+    names, todo = [], [(0, "")]
+    while todo:
+        node, prefix = todo.pop()
+        size, at = uleb(trie, node)
+        if size:
+            names.append(prefix)
+        at += size
+        children = trie[at]
+        at += 1
+        for _ in range(children):
+            edge = cstr(trie, at)
+            child, at = uleb(trie, at + len(edge.encode()) + 1)
+            todo.append((child, prefix + edge))
+    return names
+
+
+def test_the_darwin64_binaries_are_universal_signed_and_export_every_fmi_function(tmp_path):
+    """There is no Mac here to load them, so their make-up is checked as macOS's loader reads it:
+    an Intel and an Apple silicon image, each a library for macOS 11 or later that needs only the
+    system library and exports every FMI function the linux64 library does; the Apple silicon
+    image signed (ad hoc, as the linker signs), its page hashes matching its bytes."""
+    require_binaries("darwin64")
+    if not shutil.which("objdump"):
+        missing("no objdump")
+    for fmu in (NAV_FMU, PLANT_FMU, PASS_FMU):
+        model = read_model_description(str(fmu)).coSimulation.modelIdentifier
+        with zipfile.ZipFile(fmu) as z:
+            (tmp_path / "lib.so").write_bytes(z.read(f"binaries/linux64/{model}.so"))
+            dylib = z.read(f"binaries/darwin64/{model}.dylib")
+        dump = subprocess.run(["objdump", "-T", str(tmp_path / "lib.so")], check=True, capture_output=True, text=True).stdout
+        fmi = {line.split()[-1] for line in dump.splitlines() if " .text" in line and line.split()[-1].startswith("fmi2")}
+        assert len(fmi) == 34, sorted(fmi)
+        slices = dict(macho_slices(dylib))
+        assert set(slices) == {0x01000007, 0x0100000C}, "x86_64 and arm64"
+        for cpu, image in slices.items():
+            cmds = macho_commands(image)
+            by = lambda c: [body for cmd, body in cmds if cmd == c]
+            # LC_ID_DYLIB: a name of the library's own, not a path of the machine that built it.
+            assert [cstr(b, struct.unpack_from("<I", b, 8)[0]) for b in by(0xD)] == ["@rpath/agvfmu.dylib"]
+            # LC_BUILD_VERSION: macOS (platform 1), 11.0 or older as the minimum.
+            (build,) = by(0x32)
+            platform_, minos = struct.unpack_from("<II", build, 8)
+            assert platform_ == 1 and (minos >> 16, (minos >> 8) & 0xFF) <= (11, 0), hex(minos)
+            # LC_LOAD_DYLIB: only the system library, which every Mac has.
+            assert [cstr(b, struct.unpack_from("<I", b, 8)[0]) for b in by(0xC)] == ["/usr/lib/libSystem.B.dylib"]
+            # LC_DYLD_INFO_ONLY's export trie, or LC_DYLD_EXPORTS_TRIE.
+            tries = [image[o:o + n] for o, n in (struct.unpack_from("<II", b, 40) for b in by(0x80000022))]
+            tries += [image[o:o + n] for o, n in (struct.unpack_from("<II", b, 8) for b in by(0x80000033))]
+            exported = {n[1:] for t in tries for n in export_trie_names(t) if n.startswith("_fmi2")}
+            assert exported == fmi, f"{model} {hex(cpu)}: {sorted(fmi ^ exported)}"
+            signatures = by(0x1D)
+            if cpu != 0x0100000C:
+                continue
+            # LC_CODE_SIGNATURE: Apple silicon loads signed code only. A SuperBlob holding a
+            # CodeDirectory whose SHA-256 page hashes are those of the image up to its code limit.
+            (sig,) = signatures
+            off, size = struct.unpack_from("<II", sig, 8)
+            blob = image[off:off + size]
+            magic, _, count = struct.unpack_from(">III", blob, 0)
+            assert magic == 0xFADE0CC0
+            (cd_at,) = [at for typ, at in (struct.unpack_from(">II", blob, 12 + 8 * i) for i in range(count)) if typ == 0]
+            cd = blob[cd_at:]
+            (cd_magic, _, _, _, hash_at, _, _, pages, limit, hash_size, hash_type, _, page_shift) = \
+                struct.unpack_from(">IIIIIIIIIBBBB", cd, 0)
+            assert cd_magic == 0xFADE0C02 and hash_type == 2 and hash_size == 32
+            page = 1 << page_shift
+            assert pages == (limit + page - 1) // page and limit == off
+            for k in range(pages):
+                want = cd[hash_at + 32 * k:hash_at + 32 * (k + 1)]
+                assert hashlib.sha256(image[k * page:min((k + 1) * page, limit)]).digest() == want, f"page {k}"
 
 
 def test_the_navigator_replays_the_core_bit_for_bit(host):
