@@ -214,6 +214,17 @@ fn zig_target_missing(target: &Path, targets: &[&str]) -> Option<String> {
     })
 }
 
+/// Builds the library for the Rust target `triple` with cargo-zigbuild (which
+/// [`zig_target_missing`] has found), with `env` set.
+fn zigbuild_lib(root: &Path, target: &Path, triple: &str, env: Option<(&str, &str)>) -> Result<()> {
+    let (exe, bin) = zigbuild(target).context("no cargo-zigbuild")?;
+    let mut cmd = zigbuild_command(&exe, bin.as_deref())?;
+    if let Some((k, v)) = env {
+        cmd.env(k, v);
+    }
+    build_lib(root, cmd, "zigbuild", Some(triple))
+}
+
 fn cargo() -> Command {
     Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
 }
@@ -449,15 +460,8 @@ fn main() -> Result<()> {
     }
     if aarch64 {
         if build {
-            // `aarch64_missing` found cargo-zigbuild.
-            let (exe, bin) = zigbuild(&target).context("no cargo-zigbuild")?;
             let t = format!("{AARCH64_TARGET}.{GLIBC_BASELINE}");
-            build_lib(
-                &root,
-                zigbuild_command(&exe, bin.as_deref())?,
-                "zigbuild",
-                Some(&t),
-            )?;
+            zigbuild_lib(&root, &target, &t, None)?;
         }
         built.push((
             Platform::Aarch64Linux,
@@ -466,14 +470,12 @@ fn main() -> Result<()> {
     }
     if darwin {
         if build {
-            let (exe, bin) = zigbuild(&target).context("no cargo-zigbuild")?;
-            let mut cmd = zigbuild_command(&exe, bin.as_deref())?;
-            cmd.env("MACOSX_DEPLOYMENT_TARGET", MACOS_BASELINE);
             println!(
                 "darwin64: rustc's warnings that xcrun finds no macOS SDK do not matter here: \
                  zig links against its own copy of macOS's system library"
             );
-            build_lib(&root, cmd, "zigbuild", Some(DARWIN_TARGET))?;
+            let macos = ("MACOSX_DEPLOYMENT_TARGET", MACOS_BASELINE);
+            zigbuild_lib(&root, &target, DARWIN_TARGET, Some(macos))?;
         }
         built.push((
             Platform::Darwin64,
