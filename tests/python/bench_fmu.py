@@ -3,9 +3,16 @@ outputs over FMU2Slave) against the same loop on the agvpass FMU, which has the 
 variables and does nothing, as a ratio measured in one run; and the closed loop's simulated
 seconds per wall second, stepped from Python and by fmpy's simulate_ssp.
 
-Run: .venv/bin/python tests/python/bench_fmu.py (after cargo run --release -p fmu)."""
+Run: .venv/bin/python tests/python/bench_fmu.py (after cargo run --release -p fmu).
 
+`bench_fmu.py --compare-ssp A.ssp B.ssp ...` times fmpy's simulate_ssp on each SSP instead (one
+20 ms step, which is mostly unpacking, and the 80 s paper run), best of three alternating runs:
+for SSPs packaged with different `--platforms`."""
+
+import contextlib
+import os
 import subprocess
+import sys
 import time
 
 from fmpy.ssp.simulation import simulate_ssp
@@ -68,5 +75,25 @@ def main():
     print(f"closed loop by simulate_ssp: 80 s simulated in {wall:.2f} s wall, {80.0 / wall:.0f} simulated s per wall s")
 
 
+def compare_ssp(paths, repeats=3):
+    best = {}
+    for _ in range(repeats):
+        for path in paths:
+            for stop in (0.02, 80.0):
+                # The navigator's warnings about the zero ranges of simulate_ssp's first step.
+                with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+                    t0 = time.perf_counter()
+                    simulate_ssp(path, stop_time=stop, step_size=0.02)
+                    wall = time.perf_counter() - t0
+                best[path, stop] = min(best.get((path, stop), float("inf")), wall)
+    for path in paths:
+        size = os.path.getsize(path) / 1e6
+        one, run = best[path, 0.02], best[path, 80.0]
+        print(f"{path} ({size:.1f} MB): one step {one * 1e3:.0f} ms; 80 s in {run:.3f} s, {80.0 / run:.0f} x real time")
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--compare-ssp"] and sys.argv[2:]:
+        compare_ssp(sys.argv[2:])
+    else:
+        main()
