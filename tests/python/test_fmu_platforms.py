@@ -271,8 +271,9 @@ def export_trie_names(trie):
 def test_the_darwin64_binaries_are_universal_signed_and_export_every_fmi_function(tmp_path):
     """There is no Mac here to load them, so their make-up is checked as macOS's loader reads it:
     an Intel and an Apple silicon image, each a library for macOS 11 or later that needs only the
-    system library and exports every FMI function the linux64 library does; the Apple silicon
-    image signed (ad hoc, as the linker signs), its page hashes matching its bytes."""
+    system library, exports every FMI function the linux64 library does and has unwind tables;
+    the Apple silicon image signed (ad hoc, as the linker signs), its page hashes matching its
+    bytes."""
     require_binaries("darwin64")
     if not shutil.which("objdump"):
         missing("no objdump")
@@ -302,6 +303,12 @@ def test_the_darwin64_binaries_are_universal_signed_and_export_every_fmi_functio
             tries += [image[o:o + n] for o, n in (struct.unpack_from("<II", b, 8) for b in by(0x80000033))]
             exported = {n[1:] for t in tries for n in export_trie_names(t) if n.startswith("_fmi2")}
             assert exported == fmi, f"{model} {hex(cpu)}: {sorted(fmi ^ exported)}"
+            # LC_SEGMENT_64 __TEXT: the unwind tables and landing pads that let the FFI shell
+            # catch a panic instead of aborting the importer.
+            text = [b for b in by(0x19) if b[8:24].rstrip(b"\0") == b"__TEXT"][0]
+            sections = {text[72 + 80 * k:88 + 80 * k].rstrip(b"\0").decode(): struct.unpack_from("<Q", text, 72 + 80 * k + 40)[0]
+                        for k in range(struct.unpack_from("<I", text, 64)[0])}
+            assert all(sections.get(n, 0) > 0 for n in ("__unwind_info", "__eh_frame", "__gcc_except_tab")), sections
             signatures = by(0x1D)
             if cpu != 0x0100000C:
                 continue
