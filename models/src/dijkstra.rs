@@ -939,14 +939,15 @@ type BucketLoop = fn(&mut Ring, f64, usize, &[f64], &[u8], &mut [f64], usize, us
 /// cast took about ten instructions). Rounding instead of truncating shifts every bucket by half
 /// a width, which keeps the two facts the loops rely on: the bucket never decreases with the
 /// key, and an edge (more than a width) always moves a key to a later bucket. +inf (unreached)
-/// clamps to 2⁵⁰, above every real bucket.
+/// clamps to 2⁵⁰, above every real bucket. A `u64`, not a `usize`: on a 32-bit target 2⁵⁰ as a
+/// `usize` would be 0, below every real bucket, and no cell would ever leave the source.
 #[inline(always)]
-fn bucket_index(key: f64, inv: f64) -> usize {
+fn bucket_index(key: f64, inv: f64) -> u64 {
     let x = key * inv;
     // Keys are never NaN: a plain compare (one `minsd`) instead of `f64::min`.
     let x = if x < BUCKET_LIMIT { x } else { BUCKET_LIMIT };
     debug_assert!(x >= 0.0);
-    ((x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK) as usize
+    (x + MANTISSA_SHIFT).to_bits() & MANTISSA_MASK
 }
 
 /// Dijkstra with Dial's buckets of width `delta` (below every edge cost), in a ring of
@@ -976,7 +977,8 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
 ) {
     debug_assert!(n_ring.is_power_of_two());
     assert!(moves.len() == dist.len() && half.len() == dist.len());
-    let mask = n_ring - 1;
+    // Bucket numbers are u64 (see `bucket_index`); a slot is one masked to the ring.
+    let mask = n_ring as u64 - 1;
     let inv = 1.0 / delta;
     let bucket_of = |key: f64| bucket_index(key, inv);
     let (slots, cur) = ring.prepare(n_ring);
@@ -984,10 +986,10 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
     slots[0].push(src as u32, true);
     let mut pending = 1usize;
-    let mut k = 0usize;
+    let mut k = 0u64;
     let pw = pw as isize;
     while pending > 0 {
-        let slot = k & mask;
+        let slot = (k & mask) as usize;
         if slots[slot].len == 0 {
             // PERF: empty buckets (common where costs are high) cost no buffer swaps.
             k += 1;
@@ -1047,8 +1049,8 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
                         b = bucket_of(nd);
                         keep = b < bucket_of(old);
                     }
-                    debug_assert!(!keep || (b > k && b < k + n_ring));
-                    slots[b & mask].push(v as u32, keep);
+                    debug_assert!(!keep || (b > k && b < k + n_ring as u64));
+                    slots[(b & mask) as usize].push(v as u32, keep);
                     pending += usize::from(keep);
                 }};
             }
@@ -1090,7 +1092,8 @@ fn run_buckets_uniform(
 ) {
     debug_assert!(n_ring.is_power_of_two());
     assert!(moves.len() == dist.len() && half.len() == dist.len());
-    let mask = n_ring - 1;
+    // Bucket numbers are u64 (see `bucket_index`); a slot is one masked to the ring.
+    let mask = n_ring as u64 - 1;
     let inv = 1.0 / delta;
     let bucket_of = |key: f64| bucket_index(key, inv);
     let (slots, cur) = ring.prepare(n_ring);
@@ -1098,9 +1101,9 @@ fn run_buckets_uniform(
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
     slots[0].push(src as u32, true);
     let mut pending = 1usize;
-    let mut k = 0usize;
+    let mut k = 0u64;
     while pending > 0 {
-        let slot = k & mask;
+        let slot = (k & mask) as usize;
         if slots[slot].len == 0 {
             k += 1;
             continue;
@@ -1149,7 +1152,10 @@ fn run_buckets_uniform(
             );
             // A repeated visit keeps nothing, so its buckets (possibly this one's slot, or one
             // already settled) receive no cells.
-            let (b_orth, b_diag) = (bucket_of(nd_orth) & mask, bucket_of(nd_diag) & mask);
+            let (b_orth, b_diag) = (
+                (bucket_of(nd_orth) & mask) as usize,
+                (bucket_of(nd_diag) & mask) as usize,
+            );
             let (n_, s_, w_, e_) = (u - pw, u + pw, u - 1, u + 1);
             let before = pending;
             pending += slots[b_orth].push4(
