@@ -568,9 +568,11 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, MapError> {
     let width = cur.header_number("width", u32::MAX as u64)? as usize;
     let height = cur.header_number("height", u32::MAX as u64)? as usize;
     let maxval = cur.header_number("maxval", 65535)? as u16;
+    let sample = if maxval > 255 { 2 } else { 1 };
+    // At most 2³² pixels, whose bytes fit in memory (on a 32-bit board too).
     let n = width
         .checked_mul(height)
-        .filter(|&n| n <= 1 << 32)
+        .filter(|&n| n as u64 <= 1 << 32 && n.checked_mul(sample).is_some())
         .ok_or(MapError::PgmHeader {
             line: cur.line,
             field: "height",
@@ -580,7 +582,6 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, MapError> {
     if binary {
         // Exactly one whitespace byte separates the header from the samples.
         cur.pos += 1;
-        let sample = if maxval > 255 { 2 } else { 1 };
         let body = bytes.get(cur.pos..).unwrap_or(&[]);
         if body.len() < n * sample {
             return Err(MapError::PgmData {
