@@ -113,11 +113,12 @@ impl Platform {
         Self::ALL
             .into_iter()
             .find(|p| p.name() == name)
-            .with_context(|| {
-                format!(
-                    "unknown platform {name:?} (known: linux64, win64, aarch64-linux, darwin64)"
-                )
-            })
+            .with_context(|| format!("unknown platform {name:?} (known: {})", Self::names(", ")))
+    }
+
+    /// Every platform's name, joined by `sep`.
+    fn names(sep: &str) -> String {
+        Self::ALL.map(Platform::name).join(sep)
     }
 
     /// The platform's folder under `binaries/`.
@@ -146,34 +147,47 @@ impl Platform {
 const GLIBC_BASELINE: &str = "2.17";
 const LINUX64_TARGET: &str = "x86_64-unknown-linux-gnu";
 
-/// The cargo-zigbuild to link the linux64 binaries with, and the folder to put first on `PATH`
-/// for it (where zig sits beside it): the tools folder that `scripts/cross-tools` fills, or
-/// `PATH`.
-fn zigbuild(target: &Path) -> Option<(PathBuf, Option<PathBuf>)> {
-    let bin = target.join("cross-tools/venv/bin");
-    let exe = bin.join("cargo-zigbuild");
-    if exe.is_file() {
-        return Some((exe, Some(bin)));
-    }
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path)
-        .map(|d| d.join("cargo-zigbuild"))
-        .find(|p| p.is_file())
-        .map(|p| (p, None))
+/// The cargo-zigbuild that links the Linux and macOS binaries, and the folder to put first on
+/// `PATH` for it (where zig sits beside it).
+struct Zigbuild {
+    exe: PathBuf,
+    bin: Option<PathBuf>,
 }
 
-/// The cargo-zigbuild command that links the linux64 library against glibc
-/// [`GLIBC_BASELINE`], with the tools folder first on `PATH` where there is one.
-fn zigbuild_command(exe: &Path, bin: Option<&Path>) -> Result<Command> {
-    let mut cmd = Command::new(exe);
-    if let Some(bin) = bin {
-        let mut paths = vec![bin.to_path_buf()];
-        paths.extend(std::env::split_paths(
-            &std::env::var_os("PATH").unwrap_or_default(),
-        ));
-        cmd.env("PATH", std::env::join_paths(paths)?);
+impl Zigbuild {
+    /// The one in the tools folder that `scripts/cross-tools` fills, or on `PATH`.
+    fn find(target: &Path) -> Option<Zigbuild> {
+        let bin = target.join("cross-tools/venv/bin");
+        let exe = bin.join("cargo-zigbuild");
+        if exe.is_file() {
+            return Some(Zigbuild {
+                exe,
+                bin: Some(bin),
+            });
+        }
+        let path = std::env::var_os("PATH")?;
+        std::env::split_paths(&path)
+            .map(|d| d.join("cargo-zigbuild"))
+            .find(|p| p.is_file())
+            .map(|exe| Zigbuild { exe, bin: None })
     }
-    Ok(cmd)
+
+    /// Builds the library for the Rust target `triple` (with a glibc suffix for the Linux
+    /// ones), with `env` set.
+    fn build_lib(&self, root: &Path, triple: &str, env: Option<(&str, &str)>) -> Result<()> {
+        let mut cmd = Command::new(&self.exe);
+        if let Some(bin) = &self.bin {
+            let mut paths = vec![bin.clone()];
+            paths.extend(std::env::split_paths(
+                &std::env::var_os("PATH").unwrap_or_default(),
+            ));
+            cmd.env("PATH", std::env::join_paths(paths)?);
+        }
+        if let Some((k, v)) = env {
+            cmd.env(k, v);
+        }
+        build_lib(root, cmd, "zigbuild", Some(triple))
+    }
 }
 
 /// Why Rust's standard library for `target` is missing, if it is.
@@ -206,23 +220,11 @@ fn win64_missing() -> Option<String> {
 
 /// Why the binaries of the Rust `targets`, linked by cargo-zigbuild, cannot be built here, if
 /// they cannot.
-fn zig_target_missing(target: &Path, targets: &[&str]) -> Option<String> {
+fn zig_target_missing(zig: Option<&Zigbuild>, targets: &[&str]) -> Option<String> {
     targets.iter().find_map(|t| std_missing(t)).or_else(|| {
-        zigbuild(target)
-            .is_none()
+        zig.is_none()
             .then(|| "no cargo-zigbuild to link them (scripts/cross-tools)".to_string())
     })
-}
-
-/// Builds the library for the Rust target `triple` with cargo-zigbuild (which
-/// [`zig_target_missing`] has found), with `env` set.
-fn zigbuild_lib(root: &Path, target: &Path, triple: &str, env: Option<(&str, &str)>) -> Result<()> {
-    let (exe, bin) = zigbuild(target).context("no cargo-zigbuild")?;
-    let mut cmd = zigbuild_command(&exe, bin.as_deref())?;
-    if let Some((k, v)) = env {
-        cmd.env(k, v);
-    }
-    build_lib(root, cmd, "zigbuild", Some(triple))
 }
 
 fn cargo() -> Command {
@@ -382,13 +384,15 @@ fn main() -> Result<()> {
                     .collect::<Result<Vec<_>>>()?;
                 required = Some(platforms);
             }
-            _ => {
-                bail!("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux,darwin64]")
-            }
+            _ => bail!(
+                "usage: fmu [--no-build] [--platforms {}]",
+                Platform::names(",")
+            ),
         }
     }
     let root = workspace_root();
     let target = target_dir(&root);
+    let zig = Zigbuild::find(&target);
     let wanted = |p: Platform| required.as_ref().is_none_or(|r| r.contains(&p));
     // A wanted cross platform is built where it can be; one that is required must be. (The
     // probes run only for wanted platforms.)
@@ -408,12 +412,12 @@ fn main() -> Result<()> {
     let aarch64 = wanted(Platform::Aarch64Linux)
         && buildable(
             Platform::Aarch64Linux,
-            zig_target_missing(&target, &[AARCH64_TARGET]),
+            zig_target_missing(zig.as_ref(), &[AARCH64_TARGET]),
         )?;
     let darwin = wanted(Platform::Darwin64)
         && buildable(
             Platform::Darwin64,
-            zig_target_missing(&target, &DARWIN_SLICES),
+            zig_target_missing(zig.as_ref(), &DARWIN_SLICES),
         )?;
     let linux64 = wanted(Platform::Linux64);
     if !(linux64 || win64 || aarch64 || darwin) {
@@ -428,15 +432,9 @@ fn main() -> Result<()> {
         let mut lib = target.join("release/libagvfmu.so");
         if build {
             build_lib(&root, cargo(), "build", None)?;
-            match zigbuild(&target) {
-                Some((exe, bin)) => {
-                    let t = format!("{LINUX64_TARGET}.{GLIBC_BASELINE}");
-                    build_lib(
-                        &root,
-                        zigbuild_command(&exe, bin.as_deref())?,
-                        "zigbuild",
-                        Some(&t),
-                    )?;
+            match &zig {
+                Some(zig) => {
+                    zig.build_lib(&root, &format!("{LINUX64_TARGET}.{GLIBC_BASELINE}"), None)?;
                     lib = baseline;
                 }
                 None => println!(
@@ -460,8 +458,9 @@ fn main() -> Result<()> {
     }
     if aarch64 {
         if build {
-            let t = format!("{AARCH64_TARGET}.{GLIBC_BASELINE}");
-            zigbuild_lib(&root, &target, &t, None)?;
+            // `zig_target_missing` found it.
+            let zig = zig.as_ref().context("no cargo-zigbuild")?;
+            zig.build_lib(&root, &format!("{AARCH64_TARGET}.{GLIBC_BASELINE}"), None)?;
         }
         built.push((
             Platform::Aarch64Linux,
@@ -474,8 +473,9 @@ fn main() -> Result<()> {
                 "darwin64: rustc's warnings that xcrun finds no macOS SDK do not matter here: \
                  zig links against its own copy of macOS's system library"
             );
+            let zig = zig.as_ref().context("no cargo-zigbuild")?;
             let macos = ("MACOSX_DEPLOYMENT_TARGET", MACOS_BASELINE);
-            zigbuild_lib(&root, &target, DARWIN_TARGET, Some(macos))?;
+            zig.build_lib(&root, DARWIN_TARGET, Some(macos))?;
         }
         built.push((
             Platform::Darwin64,
