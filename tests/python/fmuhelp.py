@@ -133,3 +133,10 @@ class ClosedLoop:
 def scratch_dir():
     """A fresh temporary directory."""
     return Path(tempfile.mkdtemp(prefix="agvfmu-"))
+
+
+def elf_header(data):
+    """The (class, machine) of a little-endian ELF file from its first 20 bytes: class 1 is 32-bit
+    and 2 is 64-bit; machine 62 is x86-64, 40 is 32-bit ARM and 183 is AArch64."""
+    assert data[:4] == b"\x7fELF" and data[5] == 1, "a little-endian ELF file"
+    return data[4], int.from_bytes(data[18:20], "little")

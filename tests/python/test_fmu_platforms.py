@@ -25,7 +25,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, N_SONARS
+from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, N_SONARS, elf_header
 
 HOST_SRC = ROOT / "tests" / "fmi_host" / "fmi_host.c"
 WINE_RUN = ROOT / "scripts" / "wine-run"
@@ -50,6 +50,12 @@ def require_binaries(platform):
     with zipfile.ZipFile(NAV_FMU) as z:
         if not any(n.startswith(f"binaries/{platform}/") for n in z.namelist()):
             missing(f"the FMUs were built without {platform} binaries")
+
+
+def zig_cc_host(target, exe):
+    """Builds the C importer as `exe` with zig for `target`, a zig target with a glibc version."""
+    subprocess.run([str(ZIG), "cc", "-target", target, "-std=c99", "-O2", "-Wall", "-Werror",
+                    "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
 
 
 def has_wine():
@@ -125,8 +131,7 @@ def host(request, tmp_path_factory):
         request.addfinalizer(lambda: shutil.rmtree(tmp, ignore_errors=True))
         exe = tmp / "fmi_host"
         # Linked against glibc 2.17 too, so that it runs there.
-        subprocess.run([str(ZIG), "cc", "-target", "x86_64-linux-gnu.2.17", "-std=c99", "-O2", "-Wall", "-Werror",
-                        "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+        zig_cc_host("x86_64-linux-gnu.2.17", exe)
         host = Host("linux64-debian11", [], dict(os.environ), tmp, root=OLD_ROOT.resolve())
         host.command = ["chroot", str(OLD_ROOT), str(host.seen(exe))]
         return host
@@ -143,8 +148,7 @@ def host(request, tmp_path_factory):
         if not (ZIG.is_file() and shutil.which("qemu-aarch64") and os.path.isdir(ARM_SYSROOT)):
             missing("no zig, qemu-aarch64 or arm64 C library")
         exe = tmp / "fmi_host"
-        subprocess.run([str(ZIG), "cc", "-target", "aarch64-linux-gnu.2.17", "-std=c99", "-O2", "-Wall", "-Werror",
-                        "-o", str(exe), str(HOST_SRC), "-ldl"], check=True)
+        zig_cc_host("aarch64-linux-gnu.2.17", exe)
         # The ARM C library for the importer; the FMU's library is opened by its own path.
         return Host("aarch64-linux", ["qemu-aarch64", "-L", ARM_SYSROOT, str(exe)], dict(os.environ), tmp)
     require_binaries("win64")
@@ -164,12 +168,6 @@ def recorded(name):
     return rows[0], rows[1:]
 
 
-def elf_machine(lib):
-    """The e_machine of a 64-bit little-endian ELF file (62 x86-64, 183 AArch64)."""
-    assert lib[:4] == b"\x7fELF" and lib[4] == 2 and lib[5] == 1
-    return struct.unpack_from("<H", lib, 18)[0]
-
-
 def test_the_fmus_carry_binaries_for_linux64_win64_and_aarch64_linux():
     """Every FMU, and the SSP's copies, holds a binary per platform, named by its model and
     built for that platform's machine."""
@@ -182,7 +180,8 @@ def test_the_fmus_carry_binaries_for_linux64_win64_and_aarch64_linux():
             so, dll, arm = (f"binaries/linux64/{model}.so", f"binaries/win64/{model}.dll",
                             f"binaries/aarch64-linux/{model}.so")
             assert {so, dll, arm} <= names, fmu
-            assert elf_machine(z.read(so)) == 62 and elf_machine(z.read(arm)) == 183
+            # 64-bit ELF for x86-64 and for AArch64.
+            assert elf_header(z.read(so)) == (2, 62) and elf_header(z.read(arm)) == (2, 183)
             dll = z.read(dll)
         # A PE image for x86-64: "MZ", then at e_lfanew "PE\0\0" and machine 0x8664.
         pe = struct.unpack_from("<I", dll, 0x3C)[0]

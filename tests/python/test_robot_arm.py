@@ -13,7 +13,7 @@ import subprocess
 
 import pytest
 
-from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, ROOT
+from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, ROOT, elf_header
 
 # Each board: the Rust target, qemu, the C library's root, and the ELF class and machine of its
 # binaries (2 and 183: 64-bit AArch64; 1 and 40: 32-bit ARM).
@@ -47,9 +47,7 @@ def test_the_binaries_are_for_the_board(board):
     arm(board, "robot", "--version")
     for binary in ("robot", "nav-replay"):
         head = (ROOT / "target" / target / "release" / binary).read_bytes()[:20]
-        # ELF, little-endian, of the board's class and machine.
-        assert head[:4] == b"\x7fELF" and head[4] == elf_class and head[5] == 1
-        assert int.from_bytes(head[18:20], "little") == machine
+        assert elf_header(head) == (elf_class, machine)
 
 
 @pytest.mark.parametrize("board", BOARDS)
