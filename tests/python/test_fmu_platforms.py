@@ -7,8 +7,8 @@ any importer as in the robot. The darwin64 library, which nothing here can load,
 macOS's loader reads it.
 
 These tests need what `scripts/cross-tools` installs (zig, a MinGW-w64 compiler, wine, qemu and
-the arm64 C library, the Debian 11 tree). Where something is missing they are skipped with the reason, except under CI
-(`CI` set), where a missing tool is a failure."""
+the arm64 C library, the Debian 11 tree). Where something is missing they are skipped with the
+reason, except under CI (`CI` set), where a missing tool is a failure."""
 
 import csv
 import hashlib
