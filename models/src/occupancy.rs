@@ -574,12 +574,17 @@ impl OccupancyGrid {
         let y_lo = floor_i64(fold(&ys, fmin) / s).max(self.iy0);
         let y_hi = floor_i64(fold(&ys, fmax) / s).min(self.iy0 + self.height - 1);
         let threshold = p.occupied_threshold as f32;
+        if x_lo > x_hi {
+            return false;
+        }
+        let w = self.width as usize;
         for iy in y_lo..=y_hi {
-            for ix in x_lo..=x_hi {
-                let Some(i) = self.local_idx(ix, iy) else {
-                    continue;
-                };
-                if self.cells[i] <= threshold {
+            // PERF: the box is clipped to the grid: each row is one slice, scanned for marked
+            // cells (few) before any geometry, with no bounds test per cell.
+            let start = (iy - self.iy0) as usize * w + (x_lo - self.ix0) as usize;
+            let row = &self.cells[start..start + (x_hi - x_lo) as usize + 1];
+            for (ix, &c) in (x_lo..).zip(row) {
+                if c <= threshold {
                     continue;
                 }
                 let vx = (ix as f64 + 0.5) * s - r.origin_x;
@@ -774,56 +779,56 @@ impl OccupancyGrid {
         };
         match cell_loop {
             CellLoop::Spans => {
-                // PERF: each row's span is solved, not scanned for. Half-planes a·vx + b·vy ≤ c,
-                // loosened by `eps` (far above the rounding of the cell test, far below a cell),
-                // so that the span holds every cell the exact test below can accept: the hull of
-                // the wedge (its two edges) and the axis band (|cross| ≤ half a cell, ahead of
-                // the sensor), cut by the reach circle. Each edge is affine in the row index, in
-                // cell units, with its constants computed once here.
+                // PERF: each line's span is solved, not scanned for. Half-planes
+                // a·vx + b·vy ≤ c, loosened by `eps` (far above the rounding of the cell test,
+                // far below a cell), so that the span holds every cell the exact test below can
+                // accept: the hull of the wedge (its two edges) and the axis band (|cross| ≤ half
+                // a cell, ahead of the sensor), cut by the reach circle. Each edge is affine in
+                // the line index, in cell units, with its constants computed once here.
                 let eps = 1e-9 * (1.0 + r.origin_x.abs() + r.origin_y.abs() + reach);
-                let wedge = RowEdges::new([(-sl, cl, 0.0), (sr, -cr, 0.0)], eps, r, s);
-                let band = RowEdges::new(
-                    [
-                        (-sin, cos, half_cell),
-                        (sin, -cos, half_cell),
-                        (-cos, -sin, 0.0),
-                    ],
-                    eps,
-                    r,
-                    s,
-                );
-                let rr = reach + eps;
-                let rr2 = rr * rr;
-                let inv_s = 1.0 / s;
-                let ox_cells = r.origin_x * inv_s - 0.5;
-                // PERF: only the rows whose centre can hold an accepted cell: the cone lies in
-                // the box [by_lo, by_hi] and the axis band reaches half a cell beyond the axis,
-                // which the box holds; the box rows padded for the grid are two more, which
-                // had to work out an empty span.
-                let row_lo = y_lo.max(ceil_i64_not_nan((by_lo - half_cell - eps) / s - 0.5));
-                let row_hi = y_hi.min(floor_i64_not_nan((by_hi + half_cell + eps) / s - 0.5));
-                #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
-                for iy in row_lo..row_hi + 1 {
-                    let vy = (iy as f64 + 0.5) * s - r.origin_y;
-                    let w2 = rr2 - vy * vy;
-                    if w2 < 0.0 {
-                        continue;
-                    }
-                    let xr = w2.sqrt() * inv_s;
-                    let y = iy as f64;
-                    let (wl, wh) = wedge.span(y);
-                    let (bl, bh) = band.span(y);
-                    let lo = fmax(fmin(wl, bl), ox_cells - xr);
-                    let hi = fmin(fmax(wh, bh), ox_cells + xr);
-                    // Cells whose centre index ix lies in [lo, hi] (neither is NaN: the reach
-                    // circle's bounds are finite).
-                    let ix_lo = x_lo.max(ceil_i64_not_nan(lo));
-                    let ix_hi = x_hi.min(floor_i64_not_nan(hi));
-                    if ix_lo > ix_hi {
-                        continue;
-                    }
-                    let skip = if iy == skip_y { skip_x } else { i64::MIN };
-                    cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
+                let planes = [
+                    (-sl, cl, 0.0),
+                    (sr, -cr, 0.0),
+                    (-sin, cos, half_cell),
+                    (sin, -cos, half_cell),
+                    (-cos, -sin, 0.0),
+                ];
+                // PERF: a beam closer to the y axis than to the x axis is walked column by
+                // column, so that the lines run along the beam: half as many lines on average,
+                // each with its square root and span. Every cell gets the same test from the
+                // same numbers either way, and each cell is updated at most once per reading,
+                // so the updates are the same.
+                if sin.abs() > cos.abs() {
+                    let transposed = planes.map(|(a, b, c)| (b, a, c));
+                    let lines = Lines {
+                        planes: transposed,
+                        eps,
+                        s,
+                        o_cell: r.origin_y,
+                        o_line: r.origin_x,
+                        reach: reach + eps,
+                        line_box: (x_lo, x_hi, bx_lo, bx_hi),
+                        cell_box: (y_lo, y_hi),
+                    };
+                    lines.walk(|ix, vx, iy_lo, iy_hi| {
+                        let skip = if ix == skip_x { skip_y } else { i64::MIN };
+                        cone.column(&mut frame, &mut t, ix, vx, iy_lo, iy_hi, skip);
+                    });
+                } else {
+                    let lines = Lines {
+                        planes,
+                        eps,
+                        s,
+                        o_cell: r.origin_x,
+                        o_line: r.origin_y,
+                        reach: reach + eps,
+                        line_box: (y_lo, y_hi, by_lo, by_hi),
+                        cell_box: (x_lo, x_hi),
+                    };
+                    lines.walk(|iy, vy, ix_lo, ix_hi| {
+                        let skip = if iy == skip_y { skip_x } else { i64::MIN };
+                        cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
+                    });
                 }
             }
             CellLoop::RowScan => {
@@ -944,37 +949,41 @@ struct Frame<'a> {
     iy0: i64,
 }
 
-/// The bounds a set of `N` half-planes puts on the cell columns of each row: every half-plane
-/// a·vx + b·vy ≤ c (vx, vy from the sensor to a cell centre) bounds the column index ix from
-/// above (a > 0) or below (a < 0) by `k + m·iy`. Unused slots hold neutral bounds.
+/// The bounds a set of `N` half-planes puts on the cells of each line (a row, or a column for
+/// a transposed walk): every half-plane a·u + b·w ≤ c (u along the line and w across it, from
+/// the sensor to a cell centre) bounds the cell index along the line from above (a > 0) or
+/// below (a < 0) by `k + m·line`. Unused slots hold neutral bounds.
 #[derive(Clone, Copy)]
-struct RowEdges<const N: usize> {
+struct LineEdges<const N: usize> {
     /// (k, m) of the lower bounds.
     lower: [(f64, f64); N],
     /// (k, m) of the upper bounds.
     upper: [(f64, f64); N],
 }
 
-impl<const N: usize> RowEdges<N> {
-    /// The half-planes a·vx + b·vy ≤ c + eps of the sensor of `r` on cells of side s.
+impl<const N: usize> LineEdges<N> {
+    /// The half-planes a·u + b·w ≤ c + eps of a sensor at `o_cell` along the lines and
+    /// `o_line` across them, on cells of side s.
     ///
-    /// With vy = (iy + ½)·s − oy the bound vx ≤ (c − b·vy)/a becomes, in column units
-    /// ((ox + vx)/s − ½), affine in iy. A zero `a` (an edge along the rows) is taken as a tiny
-    /// positive one: as c is loosened by `eps`, a row that meets the half-plane gets a bound far
-    /// outside the grid box and a row that misses it gets an empty span.
-    fn new(planes: [(f64, f64, f64); N], eps: f64, r: &SonarReading, s: f64) -> Self {
-        let mut e = RowEdges {
+    /// With w = (line + ½)·s − o_line the bound u ≤ (c − b·w)/a becomes, in cell units
+    /// ((o_cell + u)/s − ½), affine in the line index. A zero `a` (an edge along the lines) is
+    /// taken as a tiny positive one: as c is loosened by `eps`, a line that meets the
+    /// half-plane gets a bound far outside the grid box and a line that misses it gets an empty
+    /// span.
+    fn new(planes: [(f64, f64, f64); N], eps: f64, o_cell: f64, o_line: f64, s: f64) -> Self {
+        let mut e = LineEdges {
             lower: [(-1e300, 0.0); N],
             upper: [(1e300, 0.0); N],
         };
         let (mut n_lower, mut n_upper) = (0, 0);
+        // PERF: one division per half-plane, by products with reciprocals, where there were
+        // three: the bounds move by a few roundings, far less than `eps` loosens them.
+        let inv_s = 1.0 / s;
         for (a, b, c) in planes {
             let a = if a == 0.0 { 1e-200 } else { a };
-            let (k0, k1) = ((c + eps) / a, b / a);
-            let bound = (
-                (r.origin_x + k0 + k1 * (r.origin_y - 0.5 * s)) / s - 0.5,
-                -k1,
-            );
+            let inv_a = 1.0 / a;
+            let (k0, k1) = ((c + eps) * inv_a, b * inv_a);
+            let bound = ((o_cell + k0 + k1 * (o_line - 0.5 * s)) * inv_s - 0.5, -k1);
             if a > 0.0 {
                 e.upper[n_upper] = bound;
                 n_upper += 1;
@@ -986,18 +995,87 @@ impl<const N: usize> RowEdges<N> {
         e
     }
 
-    /// The column interval [lo, hi] of row `iy` inside all the half-planes (empty when
+    /// The cell interval [lo, hi] of line `line` inside all the half-planes (empty when
     /// lo > hi).
     #[inline(always)]
-    fn span(&self, iy: f64) -> (f64, f64) {
+    fn span(&self, line: f64) -> (f64, f64) {
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
         for &(k, m) in &self.lower {
-            lo = fmax(lo, k + m * iy);
+            lo = fmax(lo, k + m * line);
         }
         for &(k, m) in &self.upper {
-            hi = fmin(hi, k + m * iy);
+            hi = fmin(hi, k + m * line);
         }
         (lo, hi)
+    }
+}
+
+/// The lines of a cone's cells: rows, or columns with every x and y swapped. The planes are the
+/// wedge's two edges then the axis band's three half-planes, as a·u + b·w ≤ c with u along the
+/// lines.
+struct Lines {
+    planes: [(f64, f64, f64); 5],
+    eps: f64,
+    s: f64,
+    /// The sensor's coordinate along the lines and across them.
+    o_cell: f64,
+    o_line: f64,
+    /// The reach, loosened by `eps`.
+    reach: f64,
+    /// The grid box's line indices and the cone's box across the lines (coordinates).
+    line_box: (i64, i64, f64, f64),
+    /// The grid box's cell indices along the lines.
+    cell_box: (i64, i64),
+}
+
+impl Lines {
+    /// Calls `f(line, w, lo, hi)` for every line whose span [lo, hi] of cell indices (within
+    /// the grid box) is not empty, `w` being the line centre's offset from the sensor.
+    #[inline(always)]
+    fn walk(&self, mut f: impl FnMut(i64, f64, i64, i64)) {
+        let p = &self.planes;
+        let wedge = LineEdges::new([p[0], p[1]], self.eps, self.o_cell, self.o_line, self.s);
+        let band = LineEdges::new(
+            [p[2], p[3], p[4]],
+            self.eps,
+            self.o_cell,
+            self.o_line,
+            self.s,
+        );
+        let s = self.s;
+        let rr2 = self.reach * self.reach;
+        let inv_s = 1.0 / s;
+        let o_cells = self.o_cell * inv_s - 0.5;
+        let (line_lo, line_hi, b_lo, b_hi) = self.line_box;
+        let (cell_lo, cell_hi) = self.cell_box;
+        // PERF: only the lines whose centre can hold an accepted cell: the cone lies in the box
+        // [b_lo, b_hi] and the axis band reaches half a cell beyond the axis, which the box
+        // holds; the box lines padded for the grid are two more, which had to work out an empty
+        // span.
+        let half_cell = 0.5 * s;
+        let lo_line = line_lo.max(ceil_i64_not_nan((b_lo - half_cell - self.eps) / s - 0.5));
+        let hi_line = line_hi.min(floor_i64_not_nan((b_hi + half_cell + self.eps) / s - 0.5));
+        #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
+        for line in lo_line..hi_line + 1 {
+            let w = (line as f64 + 0.5) * s - self.o_line;
+            let u2 = rr2 - w * w;
+            if u2 < 0.0 {
+                continue;
+            }
+            let ur = u2.sqrt() * inv_s;
+            let l = line as f64;
+            let (wl, wh) = wedge.span(l);
+            let (bl, bh) = band.span(l);
+            let lo = fmax(fmin(wl, bl), o_cells - ur);
+            let hi = fmin(fmax(wh, bh), o_cells + ur);
+            // Cells whose centre index lies in [lo, hi] (neither is NaN: the reach circle's
+            // bounds are finite).
+            let c_lo = cell_lo.max(ceil_i64_not_nan(lo));
+            let c_hi = cell_hi.min(floor_i64_not_nan(hi));
+            if c_lo <= c_hi {
+                f(line, w, c_lo, c_hi);
+            }
+        }
     }
 }
 
@@ -1056,8 +1134,53 @@ struct Cone {
 }
 
 impl Cone {
-    /// The exact cell test and update over cells `ix_lo..=ix_hi` of row `iy` (sensor-relative
-    /// row centre `vy`), leaving out column `skip` (the echo cell, updated on its own).
+    /// The exact cell test and update of cell `c` (offset (vx, vy) from the sensor), given
+    /// `along` = vx·cos + vy·sin, `d2` = vx² + vy² and `cross` = vy·cos − vx·sin; whether the
+    /// cell was updated.
+    #[inline(always)]
+    fn update(&self, c: &mut f32, along: f64, d2: f64, cross: f64) -> bool {
+        if along <= 0.0 || d2 > self.reach2 {
+            return false;
+        }
+        let lateral = cross.abs();
+        let edge = along * self.tan_half;
+        if lateral > edge && lateral > self.half_cell {
+            return false;
+        }
+        let delta = if d2 < self.free2 {
+            self.miss
+        } else if d2 >= self.band_lo2 {
+            let q = lateral / along;
+            let w = 1.0 - q * q * self.inv_tan2;
+            if w <= 0.0 {
+                return false;
+            }
+            let mut w = w;
+            if self.explained && *c < self.free_below {
+                w *= self.explained_scale;
+                if w <= 0.0 {
+                    return false;
+                }
+            }
+            (self.hit_axis * w) as f32
+        } else {
+            return false;
+        };
+        // PERF: `f32::clamp` without its check that l_min ≤ l_max (validated with the
+        // parameters), which it would repeat for every cell; the same values.
+        let v = *c + delta;
+        *c = if v < self.l_min {
+            self.l_min
+        } else if v > self.l_max {
+            self.l_max
+        } else {
+            v
+        };
+        true
+    }
+
+    /// The cell test and update over cells `ix_lo..=ix_hi` of row `iy` (sensor-relative row
+    /// centre `vy`), leaving out column `skip` (the echo cell, updated on its own).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn row(
@@ -1081,57 +1204,63 @@ impl Cone {
                 continue;
             }
             let vx = (ix as f64 + 0.5) * self.s - self.ox;
-            let along = vx * self.cos + vy_s;
-            let d2 = vx * vx + vy2;
-            if along <= 0.0 || d2 > self.reach2 {
-                continue;
-            }
-            let lateral = (vy_c - vx * self.sin).abs();
-            let edge = along * self.tan_half;
-            if lateral > edge && lateral > self.half_cell {
-                continue;
-            }
-            let delta = if d2 < self.free2 {
-                self.miss
-            } else if d2 >= self.band_lo2 {
-                let q = lateral / along;
-                let w = 1.0 - q * q * self.inv_tan2;
-                if w <= 0.0 {
-                    continue;
-                }
-                let mut w = w;
-                if self.explained && frame.cells[row.wrapping_add(ix as usize)] < self.free_below {
-                    w *= self.explained_scale;
-                    if w <= 0.0 {
-                        continue;
-                    }
-                }
-                (self.hit_axis * w) as f32
-            } else {
-                continue;
-            };
             let c = &mut frame.cells[row.wrapping_add(ix as usize)];
-            // PERF: `f32::clamp` without its check that l_min ≤ l_max (validated with the
-            // parameters), which it would repeat for every cell; the same values.
-            let v = *c + delta;
-            *c = if v < self.l_min {
-                self.l_min
-            } else if v > self.l_max {
-                self.l_max
-            } else {
-                v
-            };
-            // Columns only grow along the row.
-            if row_lo == i64::MAX {
-                row_lo = ix;
+            if self.update(c, vx * self.cos + vy_s, vx * vx + vy2, vy_c - vx * self.sin) {
+                // Columns only grow along the row.
+                if row_lo == i64::MAX {
+                    row_lo = ix;
+                }
+                row_hi = ix;
             }
-            row_hi = ix;
         }
         if row_lo <= row_hi {
             t.ix_min = t.ix_min.min(row_lo);
             t.ix_max = t.ix_max.max(row_hi);
             t.iy_min = t.iy_min.min(iy);
             t.iy_max = t.iy_max.max(iy);
+        }
+    }
+
+    /// [`Cone::row`] for cells `iy_lo..=iy_hi` of column `ix` (sensor-relative column centre
+    /// `vx`), leaving out row `skip`: the same test from the same numbers (the same products,
+    /// summed in the other order, which gives the same sums).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn column(
+        &self,
+        frame: &mut Frame<'_>,
+        t: &mut CellBounds,
+        ix: i64,
+        vx: f64,
+        iy_lo: i64,
+        iy_hi: i64,
+        skip: i64,
+    ) {
+        debug_assert_eq!(vx, (ix as f64 + 0.5) * self.s - self.ox);
+        let width = frame.width as usize;
+        let col = (ix - frame.ix0) as usize;
+        let vx2 = vx * vx;
+        let (vx_c, vx_s) = (vx * self.cos, vx * self.sin);
+        let (mut col_lo, mut col_hi) = (i64::MAX, i64::MIN);
+        #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
+        for iy in iy_lo..iy_hi + 1 {
+            if iy == skip {
+                continue;
+            }
+            let vy = (iy as f64 + 0.5) * self.s - self.oy;
+            let c = &mut frame.cells[(iy - frame.iy0) as usize * width + col];
+            if self.update(c, vx_c + vy * self.sin, vx2 + vy * vy, vy * self.cos - vx_s) {
+                if col_lo == i64::MAX {
+                    col_lo = iy;
+                }
+                col_hi = iy;
+            }
+        }
+        if col_lo <= col_hi {
+            t.ix_min = t.ix_min.min(ix);
+            t.ix_max = t.ix_max.max(ix);
+            t.iy_min = t.iy_min.min(col_lo);
+            t.iy_max = t.iy_max.max(col_hi);
         }
     }
 }
