@@ -108,6 +108,32 @@ fn occupancy(c: &mut Criterion) {
             }
         })
     });
+    // One 3 m beam with no echo, near the x axis and near the y axis: rows across the first,
+    // columns across the second (walked along the beam either way), and the row-scan baseline
+    // of the second, which walks its rows.
+    for (name, deg) in [("10°", 10.0f64), ("80°", 80.0)] {
+        let a = deg.to_radians();
+        let r = SonarReading {
+            origin_x: 5.03,
+            origin_y: 3.07,
+            direction: a,
+            fov: 0.26,
+            range: 3.0,
+            min_range: 0.05,
+            max_range: 3.0,
+        };
+        grid.integrate(&r).unwrap();
+        c.bench_function(
+            &format!("occupancy integrate one 3 m beam at {name}"),
+            |b| b.iter(|| black_box(grid.integrate(black_box(&r)))),
+        );
+        if deg > 45.0 {
+            c.bench_function(
+                &format!("occupancy integrate one 3 m beam at {name}, row-scan baseline"),
+                |b| b.iter(|| black_box(grid.integrate_row_scan(black_box(&r)))),
+            );
+        }
+    }
 }
 
 criterion_group!(benches, fuzzy, costmap, occupancy);
