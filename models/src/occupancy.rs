@@ -659,14 +659,16 @@ impl OccupancyGrid {
         let (sin, cos) = axis.unwrap_or_else(|| crate::fmath::sin_cos(r.direction));
         // PERF: `tan_arc` is `(0.5 * fov).tan()` for the explained-echo check, which used to
         // compute it (and the axis's sine and cosine) again for every reading.
-        let (sin_h, cos_h, tan_arc) = match beam {
-            Some(b) if b.fov.to_bits() == r.fov.to_bits() => (b.sin_h, b.cos_h, b.tan_h),
+        // PERF: and `tan_half` with its inverse square, two divisions, once per beam width.
+        let own;
+        let b = match beam {
+            Some(b) if b.fov.to_bits() == r.fov.to_bits() => b,
             _ => {
-                let (sin_h, cos_h) = BeamShape::half_sin_cos(r.fov);
-                (sin_h, cos_h, crate::fmath::tan(0.5 * r.fov))
+                own = BeamShape::new(r.fov);
+                &own
             }
         };
-        let tan_half = sin_h / cos_h;
+        let (sin_h, cos_h, tan_arc, tan_half) = (b.sin_h, b.cos_h, b.tan_h, b.tan_ratio);
         // The edge rays at direction ± fov/2, by rotation rather than more trigonometry.
         let (cl, sl) = (cos * cos_h - sin * sin_h, sin * cos_h + cos * sin_h);
         let (cr, sr) = (cos * cos_h + sin * sin_h, sin * cos_h - cos * sin_h);
@@ -752,7 +754,7 @@ impl OccupancyGrid {
             reach2,
             free2,
             band_lo2: if echo { free2.max(0.0) } else { f64::INFINITY },
-            inv_tan2: 1.0 / (tan_half * tan_half),
+            inv_tan2: b.inv_tan2,
             hit_axis,
             miss: p.log_odds_miss as f32,
             l_min: p.log_odds_min as f32,
@@ -912,17 +914,23 @@ pub struct BeamShape {
     cos_h: f64,
     /// The tangent of half the width, as `tan` gives it (not `sin_h / cos_h`).
     tan_h: f64,
+    /// `sin_h / cos_h`, the tangent of the cone test, and `1 / tan_ratio²`.
+    tan_ratio: f64,
+    inv_tan2: f64,
 }
 
 impl BeamShape {
     /// The shape of beams `fov` radians wide.
     pub fn new(fov: f64) -> Self {
         let (sin_h, cos_h) = Self::half_sin_cos(fov);
+        let tan_ratio = sin_h / cos_h;
         BeamShape {
             fov,
             sin_h,
             cos_h,
             tan_h: crate::fmath::tan(0.5 * fov),
+            tan_ratio,
+            inv_tan2: 1.0 / (tan_ratio * tan_ratio),
         }
     }
 
@@ -1053,8 +1061,12 @@ impl Lines {
         // holds; the box lines padded for the grid are two more, which had to work out an empty
         // span.
         let half_cell = 0.5 * s;
-        let lo_line = line_lo.max(ceil_i64_not_nan((b_lo - half_cell - self.eps) / s - 0.5));
-        let hi_line = line_hi.min(floor_i64_not_nan((b_hi + half_cell + self.eps) / s - 0.5));
+        let lo_line = line_lo.max(ceil_i64_not_nan(
+            (b_lo - half_cell - self.eps) * inv_s - 0.5,
+        ));
+        let hi_line = line_hi.min(floor_i64_not_nan(
+            (b_hi + half_cell + self.eps) * inv_s - 0.5,
+        ));
         #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
         for line in lo_line..hi_line + 1 {
             let w = (line as f64 + 0.5) * s - self.o_line;
