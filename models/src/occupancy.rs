@@ -800,38 +800,26 @@ impl OccupancyGrid {
                 // each with its square root and span. Every cell gets the same test from the
                 // same numbers either way, and each cell is updated at most once per reading,
                 // so the updates are the same.
-                if sin.abs() > cos.abs() {
-                    let transposed = planes.map(|(a, b, c)| (b, a, c));
-                    let lines = Lines {
-                        planes: transposed,
-                        eps,
-                        s,
-                        o_cell: r.origin_y,
-                        o_line: r.origin_x,
-                        reach: reach + eps,
-                        line_box: (x_lo, x_hi, bx_lo, bx_hi),
-                        cell_box: (y_lo, y_hi),
-                    };
-                    lines.walk(|ix, vx, iy_lo, iy_hi| {
-                        let skip = if ix == skip_x { skip_y } else { i64::MIN };
-                        cone.column(&mut frame, &mut t, ix, vx, iy_lo, iy_hi, skip);
-                    });
+                let steep = sin.abs() > cos.abs();
+                let lines = Lines::new(
+                    planes,
+                    eps,
+                    s,
+                    reach + eps,
+                    (r.origin_x, r.origin_y),
+                    [(x_lo, x_hi, bx_lo, bx_hi), (y_lo, y_hi, by_lo, by_hi)],
+                    steep,
+                );
+                // The echo cell, as (its line, its index along the line).
+                let (skip_line, skip_at) = if steep {
+                    (skip_x, skip_y)
                 } else {
-                    let lines = Lines {
-                        planes,
-                        eps,
-                        s,
-                        o_cell: r.origin_x,
-                        o_line: r.origin_y,
-                        reach: reach + eps,
-                        line_box: (y_lo, y_hi, by_lo, by_hi),
-                        cell_box: (x_lo, x_hi),
-                    };
-                    lines.walk(|iy, vy, ix_lo, ix_hi| {
-                        let skip = if iy == skip_y { skip_x } else { i64::MIN };
-                        cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
-                    });
-                }
+                    (skip_y, skip_x)
+                };
+                lines.walk(|line, w, lo, hi| {
+                    let skip = if line == skip_line { skip_at } else { i64::MIN };
+                    cone.line(&mut frame, &mut t, steep, line, w, lo, hi, skip);
+                });
             }
             CellLoop::RowScan => {
                 // PERF: each row only scans the x span allowed by the cone's two edges (moved
@@ -868,7 +856,7 @@ impl OccupancyGrid {
                     let ix_lo = x_lo.max(((r.origin_x + lo) / s - 0.5).ceil() as i64 - 1);
                     let ix_hi = x_hi.min(((r.origin_x + hi) / s - 0.5).floor() as i64 + 1);
                     let skip = if iy == skip_y { skip_x } else { i64::MIN };
-                    cone.row(&mut frame, &mut t, iy, vy, ix_lo, ix_hi, skip);
+                    cone.line(&mut frame, &mut t, false, iy, vy, ix_lo, ix_hi, skip);
                 }
             }
         }
@@ -1037,6 +1025,41 @@ struct Lines {
 }
 
 impl Lines {
+    /// The rows of a cone, or its columns when `columns`: `planes` as a·vx + b·vy ≤ c, the
+    /// sensor at `origin`, and per axis (x, then y) the grid box's cell indices and the cone's
+    /// box (coordinates).
+    fn new(
+        planes: [(f64, f64, f64); 5],
+        eps: f64,
+        s: f64,
+        reach: f64,
+        origin: (f64, f64),
+        boxes: [(i64, i64, f64, f64); 2],
+        columns: bool,
+    ) -> Self {
+        let [bx, by] = boxes;
+        let (planes, (o_cell, o_line), across, along) = if columns {
+            (
+                planes.map(|(a, b, c)| (b, a, c)),
+                (origin.1, origin.0),
+                bx,
+                by,
+            )
+        } else {
+            (planes, origin, by, bx)
+        };
+        Lines {
+            planes,
+            eps,
+            s,
+            o_cell,
+            o_line,
+            reach,
+            line_box: across,
+            cell_box: (along.0, along.1),
+        }
+    }
+
     /// Calls `f(line, w, lo, hi)` for every line whose span [lo, hi] of cell indices (within
     /// the grid box) is not empty, `w` being the line centre's offset from the sensor.
     #[inline(always)]
@@ -1191,88 +1214,67 @@ impl Cone {
         true
     }
 
-    /// The cell test and update over cells `ix_lo..=ix_hi` of row `iy` (sensor-relative row
-    /// centre `vy`), leaving out column `skip` (the echo cell, updated on its own).
+    /// The cell test and update over cells `lo..=hi` of one line, row `line` or, with
+    /// `columns`, column `line`, whose centre lies `w` from the sensor across the line (vy for
+    /// a row, vx for a column); leaving out cell `skip` (the echo cell, updated on its own).
+    ///
+    /// With u the offset along the line, a row's cell has along = u·cos + w·sin and
+    /// cross = w·cos − u·sin, a column's along = w·cos + u·sin and cross = u·cos − w·sin: the
+    /// same products either way, and sums that do not depend on their order; the cross is
+    /// taken as u·k − w·k′ for both, which for a row is its negative, of the same magnitude
+    /// (the test uses only that).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn row(
+    fn line(
         &self,
         frame: &mut Frame<'_>,
         t: &mut CellBounds,
-        iy: i64,
-        vy: f64,
-        ix_lo: i64,
-        ix_hi: i64,
+        columns: bool,
+        line: i64,
+        w: f64,
+        lo: i64,
+        hi: i64,
         skip: i64,
     ) {
-        debug_assert_eq!(vy, (iy as f64 + 0.5) * self.s - self.oy);
-        let row = ((iy - frame.iy0) * frame.width - frame.ix0) as usize;
-        let vy2 = vy * vy;
-        let (vy_c, vy_s) = (vy * self.cos, vy * self.sin);
-        let (mut row_lo, mut row_hi) = (i64::MAX, i64::MIN);
+        let (o_u, k_along, k_cross) = if columns {
+            (self.oy, self.sin, self.cos)
+        } else {
+            (self.ox, self.cos, self.sin)
+        };
+        let (w_along, w_cross) = (w * k_cross, w * k_along);
+        let w2 = w * w;
+        // The cell at index i of the line is cells[start + i·stride].
+        let (start, stride) = if columns {
+            (line - frame.ix0 - frame.iy0 * frame.width, frame.width)
+        } else {
+            ((line - frame.iy0) * frame.width - frame.ix0, 1)
+        };
+        let (mut first, mut last) = (i64::MAX, i64::MIN);
         #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
-        for ix in ix_lo..ix_hi + 1 {
-            if ix == skip {
+        for i in lo..hi + 1 {
+            if i == skip {
                 continue;
             }
-            let vx = (ix as f64 + 0.5) * self.s - self.ox;
-            let c = &mut frame.cells[row.wrapping_add(ix as usize)];
-            if self.update(c, vx * self.cos + vy_s, vx * vx + vy2, vy_c - vx * self.sin) {
-                // Columns only grow along the row.
-                if row_lo == i64::MAX {
-                    row_lo = ix;
+            let u = (i as f64 + 0.5) * self.s - o_u;
+            let c = &mut frame.cells[(start + i * stride) as usize];
+            if self.update(c, u * k_along + w_along, u * u + w2, u * k_cross - w_cross) {
+                // Cells only grow along the line.
+                if first == i64::MAX {
+                    first = i;
                 }
-                row_hi = ix;
+                last = i;
             }
         }
-        if row_lo <= row_hi {
-            t.ix_min = t.ix_min.min(row_lo);
-            t.ix_max = t.ix_max.max(row_hi);
-            t.iy_min = t.iy_min.min(iy);
-            t.iy_max = t.iy_max.max(iy);
-        }
-    }
-
-    /// [`Cone::row`] for cells `iy_lo..=iy_hi` of column `ix` (sensor-relative column centre
-    /// `vx`), leaving out row `skip`: the same test from the same numbers (the same products,
-    /// summed in the other order, which gives the same sums).
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn column(
-        &self,
-        frame: &mut Frame<'_>,
-        t: &mut CellBounds,
-        ix: i64,
-        vx: f64,
-        iy_lo: i64,
-        iy_hi: i64,
-        skip: i64,
-    ) {
-        debug_assert_eq!(vx, (ix as f64 + 0.5) * self.s - self.ox);
-        let width = frame.width as usize;
-        let col = (ix - frame.ix0) as usize;
-        let vx2 = vx * vx;
-        let (vx_c, vx_s) = (vx * self.cos, vx * self.sin);
-        let (mut col_lo, mut col_hi) = (i64::MAX, i64::MIN);
-        #[allow(clippy::range_plus_one)] // PERF: a half-open range loops with less overhead
-        for iy in iy_lo..iy_hi + 1 {
-            if iy == skip {
-                continue;
-            }
-            let vy = (iy as f64 + 0.5) * self.s - self.oy;
-            let c = &mut frame.cells[(iy - frame.iy0) as usize * width + col];
-            if self.update(c, vx_c + vy * self.sin, vx2 + vy * vy, vy * self.cos - vx_s) {
-                if col_lo == i64::MAX {
-                    col_lo = iy;
-                }
-                col_hi = iy;
-            }
-        }
-        if col_lo <= col_hi {
-            t.ix_min = t.ix_min.min(ix);
-            t.ix_max = t.ix_max.max(ix);
-            t.iy_min = t.iy_min.min(col_lo);
-            t.iy_max = t.iy_max.max(col_hi);
+        if first <= last {
+            let (x, y) = if columns {
+                ((line, line), (first, last))
+            } else {
+                ((first, last), (line, line))
+            };
+            t.ix_min = t.ix_min.min(x.0);
+            t.ix_max = t.ix_max.max(x.1);
+            t.iy_min = t.iy_min.min(y.0);
+            t.iy_max = t.iy_max.max(y.1);
         }
     }
 }
