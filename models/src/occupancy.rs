@@ -910,7 +910,7 @@ pub struct BeamShape {
 impl BeamShape {
     /// The shape of beams `fov` radians wide.
     pub fn new(fov: f64) -> Self {
-        let (sin_h, cos_h) = Self::half_sin_cos(fov);
+        let (sin_h, cos_h) = crate::fmath::sin_cos(0.5 * fov);
         let tan_ratio = sin_h / cos_h;
         BeamShape {
             fov,
@@ -920,11 +920,6 @@ impl BeamShape {
             tan_ratio,
             inv_tan2: 1.0 / (tan_ratio * tan_ratio),
         }
-    }
-
-    /// The sine and cosine of half the width.
-    fn half_sin_cos(fov: f64) -> (f64, f64) {
-        crate::fmath::sin_cos(0.5 * fov)
     }
 }
 
@@ -1170,8 +1165,8 @@ struct Cone {
 
 impl Cone {
     /// The exact cell test and update of cell `c` (offset (vx, vy) from the sensor), given
-    /// `along` = vx·cos + vy·sin, `d2` = vx² + vy² and `cross` = vy·cos − vx·sin; whether the
-    /// cell was updated.
+    /// `along` = vx·cos + vy·sin, `d2` = vx² + vy² and `cross` = ±(vy·cos − vx·sin) (only its
+    /// magnitude counts); whether the cell was updated.
     #[inline(always)]
     fn update(&self, c: &mut f32, along: f64, d2: f64, cross: f64) -> bool {
         if along <= 0.0 || d2 > self.reach2 {
@@ -1236,11 +1231,12 @@ impl Cone {
         hi: i64,
         skip: i64,
     ) {
-        let (o_u, k_along, k_cross) = if columns {
-            (self.oy, self.sin, self.cos)
+        let (o_u, o_w, k_along, k_cross) = if columns {
+            (self.oy, self.ox, self.sin, self.cos)
         } else {
-            (self.ox, self.cos, self.sin)
+            (self.ox, self.oy, self.cos, self.sin)
         };
+        debug_assert_eq!(w, (line as f64 + 0.5) * self.s - o_w);
         let (w_along, w_cross) = (w * k_cross, w * k_along);
         let w2 = w * w;
         // The cell at index i of the line is cells[start + i·stride].
