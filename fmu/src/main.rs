@@ -15,9 +15,10 @@
 //! one cannot be built.
 //! The Linux binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand, so
 //! that they load on older Linux systems than this one.
-//! Without `--no-build` it runs `cargo build --release -p fmu --lib` first (a no-op for
-//! linux64 under `cargo run --release`, which has built the library already), and for the other
-//! platforms the same with their `--target`.
+//! Without `--no-build` it builds each platform's library first: `cargo zigbuild --release -p
+//! fmu --lib --target T` for the Linux and macOS ones (or, without cargo-zigbuild, `cargo build
+//! --release -p fmu --lib` for linux64, a no-op under `cargo run --release`, which has built the
+//! library already) and `cargo build` with the `--target` for win64.
 
 use agvfmu::instance::{specs, CONFIG_FILE};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
@@ -431,16 +432,19 @@ fn main() -> Result<()> {
         let baseline = target.join(LINUX64_TARGET).join("release/libagvfmu.so");
         let mut lib = target.join("release/libagvfmu.so");
         if build {
-            build_lib(&root, cargo(), "build", None)?;
             match &zig {
                 Some(zig) => {
                     zig.build_lib(&root, &format!("{LINUX64_TARGET}.{GLIBC_BASELINE}"), None)?;
                     lib = baseline;
                 }
-                None => println!(
-                    "linux64 binaries linked against this machine's glibc, and need one as new: \
-                     no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline (scripts/cross-tools)"
-                ),
+                None => {
+                    build_lib(&root, cargo(), "build", None)?;
+                    println!(
+                        "linux64 binaries linked against this machine's glibc, and need one as \
+                         new: no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline \
+                         (scripts/cross-tools)"
+                    );
+                }
             }
         } else if baseline.is_file() {
             lib = baseline;
