@@ -4,7 +4,9 @@ the MAVLink runtime and without it, and the core's FMU reference results. An AGV
 drives as the simulator and the FMU predict.
 
 The binaries come from `scripts/prepare-python-tests` where `scripts/cross-tools` has installed
-the ARM targets, zig, qemu-user and the ARM C libraries. Where they are missing the tests are
+the ARM targets, zig, qemu-user and the ARM C libraries, in the `emulated` profile: the release
+profile without its whole-program optimisation (the same code and the same outputs, built in
+less time; the armv7 ones are those that `scripts/test` built for the core's tests on that board). Where they are missing the tests are
 skipped with the reason, except under CI (`CI` set), where that is a failure."""
 
 import os
@@ -14,6 +16,9 @@ import subprocess
 import pytest
 
 from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, ROOT, elf_header
+
+# The cargo profile of the ARM binaries (see the module docs).
+PROFILE = "emulated"
 
 # Each board: the Rust target, qemu, the C library's root, and the ELF class and machine of its
 # binaries (2 and 183: 64-bit AArch64; 1 and 40: 32-bit ARM).
@@ -26,7 +31,7 @@ BOARDS = {
 def arm(board, binary, *args):
     """`binary` for `board` run under qemu with `args`; its standard output."""
     target, qemu, sysroot, _, _ = BOARDS[board]
-    exe = ROOT / "target" / target / "release" / binary
+    exe = ROOT / "target" / target / PROFILE / binary
     if not (exe.is_file() and shutil.which(qemu)):
         reason = f"no {board} {binary} or no {qemu}; scripts/cross-tools and scripts/prepare-python-tests build them"
         if os.environ.get("CI"):
@@ -46,7 +51,7 @@ def test_the_binaries_are_for_the_board(board):
     target, _, _, elf_class, machine = BOARDS[board]
     arm(board, "robot", "--version")
     for binary in ("robot", "nav-replay"):
-        head = (ROOT / "target" / target / "release" / binary).read_bytes()[:20]
+        head = (ROOT / "target" / target / PROFILE / binary).read_bytes()[:20]
         assert elf_header(head) == (elf_class, machine)
 
 
