@@ -6,8 +6,9 @@ drives as the simulator and the FMU predict.
 The binaries come from `scripts/prepare-python-tests` where `scripts/cross-tools` has installed
 the ARM targets, zig, qemu-user and the ARM C libraries, in the `emulated` profile: the release
 profile without its whole-program optimisation (the same code and the same outputs, built in
-less time; the armv7 ones are those that `scripts/test` built for the core's tests on that board). Where they are missing the tests are
-skipped with the reason, except under CI (`CI` set), where that is a failure."""
+less time; the armv7 ones are those that `scripts/test` built for the core's tests on that
+board). Where they are missing the tests are skipped with the reason, except under CI (`CI`
+set), where that is a failure."""
 
 import os
 import shutil
@@ -28,10 +29,15 @@ BOARDS = {
 }
 
 
+def built(board, binary):
+    """The path of `binary` built for `board`."""
+    return ROOT / "target" / BOARDS[board][0] / PROFILE / binary
+
+
 def arm(board, binary, *args):
     """`binary` for `board` run under qemu with `args`; its standard output."""
-    target, qemu, sysroot, _, _ = BOARDS[board]
-    exe = ROOT / "target" / target / PROFILE / binary
+    _, qemu, sysroot, _, _ = BOARDS[board]
+    exe = built(board, binary)
     if not (exe.is_file() and shutil.which(qemu)):
         reason = f"no {board} {binary} or no {qemu}; scripts/cross-tools and scripts/prepare-python-tests build them"
         if os.environ.get("CI"):
@@ -48,10 +54,10 @@ def native(exe, *args):
 
 @pytest.mark.parametrize("board", BOARDS)
 def test_the_binaries_are_for_the_board(board):
-    target, _, _, elf_class, machine = BOARDS[board]
+    _, _, _, elf_class, machine = BOARDS[board]
     arm(board, "robot", "--version")
     for binary in ("robot", "nav-replay"):
-        head = (ROOT / "target" / target / PROFILE / binary).read_bytes()[:20]
+        head = built(board, binary).read_bytes()[:20]
         assert elf_header(head) == (elf_class, machine)
 
 
