@@ -2,7 +2,13 @@
 //! declared interfaces and writes `target/fmu/agvnav.fmu`, `agvplant.fmu`, `agvpass.fmu` (the
 //! benchmark model) and `agv_closed_loop.ssp`.
 //!
-//! Usage: `cargo run --release -p fmu [-- [--no-build] [--platforms LIST]]`.
+//! Usage: `cargo run --release -p fmu [-- [--no-build] [--platforms LIST] [--profile NAME]
+//! [--out DIR]]`.
+//!
+//! `--profile` builds (or, with `--no-build`, takes) the libraries of another cargo profile
+//! than `release`, and `--out` writes the files to DIR instead of `target/fmu`: the Python tests
+//! package the `fast-release` libraries, which build in less time and compute the same bits,
+//! into their own folder, and leave `target/fmu` to the release build.
 //!
 //! The FMUs carry binaries for `linux64` (this machine's build) and, when their targets can be
 //! built here (`scripts/cross-tools` installs what they need), for `win64` (Rust's
@@ -15,10 +21,11 @@
 //! one cannot be built.
 //! The Linux binaries are linked against glibc 2.17 with cargo-zigbuild where it is at hand, so
 //! that they load on older Linux systems than this one.
-//! Without `--no-build` it builds each platform's library first: `cargo zigbuild --release -p
-//! fmu --lib --target T` for the Linux and macOS ones (or, without cargo-zigbuild, `cargo build
-//! --release -p fmu --lib` for linux64, a no-op under `cargo run --release`, which has built the
-//! library already) and `cargo build` with the `--target` for win64.
+//! Without `--no-build` it builds each platform's library first: `cargo zigbuild --profile
+//! release -p fmu --lib --target T` for the Linux and macOS ones (or, without cargo-zigbuild,
+//! `cargo build --profile release -p fmu --lib` for linux64, a no-op under `cargo run
+//! --release`, which has built the library already) and `cargo build` with the `--target` for
+//! win64.
 
 use agvfmu::instance::{specs, CONFIG_FILE};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
@@ -174,8 +181,14 @@ impl Zigbuild {
     }
 
     /// Builds the library for the Rust target `triple` (with a glibc suffix for the Linux
-    /// ones), with `env` set.
-    fn build_lib(&self, root: &Path, triple: &str, env: Option<(&str, &str)>) -> Result<()> {
+    /// ones) in `profile`, with `env` set.
+    fn build_lib(
+        &self,
+        root: &Path,
+        profile: &str,
+        triple: &str,
+        env: Option<(&str, &str)>,
+    ) -> Result<()> {
         let mut cmd = Command::new(&self.exe);
         if let Some(bin) = &self.bin {
             let mut paths = vec![bin.clone()];
@@ -187,7 +200,7 @@ impl Zigbuild {
         if let Some((k, v)) = env {
             cmd.env(k, v);
         }
-        build_lib(root, cmd, "zigbuild", Some(triple))
+        build_lib(root, cmd, "zigbuild", profile, Some(triple))
     }
 }
 
@@ -232,10 +245,25 @@ fn cargo() -> Command {
     Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
 }
 
-/// Runs `cmd` (cargo, or cargo-zigbuild) as `<sub> --release -p fmu --lib [--target T]` in the
-/// workspace.
-fn build_lib(root: &Path, mut cmd: Command, sub: &str, target: Option<&str>) -> Result<()> {
-    let mut args = vec![sub, "--release", "-p", "fmu", "--lib"];
+/// The folder under `target/` (or `target/<triple>/`) where cargo puts what `profile` builds.
+fn profile_dir(profile: &str) -> &str {
+    match profile {
+        "dev" | "test" => "debug",
+        "bench" => "release",
+        other => other,
+    }
+}
+
+/// Runs `cmd` (cargo, or cargo-zigbuild) as `<sub> --profile P -p fmu --lib [--target T]` in
+/// the workspace.
+fn build_lib(
+    root: &Path,
+    mut cmd: Command,
+    sub: &str,
+    profile: &str,
+    target: Option<&str>,
+) -> Result<()> {
+    let mut args = vec![sub, "--profile", profile, "-p", "fmu", "--lib"];
     if let Some(t) = target {
         args.extend(["--target", t]);
     }
@@ -371,10 +399,25 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
 fn main() -> Result<()> {
     let mut build = true;
     let mut required: Option<Vec<Platform>> = None;
+    let mut profile = "release".to_string();
+    let mut out_dir: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--no-build" => build = false,
+            "--profile" => {
+                profile = args
+                    .next()
+                    .filter(|p| !p.is_empty() && !p.starts_with('-'))
+                    .context("--profile needs a cargo profile's name, e.g. release")?;
+            }
+            "--out" => {
+                let dir = args
+                    .next()
+                    .filter(|d| !d.is_empty() && !d.starts_with('-'))
+                    .context("--out needs a folder, e.g. target/fmu")?;
+                out_dir = Some(PathBuf::from(dir));
+            }
             "--platforms" => {
                 let list = args
                     .next()
@@ -386,7 +429,7 @@ fn main() -> Result<()> {
                 required = Some(platforms);
             }
             _ => bail!(
-                "usage: fmu [--no-build] [--platforms {}]",
+                "usage: fmu [--no-build] [--platforms {}] [--profile NAME] [--out DIR]",
                 Platform::names(",")
             ),
         }
@@ -425,20 +468,22 @@ fn main() -> Result<()> {
         bail!("--platforms names no platform");
     }
     // Each platform's library, as cargo leaves it.
+    let dir = profile_dir(&profile);
     let mut built = Vec::new();
     if linux64 {
         // Linked against the glibc baseline where cargo-zigbuild is at hand, else this
         // machine's build, which needs a glibc as new as this machine's.
-        let baseline = target.join(LINUX64_TARGET).join("release/libagvfmu.so");
-        let mut lib = target.join("release/libagvfmu.so");
+        let baseline = target.join(LINUX64_TARGET).join(dir).join("libagvfmu.so");
+        let mut lib = target.join(dir).join("libagvfmu.so");
         if build {
             match &zig {
                 Some(zig) => {
-                    zig.build_lib(&root, &format!("{LINUX64_TARGET}.{GLIBC_BASELINE}"), None)?;
+                    let triple = format!("{LINUX64_TARGET}.{GLIBC_BASELINE}");
+                    zig.build_lib(&root, &profile, &triple, None)?;
                     lib = baseline;
                 }
                 None => {
-                    build_lib(&root, cargo(), "build", None)?;
+                    build_lib(&root, cargo(), "build", &profile, None)?;
                     println!(
                         "linux64 binaries linked against this machine's glibc, and need one as \
                          new: no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline \
@@ -453,22 +498,23 @@ fn main() -> Result<()> {
     }
     if win64 {
         if build {
-            build_lib(&root, cargo(), "build", Some(WIN64_TARGET))?;
+            build_lib(&root, cargo(), "build", &profile, Some(WIN64_TARGET))?;
         }
         built.push((
             Platform::Win64,
-            target.join(WIN64_TARGET).join("release/agvfmu.dll"),
+            target.join(WIN64_TARGET).join(dir).join("agvfmu.dll"),
         ));
     }
     if aarch64 {
         if build {
             // `zig_target_missing` found it.
             let zig = zig.as_ref().context("no cargo-zigbuild")?;
-            zig.build_lib(&root, &format!("{AARCH64_TARGET}.{GLIBC_BASELINE}"), None)?;
+            let triple = format!("{AARCH64_TARGET}.{GLIBC_BASELINE}");
+            zig.build_lib(&root, &profile, &triple, None)?;
         }
         built.push((
             Platform::Aarch64Linux,
-            target.join(AARCH64_TARGET).join("release/libagvfmu.so"),
+            target.join(AARCH64_TARGET).join(dir).join("libagvfmu.so"),
         ));
     }
     if darwin {
@@ -479,11 +525,11 @@ fn main() -> Result<()> {
             );
             let zig = zig.as_ref().context("no cargo-zigbuild")?;
             let macos = ("MACOSX_DEPLOYMENT_TARGET", MACOS_BASELINE);
-            zig.build_lib(&root, DARWIN_TARGET, Some(macos))?;
+            zig.build_lib(&root, &profile, DARWIN_TARGET, Some(macos))?;
         }
         built.push((
             Platform::Darwin64,
-            target.join(DARWIN_TARGET).join("release/libagvfmu.dylib"),
+            target.join(DARWIN_TARGET).join(dir).join("libagvfmu.dylib"),
         ));
     }
     let mut libs = Vec::new();
@@ -492,7 +538,7 @@ fn main() -> Result<()> {
             .with_context(|| format!("cannot read {} (build it first)", path.display()))?;
         libs.push((p, lib));
     }
-    let out = target.join("fmu");
+    let out = out_dir.unwrap_or_else(|| target.join("fmu"));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let [nav, plant, pass] = specs();
     let names: Vec<&str> = libs.iter().map(|(p, _)| p.name()).collect();

@@ -37,9 +37,56 @@ fn an_unknown_argument_shows_the_usage() {
     let (ok, err) = fmu(&["--bogus"]);
     assert!(!ok);
     assert!(
-        err.contains("usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux,darwin64]"),
+        err.contains(
+            "usage: fmu [--no-build] [--platforms linux64,win64,aarch64-linux,darwin64] \
+             [--profile NAME] [--out DIR]"
+        ),
         "{err}"
     );
+}
+
+#[test]
+fn a_profile_and_a_folder_are_required_after_their_flags() {
+    for args in [
+        &["--profile"][..],
+        &["--profile", ""],
+        &["--profile", "--no-build"],
+    ] {
+        let (ok, err) = fmu(args);
+        assert!(!ok);
+        assert!(
+            err.contains("--profile needs a cargo profile's name"),
+            "{args:?}: {err}"
+        );
+    }
+    for args in [&["--out"][..], &["--out", ""], &["--out", "--no-build"]] {
+        let (ok, err) = fmu(args);
+        assert!(!ok);
+        assert!(err.contains("--out needs a folder"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_profile_that_was_not_built_names_the_library_it_lacks_and_writes_nothing() {
+    let out = std::env::temp_dir().join(format!("agvnav-packager-{}", std::process::id()));
+    let out_arg = out.to_str().expect("a UTF-8 temporary folder");
+    let (ok, err) = fmu(&[
+        "--no-build",
+        "--platforms",
+        "linux64",
+        "--profile",
+        "never-built",
+        "--out",
+        out_arg,
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("cannot read ")
+            && err.contains("never-built/libagvfmu.so")
+            && err.contains("(build it first)"),
+        "{err}"
+    );
+    assert!(!out.exists(), "{} was created", out.display());
 }
 
 #[test]
