@@ -3,7 +3,8 @@ outputs over FMU2Slave) against the same loop on the agvpass FMU, which has the 
 variables and does nothing, as a ratio measured in one run; and the closed loop's simulated
 seconds per wall second, stepped from Python and by fmpy's simulate_ssp.
 
-Run: .venv/bin/python tests/python/bench_fmu.py (after cargo run --release -p fmu).
+Run: .venv/bin/python tests/python/bench_fmu.py (after cargo build --release --bins and cargo
+run --release -p fmu: the release build, as users run it).
 
 `bench_fmu.py --compare-ssp A.ssp B.ssp ...` times fmpy's simulate_ssp on each SSP instead (one
 20 ms step, which is mostly unpacking, and the 80 s paper run), best of three alternating runs:
@@ -18,7 +19,15 @@ import time
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_REPLAY, NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, SSP, ClosedLoop, Slave
+from fmuhelp import NAV_INPUTS, REFERENCE, ClosedLoop, Slave
+from paths import RELEASE_BIN_DIR, RELEASE_FMU_DIR
+
+# The release build, as users run it (not the tests' faster-built one).
+NAV_FMU = RELEASE_FMU_DIR / "agvnav.fmu"
+PASS_FMU = RELEASE_FMU_DIR / "agvpass.fmu"
+PLANT_FMU = RELEASE_FMU_DIR / "agvplant.fmu"
+SSP = RELEASE_FMU_DIR / "agv_closed_loop.ssp"
+NAV_REPLAY = RELEASE_BIN_DIR / "nav-replay"
 
 OUTPUTS = ["wheel_speed_left", "wheel_speed_right", "phi"]
 

@@ -1,4 +1,4 @@
-"""Helpers of the FMU tests and benchmark: paths, an FMU2Slave that records its log, and the
+"""Helpers of the FMU tests and benchmark: the FMUs' paths, an FMU2Slave that records its log, and the
 closed loop of the navigator and plant FMUs stepped from Python."""
 
 import ctypes
@@ -11,15 +11,13 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
 
-ROOT = Path(__file__).resolve().parents[2]
-FMU_DIR = ROOT / "target" / "fmu"
+from paths import FMU_DIR, NAV_REPLAY, ROBOT, ROOT  # noqa: F401  (the tests take them from here)
+
 NAV_FMU = FMU_DIR / "agvnav.fmu"
 PLANT_FMU = FMU_DIR / "agvplant.fmu"
 PASS_FMU = FMU_DIR / "agvpass.fmu"
 SSP = FMU_DIR / "agv_closed_loop.ssp"
 REFERENCE = ROOT / "fmu" / "reference"
-NAV_REPLAY = ROOT / "target" / "release" / "nav-replay"
-ROBOT = ROOT / "target" / "release" / "robot"
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p

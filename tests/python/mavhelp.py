@@ -8,13 +8,12 @@ import socket
 import subprocess
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set before the import)
 
-ROOT = Path(__file__).resolve().parents[2]
-ROBOT = ROOT / "target" / "release" / "robot"
+from paths import PREPARE, ROBOT  # noqa: E402
+
 # The paper world's start, where `robot sim` puts the robot (world frame, metres).
 START = (0.9, 0.9)
 EARTH_RADIUS_M = 6_378_137.0
@@ -30,7 +29,7 @@ def free_udp_port():
 @contextmanager
 def simulated_robot(port, seconds=120, extra=()):
     """`robot sim --ground udpout:127.0.0.1:PORT` for at most `seconds`, killed on the way out."""
-    assert ROBOT.exists(), f"build the release binaries first: {ROBOT}"
+    assert ROBOT.exists(), f"no {ROBOT}: {PREPARE}"
     proc = subprocess.Popen(
         [str(ROBOT), "sim", "--ground", f"udpout:127.0.0.1:{port}",
          "--time-limit", str(seconds), *extra],

@@ -4,10 +4,11 @@ the MAVLink runtime and without it, and the core's FMU reference results. An AGV
 drives as the simulator and the FMU predict.
 
 The binaries come from `scripts/prepare-python-tests` where `scripts/cross-tools` has installed
-the ARM targets, zig, qemu-user and the ARM C libraries, in the `emulated` profile: the release
-profile without its whole-program optimisation (the same code and the same outputs, built in
-less time; the armv7 ones are those that `scripts/test` built for the core's tests on that
-board). Where they are missing the tests are skipped with the reason, except under CI (`CI`
+the ARM targets, zig, qemu-user and the ARM C libraries, in the `fast-release` profile: the
+release profile without its whole-program optimisation (the same code and the same outputs,
+built in less time; the armv7 ones are those that `scripts/test` built for the core's tests on
+that board). This machine's are those the other tests run (tests/python/paths.py): the same
+bits from a build with other optimisations. Where they are missing the tests are skipped with the reason, except under CI (`CI`
 set), where that is a failure."""
 
 import os
@@ -19,7 +20,7 @@ import pytest
 from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, ROOT, elf_header
 
 # The cargo profile of the ARM binaries (see the module docs).
-PROFILE = "emulated"
+PROFILE = "fast-release"
 
 # Each board: the Rust target, qemu, the C library's root, and the ELF class and machine of its
 # binaries (2 and 183: 64-bit AArch64; 1 and 40: 32-bit ARM).

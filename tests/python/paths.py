@@ -1,0 +1,32 @@
+"""Where the Python tests, the benchmark and the plot find what the Rust build made.
+
+The tests run what `scripts/prepare-python-tests` builds: the host's binaries of `cargo build`
+(target/debug) and the FMUs it packages from libraries of the `fast-release` profile
+(target/fmu-tests). Every profile computes the same bits, and these build in about half the
+time of the release ones. To test the release build instead, set AGVNAV_BIN_DIR=target/release
+and AGVNAV_FMU_DIR=target/fmu (after `cargo build --release --bins` and `cargo run --release -p
+fmu`). The benchmark and the plot always take the release build, as users run it."""
+
+import os
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _dir(variable, default):
+    value = os.environ.get(variable)
+    return (ROOT / value if value else ROOT / default).resolve()
+
+
+# What the tests run.
+BIN_DIR = _dir("AGVNAV_BIN_DIR", "target/debug")
+FMU_DIR = _dir("AGVNAV_FMU_DIR", "target/fmu-tests")
+ROBOT = BIN_DIR / "robot"
+NAV_REPLAY = BIN_DIR / "nav-replay"
+
+# What `cargo build --release --bins` and `cargo run --release -p fmu` make.
+RELEASE_BIN_DIR = ROOT / "target" / "release"
+RELEASE_FMU_DIR = ROOT / "target" / "fmu"
+
+# How to make what is missing.
+PREPARE = "scripts/prepare-python-tests builds it"
