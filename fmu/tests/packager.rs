@@ -80,10 +80,10 @@ fn a_profile_that_was_not_built_names_the_library_it_lacks_and_writes_nothing() 
         out_arg,
     ]);
     assert!(!ok);
+    // The profile's folder, joined as the platform joins paths (the tests run on Windows too).
+    let lib = format!("never-built{}libagvfmu.so", std::path::MAIN_SEPARATOR);
     assert!(
-        err.contains("cannot read ")
-            && err.contains("never-built/libagvfmu.so")
-            && err.contains("(build it first)"),
+        err.contains("cannot read ") && err.contains(&lib) && err.contains("(build it first)"),
         "{err}"
     );
     assert!(!out.exists(), "{} was created", out.display());
