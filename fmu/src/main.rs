@@ -396,6 +396,14 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     ))
 }
 
+/// The value after a flag: the next argument, unless it is missing, empty or another flag
+/// (then `missing` is the error).
+fn flag_value(args: &mut impl Iterator<Item = String>, missing: &'static str) -> Result<String> {
+    args.next()
+        .filter(|v| !v.is_empty() && !v.starts_with('-'))
+        .context(missing)
+}
+
 fn main() -> Result<()> {
     let mut build = true;
     let mut required: Option<Vec<Platform>> = None;
@@ -406,16 +414,13 @@ fn main() -> Result<()> {
         match a.as_str() {
             "--no-build" => build = false,
             "--profile" => {
-                profile = args
-                    .next()
-                    .filter(|p| !p.is_empty() && !p.starts_with('-'))
-                    .context("--profile needs a cargo profile's name, e.g. release")?;
+                profile = flag_value(
+                    &mut args,
+                    "--profile needs a cargo profile's name, e.g. release",
+                )?;
             }
             "--out" => {
-                let dir = args
-                    .next()
-                    .filter(|d| !d.is_empty() && !d.starts_with('-'))
-                    .context("--out needs a folder, e.g. target/fmu")?;
+                let dir = flag_value(&mut args, "--out needs a folder, e.g. target/fmu")?;
                 out_dir = Some(PathBuf::from(dir));
             }
             "--platforms" => {
