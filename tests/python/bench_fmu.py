@@ -20,13 +20,10 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.util import read_csv
 
 from fmuhelp import NAV_INPUTS, REFERENCE, ClosedLoop, Slave
-from paths import RELEASE_BIN_DIR, RELEASE_FMU_DIR
+from paths import RELEASE_BIN_DIR, RELEASE_FMU_DIR, fmu_files
 
 # The release build, as users run it (not the tests' faster-built one).
-NAV_FMU = RELEASE_FMU_DIR / "agvnav.fmu"
-PASS_FMU = RELEASE_FMU_DIR / "agvpass.fmu"
-PLANT_FMU = RELEASE_FMU_DIR / "agvplant.fmu"
-SSP = RELEASE_FMU_DIR / "agv_closed_loop.ssp"
+NAV_FMU, PLANT_FMU, PASS_FMU, SSP = fmu_files(RELEASE_FMU_DIR)
 NAV_REPLAY = RELEASE_BIN_DIR / "nav-replay"
 
 OUTPUTS = ["wheel_speed_left", "wheel_speed_right", "phi"]

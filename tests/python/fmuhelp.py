@@ -1,5 +1,5 @@
-"""Helpers of the FMU tests and benchmark: the FMUs' paths, an FMU2Slave that records its log, and the
-closed loop of the navigator and plant FMUs stepped from Python."""
+"""Helpers of the FMU tests and benchmark: the FMUs' paths, an FMU2Slave that records its log,
+and the closed loop of the navigator and plant FMUs stepped from Python."""
 
 import ctypes
 import shutil
@@ -11,12 +11,10 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
 
-from paths import FMU_DIR, NAV_REPLAY, ROBOT, ROOT  # noqa: F401  (the tests take them from here)
+# The tests take these paths from here.
+from paths import FMU_DIR, NAV_REPLAY, ROBOT, ROOT, fmu_files  # noqa: F401
 
-NAV_FMU = FMU_DIR / "agvnav.fmu"
-PLANT_FMU = FMU_DIR / "agvplant.fmu"
-PASS_FMU = FMU_DIR / "agvpass.fmu"
-SSP = FMU_DIR / "agv_closed_loop.ssp"
+NAV_FMU, PLANT_FMU, PASS_FMU, SSP = fmu_files(FMU_DIR)
 REFERENCE = ROOT / "fmu" / "reference"
 
 _libc = ctypes.CDLL(None)

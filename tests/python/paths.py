@@ -2,10 +2,11 @@
 
 The tests run what `scripts/prepare-python-tests` builds: the host's binaries of `cargo build`
 (target/debug) and the FMUs it packages from libraries of the `fast-release` profile
-(target/fmu-tests). Every profile computes the same bits, and these build in about half the
-time of the release ones. To test the release build instead, set AGVNAV_BIN_DIR=target/release
-and AGVNAV_FMU_DIR=target/fmu (after `cargo build --release --bins` and `cargo run --release -p
-fmu`). The benchmark and the plot always take the release build, as users run it."""
+(target/fmu-tests). Every profile computes the same bits, and these build in less time (a
+library from scratch: 51 s against 82 s; and no host release build at all). To test the release
+build instead, set AGVNAV_BIN_DIR=target/release and AGVNAV_FMU_DIR=target/fmu (after `cargo
+build --release --bins` and `cargo run --release -p fmu`). The benchmark and the plot always
+take the release build, as users run it."""
 
 import os
 from pathlib import Path
@@ -27,6 +28,12 @@ NAV_REPLAY = BIN_DIR / "nav-replay"
 # What `cargo build --release --bins` and `cargo run --release -p fmu` make.
 RELEASE_BIN_DIR = ROOT / "target" / "release"
 RELEASE_FMU_DIR = ROOT / "target" / "fmu"
+
+
+def fmu_files(folder):
+    """The navigator, plant and trivial FMUs and the SSP that the packager writes to `folder`."""
+    return (folder / "agvnav.fmu", folder / "agvplant.fmu", folder / "agvpass.fmu",
+            folder / "agv_closed_loop.ssp")
 
 # How to make what is missing.
 PREPARE = "scripts/prepare-python-tests builds it"

@@ -10,9 +10,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from fmpy.ssp.simulation import simulate_ssp  # noqa: E402
 
 from fmuhelp import REFERENCE  # noqa: E402
-from paths import RELEASE_FMU_DIR  # noqa: E402
+from paths import RELEASE_FMU_DIR, fmu_files  # noqa: E402
 
-SSP = RELEASE_FMU_DIR / "agv_closed_loop.ssp"
+SSP = fmu_files(RELEASE_FMU_DIR)[3]
 
 
 def main():

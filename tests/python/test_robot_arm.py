@@ -8,8 +8,8 @@ the ARM targets, zig, qemu-user and the ARM C libraries, in the `fast-release` p
 release profile without its whole-program optimisation (the same code and the same outputs,
 built in less time; the armv7 ones are those that `scripts/test` built for the core's tests on
 that board). This machine's are those the other tests run (tests/python/paths.py): the same
-bits from a build with other optimisations. Where they are missing the tests are skipped with the reason, except under CI (`CI`
-set), where that is a failure."""
+bits from a build with other optimisations. Where they are missing the tests are skipped with
+the reason, except under CI (`CI` set), where that is a failure."""
 
 import os
 import shutil
