@@ -8,7 +8,8 @@ import shutil
 
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMICallException, fmi2CallbackFunctions
+from fmpy.fmi1 import FMICallException  # where every fmpy release defines it
+from fmpy.fmi2 import fmi2CallbackFunctions
 
 from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, Slave
 

@@ -44,7 +44,8 @@ def test_causalities_and_units_follow_the_contract():
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert md.variableNamingConvention == "structured"
-    assert md.defaultExperiment.stepSize == 0.02
+    # A string from fmpy 0.3.32 on, a float before.
+    assert float(md.defaultExperiment.stepSize) == 0.02
     with zipfile.ZipFile(NAV_FMU) as z:
         xml = z.read("modelDescription.xml").decode()
     for category in ("logEvents", "logStatusWarning", "logStatusError"):
