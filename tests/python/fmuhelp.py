@@ -12,7 +12,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 # The tests take these paths from here.
-from paths import FMU_DIR, NAV_REPLAY, ROBOT, ROOT, fmu_files  # noqa: F401
+from paths import FMU_DIR, NAV_REPLAY, ROBOT, ROOT, TARGET, fmu_files  # noqa: F401
 
 NAV_FMU, PLANT_FMU, PASS_FMU, SSP = fmu_files(FMU_DIR)
 REFERENCE = ROOT / "fmu" / "reference"

@@ -6,28 +6,31 @@ The tests run what `scripts/prepare-python-tests` builds: the host's binaries of
 library from scratch: 51 s against 82 s; and no host release build at all). To test the release
 build instead, set AGVNAV_BIN_DIR=target/release and AGVNAV_FMU_DIR=target/fmu (after `cargo
 build --release --bins` and `cargo run --release -p fmu`). The benchmark and the plot always
-take the release build, as users run it."""
+take the release build, as users run it. All of them lie in cargo's target folder:
+CARGO_TARGET_DIR when it is set, as for cargo and the scripts, else target/."""
 
 import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+# Relative to the working folder, as cargo takes it.
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR") or ROOT / "target").resolve()
 
 
 def _dir(variable, default):
     value = os.environ.get(variable)
-    return (ROOT / value if value else ROOT / default).resolve()
+    return (ROOT / value if value else TARGET / default).resolve()
 
 
 # What the tests run.
-BIN_DIR = _dir("AGVNAV_BIN_DIR", "target/debug")
-FMU_DIR = _dir("AGVNAV_FMU_DIR", "target/fmu-tests")
+BIN_DIR = _dir("AGVNAV_BIN_DIR", "debug")
+FMU_DIR = _dir("AGVNAV_FMU_DIR", "fmu-tests")
 ROBOT = BIN_DIR / "robot"
 NAV_REPLAY = BIN_DIR / "nav-replay"
 
 # What `cargo build --release --bins` and `cargo run --release -p fmu` make.
-RELEASE_BIN_DIR = ROOT / "target" / "release"
-RELEASE_FMU_DIR = ROOT / "target" / "fmu"
+RELEASE_BIN_DIR = TARGET / "release"
+RELEASE_FMU_DIR = TARGET / "fmu"
 
 
 def fmu_files(folder):

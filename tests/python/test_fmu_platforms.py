@@ -25,12 +25,12 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, N_SONARS, elf_header
+from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, TARGET, N_SONARS, elf_header
 
 HOST_SRC = ROOT / "tests" / "fmi_host" / "fmi_host.c"
 WINE_RUN = ROOT / "scripts" / "wine-run"
-OLD_ROOT = ROOT / "target" / "cross-tools" / "debian11"
-ZIG = ROOT / "target" / "cross-tools" / "venv" / "bin" / "python-zig"
+OLD_ROOT = TARGET / "cross-tools" / "debian11"
+ZIG = TARGET / "cross-tools" / "venv" / "bin" / "python-zig"
 MINGW = "x86_64-w64-mingw32-gcc"
 ARM_SYSROOT = "/usr/aarch64-linux-gnu"
 NAV_OUT = ["wheel_speed_left", "wheel_speed_right", "phi"]

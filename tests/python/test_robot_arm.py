@@ -17,7 +17,7 @@ import subprocess
 
 import pytest
 
-from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, ROOT, elf_header
+from fmuhelp import NAV_REPLAY, REFERENCE, ROBOT, TARGET, elf_header
 
 # The cargo profile of the ARM binaries (see the module docs).
 PROFILE = "fast-release"
@@ -32,7 +32,7 @@ BOARDS = {
 
 def built(board, binary):
     """The path of `binary` built for `board`."""
-    return ROOT / "target" / BOARDS[board][0] / PROFILE / binary
+    return TARGET / BOARDS[board][0] / PROFILE / binary
 
 
 def arm(board, binary, *args):
