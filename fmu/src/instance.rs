@@ -138,8 +138,9 @@ pub fn fail<T>(message: impl Into<String>) -> Result<T, Failure> {
 
 /// The serialized state's first bytes.
 pub const STATE_MAGIC: &[u8; 8] = b"AGVFMUST";
-/// The serialized state's format version; a state of another version is refused.
-pub const STATE_VERSION: u32 = 1;
+/// The serialized state's format version; a state of another version is refused. Version 2
+/// added the navigator's control clock (`control_period`).
+pub const STATE_VERSION: u32 = 2;
 
 /// A saved FMU state: everything that makes the instance continue identically.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -541,7 +542,7 @@ impl Instance {
         let Some(rt) = self.runtime.as_mut() else {
             return fail("the model is not built");
         };
-        if let Err(e) = rt.step(&self.spec, &mut self.values, h, &mut self.warnings) {
+        if let Err(e) = rt.step(&self.spec, &mut self.values, current, h, &mut self.warnings) {
             self.fsm = Fsm::StepFailed;
             return Err(Failure {
                 status: Status::Error,

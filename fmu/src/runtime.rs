@@ -140,12 +140,66 @@ pub fn nav_config(base: &Config, r: &NavRefs, v: &Values) -> Result<Config, Stri
     Ok(cfg)
 }
 
-/// The navigator and what it has already reported.
+/// The navigator, what it has already reported and when it steps.
 #[derive(Debug, Clone)]
 pub struct NavRuntime {
     nav: Navigator,
     flags: NavFlags,
+    clock: Clock,
     ranges: Vec<f64>,
+}
+
+/// The largest `control_period` accepted, s.
+pub const MAX_CONTROL_PERIOD: f64 = 3600.0;
+/// The smallest positive `control_period` accepted, s.
+pub const MIN_CONTROL_PERIOD: f64 = 1e-6;
+
+/// When the navigator steps: once at every doStep, for the step's length (period 0), or at the
+/// sample instants origin + k·period, k = 0, 1, …, each a control step of one period on the
+/// inputs of the doStep whose interval [t, t + h) holds the instant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Clock {
+    /// The sample period, s; 0 for a control step per doStep.
+    period: f64,
+    /// The first doStep's time, the first sample instant (none before that doStep).
+    origin: Option<f64>,
+    /// The sample instants taken so far.
+    ticks: u64,
+}
+
+impl Clock {
+    /// A clock of `period` seconds (0, or within [MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD]).
+    pub fn new(period: f64) -> Result<Clock, String> {
+        if period == 0.0 || (MIN_CONTROL_PERIOD..=MAX_CONTROL_PERIOD).contains(&period) {
+            Ok(Clock {
+                period,
+                origin: None,
+                ticks: 0,
+            })
+        } else {
+            Err(format!(
+                "control_period must be 0 (a control step per doStep) or within \
+                 [{MIN_CONTROL_PERIOD}, {MAX_CONTROL_PERIOD}] s (got {period})"
+            ))
+        }
+    }
+
+    /// The control steps of the doStep from `current` over `h` seconds: how many, and how
+    /// long each is.
+    fn steps(&mut self, current: f64, h: f64) -> (u64, f64) {
+        if self.period == 0.0 {
+            return (1, h);
+        }
+        let origin = *self.origin.get_or_insert(current);
+        let end = current + h;
+        // An instant within rounding of the step's end is the next step's first.
+        let eps = 1e-9 * (1.0 + end.abs());
+        let first = self.ticks;
+        while origin + self.ticks as f64 * self.period < end - eps {
+            self.ticks += 1;
+        }
+        (self.ticks - first, self.period)
+    }
 }
 
 /// Log-once flags of the navigator wrapper.
@@ -182,8 +236,8 @@ pub enum Runtime {
 /// A model's complete state as plain data (for FMU states and their serialization).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum RuntimeState {
-    /// The navigator's snapshot and the wrapper's flags.
-    Nav(Box<NavSnapshot>, NavFlags),
+    /// The navigator's snapshot, the wrapper's flags and its clock.
+    Nav(Box<NavSnapshot>, NavFlags, Clock),
     /// The plant, its odometry and goal.
     Plant(Box<PlantRuntime>),
     /// The passthrough model has no state.
@@ -237,10 +291,12 @@ impl Runtime {
             (Refs::Nav(_), crate::spec::ModelKind::Passthrough) => Ok(Runtime::Pass),
             (Refs::Nav(r), _) => {
                 let cfg = nav_config(base, r, v)?;
+                let clock = Clock::new(v.real[r.control_period as usize])?;
                 let nav = Navigator::new(cfg).map_err(|e| e.to_string())?;
                 Ok(Runtime::Nav(Box::new(NavRuntime {
                     nav,
                     flags: NavFlags::default(),
+                    clock,
                     ranges: Vec::with_capacity(r.sonar.len()),
                 })))
             }
@@ -282,18 +338,19 @@ impl Runtime {
         }
     }
 
-    /// One communication step of `h` seconds from the inputs in `v`; outputs go to `v`.
-    /// Messages for the logger go to `warnings`.
+    /// One communication step from `current` over `h` seconds from the inputs in `v`;
+    /// outputs go to `v`. Messages for the logger go to `warnings`.
     pub fn step(
         &mut self,
         spec: &ModelSpec,
         v: &mut Values,
+        current: f64,
         h: f64,
         warnings: &mut Vec<String>,
     ) -> Result<(), String> {
         match (self, &spec.refs) {
             (Runtime::Nav(n), Refs::Nav(r)) => {
-                n.step(r, v, h, warnings);
+                n.step(r, v, current, h, warnings);
                 Ok(())
             }
             (Runtime::Pass, Refs::Nav(r)) => {
@@ -314,7 +371,7 @@ impl Runtime {
     /// The state as plain data.
     pub fn save(&self) -> RuntimeState {
         match self {
-            Runtime::Nav(n) => RuntimeState::Nav(Box::new(n.nav.snapshot()), n.flags),
+            Runtime::Nav(n) => RuntimeState::Nav(Box::new(n.nav.snapshot()), n.flags, n.clock),
             Runtime::Plant(p) => RuntimeState::Plant(p.clone()),
             Runtime::Pass => RuntimeState::Pass,
         }
@@ -323,12 +380,13 @@ impl Runtime {
     /// The model continuing from `state`.
     pub fn restore(state: &RuntimeState) -> Result<Runtime, String> {
         Ok(match state {
-            RuntimeState::Nav(snap, flags) => {
+            RuntimeState::Nav(snap, flags, clock) => {
                 let nav = Navigator::restore((**snap).clone()).map_err(|e| e.to_string())?;
                 let n = nav.config().sonar.mounts.len();
                 Runtime::Nav(Box::new(NavRuntime {
                     nav,
                     flags: *flags,
+                    clock: *clock,
                     ranges: Vec::with_capacity(n),
                 }))
             }
@@ -339,7 +397,19 @@ impl Runtime {
 }
 
 impl NavRuntime {
-    fn step(&mut self, r: &NavRefs, v: &mut Values, h: f64, warnings: &mut Vec<String>) {
+    fn step(
+        &mut self,
+        r: &NavRefs,
+        v: &mut Values,
+        current: f64,
+        h: f64,
+        warnings: &mut Vec<String>,
+    ) {
+        let (n, dt) = self.clock.steps(current, h);
+        if n == 0 {
+            // No sample instant in this step: the outputs hold.
+            return;
+        }
         let [x, y, theta] = v.reals(&r.pose);
         let [gx, gy] = v.reals(&r.goal);
         let goal = (gx.is_finite() && gy.is_finite()).then_some((gx, gy));
@@ -352,36 +422,41 @@ impl NavRuntime {
         self.ranges.clear();
         self.ranges
             .extend(r.sonar.iter().map(|vr| v.real[*vr as usize]));
-        let out = self.nav.step(
-            &NavInputs {
-                pose: Pose::new(x, y, theta),
-                goal,
-                ranges: &self.ranges,
-            },
-            h,
-        );
-        for (i, range) in self.ranges.iter().enumerate().take(64) {
-            if out.newly_invalid & (1u64 << i) != 0 {
+        let mut last = None;
+        for _ in 0..n {
+            let out = self.nav.step(
+                &NavInputs {
+                    pose: Pose::new(x, y, theta),
+                    goal,
+                    ranges: &self.ranges,
+                },
+                dt,
+            );
+            for (i, range) in self.ranges.iter().enumerate().take(64) {
+                if out.newly_invalid & (1u64 << i) != 0 {
+                    warnings.push(format!(
+                        "sonar[{}] gave an invalid reading ({range}): ignored",
+                        i + 1
+                    ));
+                }
+            }
+            if out.invalid_pose && !self.flags.pose_warned {
                 warnings.push(format!(
-                    "sonar[{}] gave an invalid reading ({range}): ignored",
-                    i + 1
+                    "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
                 ));
             }
+            self.flags.pose_warned = out.invalid_pose;
+            let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
+            if out_of_reach && !self.flags.reach_warned {
+                warnings.push(format!(
+                    "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
+                    self.nav.config().grid.max_side_cells
+                ));
+            }
+            self.flags.reach_warned = out_of_reach;
+            last = Some(out);
         }
-        if out.invalid_pose && !self.flags.pose_warned {
-            warnings.push(format!(
-                "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
-            ));
-        }
-        self.flags.pose_warned = out.invalid_pose;
-        let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
-        if out_of_reach && !self.flags.reach_warned {
-            warnings.push(format!(
-                "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
-                self.nav.config().grid.max_side_cells
-            ));
-        }
-        self.flags.reach_warned = out_of_reach;
+        let Some(out) = last else { return };
         for (vr, value, name) in [
             (r.wheels[0], out.left, "wheel_speed_left"),
             (r.wheels[1], out.right, "wheel_speed_right"),

@@ -106,7 +106,12 @@ impl Var {
 }
 
 /// Units used by the models, with their SI base-unit exponents (m, s, rad).
-pub const UNITS: [(&str, i32, i32, i32); 3] = [("m", 1, 0, 0), ("m/s", 1, -1, 0), ("rad", 0, 0, 1)];
+pub const UNITS: [(&str, i32, i32, i32); 4] = [
+    ("m", 1, 0, 0),
+    ("m/s", 1, -1, 0),
+    ("rad", 0, 0, 1),
+    ("s", 0, 1, 0),
+];
 
 /// Log categories every model declares.
 pub const LOG_CATEGORIES: [(&str, &str); 3] = [
@@ -156,6 +161,9 @@ pub struct NavRefs {
     pub geometry: [u32; 5],
     /// Parameters window_width, window_height (Integer).
     pub window: [u32; 2],
+    /// Parameter control_period: 0 = a control step per doStep, else the navigator's own
+    /// sample period.
+    pub control_period: u32,
 }
 
 /// Value references of the plant's variables.
@@ -642,6 +650,16 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
             "moving window: cells along the direction of travel",
         ),
     ];
+    // Last, so that the value references before it stay those of the FMUs without it.
+    let control_period = b.real(
+        "control_period",
+        Parameter,
+        0.0,
+        "s",
+        "0: each doStep is one control step of its length; > 0: the navigator steps every \
+         control_period s from the start time (the robot's period: 0.02 s at 50 Hz) on the \
+         inputs of the doStep that holds the instant, its outputs held in between",
+    );
     let refs = Refs::Nav(NavRefs {
         pose,
         goal,
@@ -655,6 +673,7 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         beam,
         geometry,
         window,
+        control_period,
     });
     let (id, description) = match kind {
         ModelKind::Passthrough => (

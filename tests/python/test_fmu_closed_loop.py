@@ -1,5 +1,6 @@
 """The closed loop in fmpy: the SSP simulated by simulate_ssp, and the two FMUs coupled step by
-step from Python, both reach the goal on the paper world without collision."""
+step from Python (at 20 ms, and at 5 ms with the navigator at its 20 ms control period), all
+reach the goal on the paper world without collision."""
 
 import json
 import subprocess
@@ -37,6 +38,26 @@ def test_python_loop_over_fmu2slave_reaches_like_the_rust_simulator():
     # The loop couples navigator, plant and dead reckoning exactly as the Rust core loop does.
     assert out["steps"] == sim["steps"]
     assert abs(np.hypot(out["x"] - 5.1, out["y"] - 7.1) - sim["final_goal_distance_m"]) < 1e-12
+
+
+def test_a_navigator_at_its_control_period_drives_a_finer_plant_to_the_goal():
+    """The plant stepped at 5 ms, the navigator at its 20 ms control period (it steps at every
+    fourth communication point and holds its wheel speeds in between)."""
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init(params={"control_period": 0.02})
+    plant.init()
+    loop = ClosedLoop(nav, plant, dt=0.005)
+    speeds = []
+    for _ in range(400):
+        loop.step()
+        speeds.append(tuple(nav.fmu.getReal(loop.wheels_out)))
+    # Two seconds in: the wheels change only at the samples, every fourth step.
+    assert len(set(speeds)) > 50
+    assert all(speeds[k] == speeds[k - k % 4] for k in range(len(speeds)))
+    out = loop.run(120.0)
+    nav.free()
+    plant.free()
+    assert out["reached"] and not out["collided"] and not out["trapped"]
 
 
 def test_plant_parameters_choose_the_world_and_start():

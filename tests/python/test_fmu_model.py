@@ -53,7 +53,8 @@ def test_causalities_and_units_follow_the_contract():
     assert '<Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>' in xml
     for name, causality, unit in [("x", "input", "m"), ("theta", "input", "rad"), ("sonar[3]", "input", "m"),
                                   ("wheel_speed_left", "output", "m/s"), ("phi", "output", "rad"),
-                                  ("sonar_angle[2]", "parameter", "rad"), ("max_wheel_speed", "parameter", "m/s")]:
+                                  ("sonar_angle[2]", "parameter", "rad"), ("max_wheel_speed", "parameter", "m/s"),
+                                  ("control_period", "parameter", "s")]:
         assert (v[name].causality, v[name].unit) == (causality, unit), name
     assert v["reached"].type == v["trapped"].type == "Boolean"
     plant = {x.name: x for x in read_model_description(str(PLANT_FMU)).modelVariables}

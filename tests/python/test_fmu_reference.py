@@ -1,5 +1,6 @@
 """The FMUs against the Rust core: simulate_fmu with recorded inputs gives the core's outputs
-bit for bit, and the shipped reference results are what the core computes today."""
+bit for bit (at finer steps too, with the navigator's control_period set), and the shipped
+reference results are what the core computes today."""
 
 import platform
 import subprocess
@@ -54,6 +55,28 @@ def test_navigator_fmu_matches_the_core_bit_for_bit(loaded, tmp_path):
     for name in ["reached", "trapped"]:
         assert np.array_equal(result[name][1:].astype(int), ref[name].astype(int)), name
     assert np.abs(ref["wheel_speed_left"]).max() > 0.1, "the reference run drives"
+
+
+@pytest.mark.parametrize("step", [0.01, 0.005, 0.002])
+def test_with_a_control_period_finer_steps_give_the_reference(step):
+    """With control_period = 0.02 s the navigator steps every 20 ms of simulated time, as the
+    robot does at 50 Hz, whatever the communication step: simulated at a finer one it gives the
+    shipped 20 ms reference bit for bit at every sample, and holds it between."""
+    inputs = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    ref = read_csv(str(REFERENCE / "agvnav_ref.csv"))
+    names = ["wheel_speed_left", "wheel_speed_right", "phi"]
+    result = simulate_fmu(str(NAV_FMU), input=inputs, stop_time=float(inputs["time"][-1]), step_size=step,
+                          output_interval=step, start_values={"control_period": 0.02}, output=names)
+    per_sample = round(0.02 / step)
+    assert len(result) == per_sample * len(ref) + 1
+    for name in names:
+        # Row n + 1 holds the outputs after the doStep from time n·step, which holds the
+        # samples' outputs until the next sample instant.
+        assert np.array_equal(result[name][1:], np.repeat(ref[name], per_sample)), name
+    # Without it, every doStep is a control step: the finer run is another run.
+    default = simulate_fmu(str(NAV_FMU), input=inputs, stop_time=float(inputs["time"][-1]), step_size=step,
+                           output_interval=step, output=names)
+    assert not np.array_equal(default["wheel_speed_left"][per_sample::per_sample], ref["wheel_speed_left"])
 
 
 def test_plant_fmu_matches_the_core_bit_for_bit():
