@@ -198,6 +198,8 @@ pub struct Instance {
     runtime: Option<Runtime>,
     resources: Option<PathBuf>,
     warnings: Vec<String>,
+    /// The hint about `control_period` went out (once an instance, and again after a reset).
+    step_hinted: bool,
 }
 
 /// The specs of the models this library serves, for the default configuration.
@@ -269,6 +271,7 @@ impl Instance {
             runtime: None,
             resources,
             warnings: Vec::new(),
+            step_hinted: false,
         };
         inst.event(&format!(
             "fmi2Instantiate: {} instance {name:?}",
@@ -415,6 +418,7 @@ impl Instance {
         self.runtime = None;
         self.time = 0.0;
         self.stop_time = None;
+        self.step_hinted = false;
         self.event("fmi2Reset: back to the start values");
         Ok(Status::Ok)
     }
@@ -550,6 +554,16 @@ impl Instance {
             });
         }
         self.time = current + h;
+        let every_step = rt.control_period() == Some(0.0);
+        if every_step && !self.step_hinted && (h - self.spec.step_size).abs() > 1e-9 * h {
+            self.step_hinted = true;
+            self.event(&format!(
+                "fmi2DoStep: a step of {h} s is one control step of {h} s (control_period is 0); \
+                 set control_period to {} to step the navigator every {} s as the robot does, \
+                 whatever the communication step",
+                self.spec.step_size, self.spec.step_size
+            ));
+        }
         Ok(Status::Ok)
     }
 

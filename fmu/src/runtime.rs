@@ -368,6 +368,15 @@ impl Runtime {
         }
     }
 
+    /// The navigator's control period (0: a control step per doStep); none for the other
+    /// models.
+    pub fn control_period(&self) -> Option<f64> {
+        match self {
+            Runtime::Nav(n) => Some(n.clock.period),
+            _ => None,
+        }
+    }
+
     /// The state as plain data.
     pub fn save(&self) -> RuntimeState {
         match self {

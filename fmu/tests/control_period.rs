@@ -5,7 +5,8 @@
 //! 20 ms at 20 ms steps is the default's run bit for bit; at 5 ms steps with the inputs held for
 //! 20 ms each it gives the same outputs at every sample, and holds them between; at 60 ms steps
 //! it takes three control steps per doStep on that step's inputs. Saved and restored between two
-//! sample instants, it continues identically. Bad periods are refused by name.
+//! sample instants, it continues identically. Bad periods are refused by name, and a step other
+//! than 20 ms without a period logs, once, how to set one.
 
 use agvfmu::instance::{Call, FmuState, Instance, Log, Status};
 use agvfmu::spec::ModelSpec;
@@ -63,7 +64,8 @@ fn ok(s: Status) {
 }
 
 impl Nav {
-    /// A navigator instance; `period` set before initialization when given.
+    /// A navigator instance (logging on: every category); `period` set before initialization
+    /// when given.
     fn new(period: Option<f64>, log: Box<dyn Log>) -> (Nav, Status) {
         let spec = ModelSpec::navigator(&Config::default());
         let vr = |name: &str| spec.by_name(name).expect(name).vr;
@@ -72,7 +74,7 @@ impl Nav {
             .map(|s| s.to_string())
             .collect();
         names.extend((1..=16).map(|i| format!("sonar[{i}]")));
-        let inst = Instance::new("nav", &spec.guid, None, log, false).expect("an instance");
+        let inst = Instance::new("nav", &spec.guid, None, log, true).expect("an instance");
         let mut nav = Nav {
             inputs: names.iter().map(|n| vr(n)).collect(),
             reals: [vr("wheel_speed_left"), vr("wheel_speed_right"), vr("phi")],
@@ -258,4 +260,28 @@ fn bad_periods_are_refused_by_name() {
             "{bad}: {log:?}"
         );
     }
+}
+
+#[test]
+fn another_step_without_a_period_is_pointed_at_it_once() {
+    let rows = rows(3);
+    let hints = |period: Option<f64>, h: f64| {
+        let rec = Recorder::default();
+        let (mut nav, exit) = Nav::new(period, Box::new(rec.clone()));
+        ok(exit);
+        for (k, row) in rows.iter().enumerate() {
+            nav.step(k as f64 * h, h, row);
+        }
+        let n = rec
+            .0
+            .borrow()
+            .iter()
+            .filter(|m| m.contains("set control_period to 0.02"))
+            .count();
+        n
+    };
+    assert_eq!(hints(None, 0.005), 1);
+    assert_eq!(hints(None, 0.1), 1);
+    assert_eq!(hints(None, 0.02), 0);
+    assert_eq!(hints(Some(0.02), 0.005), 0);
 }
