@@ -10,6 +10,7 @@
 
 use agvfmu::instance::{Call, Instance, Log, Status};
 use agvfmu::spec::ModelSpec;
+use agvfmu::table::{nav_input_names, select_columns};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use models::config::Config;
 use std::time::{Duration, Instant};
@@ -25,23 +26,7 @@ impl Log for Silent {
 fn recorded_inputs(names: &[String]) -> Vec<Vec<f64>> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/agvnav_in.csv");
     let text = std::fs::read_to_string(path).expect("the recorded FMU inputs");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
-    let cols: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            header
-                .iter()
-                .position(|h| h == n)
-                .unwrap_or_else(|| panic!("no column {n}"))
-        })
-        .collect();
-    lines
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|s| s.parse().expect("a number")).collect();
-            cols.iter().map(|&c| v[c]).collect()
-        })
-        .collect()
+    select_columns(&text, names).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 /// An instance of one model of the library, with the value references of the loop.
@@ -117,11 +102,7 @@ impl Importer {
 
 fn dostep(c: &mut Criterion) {
     let cfg = Config::default();
-    let mut names: Vec<String> = ["x", "y", "theta", "goal_x", "goal_y"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    names.extend((1..=cfg.sonar.mounts.len()).map(|i| format!("sonar[{i}]")));
+    let names = nav_input_names(cfg.sonar.mounts.len());
     let rows = recorded_inputs(&names);
     let mut g = c.benchmark_group("fmu doStep from a compiled importer");
     g.throughput(Throughput::Elements(rows.len() as u64));

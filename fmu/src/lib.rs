@@ -8,5 +8,6 @@ pub mod ffi;
 pub mod instance;
 pub mod runtime;
 pub mod spec;
+pub mod table;
 pub mod uri;
 pub mod xml;

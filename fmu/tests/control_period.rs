@@ -10,6 +10,7 @@
 
 use agvfmu::instance::{Call, FmuState, Instance, Log, Status};
 use agvfmu::spec::ModelSpec;
+use agvfmu::table::{nav_input_names, select_columns};
 use models::config::Config;
 
 struct Silent;
@@ -31,25 +32,6 @@ impl Log for Recorder {
 /// Every output after a doStep: the wheel speeds and phi, the two flags, the invalid count.
 type Outputs = ([f64; 3], [bool; 2], i32);
 
-/// The recorded inputs in the FMU's input order (pose, goal, sonars), the first `n` rows.
-fn recorded(names: &[String], n: usize) -> Vec<Vec<f64>> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/agvnav_in.csv");
-    let text = std::fs::read_to_string(path).expect("the recorded FMU inputs");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
-    let cols: Vec<usize> = names
-        .iter()
-        .map(|n| header.iter().position(|h| h == n).expect("a column"))
-        .collect();
-    lines
-        .take(n)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|s| s.parse().expect("a number")).collect();
-            cols.iter().map(|&c| v[c]).collect()
-        })
-        .collect()
-}
-
 struct Nav {
     inst: Instance,
     inputs: Vec<u32>,
@@ -69,11 +51,7 @@ impl Nav {
     fn new(period: Option<f64>, log: Box<dyn Log>) -> (Nav, Status) {
         let spec = ModelSpec::navigator(&Config::default());
         let vr = |name: &str| spec.by_name(name).expect(name).vr;
-        let mut names: Vec<String> = ["x", "y", "theta", "goal_x", "goal_y"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        names.extend((1..=16).map(|i| format!("sonar[{i}]")));
+        let names = nav_input_names(16);
         let inst = Instance::new("nav", &spec.guid, None, log, true).expect("an instance");
         let mut nav = Nav {
             inputs: names.iter().map(|n| vr(n)).collect(),
@@ -151,13 +129,13 @@ fn bits(o: &Outputs) -> ([u64; 3], [bool; 2], i32) {
     (o.0.map(f64::to_bits), o.1, o.2)
 }
 
+/// The first `n` recorded input rows, in the FMU's input order (pose, goal, sonars).
 fn rows(n: usize) -> Vec<Vec<f64>> {
-    let mut names: Vec<String> = ["x", "y", "theta", "goal_x", "goal_y"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    names.extend((1..=16).map(|i| format!("sonar[{i}]")));
-    recorded(&names, n)
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/agvnav_in.csv");
+    let text = std::fs::read_to_string(path).expect("the recorded FMU inputs");
+    let mut rows = select_columns(&text, &nav_input_names(16)).expect("the recorded inputs");
+    rows.truncate(n);
+    rows
 }
 
 /// The default run: a control step per 20 ms doStep.

@@ -10,7 +10,8 @@
 //! nav-replay time INPUT.csv [REPEATS]         > the core's time per navigator step (best run)
 //! ```
 
-use anyhow::{bail, Context, Result};
+use agvfmu::table::{nav_input_names, select_columns};
+use anyhow::{anyhow, bail, Context, Result};
 use models::config::Config;
 use models::geom::Pose;
 use models::navigator::{NavInputs, NavState, Navigator};
@@ -65,72 +66,34 @@ fn replay(path: &str) -> Result<String> {
 /// The replay's outputs and the time the navigator's steps took (parsing excluded).
 fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .context("empty input file")?
-        .split(',')
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .with_context(|| format!("{path}: no column {name}"))
-    };
-    let (ct, cx, cy, cth, cgx, cgy) = (
-        col("time")?,
-        col("x")?,
-        col("y")?,
-        col("theta")?,
-        col("goal_x")?,
-        col("goal_y")?,
-    );
     let cfg = Config::default();
     let n = cfg.sonar.mounts.len();
-    let cs: Vec<usize> = (1..=n)
-        .map(|i| col(&format!("sonar[{i}]")))
-        .collect::<Result<_>>()?;
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let v: Vec<f64> = line
-            .split(',')
-            .map(|s| s.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{path}:{}: not a number", i + 2))?;
-        if v.len() != header.len() {
-            bail!(
-                "{path}:{}: {} fields, expected {}",
-                i + 2,
-                v.len(),
-                header.len()
-            );
-        }
-        rows.push(v);
-    }
+    // Time, then the pose, the goal and the ranges.
+    let mut names = vec!["time".to_string()];
+    names.extend(nav_input_names(n));
+    let rows = select_columns(&text, &names).map_err(|e| anyhow!("{path}: {e}"))?;
     let mut nav = Navigator::new(cfg)?;
     let mut out = String::from("time,wheel_speed_left,wheel_speed_right,phi,reached,trapped\n");
     let mut ranges = vec![0.0; n];
     let mut spent = std::time::Duration::ZERO;
     for w in rows.windows(2) {
         let (r, next) = (&w[0], &w[1]);
-        for (dst, c) in ranges.iter_mut().zip(&cs) {
-            *dst = r[*c];
-        }
-        let (gx, gy) = (r[cgx], r[cgy]);
+        ranges.copy_from_slice(&r[6..]);
+        let (gx, gy) = (r[4], r[5]);
         let inputs = NavInputs {
-            pose: Pose::new(r[cx], r[cy], r[cth]),
+            pose: Pose::new(r[1], r[2], r[3]),
             goal: (gx.is_finite() && gy.is_finite()).then_some((gx, gy)),
             ranges: &ranges,
         };
         let t0 = std::time::Instant::now();
-        let o = nav.step(&inputs, next[ct] - r[ct]);
+        let o = nav.step(&inputs, next[0] - r[0]);
         spent += t0.elapsed();
         let reached = u8::from(o.state == NavState::Reached);
         let trapped = u8::from(matches!(o.state, NavState::Trapped(_)));
         let _ = writeln!(
             out,
             "{:?},{:?},{:?},{:?},{reached},{trapped}",
-            next[ct], o.left, o.right, o.phi
+            next[0], o.left, o.right, o.phi
         );
     }
     Ok((out, spent, rows.len().saturating_sub(1)))
