@@ -153,6 +153,9 @@ pub struct NavRuntime {
 pub const MAX_CONTROL_PERIOD: f64 = 3600.0;
 /// The smallest positive `control_period` accepted, s.
 pub const MIN_CONTROL_PERIOD: f64 = 1e-6;
+/// The most control steps one doStep may take (about ten seconds of computing); a doStep that
+/// holds more sample instants is refused before it takes any.
+pub const MAX_CONTROL_STEPS: u64 = 1_000_000;
 
 /// When the navigator steps: once at every doStep, for the step's length (period 0), or at the
 /// sample instants origin + k·period, k = 0, 1, …, each a control step of one period on the
@@ -185,20 +188,43 @@ impl Clock {
     }
 
     /// The control steps of the doStep from `current` over `h` seconds: how many, and how
-    /// long each is.
-    fn steps(&mut self, current: f64, h: f64) -> (u64, f64) {
+    /// long each is; an error, with nothing taken, past [`MAX_CONTROL_STEPS`].
+    fn steps(&mut self, current: f64, h: f64) -> Result<(u64, f64), String> {
         if self.period == 0.0 {
-            return (1, h);
+            return Ok((1, h));
         }
         let origin = *self.origin.get_or_insert(current);
         let end = current + h;
         // An instant within rounding of the step's end is the next step's first.
-        let eps = 1e-9 * (1.0 + end.abs());
-        let first = self.ticks;
-        while origin + self.ticks as f64 * self.period < end - eps {
-            self.ticks += 1;
+        let limit = end - 1e-9 * (1.0 + end.abs());
+        let inside = |k: u64| origin + k as f64 * self.period < limit;
+        // The first instant not inside: from its estimate, settled by the exact test (which
+        // only grows with k).
+        let estimate = ((limit - origin) / self.period).ceil() - self.ticks as f64;
+        let too_many = || {
+            format!(
+                "a step of {h} s holds more than {MAX_CONTROL_STEPS} sample instants of \
+                 control_period {} s: take shorter steps or a longer control_period",
+                self.period
+            )
+        };
+        // (An estimate that is not finite is past the limit too.)
+        if estimate.is_nan() || estimate > (MAX_CONTROL_STEPS + 2) as f64 {
+            return Err(too_many());
         }
-        (self.ticks - first, self.period)
+        let mut k = self.ticks + estimate.max(0.0) as u64;
+        while k > self.ticks && !inside(k - 1) {
+            k -= 1;
+        }
+        while inside(k) {
+            k += 1;
+        }
+        let n = k - self.ticks;
+        if n > MAX_CONTROL_STEPS {
+            return Err(too_many());
+        }
+        self.ticks = k;
+        Ok((n, self.period))
     }
 }
 
@@ -349,10 +375,7 @@ impl Runtime {
         warnings: &mut Vec<String>,
     ) -> Result<(), String> {
         match (self, &spec.refs) {
-            (Runtime::Nav(n), Refs::Nav(r)) => {
-                n.step(r, v, current, h, warnings);
-                Ok(())
-            }
+            (Runtime::Nav(n), Refs::Nav(r)) => n.step(r, v, current, h, warnings),
             (Runtime::Pass, Refs::Nav(r)) => {
                 let [x, y, theta] = v.reals(&r.pose);
                 v.real[r.wheels[0] as usize] = x;
@@ -413,11 +436,11 @@ impl NavRuntime {
         current: f64,
         h: f64,
         warnings: &mut Vec<String>,
-    ) {
-        let (n, dt) = self.clock.steps(current, h);
+    ) -> Result<(), String> {
+        let (n, dt) = self.clock.steps(current, h)?;
         if n == 0 {
             // No sample instant in this step: the outputs hold.
-            return;
+            return Ok(());
         }
         let [x, y, theta] = v.reals(&r.pose);
         let [gx, gy] = v.reals(&r.goal);
@@ -465,7 +488,7 @@ impl NavRuntime {
             self.flags.reach_warned = out_of_reach;
             last = Some(out);
         }
-        let Some(out) = last else { return };
+        let Some(out) = last else { return Ok(()) };
         for (vr, value, name) in [
             (r.wheels[0], out.left, "wheel_speed_left"),
             (r.wheels[1], out.right, "wheel_speed_right"),
@@ -482,6 +505,7 @@ impl NavRuntime {
         v.boolean[r.trapped as usize] = matches!(out.state, NavState::Trapped(_));
         v.int[r.invalid_readings as usize] =
             i32::try_from(out.invalid_readings).unwrap_or(i32::MAX);
+        Ok(())
     }
 }
 
@@ -527,5 +551,54 @@ impl PlantRuntime {
         self.odo.update(l, rr);
         self.publish(r, v);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sample instants of [`Clock::steps`] counted one by one.
+    fn counted(period: f64, origin: f64, ticks: u64, current: f64, h: f64) -> u64 {
+        let end = current + h;
+        let limit = end - 1e-9 * (1.0 + end.abs());
+        let mut k = ticks;
+        while origin + k as f64 * period < limit {
+            k += 1;
+        }
+        k - ticks
+    }
+
+    #[test]
+    fn the_clock_counts_what_a_loop_over_the_instants_counts() {
+        for period in [1e-6, 1e-3, 0.004, 0.02, 0.03, 0.1, 1.0 / 3.0] {
+            for h in [1e-4, 0.001, 0.005, 0.01, 0.02, 0.05, 0.1, 0.7] {
+                let mut clock = Clock::new(period).unwrap();
+                let mut t = 0.25;
+                for _ in 0..40 {
+                    let (origin, ticks) = (clock.origin.unwrap_or(t), clock.ticks);
+                    let expected = counted(period, origin, ticks, t, h);
+                    assert_eq!(
+                        clock.steps(t, h),
+                        Ok((expected, period)),
+                        "{period} {h} {t}"
+                    );
+                    t += h;
+                }
+                // Every instant up to the end, once.
+                assert_eq!(clock.ticks, counted(period, 0.25, 0, 0.25, t - 0.25));
+            }
+        }
+    }
+
+    #[test]
+    fn a_step_past_the_limit_takes_no_instant() {
+        let mut clock = Clock::new(1e-6).unwrap();
+        assert_eq!(clock.steps(0.0, 1e-3), Ok((1000, 1e-6)));
+        let e = clock.steps(1e-3, 5.0).unwrap_err();
+        assert!(e.contains("more than 1000000 sample instants"), "{e}");
+        assert_eq!(clock.ticks, 1000);
+        assert_eq!(clock.steps(1e-3, 1e-3), Ok((1000, 1e-6)));
+        assert_eq!(Clock::new(0.0).unwrap().steps(3.0, 0.7), Ok((1, 0.7)));
     }
 }

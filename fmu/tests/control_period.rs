@@ -6,7 +6,8 @@
 //! 20 ms each it gives the same outputs at every sample, and holds them between; at 60 ms steps
 //! it takes three control steps per doStep on that step's inputs. Saved and restored between two
 //! sample instants, it continues identically. Bad periods are refused by name, and a step other
-//! than 20 ms without a period logs, once, how to set one.
+//! than 20 ms without a period logs, once, how to set one. A doStep of more than a million
+//! samples is refused.
 
 use agvfmu::instance::{Call, FmuState, Instance, Log, Status};
 use agvfmu::spec::ModelSpec;
@@ -262,4 +263,33 @@ fn another_step_without_a_period_is_pointed_at_it_once() {
     assert_eq!(hints(None, 0.1), 1);
     assert_eq!(hints(None, 0.02), 0);
     assert_eq!(hints(Some(0.02), 0.005), 0);
+}
+
+#[test]
+fn a_step_of_more_samples_than_the_limit_is_refused_before_any() {
+    let rows = rows(1);
+    let rec = Recorder::default();
+    let (mut nav, exit) = Nav::new(Some(1e-6), Box::new(rec.clone()));
+    ok(exit);
+    let i = &mut nav.inst;
+    let inputs = nav.inputs.clone();
+    ok(i.call("fmi2SetReal", Call::SetReal, |i| {
+        i.set_real(&inputs, &rows[0])
+    }));
+    // Five million sample instants: refused (and none taken: see the clock's unit tests).
+    let status = i.call("fmi2DoStep", Call::DoStep, |i| i.do_step(0.0, 5.0));
+    assert_eq!(status, Status::Error);
+    assert!(
+        rec.0
+            .borrow()
+            .iter()
+            .any(|m| m.contains("more than 1000000 sample instants")),
+        "{:?}",
+        rec.0.borrow()
+    );
+    // A thousand are taken.
+    let (mut nav, exit) = Nav::new(Some(1e-6), Box::new(Silent));
+    ok(exit);
+    let out = nav.step(0.0, 1e-3, &rows[0]);
+    assert!(out.0[0] > 0.0, "{out:?}");
 }
