@@ -529,7 +529,7 @@ impl Instance {
                 "communication step size must be > 0 and finite but was {h}"
             ));
         }
-        let eps = 1e-9 * (1.0 + self.time.abs());
+        let eps = crate::runtime::time_tolerance(self.time);
         if current.is_nan() || (current - self.time).abs() > eps {
             return fail(format!(
                 "expected currentCommunicationPoint = {} but was {current}",

@@ -4,7 +4,7 @@
 use crate::spec::{ModelSpec, NavRefs, PlantRefs, Refs, Start};
 use models::config::{Config, SonarMount};
 use models::geom::Pose;
-use models::navigator::{NavInputs, NavSnapshot, NavState, Navigator, TrapReason};
+use models::navigator::{NavInputs, NavOutputs, NavSnapshot, NavState, Navigator, TrapReason};
 use models::odometry::Odometry;
 use models::plant::world::{World, BUILTIN_WORLDS};
 use models::plant::{Plant, PlantConfig};
@@ -157,6 +157,12 @@ pub const MIN_CONTROL_PERIOD: f64 = 1e-6;
 /// holds more sample instants is refused before it takes any.
 pub const MAX_CONTROL_STEPS: u64 = 1_000_000;
 
+/// How far apart two times near `t` may lie and still count as one communication point: the
+/// rounding of an importer's sums of steps.
+pub fn time_tolerance(t: f64) -> f64 {
+    1e-9 * (1.0 + t.abs())
+}
+
 /// When the navigator steps: once at every doStep, for the step's length (period 0), or at the
 /// sample instants origin + k·period, k = 0, 1, …, each a control step of one period on the
 /// inputs of the doStep whose interval [t, t + h) holds the instant.
@@ -196,33 +202,19 @@ impl Clock {
         let origin = *self.origin.get_or_insert(current);
         let end = current + h;
         // An instant within rounding of the step's end is the next step's first.
-        let limit = end - 1e-9 * (1.0 + end.abs());
-        let inside = |k: u64| origin + k as f64 * self.period < limit;
-        // The first instant not inside: from its estimate, settled by the exact test (which
-        // only grows with k).
-        let estimate = ((limit - origin) / self.period).ceil() - self.ticks as f64;
-        let too_many = || {
-            format!(
-                "a step of {h} s holds more than {MAX_CONTROL_STEPS} sample instants of \
-                 control_period {} s: take shorter steps or a longer control_period",
-                self.period
-            )
-        };
-        // (An estimate that is not finite is past the limit too.)
-        if estimate.is_nan() || estimate > (MAX_CONTROL_STEPS + 2) as f64 {
-            return Err(too_many());
-        }
-        let mut k = self.ticks + estimate.max(0.0) as u64;
-        while k > self.ticks && !inside(k - 1) {
-            k -= 1;
-        }
-        while inside(k) {
+        let limit = end - time_tolerance(end);
+        let mut k = self.ticks;
+        while origin + k as f64 * self.period < limit {
             k += 1;
+            if k - self.ticks > MAX_CONTROL_STEPS {
+                return Err(format!(
+                    "a step of {h} s holds more than {MAX_CONTROL_STEPS} sample instants of \
+                     control_period {} s: take shorter steps or a longer control_period",
+                    self.period
+                ));
+            }
         }
         let n = k - self.ticks;
-        if n > MAX_CONTROL_STEPS {
-            return Err(too_many());
-        }
         self.ticks = k;
         Ok((n, self.period))
     }
@@ -428,6 +420,11 @@ impl Runtime {
     }
 }
 
+/// The goal inputs as the navigator takes them: none unless both are finite.
+fn finite_goal((gx, gy): (f64, f64)) -> Option<(f64, f64)> {
+    (gx.is_finite() && gy.is_finite()).then_some((gx, gy))
+}
+
 impl NavRuntime {
     fn step(
         &mut self,
@@ -444,51 +441,22 @@ impl NavRuntime {
         }
         let [x, y, theta] = v.reals(&r.pose);
         let [gx, gy] = v.reals(&r.goal);
-        let goal = (gx.is_finite() && gy.is_finite()).then_some((gx, gy));
-        if goal.is_none() && !self.flags.goal_warned {
+        let no_goal = finite_goal((gx, gy)).is_none();
+        if no_goal && !self.flags.goal_warned {
             warnings.push(format!(
                 "goal ({gx}, {gy}) is not finite: no goal, the wheels are stopped"
             ));
         }
-        self.flags.goal_warned = goal.is_none();
+        self.flags.goal_warned = no_goal;
         self.ranges.clear();
         self.ranges
             .extend(r.sonar.iter().map(|vr| v.real[*vr as usize]));
-        let mut last = None;
-        for _ in 0..n {
-            let out = self.nav.step(
-                &NavInputs {
-                    pose: Pose::new(x, y, theta),
-                    goal,
-                    ranges: &self.ranges,
-                },
-                dt,
-            );
-            for (i, range) in self.ranges.iter().enumerate().take(64) {
-                if out.newly_invalid & (1u64 << i) != 0 {
-                    warnings.push(format!(
-                        "sonar[{}] gave an invalid reading ({range}): ignored",
-                        i + 1
-                    ));
-                }
-            }
-            if out.invalid_pose && !self.flags.pose_warned {
-                warnings.push(format!(
-                    "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
-                ));
-            }
-            self.flags.pose_warned = out.invalid_pose;
-            let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
-            if out_of_reach && !self.flags.reach_warned {
-                warnings.push(format!(
-                    "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
-                    self.nav.config().grid.max_side_cells
-                ));
-            }
-            self.flags.reach_warned = out_of_reach;
-            last = Some(out);
+        // The outputs are the last control step's; n ≥ 1 here.
+        let (pose, goal) = (Pose::new(x, y, theta), (gx, gy));
+        let mut out = self.tick(pose, goal, dt, warnings);
+        for _ in 1..n {
+            out = self.tick(pose, goal, dt, warnings);
         }
-        let Some(out) = last else { return Ok(()) };
         for (vr, value, name) in [
             (r.wheels[0], out.left, "wheel_speed_left"),
             (r.wheels[1], out.right, "wheel_speed_right"),
@@ -506,6 +474,49 @@ impl NavRuntime {
         v.int[r.invalid_readings as usize] =
             i32::try_from(out.invalid_readings).unwrap_or(i32::MAX);
         Ok(())
+    }
+
+    /// One control step of `dt` on `pose`, the goal input (gx, gy) and the ranges in
+    /// `self.ranges`; what it newly found wrong goes to `warnings`.
+    fn tick(
+        &mut self,
+        pose: Pose,
+        (gx, gy): (f64, f64),
+        dt: f64,
+        warnings: &mut Vec<String>,
+    ) -> NavOutputs {
+        let out = self.nav.step(
+            &NavInputs {
+                pose,
+                goal: finite_goal((gx, gy)),
+                ranges: &self.ranges,
+            },
+            dt,
+        );
+        for (i, range) in self.ranges.iter().enumerate().take(64) {
+            if out.newly_invalid & (1u64 << i) != 0 {
+                warnings.push(format!(
+                    "sonar[{}] gave an invalid reading ({range}): ignored",
+                    i + 1
+                ));
+            }
+        }
+        let (x, y, theta) = (pose.x, pose.y, pose.theta);
+        if out.invalid_pose && !self.flags.pose_warned {
+            warnings.push(format!(
+                "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
+            ));
+        }
+        self.flags.pose_warned = out.invalid_pose;
+        let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
+        if out_of_reach && !self.flags.reach_warned {
+            warnings.push(format!(
+                "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
+                self.nav.config().grid.max_side_cells
+            ));
+        }
+        self.flags.reach_warned = out_of_reach;
+        out
     }
 }
 
@@ -558,35 +569,24 @@ impl PlantRuntime {
 mod tests {
     use super::*;
 
-    /// The sample instants of [`Clock::steps`] counted one by one.
-    fn counted(period: f64, origin: f64, ticks: u64, current: f64, h: f64) -> u64 {
-        let end = current + h;
-        let limit = end - 1e-9 * (1.0 + end.abs());
-        let mut k = ticks;
-        while origin + k as f64 * period < limit {
-            k += 1;
-        }
-        k - ticks
-    }
-
     #[test]
-    fn the_clock_counts_what_a_loop_over_the_instants_counts() {
-        for period in [1e-6, 1e-3, 0.004, 0.02, 0.03, 0.1, 1.0 / 3.0] {
-            for h in [1e-4, 0.001, 0.005, 0.01, 0.02, 0.05, 0.1, 0.7] {
-                let mut clock = Clock::new(period).unwrap();
-                let mut t = 0.25;
-                for _ in 0..40 {
-                    let (origin, ticks) = (clock.origin.unwrap_or(t), clock.ticks);
-                    let expected = counted(period, origin, ticks, t, h);
-                    assert_eq!(
-                        clock.steps(t, h),
-                        Ok((expected, period)),
-                        "{period} {h} {t}"
-                    );
-                    t += h;
-                }
-                // Every instant up to the end, once.
-                assert_eq!(clock.ticks, counted(period, 0.25, 0, 0.25, t - 0.25));
+    fn the_clock_takes_each_instant_once_in_the_step_that_holds_it() {
+        // The control steps of successive doSteps, a pattern that repeats; the times summed as
+        // an importer sums them, from a start that is not 0.
+        for (period, h, pattern) in [
+            (0.02, 0.02, &[1][..]),
+            (0.02, 0.005, &[1, 0, 0, 0]),
+            (0.02, 0.01, &[1, 0]),
+            (0.02, 0.06, &[3]),
+            (0.03, 0.02, &[1, 1, 0]),
+            (1e-3, 0.02, &[20]),
+        ] {
+            let mut clock = Clock::new(period).unwrap();
+            let mut t = 0.25;
+            for i in 0..600 {
+                let n = pattern[i % pattern.len()];
+                assert_eq!(clock.steps(t, h), Ok((n, period)), "{period} {h} step {i}");
+                t += h;
             }
         }
     }
