@@ -80,6 +80,7 @@ fn documentation(spec: &ModelSpec) -> String {
     format!(
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{id}</title></head><body>\n<h1>{id}</h1>\n<p>{d}.</p>\n\
 <p>The reference result <code>{id}_ref.csv</code> beside this page comes from the Rust core; see the project README.</p>\n\
+<p>No input feeds straight through to an output: the outputs change in doStep (and at initialization, reset and a restored state), never because an input was set.</p>\n\
 <table><tr><th>name</th><th>value reference</th><th>causality</th><th>unit</th><th>description</th></tr>\n{rows}</table>\n</body></html>\n",
         id = spec.model_identifier,
         d = escape(spec.description),

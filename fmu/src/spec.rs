@@ -205,6 +205,13 @@ pub enum Refs {
 }
 
 /// A model's whole interface.
+///
+/// No input of these models feeds straight through to an output: an output changes only in
+/// fmi2ExitInitializationMode, fmi2DoStep, fmi2Reset and fmi2SetFMUstate, never because an input
+/// was set. The navigator computes its outputs in doStep from the inputs set before it, the plant
+/// from the state doStep integrates, and the trivial model copies its pose inputs in doStep. The
+/// model description says so ([`ModelSpec::output_dependencies`]), and
+/// `fmu/tests/dependencies.rs` checks it on every model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelSpec {
     /// Which model.
@@ -279,6 +286,25 @@ impl ModelSpec {
     /// The variable called `name`.
     pub fn by_name(&self, name: &str) -> Option<&Var> {
         self.vars.iter().find(|v| v.name == name)
+    }
+
+    /// The variables (value references, ascending) that the outputs depend on at a
+    /// communication point: none, for every model here (see [`ModelSpec`]). An importer that
+    /// orders the FMUs of a system by their feedthrough, or looks for algebraic loops, finds
+    /// none in the closed loop of navigator and plant.
+    pub fn output_dependencies(&self) -> Vec<u32> {
+        Vec::new()
+    }
+
+    /// The variables (value references, ascending) that the outputs calculated at
+    /// initialization (the plant's) may depend on: the parameters, not the inputs. A superset:
+    /// some parameters (such as `max_wheel_speed`) change none of them.
+    pub fn initial_dependencies(&self) -> Vec<u32> {
+        self.vars
+            .iter()
+            .filter(|v| v.causality == Causality::Parameter)
+            .map(|v| v.vr)
+            .collect()
     }
 
     /// The navigator's interface for the configuration `cfg` (the default one in the FMU).

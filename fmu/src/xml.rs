@@ -28,6 +28,15 @@ fn start_attr(start: &Start) -> Option<String> {
     }
 }
 
+/// A `dependencies` attribute's value: the variables' indices (value reference + 1), ascending,
+/// separated by single spaces.
+fn indices(vrs: &[u32]) -> String {
+    let mut sorted = vrs.to_vec();
+    sorted.sort_unstable();
+    let text: Vec<String> = sorted.iter().map(|vr| (vr + 1).to_string()).collect();
+    text.join(" ")
+}
+
 /// The model description of `spec`, for the generation tool `tool`.
 pub fn model_description(spec: &ModelSpec, tool: &str) -> String {
     let mut x = String::new();
@@ -102,8 +111,15 @@ pub fn model_description(spec: &ModelSpec, tool: &str) -> String {
         .iter()
         .filter(|v| v.causality == Causality::Output)
         .collect();
+    // Without a `dependencies` attribute an importer must assume that an unknown depends on
+    // every known, inputs included: a closed loop would look like an algebraic loop.
+    let deps = indices(&spec.output_dependencies());
     for v in &outputs {
-        let _ = writeln!(x, "      <Unknown index=\"{}\"/>", v.vr + 1);
+        let _ = writeln!(
+            x,
+            "      <Unknown index=\"{}\" dependencies=\"{deps}\"/>",
+            v.vr + 1
+        );
     }
     x.push_str("    </Outputs>\n");
     let calculated: Vec<_> = outputs
@@ -111,9 +127,14 @@ pub fn model_description(spec: &ModelSpec, tool: &str) -> String {
         .filter(|v| start_attr(&v.start).is_none())
         .collect();
     if !calculated.is_empty() {
+        let deps = indices(&spec.initial_dependencies());
         x.push_str("    <InitialUnknowns>\n");
         for v in calculated {
-            let _ = writeln!(x, "      <Unknown index=\"{}\"/>", v.vr + 1);
+            let _ = writeln!(
+                x,
+                "      <Unknown index=\"{}\" dependencies=\"{deps}\"/>",
+                v.vr + 1
+            );
         }
         x.push_str("    </InitialUnknowns>\n");
     }

@@ -1,6 +1,7 @@
 """The packaged FMUs as files: fmpy validates them, dump shows the contract's variables, the
 start values are the default configuration, and each ships its reference result."""
 
+import random
 import tomllib
 import zipfile
 
@@ -9,7 +10,7 @@ from fmpy import dump, read_model_description
 from fmpy.ssp.ssd import read_ssd
 from fmpy.validation import validate_fmu
 
-from fmuhelp import NAV_FMU, PASS_FMU, PLANT_FMU, REFERENCE, SSP, N_SONARS
+from fmuhelp import NAV_FMU, PASS_FMU, PLANT_FMU, REFERENCE, SSP, N_SONARS, Slave
 
 CONTRACT_NAV = (["x", "y", "theta", "goal_x", "goal_y", "wheel_speed_left", "wheel_speed_right", "phi",
                  "reached", "trapped", "sonar_fov", "sonar_max_range", "wheel_base", "max_wheel_speed",
@@ -98,3 +99,34 @@ def test_the_ssp_connects_every_navigator_input_and_plant_input():
         if v.causality == "input":
             assert ("navigator", v.name) in ends, v.name
     assert ("plant", "wheel_speed_left") in ends and ("plant", "wheel_speed_right") in ends
+
+
+@pytest.mark.parametrize("path", [NAV_FMU, PLANT_FMU, PASS_FMU], ids=lambda p: p.name)
+def test_no_output_depends_on_an_input_at_a_communication_point(path):
+    """The model structure declares no feedthrough, so that an importer sees no algebraic loop in the
+    closed loop of navigator and plant; the plant's outputs calculated at initialization depend on
+    parameters only. The binary keeps to it: setting every input leaves every output as it was until
+    the next doStep."""
+    md = read_model_description(str(path))
+    assert md.outputs and all(u.dependencies == [] for u in md.outputs)
+    for u in md.initialUnknowns:
+        assert u.dependencies and all(d.causality == "parameter" for d in u.dependencies), u.variable.name
+    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    assert all(v.type == "Real" for v in md.modelVariables if v.causality == "input")
+    outputs = {t: [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == t]
+               for t in ("Real", "Integer", "Boolean")}
+    s = Slave(path, "deps")
+    read = lambda: (list(s.fmu.getReal(outputs["Real"])), list(s.fmu.getInteger(outputs["Integer"])),
+                    list(s.fmu.getBoolean(outputs["Boolean"])))
+    rng = random.Random(7)
+    s.init()
+    changes, last = 0, read()
+    for k in range(100):
+        s.fmu.setReal(inputs, [rng.uniform(-1.0, 3.0) for _ in inputs])
+        assert read() == last, f"step {k}: setting the inputs changed an output"
+        s.fmu.doStep(k * 0.02, 0.02)
+        now = read()
+        changes += now != last
+        last = now
+    s.free()
+    assert changes > 50, f"the outputs changed at {changes} of 100 doSteps"
