@@ -2,10 +2,13 @@
 fmi2Reset returns to the start values, and instances in one process are independent."""
 
 import json
+import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
+from fmpy import extract
 from fmpy.util import read_csv
 
 from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, REFERENCE, ClosedLoop, Slave, scratch_dir
@@ -114,24 +117,78 @@ def feed(slave, rows, k, shift):
     return tuple(slave.fmu.getReal(slave.vr(*OUTPUTS)))
 
 
+def separate_runs(rows, shifts, n):
+    """The navigator's outputs over n recorded steps, each shift in an instance of its own."""
+    runs = []
+    for shift in shifts:
+        s = Slave(NAV_FMU, f"alone{shift}")
+        s.init()
+        runs.append([feed(s, rows, k, shift) for k in range(n)])
+        s.free()
+    return runs
+
+
+def shared_library_instances(names):
+    """Navigator instances from one unzipped copy of the FMU, so one loaded library, as an
+    importer that instantiates a model several times has them (instances unzipped apart would
+    each load a library of their own, and share nothing a bug could share)."""
+    unzipdir = extract(str(NAV_FMU))
+    slaves = [Slave(NAV_FMU, name, unzipdir=unzipdir) for name in names]
+    for s in slaves:
+        s.init()
+    return slaves, unzipdir
+
+
+def free_shared(slaves, unzipdir):
+    for s in slaves:
+        s.free(remove=False)
+    shutil.rmtree(unzipdir, ignore_errors=True)
+
+
 def test_two_instances_interleaved_match_two_separate_runs():
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
     n = 300
-    separate = []
-    for shift in (0.0, 0.7):
-        s = Slave(NAV_FMU, f"alone{shift}")
-        s.init()
-        separate.append([feed(s, rows, k, shift) for k in range(n)])
-        s.free()
-    a, b = Slave(NAV_FMU, "a"), Slave(NAV_FMU, "b")
-    a.init()
-    b.init()
+    separate = separate_runs(rows, (0.0, 0.7), n)
+    (a, b), unzipdir = shared_library_instances(["a", "b"])
     together = ([], [])
     for k in range(n):
         together[0].append(feed(a, rows, k, 0.0))
         together[1].append(feed(b, rows, k, 0.7))
+    free_shared([a, b], unzipdir)
     assert together[0] == separate[0]
     assert together[1] == separate[1]
     assert separate[0] != separate[1]
-    a.free()
-    b.free()
+
+
+def test_instances_stepped_at_once_on_threads_match_separate_runs():
+    """As a master that steps its FMUs in parallel: four instances of one loaded library, each on
+    a thread of its own, their doSteps started together at every step (fmpy's calls release
+    Python's lock, so the steps run at the same time on a machine with several cores)."""
+    rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    # No two shifts a whole number of cells (0.2 m) apart: the runs would be the same.
+    n, shifts = 300, (0.0, 0.7, 0.35, 1.13)
+    separate = separate_runs(rows, shifts, n)
+    slaves, unzipdir = shared_library_instances([f"thread{i}" for i in range(len(shifts))])
+    together = [[] for _ in shifts]
+    failures = []
+    start = threading.Barrier(len(shifts))
+
+    def run(i):
+        try:
+            for k in range(n):
+                start.wait()
+                together[i].append(feed(slaves[i], rows, k, shifts[i]))
+        except Exception as e:  # reported below, in the test's own thread
+            failures.append(f"thread {i}: {e!r}")
+            start.abort()
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(len(shifts))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    free_shared(slaves, unzipdir)
+    assert not failures, failures
+    for i in range(len(shifts)):
+        assert together[i] == separate[i], f"instance {i} (shift {shifts[i]}) differs from its separate run"
+    assert len({tuple(r) for r in separate}) == len(shifts), "the shifted runs differ from each other"
