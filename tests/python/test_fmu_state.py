@@ -161,23 +161,30 @@ def test_two_instances_interleaved_match_two_separate_runs():
 
 
 def test_instances_stepped_at_once_on_threads_match_separate_runs():
-    """As a master that steps its FMUs in parallel: four instances of one loaded library, each on
-    a thread of its own, their doSteps started together at every step (fmpy's calls release
-    Python's lock, so the steps run at the same time on a machine with several cores)."""
+    """As a master that runs its FMUs in parallel: four instances of one loaded library, each
+    instantiated, initialized, stepped and freed on a thread of its own, the calls of every stage
+    started together (fmpy's calls release Python's lock, so they run at the same time on a
+    machine with several cores)."""
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
     # No two shifts a whole number of cells (0.2 m) apart: the runs would be the same.
     n, shifts = 300, (0.0, 0.7, 0.35, 1.13)
     separate = separate_runs(rows, shifts, n)
-    slaves, unzipdir = shared_library_instances([f"thread{i}" for i in range(len(shifts))])
+    unzipdir = extract(str(NAV_FMU))
     together = [[] for _ in shifts]
     failures = []
     start = threading.Barrier(len(shifts))
 
     def run(i):
         try:
+            start.wait()
+            s = Slave(NAV_FMU, f"thread{i}", unzipdir=unzipdir)
+            start.wait()
+            s.init()
             for k in range(n):
                 start.wait()
-                together[i].append(feed(slaves[i], rows, k, shifts[i]))
+                together[i].append(feed(s, rows, k, shifts[i]))
+            start.wait()
+            s.free(remove=False)
         except Exception as e:  # reported below, in the test's own thread
             failures.append(f"thread {i}: {e!r}")
             start.abort()
@@ -187,7 +194,7 @@ def test_instances_stepped_at_once_on_threads_match_separate_runs():
         t.start()
     for t in threads:
         t.join()
-    free_shared(slaves, unzipdir)
+    shutil.rmtree(unzipdir, ignore_errors=True)
     assert not failures, failures
     for i in range(len(shifts)):
         assert together[i] == separate[i], f"instance {i} (shift {shifts[i]}) differs from its separate run"
