@@ -160,42 +160,58 @@ def test_two_instances_interleaved_match_two_separate_runs():
     assert separate[0] != separate[1]
 
 
+def drive(slave, k, turn):
+    """One plant step on wheel speeds that change with k; the true pose after it."""
+    slave.fmu.setReal(slave.vr("wheel_speed_left", "wheel_speed_right"), [0.3 - turn * (k % 50) / 50, 0.3])
+    slave.fmu.doStep(k * 0.02, 0.02)
+    return tuple(slave.fmu.getReal(slave.vr("true_x", "true_y", "true_theta")))
+
+
 def test_instances_stepped_at_once_on_threads_match_separate_runs():
-    """As a master that runs its FMUs in parallel: four instances of one loaded library, each
-    instantiated, initialized, stepped and freed on a thread of its own, the calls of every stage
-    started together (fmpy's calls release Python's lock, so they run at the same time on a
-    machine with several cores)."""
+    """As a master that runs its FMUs in parallel: four navigator and two plant instances, one
+    loaded library each model, each instance instantiated, initialized, stepped and freed on a
+    thread of its own, the calls of every stage started together (fmpy's calls release Python's
+    lock, so they run at the same time on a machine with several cores)."""
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    n = 300
     # No two shifts a whole number of cells (0.2 m) apart: the runs would be the same.
-    n, shifts = 300, (0.0, 0.7, 0.35, 1.13)
-    separate = separate_runs(rows, shifts, n)
-    unzipdir = extract(str(NAV_FMU))
-    together = [[] for _ in shifts]
+    jobs = ([(NAV_FMU, lambda s, k, shift=shift: feed(s, rows, k, shift)) for shift in (0.0, 0.7, 0.35, 1.13)]
+            + [(PLANT_FMU, lambda s, k, turn=turn: drive(s, k, turn)) for turn in (0.1, 0.25)])
+    separate = []
+    for i, (path, step) in enumerate(jobs):
+        s = Slave(path, f"alone{i}")
+        s.init()
+        separate.append([step(s, k) for k in range(n)])
+        s.free()
+    assert len({tuple(r) for r in separate}) == len(jobs), "the runs differ from each other"
+    unzipped = {path: extract(str(path)) for path in (NAV_FMU, PLANT_FMU)}
+    together = [[] for _ in jobs]
     failures = []
-    start = threading.Barrier(len(shifts))
+    start = threading.Barrier(len(jobs))
 
     def run(i):
+        path, step = jobs[i]
         try:
             start.wait()
-            s = Slave(NAV_FMU, f"thread{i}", unzipdir=unzipdir)
+            s = Slave(path, f"thread{i}", unzipdir=unzipped[path])
             start.wait()
             s.init()
             for k in range(n):
                 start.wait()
-                together[i].append(feed(s, rows, k, shifts[i]))
+                together[i].append(step(s, k))
             start.wait()
             s.free(remove=False)
         except Exception as e:  # reported below, in the test's own thread
             failures.append(f"thread {i}: {e!r}")
             start.abort()
 
-    threads = [threading.Thread(target=run, args=(i,)) for i in range(len(shifts))]
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(len(jobs))]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    shutil.rmtree(unzipdir, ignore_errors=True)
+    for d in unzipped.values():
+        shutil.rmtree(d, ignore_errors=True)
     assert not failures, failures
-    for i in range(len(shifts)):
-        assert together[i] == separate[i], f"instance {i} (shift {shifts[i]}) differs from its separate run"
-    assert len({tuple(r) for r in separate}) == len(shifts), "the shifted runs differ from each other"
+    for i, (path, _) in enumerate(jobs):
+        assert together[i] == separate[i], f"instance {i} ({path.name}) differs from its separate run"
