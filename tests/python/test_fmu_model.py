@@ -1,5 +1,6 @@
 """The packaged FMUs as files: fmpy validates them, dump shows the contract's variables, the
-start values are the default configuration, and each ships its reference result."""
+start values are the default configuration, each ships its reference result, and no output
+depends on an input at a communication point (as declared, and on the binary)."""
 
 import random
 import tomllib
