@@ -102,7 +102,7 @@ impl Importer {
 
 fn dostep(c: &mut Criterion) {
     let cfg = Config::default();
-    let names = nav_input_names(cfg.sonar.mounts.len());
+    let names = nav_input_names(&cfg);
     let rows = recorded_inputs(&names);
     let mut g = c.benchmark_group("fmu doStep from a compiled importer");
     g.throughput(Throughput::Elements(rows.len() as u64));

@@ -1,15 +1,18 @@
 //! The CSV tables of the FMUs' recorded inputs and reference results (`fmu/reference/`): a
 //! header of column names, then rows of numbers.
 
-/// The navigator FMU's inputs in the order of its value references: the pose, the goal and
-/// `n_sonars` ranges.
-pub fn nav_input_names(n_sonars: usize) -> Vec<String> {
-    let mut names: Vec<String> = ["x", "y", "theta", "goal_x", "goal_y"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    names.extend((1..=n_sonars).map(|i| format!("sonar[{i}]")));
-    names
+use crate::spec::{Causality, ModelSpec};
+use models::config::Config;
+
+/// The navigator FMU's inputs for the configuration `cfg`, in the order of their value
+/// references (the pose, the goal and the ranges), as `spec.rs` declares them.
+pub fn nav_input_names(cfg: &Config) -> Vec<String> {
+    ModelSpec::navigator(cfg)
+        .vars
+        .into_iter()
+        .filter(|v| v.causality == Causality::Input)
+        .map(|v| v.name)
+        .collect()
 }
 
 /// The columns `names` of the table `text`, row by row, in the order of `names`. An error
@@ -88,7 +91,9 @@ mod tests {
 
     #[test]
     fn the_navigator_inputs_are_pose_goal_and_sonars() {
-        let n = nav_input_names(2);
+        let mut cfg = Config::default();
+        cfg.sonar.mounts.truncate(2);
+        let n = nav_input_names(&cfg);
         assert_eq!(
             n,
             ["x", "y", "theta", "goal_x", "goal_y", "sonar[1]", "sonar[2]"]

@@ -52,7 +52,7 @@ impl Nav {
     fn new(period: Option<f64>, log: Box<dyn Log>) -> (Nav, Status) {
         let spec = ModelSpec::navigator(&Config::default());
         let vr = |name: &str| spec.by_name(name).expect(name).vr;
-        let names = nav_input_names(16);
+        let names = nav_input_names(&Config::default());
         let inst = Instance::new("nav", &spec.guid, None, log, true).expect("an instance");
         let mut nav = Nav {
             inputs: names.iter().map(|n| vr(n)).collect(),
@@ -134,7 +134,8 @@ fn bits(o: &Outputs) -> ([u64; 3], [bool; 2], i32) {
 fn rows(n: usize) -> Vec<Vec<f64>> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/agvnav_in.csv");
     let text = std::fs::read_to_string(path).expect("the recorded FMU inputs");
-    let mut rows = select_columns(&text, &nav_input_names(16)).expect("the recorded inputs");
+    let mut rows =
+        select_columns(&text, &nav_input_names(&Config::default())).expect("the recorded inputs");
     rows.truncate(n);
     rows
 }

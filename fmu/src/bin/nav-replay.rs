@@ -70,7 +70,7 @@ fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
     let n = cfg.sonar.mounts.len();
     // Time, then the pose, the goal and the ranges.
     let mut names = vec!["time".to_string()];
-    names.extend(nav_input_names(n));
+    names.extend(nav_input_names(&cfg));
     let rows = select_columns(&text, &names).map_err(|e| anyhow!("{path}: {e}"))?;
     let mut nav = Navigator::new(cfg)?;
     let mut out = String::from("time,wheel_speed_left,wheel_speed_right,phi,reached,trapped\n");
