@@ -117,13 +117,18 @@ def feed(slave, rows, k, shift):
     return tuple(slave.fmu.getReal(slave.vr(*OUTPUTS)))
 
 
-def separate_runs(rows, shifts, n):
-    """The navigator's outputs over n recorded steps, each shift in an instance of its own."""
+def nav_job(rows, shift):
+    """The navigator on the recorded inputs shifted by `shift` in x: its FMU and one step."""
+    return NAV_FMU, lambda s, k: feed(s, rows, k, shift)
+
+
+def separate_runs(jobs, n):
+    """Each job's outputs over n steps, each in an instance of its own; jobs are (FMU, step)."""
     runs = []
-    for shift in shifts:
-        s = Slave(NAV_FMU, f"alone{shift}")
+    for i, (path, step) in enumerate(jobs):
+        s = Slave(path, f"alone{i}")
         s.init()
-        runs.append([feed(s, rows, k, shift) for k in range(n)])
+        runs.append([step(s, k) for k in range(n)])
         s.free()
     return runs
 
@@ -148,7 +153,7 @@ def free_shared(slaves, unzipdir):
 def test_two_instances_interleaved_match_two_separate_runs():
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
     n = 300
-    separate = separate_runs(rows, (0.0, 0.7), n)
+    separate = separate_runs([nav_job(rows, 0.0), nav_job(rows, 0.7)], n)
     (a, b), unzipdir = shared_library_instances(["a", "b"])
     together = ([], [])
     for k in range(n):
@@ -175,14 +180,9 @@ def test_instances_stepped_at_once_on_threads_match_separate_runs():
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
     n = 300
     # No two shifts a whole number of cells (0.2 m) apart: the runs would be the same.
-    jobs = ([(NAV_FMU, lambda s, k, shift=shift: feed(s, rows, k, shift)) for shift in (0.0, 0.7, 0.35, 1.13)]
+    jobs = ([nav_job(rows, shift) for shift in (0.0, 0.7, 0.35, 1.13)]
             + [(PLANT_FMU, lambda s, k, turn=turn: drive(s, k, turn)) for turn in (0.1, 0.25)])
-    separate = []
-    for i, (path, step) in enumerate(jobs):
-        s = Slave(path, f"alone{i}")
-        s.init()
-        separate.append([step(s, k) for k in range(n)])
-        s.free()
+    separate = separate_runs(jobs, n)
     assert len({tuple(r) for r in separate}) == len(jobs), "the runs differ from each other"
     unzipped = {path: extract(str(path)) for path in (NAV_FMU, PLANT_FMU)}
     together = [[] for _ in jobs]
