@@ -185,9 +185,11 @@ fn the_model_descriptions_declare_no_feedthrough_and_initial_outputs_from_parame
     for spec in specs() {
         let xml = model_description(&spec, "test");
         let structure = &xml[xml.find("<ModelStructure>").expect("ModelStructure")..];
-        let outputs = vrs(&spec, Causality::Output, VarType::Real).len()
-            + vrs(&spec, Causality::Output, VarType::Integer).len()
-            + vrs(&spec, Causality::Output, VarType::Boolean).len();
+        let outputs = spec
+            .vars
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+            .count();
         assert_eq!(
             structure.matches("dependencies=\"\"/>").count(),
             outputs,
