@@ -858,11 +858,11 @@ struct Slot {
 }
 
 impl Slot {
-    /// Appends `v`.
+    /// Appends `v` when `keep`, without a branch on `keep`.
     #[inline(always)]
-    fn push(&mut self, v: u32) {
+    fn push(&mut self, v: u32, keep: bool) {
         self.data[self.len] = v;
-        self.len += 1;
+        self.len += usize::from(keep);
         if self.len == self.data.len() {
             self.grow();
         }
@@ -984,7 +984,7 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
     let (slots, cur) = ring.prepare(n_ring);
     let h = half[src];
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
-    slots[0].push(src as u32);
+    slots[0].push(src as u32, true);
     let mut pending = 1usize;
     let mut k = 0u64;
     let pw = pw as isize;
@@ -1016,9 +1016,10 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
             let m = moves[u];
             let hu = half[u];
             // PERF: the kept moves are gathered here, under a count held in a register, and
-            // pushed after the eight. Pushed as they came, each went through its bucket's
-            // length in memory, and a move pushed to the bucket of the one before waited for
-            // that store: the loop ran about 60 % longer. The same cells in the same order.
+            // pushed after the eight. Pushed as they come (as the previous loop still does),
+            // each goes through its bucket's length in memory, and a move pushed to the bucket
+            // of the one before waits for that store: VA + VB on the 256 × 256 window with
+            // bells took about 60 % longer. The same cells in the same order.
             let mut kept_cell = [0u32; 8];
             let mut kept_bucket = [0u64; 8];
             let mut n_kept = 0usize;
@@ -1057,9 +1058,14 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
                         keep = b < bucket_of(old);
                     }
                     debug_assert!(!keep || (b > k && b < k + n_ring as u64));
-                    kept_cell[n_kept] = v as u32;
-                    kept_bucket[n_kept] = b;
-                    n_kept += usize::from(keep);
+                    if PREV {
+                        slots[(b & mask) as usize].push(v as u32, keep);
+                        pending += usize::from(keep);
+                    } else {
+                        kept_cell[n_kept] = v as u32;
+                        kept_bucket[n_kept] = b;
+                        n_kept += usize::from(keep);
+                    }
                 }};
             }
             relax!(0, -pw, false);
@@ -1071,7 +1077,7 @@ fn run_buckets<const UNIFORM: bool, const PREV: bool>(
             relax!(6, pw - 1, true);
             relax!(7, pw + 1, true);
             for (&v, &b) in kept_cell[..n_kept].iter().zip(&kept_bucket[..n_kept]) {
-                slots[(b & mask) as usize].push(v);
+                slots[(b & mask) as usize].push(v, true);
             }
             pending += n_kept;
         }
@@ -1111,7 +1117,7 @@ fn run_buckets_uniform(
     let (slots, cur) = ring.prepare(n_ring);
     let h = half[src];
     let (w_orth, w_diag) = (h + h, SQRT_2 * (h + h));
-    slots[0].push(src as u32);
+    slots[0].push(src as u32, true);
     let mut pending = 1usize;
     let mut k = 0u64;
     while pending > 0 {
