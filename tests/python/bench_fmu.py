@@ -8,10 +8,16 @@ run --release -p fmu: the release build, as users run it).
 
 `bench_fmu.py --compare-ssp A.ssp B.ssp ...` times fmpy's simulate_ssp on each SSP instead (one
 20 ms step, which is mostly unpacking, and the 80 s paper run), best of three alternating runs:
-for SSPs packaged with different `--platforms`."""
+for SSPs packaged with different `--platforms`.
+
+`bench_fmu.py --compare-nav A.fmu B.fmu` times the doStep loop of two builds of the navigator
+FMU and of the trivial FMU in 40 rounds, one pass of each a round: for a change to the
+navigator, measured against the build before it. Each round's passes run within a second of
+each other, so the per-round figures compare them under the same load."""
 
 import contextlib
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -81,6 +87,29 @@ def main():
     print(f"closed loop by simulate_ssp: 80 s simulated in {wall:.2f} s wall, {80.0 / wall:.0f} simulated s per wall s")
 
 
+def compare_nav(a, b, rounds=40):
+    """Per-round doStep loops of navigator builds `a` and `b` and of the trivial FMU: each one's
+    best and median, and the medians of the per-round ratios."""
+    table = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    rows = [[float(table[n][k]) for n in NAV_INPUTS] for k in range(len(table))]
+    paths = [a, b, PASS_FMU]
+    slaves = [Slave(p, f"bench{i}") for i, p in enumerate(paths)]
+    ids = [(s.vr(*NAV_INPUTS), s.vr(*OUTPUTS), s.vr("reached", "trapped")) for s in slaves]
+    times = [[] for _ in slaves]
+    for _ in range(rounds):
+        for i, s in enumerate(slaves):
+            times[i].append(one_pass(s, ids[i], rows) * 1e6)
+    for s in slaves:
+        s.free()
+    for path, t in zip(paths, times):
+        print(f"{path}: best {min(t):.1f} us/step, median {statistics.median(t):.1f} us/step")
+    ta, tb, tt = times
+    added = statistics.median([(y - z) / (x - z) for x, y, z in zip(ta, tb, tt)])
+    print(f"per round, median: ratio A {statistics.median([x / z for x, z in zip(ta, tt)]):.3f}, "
+          f"ratio B {statistics.median([y / z for y, z in zip(tb, tt)]):.3f}; "
+          f"B's time over the trivial loop's, against A's: {added:.3f}")
+
+
 def compare_ssp(paths, repeats=3):
     best = {}
     for _ in range(repeats):
@@ -101,5 +130,7 @@ def compare_ssp(paths, repeats=3):
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--compare-ssp"] and sys.argv[2:]:
         compare_ssp(sys.argv[2:])
+    elif sys.argv[1:2] == ["--compare-nav"] and len(sys.argv) == 4:
+        compare_nav(*sys.argv[2:])
     else:
         main()
