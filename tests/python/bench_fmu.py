@@ -49,24 +49,28 @@ def one_pass(s, ids, rows):
     return (time.perf_counter() - t0) / len(rows)
 
 
-def side_by_side(rows, repeats):
-    """Best seconds per step of the navigator and of the trivial FMU, their passes alternating so
-    that both see the same machine load."""
-    slaves = [Slave(NAV_FMU, "bench"), Slave(PASS_FMU, "bench")]
+def recorded_rows():
+    """The navigator's recorded input rows, in the order of NAV_INPUTS."""
+    table = read_csv(str(REFERENCE / "agvnav_in.csv"))
+    return [[float(table[n][k]) for n in NAV_INPUTS] for k in range(len(table))]
+
+
+def side_by_side(paths, rows, rounds):
+    """Seconds per step of each FMU of `paths` in every round, one pass of each a round: the
+    passes alternate so that all see the same machine load."""
+    slaves = [Slave(p, "bench") for p in paths]
     ids = [(s.vr(*NAV_INPUTS), s.vr(*OUTPUTS), s.vr("reached", "trapped")) for s in slaves]
-    best = [float("inf"), float("inf")]
-    for _ in range(repeats):
+    times = [[] for _ in slaves]
+    for _ in range(rounds):
         for i, s in enumerate(slaves):
-            best[i] = min(best[i], one_pass(s, ids[i], rows))
+            times[i].append(one_pass(s, ids[i], rows))
     for s in slaves:
         s.free()
-    return best
+    return times
 
 
 def main():
-    table = read_csv(str(REFERENCE / "agvnav_in.csv"))
-    rows = [[float(table[n][k]) for n in NAV_INPUTS] for k in range(len(table))]
-    nav, trivial = side_by_side(rows, 10)
+    nav, trivial = (min(t) for t in side_by_side([NAV_FMU, PASS_FMU], recorded_rows(), 10))
     print(f"navigator doStep loop: {nav * 1e6:.1f} us/step; trivial FMU: {trivial * 1e6:.1f} us/step; "
           f"ratio {nav / trivial:.2f}")
     core = subprocess.run([str(NAV_REPLAY), "time", str(REFERENCE / "agvnav_in.csv"), "5"],
@@ -90,19 +94,10 @@ def main():
 def compare_nav(a, b, rounds=40):
     """Per-round doStep loops of navigator builds `a` and `b` and of the trivial FMU: each one's
     best and median, and the medians of the per-round ratios."""
-    table = read_csv(str(REFERENCE / "agvnav_in.csv"))
-    rows = [[float(table[n][k]) for n in NAV_INPUTS] for k in range(len(table))]
     paths = [a, b, PASS_FMU]
-    slaves = [Slave(p, f"bench{i}") for i, p in enumerate(paths)]
-    ids = [(s.vr(*NAV_INPUTS), s.vr(*OUTPUTS), s.vr("reached", "trapped")) for s in slaves]
-    times = [[] for _ in slaves]
-    for _ in range(rounds):
-        for i, s in enumerate(slaves):
-            times[i].append(one_pass(s, ids[i], rows) * 1e6)
-    for s in slaves:
-        s.free()
+    times = side_by_side(paths, recorded_rows(), rounds)
     for path, t in zip(paths, times):
-        print(f"{path}: best {min(t):.1f} us/step, median {statistics.median(t):.1f} us/step")
+        print(f"{path}: best {min(t) * 1e6:.1f} us/step, median {statistics.median(t) * 1e6:.1f} us/step")
     ta, tb, tt = times
     added = statistics.median([(y - z) / (x - z) for x, y, z in zip(ta, tb, tt)])
     print(f"per round, median: ratio A {statistics.median([x / z for x, z in zip(ta, tt)]):.3f}, "
