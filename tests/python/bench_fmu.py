@@ -13,7 +13,10 @@ for SSPs packaged with different `--platforms`.
 `bench_fmu.py --compare-nav A.fmu B.fmu` times the doStep loop of two builds of the navigator
 FMU and of the trivial FMU in 40 rounds, one pass of each a round: for a change to the
 navigator, measured against the build before it. Each round's passes run within a second of
-each other, so the per-round figures compare them under the same load."""
+each other, so the per-round figures compare them under the same load.
+
+`bench_fmu.py --passes A.fmu [N]` runs N passes (default 10) of the doStep loop of one FMU alone
+and prints the best and the median: for a profiler to watch the loop as the ratio times it."""
 
 import contextlib
 import os
@@ -105,6 +108,13 @@ def compare_nav(a, b, rounds=40):
           f"B's time over the trivial loop's, against A's: {added:.3f}")
 
 
+def passes(path, n=10):
+    """`n` passes of the doStep loop of the FMU at `path`, alone: the best and the median."""
+    times = side_by_side([path], recorded_rows(), n)[0]
+    print(f"{path}: best {min(times) * 1e6:.1f} us/step, median {statistics.median(times) * 1e6:.1f} us/step "
+          f"over {n} passes")
+
+
 def compare_ssp(paths, repeats=3):
     best = {}
     for _ in range(repeats):
@@ -127,5 +137,7 @@ if __name__ == "__main__":
         compare_ssp(sys.argv[2:])
     elif sys.argv[1:2] == ["--compare-nav"] and len(sys.argv) == 4:
         compare_nav(*sys.argv[2:])
+    elif sys.argv[1:2] == ["--passes"] and len(sys.argv) in (3, 4):
+        passes(sys.argv[2], *(int(n) for n in sys.argv[3:]))
     else:
         main()
