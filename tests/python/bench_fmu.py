@@ -137,7 +137,10 @@ if __name__ == "__main__":
         compare_ssp(sys.argv[2:])
     elif sys.argv[1:2] == ["--compare-nav"] and len(sys.argv) == 4:
         compare_nav(*sys.argv[2:])
-    elif sys.argv[1:2] == ["--passes"] and len(sys.argv) in (3, 4):
+    elif sys.argv[1:2] == ["--passes"] and len(sys.argv) in (3, 4) and sys.argv[3:4] != ["0"] \
+            and all(n.isdigit() for n in sys.argv[3:]):
         passes(sys.argv[2], *(int(n) for n in sys.argv[3:]))
-    else:
+    elif len(sys.argv) == 1:
         main()
+    else:
+        sys.exit("usage: bench_fmu.py [--compare-ssp A.ssp ... | --compare-nav A.fmu B.fmu | --passes A.fmu [N]]")
