@@ -94,13 +94,18 @@ def main():
     print(f"closed loop by simulate_ssp: 80 s simulated in {wall:.2f} s wall, {80.0 / wall:.0f} simulated s per wall s")
 
 
+def best_and_median(path, times):
+    """One line of an FMU's best and median seconds per step, in us."""
+    return f"{path}: best {min(times) * 1e6:.1f} us/step, median {statistics.median(times) * 1e6:.1f} us/step"
+
+
 def compare_nav(a, b, rounds=40):
     """Per-round doStep loops of navigator builds `a` and `b` and of the trivial FMU: each one's
     best and median, and the medians of the per-round ratios."""
     paths = [a, b, PASS_FMU]
     times = side_by_side(paths, recorded_rows(), rounds)
     for path, t in zip(paths, times):
-        print(f"{path}: best {min(t) * 1e6:.1f} us/step, median {statistics.median(t) * 1e6:.1f} us/step")
+        print(best_and_median(path, t))
     ta, tb, tt = times
     added = statistics.median([(y - z) / (x - z) for x, y, z in zip(ta, tb, tt)])
     print(f"per round, median: ratio A {statistics.median([x / z for x, z in zip(ta, tt)]):.3f}, "
@@ -111,8 +116,7 @@ def compare_nav(a, b, rounds=40):
 def passes(path, n=10):
     """`n` passes of the doStep loop of the FMU at `path`, alone: the best and the median."""
     times = side_by_side([path], recorded_rows(), n)[0]
-    print(f"{path}: best {min(times) * 1e6:.1f} us/step, median {statistics.median(times) * 1e6:.1f} us/step "
-          f"over {n} passes")
+    print(f"{best_and_median(path, times)} over {n} passes")
 
 
 def compare_ssp(paths, repeats=3):
