@@ -141,8 +141,8 @@ if __name__ == "__main__":
         compare_ssp(sys.argv[2:])
     elif sys.argv[1:2] == ["--compare-nav"] and len(sys.argv) == 4:
         compare_nav(*sys.argv[2:])
-    elif sys.argv[1:2] == ["--passes"] and len(sys.argv) in (3, 4) and sys.argv[3:4] != ["0"] \
-            and all(n.isdigit() for n in sys.argv[3:]):
+    elif sys.argv[1:2] == ["--passes"] and len(sys.argv) in (3, 4) \
+            and all(n.isdigit() and int(n) > 0 for n in sys.argv[3:]):
         passes(sys.argv[2], *(int(n) for n in sys.argv[3:]))
     elif len(sys.argv) == 1:
         main()
