@@ -1,7 +1,8 @@
 """Benchmark of the FMUs from Python: the cost of one navigator doStep (set inputs, doStep, get
 outputs over FMU2Slave) against the same loop on the agvpass FMU, which has the navigator's
 variables and does nothing, as a ratio measured in one run; and the closed loop's simulated
-seconds per wall second, stepped from Python and by fmpy's simulate_ssp.
+seconds per wall second, stepped from Python (with the share of its wall time spent inside each
+FMU's doStep) and by fmpy's simulate_ssp.
 
 Run: .venv/bin/python tests/python/bench_fmu.py (after cargo build --release --bins and cargo
 run --release -p fmu: the release build, as users run it).
@@ -88,6 +89,9 @@ def main():
     wall = time.perf_counter() - t0
     print(f"closed loop over FMU2Slave: {loop.t:.2f} s simulated in {wall:.2f} s wall, "
           f"{loop.t / wall:.0f} simulated s per wall s (reached={bool(out['reached'])})")
+    print(f"  of its wall time, inside the navigator's doStep {loop.nav_seconds / loop.steps * 1e6:.1f} "
+          f"us a step, {100 * loop.nav_seconds / wall:.0f} %; inside the plant's "
+          f"{loop.plant_seconds / loop.steps * 1e6:.1f} us a step, {100 * loop.plant_seconds / wall:.0f} %")
     t0 = time.perf_counter()
     simulate_ssp(str(SSP), stop_time=80.0, step_size=0.02)
     wall = time.perf_counter() - t0

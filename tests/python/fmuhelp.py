@@ -4,6 +4,7 @@ and the closed loop of the navigator and plant FMUs stepped from Python."""
 import ctypes
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 from fmpy import extract, read_model_description
@@ -105,12 +106,18 @@ class ClosedLoop:
         self.wheels_in = plant.vr("wheel_speed_left", "wheel_speed_right")
         self.flags = nav.vr("reached", "trapped")
         self.steps = 0
+        # Wall seconds spent inside each FMU's doStep calls, for the benchmark's shares.
+        self.nav_seconds = self.plant_seconds = 0.0
 
     def step(self):
         self.nav.fmu.setReal(self.in_vr, self.plant.fmu.getReal(self.out_vr))
+        t0 = time.perf_counter()
         self.nav.fmu.doStep(self.t, self.dt)
+        self.nav_seconds += time.perf_counter() - t0
         self.plant.fmu.setReal(self.wheels_in, self.nav.fmu.getReal(self.wheels_out))
+        t1 = time.perf_counter()
         self.plant.fmu.doStep(self.t, self.dt)
+        self.plant_seconds += time.perf_counter() - t1
         self.steps += 1
         self.t = self.steps * self.dt
         reached, trapped = self.nav.fmu.getBoolean(self.flags)
