@@ -8,19 +8,12 @@
 //! the trivial FMU (`agvpass`: the navigator's variables, a doStep that does nothing), so the two
 //! lines show the navigator's own cost and the FMI layer's.
 
-use agvfmu::instance::{Call, Instance, Log, Status};
+use agvfmu::instance::{Call, Instance, Status};
 use agvfmu::spec::ModelSpec;
 use agvfmu::table::{nav_input_names, select_columns};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use models::config::Config;
 use std::time::{Duration, Instant};
-
-/// No logger, as an importer that passes none.
-struct Silent;
-
-impl Log for Silent {
-    fn log(&self, _instance: &str, _status: Status, _category: &str, _message: &str) {}
-}
 
 /// The recorded input rows, in the order of `names`, one per 20 ms step.
 fn recorded_inputs(names: &[String]) -> Vec<Vec<f64>> {
@@ -45,7 +38,7 @@ impl Importer {
                 .vr
         };
         // No resources: the built-in configuration, the default one.
-        let inst = Instance::new("bench", &spec.guid, None, Box::new(Silent), false)
+        let inst = Instance::new("bench", &spec.guid, None, Box::new(()), false)
             .unwrap_or_else(|e| panic!("instantiate {}: {e}", spec.model_identifier));
         Importer {
             inst,

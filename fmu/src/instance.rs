@@ -119,6 +119,12 @@ pub trait Log {
     fn log(&self, instance: &str, status: Status, category: &str, message: &str);
 }
 
+/// The logger that drops every message: an importer that passes no logger, or a harness that
+/// does not read them.
+impl Log for () {
+    fn log(&self, _instance: &str, _status: Status, _category: &str, _message: &str) {}
+}
+
 /// A failed call: its status and what to log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Failure {

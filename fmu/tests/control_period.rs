@@ -14,12 +14,6 @@ use agvfmu::spec::ModelSpec;
 use agvfmu::table::{nav_input_names, select_columns};
 use models::config::Config;
 
-struct Silent;
-
-impl Log for Silent {
-    fn log(&self, _instance: &str, _status: Status, _category: &str, _message: &str) {}
-}
-
 /// Records the messages, for the refused parameters.
 #[derive(Clone, Default)]
 struct Recorder(std::rc::Rc<std::cell::RefCell<Vec<String>>>);
@@ -84,7 +78,7 @@ impl Nav {
     }
 
     fn with_period(period: Option<f64>) -> Nav {
-        let (nav, exit) = Nav::new(period, Box::new(Silent));
+        let (nav, exit) = Nav::new(period, Box::new(()));
         ok(exit);
         nav
     }
@@ -289,7 +283,7 @@ fn a_step_of_more_samples_than_the_limit_is_refused_before_any() {
         rec.0.borrow()
     );
     // A thousand are taken.
-    let (mut nav, exit) = Nav::new(Some(1e-6), Box::new(Silent));
+    let (mut nav, exit) = Nav::new(Some(1e-6), Box::new(()));
     ok(exit);
     let out = nav.step(0.0, 1e-3, &rows[0]);
     assert!(out.0[0] > 0.0, "{out:?}");

@@ -4,16 +4,10 @@
 //! doSteps, leaves every output as it was until the next doStep, and the plant's initial outputs
 //! are the same whatever inputs were set before fmi2ExitInitializationMode.
 
-use agvfmu::instance::{specs, Call, Instance, Log, Status};
+use agvfmu::instance::{specs, Call, Instance, Status};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
 use agvfmu::xml::model_description;
 use models::rng::Rng;
-
-struct Silent;
-
-impl Log for Silent {
-    fn log(&self, _instance: &str, _status: Status, _category: &str, _message: &str) {}
-}
 
 /// Every output of the model, by type: reals as bits, so that equality is bit for bit.
 #[derive(Debug, PartialEq)]
@@ -92,7 +86,7 @@ fn set_inputs(inst: &mut Instance, rng: &mut Rng) {
 
 fn initialized(spec: &ModelSpec, rng: Option<&mut Rng>) -> Instance {
     let mut inst =
-        Instance::new("deps", &spec.guid, None, Box::new(Silent), false).expect("instantiate");
+        Instance::new("deps", &spec.guid, None, Box::new(()), false).expect("instantiate");
     ok(
         inst.call("fmi2SetupExperiment", Call::SetupExperiment, |x| {
             x.setup_experiment(0.0, None)
