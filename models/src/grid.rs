@@ -7,11 +7,42 @@
 use serde::{Deserialize, Serialize};
 
 /// A dense row-major grid of `T`, row 0 at the top.
+///
+/// Deserializing checks that the data has a cell for every row and column, so that a corrupt
+/// snapshot is an error rather than a grid whose indexing fails later.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GridParts<T>")]
 pub struct Grid<T> {
     width: usize,
     height: usize,
     data: Vec<T>,
+}
+
+/// A grid as read, before its check.
+#[derive(Deserialize)]
+struct GridParts<T> {
+    width: usize,
+    height: usize,
+    data: Vec<T>,
+}
+
+impl<T> TryFrom<GridParts<T>> for Grid<T> {
+    type Error = String;
+
+    fn try_from(p: GridParts<T>) -> Result<Grid<T>, String> {
+        let n = p.data.len();
+        match p.width.checked_mul(p.height) {
+            Some(cells) if cells == n => Ok(Grid {
+                width: p.width,
+                height: p.height,
+                data: p.data,
+            }),
+            _ => Err(format!(
+                "a grid of {} × {} cells holds {n} values",
+                p.width, p.height
+            )),
+        }
+    }
 }
 
 impl<T: Clone> Grid<T> {
@@ -179,6 +210,23 @@ mod tests {
         assert_eq!(map.cell_of(-0.01, 0.1), None);
         assert_eq!(map.cell_center(0, 0), (0.25, 1.25));
         assert!(map.is_blocked_at(5.0, 5.0));
+    }
+
+    #[test]
+    fn a_grid_read_back_must_have_a_value_for_every_cell() {
+        let g = Grid::new(3, 2, 7u8);
+        let text = serde_json::to_string(&g).unwrap();
+        assert_eq!(serde_json::from_str::<Grid<u8>>(&text).unwrap(), g);
+        for bad in [
+            r#"{"width":3,"height":2,"data":[1,2,3]}"#,
+            r#"{"width":1000000,"height":1000000,"data":[]}"#,
+            r#"{"width":18446744073709551615,"height":2,"data":[1]}"#,
+        ] {
+            let e = serde_json::from_str::<Grid<u8>>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("holds"), "{bad}: {e}");
+        }
     }
 }
 

@@ -189,6 +189,36 @@ struct Memory {
 }
 
 impl Memory {
+    /// Whether the memory read back from a snapshot holds together: a finite clock and goal,
+    /// and a whole-map plan with a potential for every cell of its rectangle.
+    fn check(&self) -> Result<(), String> {
+        if !self.time.is_finite() {
+            return Err(format!("navigator time {}", self.time));
+        }
+        if let Some((gx, gy)) = self.goal.filter(|(x, y)| !(x.is_finite() && y.is_finite())) {
+            return Err(format!("goal ({gx}, {gy})"));
+        }
+        if let Some(plan) = &self.plan {
+            let r = plan.rect;
+            let limit = crate::grid::CELL_COORD_LIMIT.unsigned_abs();
+            let cells = r.width.checked_mul(r.height);
+            if cells != Some(plan.potential.len())
+                || r.ix0.unsigned_abs() >= limit
+                || r.iy0.unsigned_abs() >= limit
+            {
+                return Err(format!(
+                    "a plan over {} × {} cells at ({}, {}) holding {} potentials",
+                    r.width,
+                    r.height,
+                    r.ix0,
+                    r.iy0,
+                    plan.potential.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn new() -> Self {
         Memory {
             time: 0.0,
@@ -385,10 +415,13 @@ impl Navigator {
                 "snapshot map parameters differ from its configuration".into(),
             ));
         }
+        let corrupt = |e: String| ConfigError::Invalid(format!("snapshot is corrupt: {e}"));
+        snap.map.check_consistent().map_err(corrupt)?;
+        snap.memory.check().map_err(corrupt)?;
         nav.map = snap.map;
         nav.mem = snap.memory;
         match (nav.vff.as_mut(), snap.vff) {
-            (Some(v), Some(st)) => v.restore_state(st),
+            (Some(v), Some(st)) => v.restore_state(st).map_err(corrupt)?,
             (None, None) => {}
             _ => {
                 return Err(ConfigError::Invalid(

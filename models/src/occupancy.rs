@@ -393,6 +393,56 @@ impl OccupancyGrid {
         self.touched
     }
 
+    /// Whether the grid holds together as [`OccupancyGrid::integrate`] leaves it: its size
+    /// within the limits and matching its cells, every log-odds within the clamp, the touched
+    /// bounds inside the grid. For a grid read back from a snapshot; the error says what is off.
+    pub fn check_consistent(&self) -> Result<(), String> {
+        let p = &self.params;
+        p.validate().map_err(|e| e.to_string())?;
+        let (w, h) = (self.width, self.height);
+        if !((w == 0) == (h == 0) && w >= 0 && h >= 0) {
+            return Err(format!("a map of {w} × {h} cells"));
+        }
+        if w > p.max_side_cells || h > p.max_side_cells {
+            return Err(format!(
+                "a map of {w} × {h} cells, more than {} a side",
+                p.max_side_cells
+            ));
+        }
+        let limit = crate::grid::CELL_COORD_LIMIT.unsigned_abs();
+        if self.ix0.unsigned_abs() >= limit || self.iy0.unsigned_abs() >= limit {
+            return Err(format!(
+                "map origin cell ({}, {}) beyond the cell coordinate limit",
+                self.ix0, self.iy0
+            ));
+        }
+        if self.cells.len() as i64 != w * h {
+            return Err(format!(
+                "a map of {w} × {h} cells holds {} values",
+                self.cells.len()
+            ));
+        }
+        let (lo, hi) = (p.log_odds_min as f32, p.log_odds_max as f32);
+        if let Some(v) = self.cells.iter().find(|v| !(lo..=hi).contains(*v)) {
+            return Err(format!(
+                "a map cell holds log-odds {v}, outside [{lo}, {hi}]"
+            ));
+        }
+        if let Some(b) = self.touched {
+            let inside = w > 0
+                && b.ix_min <= b.ix_max
+                && b.iy_min <= b.iy_max
+                && b.ix_min >= self.ix0
+                && b.iy_min >= self.iy0
+                && b.ix_max < self.ix0 + w
+                && b.iy_max < self.iy0 + h;
+            if !inside {
+                return Err(format!("the map's changed cells {b:?} lie outside it"));
+            }
+        }
+        Ok(())
+    }
+
     /// The cells of `rect` that lie in the grid, as half-open column and row ranges
     /// (x_lo, y_lo, x_hi, y_hi): columns x_lo..x_hi, rows y_lo..y_hi (empty when none).
     fn clip(&self, rect: CellRect) -> (i64, i64, i64, i64) {

@@ -173,6 +173,33 @@ impl CertaintyGrid {
         }
     }
 
+    /// Whether the grid holds together as the method leaves it: cells of the configured size,
+    /// its size within `max` cells a side and matching its cells, its origin within
+    /// [`crate::grid::CELL_COORD_LIMIT`]. For a grid read back from a snapshot.
+    pub fn check_consistent(&self, cell_size: f64, max: i64) -> Result<(), String> {
+        let (w, h) = (self.width, self.height);
+        if self.cell_size.to_bits() != cell_size.to_bits() {
+            return Err(format!(
+                "VFF cells of {} m, not the configured {cell_size} m",
+                self.cell_size
+            ));
+        }
+        let limit = crate::grid::CELL_COORD_LIMIT.unsigned_abs();
+        if !((w == 0) == (h == 0) && (0..=max).contains(&w) && (0..=max).contains(&h))
+            || self.ix0.unsigned_abs() >= limit
+            || self.iy0.unsigned_abs() >= limit
+            || self.cells.len() as i64 != w * h
+        {
+            return Err(format!(
+                "a VFF grid of {w} × {h} cells at ({}, {}) holding {} values",
+                self.ix0,
+                self.iy0,
+                self.cells.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// The cell that holds the point (x, y).
     pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
         (
@@ -373,8 +400,11 @@ impl Vff {
     }
 
     /// Replaces the carried state (from a snapshot).
-    pub fn restore_state(&mut self, st: VffState) {
+    pub fn restore_state(&mut self, st: VffState) -> Result<(), String> {
+        st.grid
+            .check_consistent(self.setup.params.cell_size, self.setup.max_side_cells)?;
         self.st = st;
+        Ok(())
     }
 
     /// The certainty grid.

@@ -248,6 +248,59 @@ fn snapshot_restored_elsewhere_continues_identically() {
 }
 
 #[test]
+fn a_snapshot_that_does_not_hold_together_is_refused() {
+    let mut nav = Navigator::new(Config::default()).unwrap();
+    scripted(&mut nav, 0, 120);
+    let good = serde_json::to_value(nav.snapshot()).unwrap();
+    assert!(Navigator::restore(serde_json::from_value(good.clone()).unwrap()).is_ok());
+    let cells = good["map"]["cells"].as_array().unwrap().len();
+    assert!(cells > 0, "the script maps something");
+    type Edit = fn(&mut serde_json::Value);
+    let edits: [(&str, Edit); 9] = [
+        ("cells cut short", |s| {
+            s["map"]["cells"].as_array_mut().unwrap().truncate(10)
+        }),
+        ("width grown", |s| s["map"]["width"] = 1_000_000.into()),
+        ("negative width", |s| s["map"]["width"] = (-5).into()),
+        ("origin at the end of i64", |s| {
+            s["map"]["ix0"] = i64::MIN.into()
+        }),
+        ("log-odds beyond the clamp", |s| {
+            s["map"]["cells"][0] = 1e9.into()
+        }),
+        ("touched cells outside", |s| {
+            s["map"]["touched"]["ix_max"] = i64::MAX.into()
+        }),
+        ("time not finite", |s| {
+            s["memory"]["time"] = serde_json::Value::Null
+        }),
+        ("goal not finite", |s| {
+            s["memory"]["goal"] = serde_json::json!([1.0, null])
+        }),
+        ("plan without its potentials", |s| {
+            s["memory"]["plan"] = serde_json::json!({
+                "rect": {"ix0": 0, "iy0": 0, "width": 40, "height": 40},
+                "potential": [0.0, 1.0],
+                "path": []
+            })
+        }),
+    ];
+    for (what, edit) in edits {
+        let mut snap = good.clone();
+        edit(&mut snap);
+        // JSON null reads back as NaN for a float.
+        let restored = serde_json::from_value(snap)
+            .map_err(|e| e.to_string())
+            .and_then(|s| Navigator::restore(s).map_err(|e| e.to_string()));
+        let e = restored.err().unwrap_or_else(|| panic!("{what}: accepted"));
+        assert!(
+            e.contains("corrupt") || e.contains("invalid"),
+            "{what}: {e}"
+        );
+    }
+}
+
+#[test]
 fn goal_inside_a_seen_obstacle_is_a_trap() {
     let cfg = Config::default();
     let mut nav = Navigator::new(cfg.clone()).unwrap();
