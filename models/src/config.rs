@@ -236,7 +236,13 @@ impl Config {
         positive("robot.wheel_base", self.robot.wheel_base)?;
         positive("robot.radius", self.robot.radius)?;
         positive("robot.max_wheel_speed", self.robot.max_wheel_speed)?;
-        positive("sonar.fov", self.sonar.fov)?;
+        // The sonar map takes beams narrower than a half-plane only (OccupancyGrid::integrate).
+        if !(self.sonar.fov > 0.0 && self.sonar.fov < std::f64::consts::PI) {
+            return Err(inv(format!(
+                "sonar.fov must be in (0, π) rad (got {})",
+                self.sonar.fov
+            )));
+        }
         positive("sonar.max_range", self.sonar.max_range)?;
         if !(self.sonar.min_range.is_finite()
             && self.sonar.min_range >= 0.0

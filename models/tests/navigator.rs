@@ -61,6 +61,9 @@ fn config_errors_name_the_key() {
         ("[heading]\nn_samples = 1\n", "heading.n_samples"),
         ("[safety]\ncreep_speed = 0.9\n", "safety.creep_speed"),
         ("[traps]\nplan_margin = 257\n", "traps.plan_margin"),
+        // A beam of a half-plane or wider: the map would take none of its readings.
+        ("[sonar]\nfov = 3.1416\n", "sonar.fov"),
+        ("[sonar]\nfov = 0.0\n", "sonar.fov"),
     ];
     for (text, key) in cases {
         let err = Config::from_toml(text).expect_err(text);
