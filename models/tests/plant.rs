@@ -8,7 +8,7 @@ use models::plant::encoders::EncoderNoise;
 use models::plant::kinematics::{arc, KinematicsParams};
 use models::plant::sonar::{SonarLayout, SonarMount};
 use models::plant::world::{disc_collides, is_reachable, World, DESIGN_ROBOT_RADIUS};
-use models::plant::{NoiseParams, Plant, PlantConfig, PlantError};
+use models::plant::{NoiseParams, Plant, PlantConfig, PlantError, MAX_COLLISION_CHECKS};
 
 const DT: f64 = 0.02;
 
@@ -295,6 +295,15 @@ fn bad_inputs_are_errors_not_panics() {
         p.step(0.0, 0.0, -1.0),
         Err(PlantError::InvalidInput { what: "dt", .. })
     ));
+    // A step so long that its collision checks would take hours (a robot turning on the spot
+    // never collides, so nothing would end them early) is refused at once.
+    let e = p.step(-0.5, 0.5, 1e9).unwrap_err().to_string();
+    assert!(
+        e.contains(&format!(
+            "more than {MAX_COLLISION_CHECKS} collision checks"
+        )),
+        "{e}"
+    );
     assert_eq!(p, before);
     let e = Plant::new(PlantConfig::default(), &world.map, Pose::new(0.1, 0.1, 0.0)).unwrap_err();
     assert!(matches!(e, PlantError::StartCollides { .. }));

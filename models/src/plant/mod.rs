@@ -152,6 +152,10 @@ mod f64_bits {
     }
 }
 
+/// The most collision checks one [`Plant::step`] takes (about a second of computing): a longer
+/// step is refused before it moves the plant.
+pub const MAX_COLLISION_CHECKS: usize = 1_000_000;
+
 /// The simulated AGV in its world.
 ///
 /// Deserializing checks the configuration, the map placement and the state as [`Plant::new`]
@@ -280,7 +284,17 @@ impl Plant {
             .max_wheel_speed
             .max(speeds.left.abs())
             .max(speeds.right.abs());
-        let n_checks = ((top_speed * dt) / (0.25 * k.robot_radius)).ceil().max(1.0) as usize;
+        let n_checks = ((top_speed * dt) / (0.25 * k.robot_radius)).ceil().max(1.0);
+        if n_checks > MAX_COLLISION_CHECKS as f64 {
+            return Err(PlantError::InvalidInput {
+                what: "dt",
+                value: dt,
+                // The count is MAX_COLLISION_CHECKS (a test checks they agree).
+                reason: "too long: more than 1000000 collision checks, one every quarter robot \
+                         radius of travel at the top wheel speed; take shorter steps",
+            });
+        }
+        let n_checks = n_checks as usize;
         let mut motion = at(dt);
         let mut contact = false;
         let mut t_free = 0.0;
