@@ -184,7 +184,56 @@ impl FmuState {
                 "serialized state version {version} is not supported (expected {STATE_VERSION})"
             ));
         }
-        ciborium::from_reader(body).map_err(|e| format!("serialized state is corrupt: {e}"))
+        let mut rest = body;
+        let state: FmuState = ciborium::from_reader(&mut rest)
+            .map_err(|e| format!("serialized state is corrupt: {e}"))?;
+        if !rest.is_empty() {
+            return Err(format!(
+                "serialized state is corrupt: {} bytes follow its end",
+                rest.len()
+            ));
+        }
+        Ok(state)
+    }
+
+    /// Whether the state is one of `spec`'s model that fmi2GetFMUstate can have made: an error
+    /// that says what is off, for a state read back from bytes.
+    fn check(&self, spec: &ModelSpec) -> Result<(), String> {
+        if self.guid != spec.guid {
+            return Err("the state belongs to another model".into());
+        }
+        let n = spec.vars.len();
+        let v = &self.values;
+        if [v.real.len(), v.int.len(), v.boolean.len(), v.string.len()] != [n; 4] {
+            return Err("the state does not fit this model's variables".into());
+        }
+        if !self.time.is_finite() || self.stop_time.is_some_and(f64::is_nan) {
+            return Err(format!(
+                "the state's time {} or stop time {:?} is not a time",
+                self.time, self.stop_time
+            ));
+        }
+        let built = match self.fsm {
+            Fsm::Instantiated | Fsm::InitializationMode => Some(false),
+            Fsm::StepComplete | Fsm::StepFailed | Fsm::Terminated => Some(true),
+            Fsm::Error => None,
+            Fsm::Fatal => return Err("the state is of an instance in state Fatal".into()),
+        };
+        if built.is_some_and(|b| b != self.runtime.is_some()) {
+            return Err(format!(
+                "the state is in state {:?} {} its model",
+                self.fsm,
+                if self.runtime.is_some() {
+                    "with"
+                } else {
+                    "without"
+                }
+            ));
+        }
+        match &self.runtime {
+            Some(rs) => rs.check(spec.kind),
+            None => Ok(()),
+        }
     }
 }
 
@@ -206,6 +255,9 @@ pub struct Instance {
     warnings: Vec<String>,
     /// The hint about `control_period` went out (once an instance, and again after a reset).
     step_hinted: bool,
+    /// In Initialization Mode, the values with the outputs the model would start with from
+    /// the parameters and inputs set so far; computed at the first fmi2Get* after a set.
+    init_outputs: Option<Values>,
 }
 
 /// The specs of the models this library serves, for the default configuration.
@@ -245,16 +297,26 @@ impl Instance {
                 "unknown GUID {guid:?}: this library serves other models"
             )));
         };
-        let base = match resources
-            .as_ref()
-            .map(|r| r.join(CONFIG_FILE))
-            .filter(|p| p.is_file())
-        {
-            Some(path) => {
-                let text = std::fs::read_to_string(&path)
-                    .map_err(|e| report(format!("cannot read {}: {e}", path.display())))?;
+        // The configuration the FMU ships in its resources; the built-in one when the importer
+        // gives no resource location, or (with a warning) one without the file.
+        let base = match resources.as_ref().map(|r| r.join(CONFIG_FILE)) {
+            Some(path) if path.exists() => {
+                let text =
+                    crate::runtime::read_text_file(&path, "configuration").map_err(report)?;
                 Config::from_toml(&text)
                     .map_err(|e| report(format!("in {}: {e}", path.display())))?
+            }
+            Some(path) => {
+                log.log(
+                    name,
+                    Status::Warning,
+                    "logStatusWarning",
+                    &format!(
+                        "fmi2Instantiate: no {} in the resources: the built-in configuration",
+                        path.display()
+                    ),
+                );
+                Config::default()
             }
             None => Config::default(),
         };
@@ -278,6 +340,7 @@ impl Instance {
             resources,
             warnings: Vec::new(),
             step_hinted: false,
+            init_outputs: None,
         };
         inst.event(&format!(
             "fmi2Instantiate: {} instance {name:?}",
@@ -391,6 +454,7 @@ impl Instance {
     /// fmi2EnterInitializationMode.
     pub fn enter_initialization_mode(&mut self) -> Result<Status, Failure> {
         self.fsm = Fsm::InitializationMode;
+        self.init_outputs = None;
         Ok(Status::Ok)
     }
 
@@ -420,6 +484,7 @@ impl Instance {
     /// fmi2Reset: back to the start values, as after fmi2Instantiate.
     pub fn reset(&mut self) -> Result<Status, Failure> {
         self.fsm = Fsm::Instantiated;
+        self.init_outputs = None;
         self.values = self.start_values.clone();
         self.runtime = None;
         self.time = 0.0;
@@ -459,35 +524,62 @@ impl Instance {
         }
     }
 
+    /// In Initialization Mode, computes the outputs the model would start with from the values
+    /// set so far, unless they are computed already (FMI 2.0 lets an importer read calculated
+    /// outputs there, to settle the connections between FMUs before the first step).
+    fn compute_init_outputs(&mut self) -> Result<(), Failure> {
+        if self.fsm != Fsm::InitializationMode || self.init_outputs.is_some() {
+            return Ok(());
+        }
+        let mut v = self.values.clone();
+        Runtime::build(&self.spec, &self.base, &mut v, self.resources.as_deref())
+            .map_err(|e| format!("cannot compute the initial outputs: bad parameters: {e}"))
+            .or_else(fail)?;
+        self.init_outputs = Some(v);
+        Ok(())
+    }
+
+    /// The values fmi2Get* reads.
+    fn readable(&self) -> &Values {
+        match &self.init_outputs {
+            Some(v) if self.fsm == Fsm::InitializationMode => v,
+            _ => &self.values,
+        }
+    }
+
     /// fmi2GetReal.
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<Status, Failure> {
+        self.compute_init_outputs()?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.values.real[self.slot(*vr, VarType::Real)?];
+            *o = self.readable().real[self.slot(*vr, VarType::Real)?];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetInteger.
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<Status, Failure> {
+        self.compute_init_outputs()?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.values.int[self.slot(*vr, VarType::Integer)?];
+            *o = self.readable().int[self.slot(*vr, VarType::Integer)?];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetBoolean.
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [bool]) -> Result<Status, Failure> {
+        self.compute_init_outputs()?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.values.boolean[self.slot(*vr, VarType::Boolean)?];
+            *o = self.readable().boolean[self.slot(*vr, VarType::Boolean)?];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetString: the values, valid until the next call.
     pub fn get_string(&mut self, vrs: &[u32], out: &mut Vec<String>) -> Result<Status, Failure> {
+        self.compute_init_outputs()?;
         out.clear();
         for vr in vrs {
-            out.push(self.values.string[self.slot(*vr, VarType::String)?].clone());
+            out.push(self.readable().string[self.slot(*vr, VarType::String)?].clone());
         }
         Ok(Status::Ok)
     }
@@ -496,6 +588,7 @@ impl Instance {
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Result<Status, Failure> {
         for (vr, x) in vrs.iter().zip(vals) {
             let i = self.settable(*vr, VarType::Real)?;
+            self.init_outputs = None;
             self.values.real[i] = *x;
         }
         Ok(Status::Ok)
@@ -505,6 +598,7 @@ impl Instance {
     pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Result<Status, Failure> {
         for (vr, x) in vrs.iter().zip(vals) {
             let i = self.settable(*vr, VarType::Integer)?;
+            self.init_outputs = None;
             self.values.int[i] = *x;
         }
         Ok(Status::Ok)
@@ -514,6 +608,7 @@ impl Instance {
     pub fn set_boolean(&mut self, vrs: &[u32], vals: &[bool]) -> Result<Status, Failure> {
         for (vr, x) in vrs.iter().zip(vals) {
             let i = self.settable(*vr, VarType::Boolean)?;
+            self.init_outputs = None;
             self.values.boolean[i] = *x;
         }
         Ok(Status::Ok)
@@ -523,6 +618,7 @@ impl Instance {
     pub fn set_string(&mut self, vrs: &[u32], vals: &[String]) -> Result<Status, Failure> {
         for (vr, x) in vrs.iter().zip(vals) {
             let i = self.settable(*vr, VarType::String)?;
+            self.init_outputs = None;
             self.values.string[i] = x.clone();
         }
         Ok(Status::Ok)
@@ -533,6 +629,12 @@ impl Instance {
         if !(h > 0.0 && h.is_finite()) {
             return fail(format!(
                 "communication step size must be > 0 and finite but was {h}"
+            ));
+        }
+        if !(current + h).is_finite() {
+            return fail(format!(
+                "a step of {h} s from {current} s would end at {} s, not a time",
+                current + h
             ));
         }
         let eps = crate::runtime::time_tolerance(self.time);
@@ -588,12 +690,7 @@ impl Instance {
 
     /// fmi2SetFMUstate.
     pub fn restore(&mut self, state: &FmuState) -> Result<Status, Failure> {
-        if state.guid != self.spec.guid {
-            return fail("the state belongs to another model");
-        }
-        if state.values.real.len() != self.spec.vars.len() {
-            return fail("the state does not fit this model's variables");
-        }
+        state.check(&self.spec).or_else(fail)?;
         let runtime = match &state.runtime {
             Some(rs) => match Runtime::restore(rs) {
                 Ok(rt) => Some(rt),
@@ -606,6 +703,7 @@ impl Instance {
         self.time = state.time;
         self.stop_time = state.stop_time;
         self.fsm = state.fsm;
+        self.init_outputs = None;
         self.event("fmi2SetFMUstate: state restored");
         Ok(Status::Ok)
     }
@@ -618,8 +716,16 @@ impl Instance {
     /// fmi2DeSerializeFMUstate.
     pub fn deserialize(&mut self, bytes: &[u8]) -> Result<FmuState, Failure> {
         let state = FmuState::from_bytes(bytes).or_else(fail)?;
-        if state.guid != self.spec.guid {
-            return fail("the serialized state belongs to another model");
+        state
+            .check(&self.spec)
+            .map_err(|e| format!("serialized state: {e}"))
+            .or_else(fail)?;
+        // What restoring it would find wrong in the model's own state: an error now, before
+        // the importer holds a state it cannot set.
+        if let Some(rs) = &state.runtime {
+            Runtime::restore(rs)
+                .map_err(|e| format!("serialized state: cannot restore it: {e}"))
+                .or_else(fail)?;
         }
         Ok(state)
     }
@@ -668,6 +774,27 @@ mod tests {
                 .exit_initialization_mode()),
             Status::Ok
         );
+    }
+
+    #[test]
+    fn resources_without_their_configuration_warn_and_a_configuration_that_is_no_file_fails() {
+        let dir = std::env::temp_dir().join(format!("agvnav-res-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let guid = specs()[0].guid.clone();
+        let rec = Recorder::default();
+        assert!(Instance::new("n", &guid, Some(dir.clone()), Box::new(rec.clone()), false).is_ok());
+        let (status, msg) = rec.0.borrow()[0].clone();
+        assert_eq!(status, Status::Warning);
+        assert!(msg.contains("built-in configuration"), "{msg}");
+        std::fs::create_dir(dir.join(CONFIG_FILE)).unwrap();
+        let rec = Recorder::default();
+        assert!(
+            Instance::new("n", &guid, Some(dir.clone()), Box::new(rec.clone()), false).is_err()
+        );
+        let (status, msg) = rec.0.borrow()[0].clone();
+        assert_eq!(status, Status::Error);
+        assert!(msg.contains("is not a regular file"), "{msg}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -801,6 +928,138 @@ mod tests {
             .unwrap_err()
             .contains("version 9"));
         assert!(FmuState::from_bytes(b"hello").is_err());
+        let mut longer = bytes.clone();
+        longer.extend_from_slice(&[0; 1000]);
+        assert!(FmuState::from_bytes(&longer)
+            .unwrap_err()
+            .contains("1000 bytes follow its end"));
+    }
+
+    #[test]
+    fn a_state_that_no_instance_could_have_saved_is_refused() {
+        let (mut inst, rec) = nav();
+        init(&mut inst);
+        assert_eq!(
+            inst.call("s", Call::DoStep, |i| i.do_step(0.0, 0.02)),
+            Status::Ok
+        );
+        let good = inst.save().unwrap();
+        assert!(inst.deserialize(&good.to_bytes().unwrap()).is_ok());
+        type Edit = fn(&mut FmuState);
+        let edits: [(Edit, &str); 7] = [
+            (|s| s.fsm = Fsm::Fatal, "state Fatal"),
+            (|s| s.time = f64::INFINITY, "time inf"),
+            (|s| s.stop_time = Some(f64::NAN), "stop time"),
+            (|s| s.values.int.clear(), "variables"),
+            (|s| s.runtime = Some(RuntimeState::Pass), "another model"),
+            (|s| s.runtime = None, "StepComplete without its model"),
+            (|s| s.guid = "{other}".into(), "another model"),
+        ];
+        for (edit, says) in edits {
+            let mut st = good.clone();
+            edit(&mut st);
+            let e = inst.deserialize(&st.to_bytes().unwrap()).unwrap_err();
+            assert_eq!(e.status, Status::Error);
+            assert!(e.message.contains(says), "{says}: {}", e.message);
+            // Setting it directly (a state of this process) is refused alike, and the
+            // instance keeps what it had.
+            let before = inst.save().unwrap();
+            let st = inst.call("fmi2SetFMUstate", Call::FmuState, |i| i.restore(&st));
+            assert_eq!(st, Status::Error);
+            assert!(rec.0.borrow().last().unwrap().1.contains(says));
+            assert_eq!(inst.fsm(), Fsm::Error);
+            assert_eq!(
+                inst.call("r", Call::FmuState, |i| i.restore(&good)),
+                Status::Ok
+            );
+            assert_eq!(inst.save().unwrap(), before);
+        }
+    }
+
+    #[test]
+    fn readings_the_map_cannot_hold_are_reported_for_what_they_are() {
+        let (mut inst, rec) = nav();
+        init(&mut inst);
+        let crate::spec::Refs::Nav(r) = inst.spec().refs.clone() else {
+            unreachable!()
+        };
+        // No echo on every sonar at the origin, then 1 km away: the map would have to span
+        // both places, more cells than it may.
+        let mut t = 0.0;
+        for x in [0.0, 1000.0] {
+            inst.set_real(&r.pose, &[x, 0.0, 0.0]).unwrap();
+            inst.set_real(&r.goal, &[x + 4.0, 0.0]).unwrap();
+            assert!(inst.call("s", Call::DoStep, |i| i.do_step(t, 0.02)) <= Status::Warning);
+            t += 0.02;
+        }
+        let log = rec.0.borrow();
+        let first = log
+            .iter()
+            .find(|(_, m)| m.contains("sonar[1]"))
+            .expect("a message about sonar[1]");
+        assert_eq!(first.0, Status::Warning);
+        assert!(
+            first.1.contains("beyond what the map can hold") && first.1.contains("(3)"),
+            "{}",
+            first.1
+        );
+        assert!(!log.iter().any(|(_, m)| m.contains("an invalid reading")));
+    }
+
+    #[test]
+    fn calculated_outputs_can_be_read_in_initialization_mode() {
+        let rec = Recorder::default();
+        let guid = specs()[1].guid.clone();
+        let mut inst = Instance::new("plant", &guid, None, Box::new(rec), false).unwrap();
+        let crate::spec::Refs::Plant(r) = inst.spec().refs.clone() else {
+            unreachable!()
+        };
+        inst.enter_initialization_mode().unwrap();
+        let read = |inst: &mut Instance| {
+            let mut pose = [0.0; 3];
+            let mut goal = [0.0; 2];
+            let mut front = [0.0];
+            inst.get_real(&r.pose, &mut pose).unwrap();
+            inst.get_real(&r.goal, &mut goal).unwrap();
+            inst.get_real(&r.sonar[..1], &mut front).unwrap();
+            (pose, goal, front[0])
+        };
+        let at_world_start = read(&mut inst);
+        // The paper world's start and goal, and an echo or no echo in front: not zeros.
+        assert_ne!(at_world_start.0, [0.0; 3]);
+        assert_ne!(at_world_start.1, [0.0; 2]);
+        assert!(at_world_start.2 > 0.0);
+        // A start set in Initialization Mode shows at the next read, as after it.
+        inst.set_boolean(&[r.use_world_start], &[false]).unwrap();
+        inst.set_real(&r.start, &[2.5, 3.5, 0.7]).unwrap();
+        let set = read(&mut inst);
+        assert_eq!(set.0, [2.5, 3.5, 0.7]);
+        inst.exit_initialization_mode().unwrap();
+        assert_eq!(read(&mut inst), set);
+        // A start that cannot be built is an error at the read, as at the exit.
+        inst.reset().unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.set_boolean(&[r.use_world_start], &[false]).unwrap();
+        inst.set_real(&r.start, &[0.0, 0.0, 0.0]).unwrap();
+        let e = inst.get_real(&r.pose, &mut [0.0; 3]).unwrap_err();
+        assert!(e.message.contains("bad parameters"), "{}", e.message);
+    }
+
+    #[test]
+    fn a_step_that_would_end_past_every_time_is_refused() {
+        let (mut inst, _) = nav();
+        inst.call("fmi2SetupExperiment", Call::SetupExperiment, |i| {
+            i.setup_experiment(1e308, None)
+        });
+        inst.call("e", Call::EnterInitializationMode, |i| {
+            i.enter_initialization_mode()
+        });
+        inst.call("x", Call::ExitInitializationMode, |i| {
+            i.exit_initialization_mode()
+        });
+        let e = inst.do_step(1e308, 1e308).unwrap_err();
+        assert!(e.message.contains("not a time"), "{}", e.message);
+        assert_eq!(inst.last_successful_time(), 1e308);
     }
 
     #[test]

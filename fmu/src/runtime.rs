@@ -193,6 +193,16 @@ impl Clock {
         }
     }
 
+    /// Whether a clock read back from a state is one [`Clock::new`] and its steps can make.
+    fn check(&self) -> Result<(), String> {
+        Clock::new(self.period)?;
+        match self.origin {
+            Some(t) if !t.is_finite() => Err(format!("control clock origin {t}")),
+            None if self.ticks != 0 => Err("control clock ticks with no origin".into()),
+            _ => Ok(()),
+        }
+    }
+
     /// The control steps of the doStep from `current` over `h` seconds: how many, and how
     /// long each is; an error, with nothing taken, past [`MAX_CONTROL_STEPS`].
     fn steps(&mut self, current: f64, h: f64) -> Result<(u64, f64), String> {
@@ -262,6 +272,51 @@ pub enum RuntimeState {
     Pass,
 }
 
+impl RuntimeState {
+    /// Whether the state is of the model `kind` and holds together (the navigator's and the
+    /// plant's own parts are checked as they are restored and read).
+    pub fn check(&self, kind: crate::spec::ModelKind) -> Result<(), String> {
+        use crate::spec::ModelKind;
+        match (self, kind) {
+            (RuntimeState::Nav(_, _, clock), ModelKind::Navigator) => clock.check(),
+            (RuntimeState::Plant(_), ModelKind::Plant)
+            | (RuntimeState::Pass, ModelKind::Passthrough) => Ok(()),
+            _ => Err("the model's state is of another model".into()),
+        }
+    }
+}
+
+/// The largest file an FMU reads (a world or its configuration), bytes: far above any map or
+/// configuration, far below what would strain an importer's memory.
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`]; `what` names it in
+/// the error. A device, a pipe or a directory is refused before anything is read from it.
+pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
+    let shown = path.display();
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {what} {shown}: {e}"))?;
+    if !meta.is_file() {
+        return Err(format!("{what} {shown} is not a regular file"));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(format!(
+            "{what} {shown} has {} bytes, more than the {MAX_FILE_BYTES} read",
+            meta.len()
+        ));
+    }
+    let mut text = String::new();
+    use std::io::Read;
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_string(&mut text))
+        .map_err(|e| format!("cannot read {what} {shown}: {e}"))?;
+    if text.len() as u64 > MAX_FILE_BYTES {
+        return Err(format!(
+            "{what} {shown} grew past {MAX_FILE_BYTES} bytes as it was read"
+        ));
+    }
+    Ok(text)
+}
+
 fn load_world(spec: &str, seed: u64, resources: Option<&Path>) -> Result<World, String> {
     if BUILTIN_WORLDS.contains(&spec) {
         return World::builtin(spec, seed).map_err(|e| e.to_string());
@@ -277,8 +332,7 @@ fn load_world(spec: &str, seed: u64, resources: Option<&Path>) -> Result<World, 
             BUILTIN_WORLDS.join(", ")
         ));
     };
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read world file {}: {e}", path.display()))?;
+    let text = read_text_file(&path, "world file")?;
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world");
     World::from_barn_arena(name, &text)
         .map_err(|e| format!("in world file {}: {e}", path.display()))
@@ -493,12 +547,23 @@ impl NavRuntime {
             },
             dt,
         );
-        for (i, range) in self.ranges.iter().enumerate().take(64) {
+        let cfg = self.nav.config();
+        for (i, &range) in self.ranges.iter().enumerate().take(64) {
             if out.newly_invalid & (1u64 << i) != 0 {
-                warnings.push(format!(
-                    "sonar[{}] gave an invalid reading ({range}): ignored",
-                    i + 1
-                ));
+                // What the map refused the reading for: the contract's invalid values, a range
+                // below the sonar's minimum, or else a cone beyond the cells the map can span.
+                let why = if !(range.is_finite() && range >= 0.0) {
+                    "an invalid reading".to_string()
+                } else if range < cfg.sonar.min_range {
+                    format!("a reading below sonar_min_range {} m", cfg.sonar.min_range)
+                } else {
+                    format!(
+                        "a reading whose cone lies beyond what the map can hold with the cells \
+                         mapped so far ({} cells a side, grid.max_side_cells)",
+                        cfg.grid.max_side_cells
+                    )
+                };
+                warnings.push(format!("sonar[{}] gave {why} ({range}): ignored", i + 1));
             }
         }
         let (x, y, theta) = (pose.x, pose.y, pose.theta);
@@ -588,6 +653,55 @@ mod tests {
                 assert_eq!(clock.steps(t, h), Ok((n, period)), "{period} {h} step {i}");
                 t += h;
             }
+        }
+    }
+
+    #[test]
+    fn only_regular_files_of_a_bounded_size_are_read() {
+        let dir = std::env::temp_dir().join(format!("agvnav-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let small = dir.join("small.txt");
+        std::fs::write(&small, "a world").unwrap();
+        assert_eq!(read_text_file(&small, "world file"), Ok("a world".into()));
+        let e = read_text_file(&dir, "world file").unwrap_err();
+        assert!(e.contains("is not a regular file"), "{e}");
+        let e = read_text_file(&dir.join("none.txt"), "world file").unwrap_err();
+        assert!(e.starts_with("cannot read world file"), "{e}");
+        // A sparse file just past the limit: refused before it is read.
+        let big = dir.join("big.txt");
+        std::fs::File::create(&big)
+            .unwrap()
+            .set_len(MAX_FILE_BYTES + 1)
+            .unwrap();
+        let e = read_text_file(&big, "world file").unwrap_err();
+        assert!(e.contains("more than the"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = read_text_file(Path::new("/dev/zero"), "world file").unwrap_err();
+            assert!(e.contains("is not a regular file"), "{e}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_clock_read_back_must_be_one_that_new_and_its_steps_make() {
+        let mut clock = Clock::new(0.02).unwrap();
+        assert_eq!(clock.check(), Ok(()));
+        clock.steps(0.5, 0.1).unwrap();
+        assert_eq!(clock.check(), Ok(()));
+        let clock = |period, origin, ticks| Clock {
+            period,
+            origin,
+            ticks,
+        };
+        for bad in [
+            clock(-0.02, None, 0),
+            clock(1e-300, None, 0),
+            clock(f64::NAN, None, 0),
+            clock(0.02, Some(f64::INFINITY), 1),
+            clock(0.02, None, 3),
+        ] {
+            assert!(bad.check().is_err(), "{bad:?}");
         }
     }
 
