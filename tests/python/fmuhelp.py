@@ -2,12 +2,15 @@
 and the closed loop of the navigator and plant FMUs stepped from Python."""
 
 import ctypes
+import itertools
 import shutil
 import tempfile
 import time
+import weakref
 from pathlib import Path
 
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import printLogMessage
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
@@ -24,6 +27,27 @@ _libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _libc.free.argtypes = [ctypes.c_void_p]
 
 
+# fmpy's logger proxy (which formats the FMU's printf-style message before Python sees it) keeps
+# ONE Python logger for the whole process: the last one registered, which every FMU instantiated
+# with the proxy calls, fmpy's own default callbacks included. So the logger registered here lives
+# as long as the process, and passes each message to the Slave whose componentEnvironment it
+# carries (to fmpy's printer for any other FMU). A logger per Slave would be called by the other
+# Slaves' FMUs, and after its Slave was collected by a freed closure: a crash in whatever ran next.
+_slaves = weakref.WeakValueDictionary()
+_environments = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message):
+    slave = _slaves.get(env)
+    if slave is None:
+        printLogMessage(env, instance, status, category, message)
+    else:
+        slave._log(env, instance, status, category, message)
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+
+
 class Slave:
     """An instantiated FMU with its variables by name and the log messages it sent."""
 
@@ -33,8 +57,11 @@ class Slave:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages = []
         self._keep = []
+        env = next(_environments)
+        _slaves[env] = self
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.logger = _LOGGER
+        cb.componentEnvironment = env
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         addLoggerProxy(ctypes.byref(cb))

@@ -243,3 +243,36 @@ def test_resource_uri_forms_and_the_configuration_they_point_to(tmp_path):
         assert s.get("wheel_base") == 0.45, form
         s.fmu.fmi2FreeInstance(s.fmu.component)
     shutil.rmtree(unzip, ignore_errors=True)
+
+
+def test_each_slave_hears_only_its_own_fmu_and_a_collected_one_leaves_no_logger_behind(capfd):
+    """The test harness's loggers, which importers would copy: fmpy's logger proxy keeps one
+    Python logger for the whole process, so a logger per FMU would hear the other FMUs, and once
+    collected would leave the proxy calling freed memory when any later FMU logs (it crashed the
+    SSP simulation that followed these tests)."""
+    import gc
+
+    from fmpy.fmi2 import FMU2Slave
+
+    a, b = Slave(NAV_FMU, "a"), Slave(NAV_FMU, "b")
+    expect_error(a.fmu.doStep, 0.0, 0.02)
+    assert any("illegal call sequence" in m for m in a.errors())
+    assert b.errors() == []
+    a.free()
+    del a
+    gc.collect()
+    expect_error(b.fmu.doStep, 0.0, 0.02)
+    assert any("illegal call sequence" in m for m in b.errors())
+    # An FMU on fmpy's own default callbacks logs through the same proxy: to fmpy's printer.
+    md = read_model_description(str(NAV_FMU))
+    unzipdir = extract(str(NAV_FMU))
+    try:
+        c = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+        c.instantiate()
+        expect_error(c.doStep, 0.0, 0.02)
+        c.freeInstance()
+    finally:
+        shutil.rmtree(unzipdir, ignore_errors=True)
+    b.free()
+    assert "illegal call sequence" in capfd.readouterr().out
