@@ -971,6 +971,9 @@ impl Vehicle {
             return;
         }
         match msg {
+            // Only a ground station's heartbeat keeps the ground link alive: another vehicle's
+            // on the same network, or one that claims to be this robot, does not.
+            MavMessage::HEARTBEAT(h) if h.mavtype != MavType::MAV_TYPE_GCS || sys == SYSTEM_ID => {}
             MavMessage::HEARTBEAT(_) => {
                 self.last_ground_hb = Some(now);
                 if self.ground_lost {

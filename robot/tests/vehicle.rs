@@ -568,6 +568,32 @@ fn ground_silence_holds_and_the_heartbeat_resumes() {
 }
 
 #[test]
+fn heartbeats_from_other_vehicles_or_in_the_robots_name_do_not_keep_the_ground_link() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    run_with_heartbeats(&mut lb, 2.0, |_| false);
+    let last_hb = lb.now;
+    let rover = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GROUND_ROVER,
+        ..Default::default()
+    });
+    // Another rover on the network, and a ground station's heartbeat sent as this robot.
+    while lb.now < last_hb + 5.5 {
+        let t = lb.now + 0.5;
+        lb.run_until(t, |_| false);
+        let now = lb.now;
+        lb.vehicle.handle_ground(now, 2, 1, &rover);
+        lb.vehicle.handle_ground(now, 1, 1, &heartbeat());
+    }
+    assert_eq!(lb.vehicle.mode(), Mode::Hold, "{:?}", texts(&lb));
+    assert!(has_text(&lb, "ground link lost"));
+    // The ground station's own heartbeat, from another system id than 255 too, brings it back.
+    let now = lb.now;
+    lb.vehicle.handle_ground(now, 254, 190, &heartbeat());
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+}
+
+#[test]
 fn ground_silence_with_continue_carries_on() {
     let w = World::builtin("paper", 1).expect("world");
     let cfg = Config::default();
