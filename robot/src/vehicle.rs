@@ -157,6 +157,9 @@ pub struct Vehicle {
     odo: Odometry,
     ranges: Vec<f64>,
     range_time: Vec<f64>,
+    /// When each sonar last gave a valid reading (an echo or no echo): a sonar silent or
+    /// invalid for the board timeout leaves a sector unseen, and the wheels stop.
+    range_valid_time: Vec<f64>,
     /// Sonars with a reading that no control step has integrated yet (bit = id).
     fresh: u64,
     /// The board's clock (WHEEL_DISTANCE.time_usec, s) at the last control step.
@@ -271,6 +274,7 @@ impl Vehicle {
             nav,
             ranges: vec![f64::NAN; n],
             range_time: vec![f64::NEG_INFINITY; n],
+            range_valid_time: vec![f64::NEG_INFINITY; n],
             fresh: 0,
             last_step_board: None,
             last_wheel: None,
@@ -459,6 +463,9 @@ impl Vehicle {
                 };
                 self.ranges[id] = r;
                 self.range_time[id] = now;
+                if !r.is_nan() {
+                    self.range_valid_time[id] = now;
+                }
                 // The layout holds at most 64 sonars (checked with the configuration).
                 self.fresh |= 1u64 << id;
                 self.last_sonar = Some(now);
@@ -540,12 +547,16 @@ impl Vehicle {
 
     /// Whether everything but the wheel readings is fresh.
     fn readings_fresh_but_wheels(&self, now: f64) -> bool {
-        let to = self.rt.board_timeout_s;
         let hb = self
             .last_board_hb
             .is_some_and(|t| now - t <= self.rt.board_heartbeat_timeout_s);
-        let sonar = self.ranges.is_empty() || self.last_sonar.is_some_and(|t| now - t <= to);
-        hb && sonar
+        hb && self.unseen_sonar(now).is_none()
+    }
+
+    /// The first sonar with no valid reading for the board timeout, if any.
+    fn unseen_sonar(&self, now: f64) -> Option<usize> {
+        let to = self.rt.board_timeout_s;
+        self.range_valid_time.iter().position(|&t| now - t > to)
     }
 
     fn readings_fresh(&self, now: f64) -> bool {
@@ -571,14 +582,23 @@ impl Vehicle {
                 .last_wheel
                 .is_some_and(|t| now - t <= self.rt.board_timeout_s)
                 && self.readings_fresh_but_wheels(now);
-            self.say(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                if refused {
-                    "failsafe: wheel readings refused, wheels stopped"
-                } else {
-                    "failsafe: board silent, wheels stopped"
-                },
-            );
+            let hb = self
+                .last_board_hb
+                .is_some_and(|t| now - t <= self.rt.board_heartbeat_timeout_s);
+            let wheels = self
+                .last_wheel_taken
+                .is_some_and(|t| now - t <= self.rt.board_timeout_s);
+            let any_sonar = self
+                .last_sonar
+                .is_some_and(|t| now - t <= self.rt.board_timeout_s);
+            let text = match self.unseen_sonar(now) {
+                _ if refused => "failsafe: wheel readings refused, wheels stopped".to_string(),
+                Some(k) if hb && wheels && any_sonar => {
+                    format!("failsafe: sonar {k} gives no valid reading, wheels stopped")
+                }
+                _ => "failsafe: board silent, wheels stopped".to_string(),
+            };
+            self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &text);
             self.command_wheels(now, 0.0, 0.0);
         }
     }

@@ -489,6 +489,55 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     assert_eq!(lb.vehicle.stats().board_failsafes, 1);
 }
 
+/// A fault on the board line that drops sonar `id`'s readings, or with `invalid` sends them
+/// below their minimum distance (what a board sends for a failed ping).
+fn sonar_fault(id: u8, invalid: bool) -> robot::loopback::LineFault {
+    let mut enc = robot::codec::Encoder::new(1, robot::vehicle::BOARD_COMPONENT);
+    Box::new(move |_, bytes| {
+        let mut dec = Decoder::new();
+        dec.push(&bytes);
+        let mut out = Vec::new();
+        while let Some(f) = dec.next_frame() {
+            match f.message() {
+                Ok(MavMessage::DISTANCE_SENSOR(mut d)) if d.id == id => {
+                    if invalid {
+                        d.current_distance = 0;
+                        out.extend(enc.encode(&MavMessage::DISTANCE_SENSOR(d), 0));
+                    }
+                }
+                _ => out.extend_from_slice(f.bytes()),
+            }
+        }
+        out
+    })
+}
+
+#[test]
+fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_again() {
+    for invalid in [false, true] {
+        let (mut lb, _) = driving_in_paper(4.0);
+        let lost = lb.now;
+        lb.fault = Some(sonar_fault(3, invalid));
+        run_with_heartbeats(&mut lb, lost + 1.0, |_| false);
+        assert!(
+            lb.commands
+                .iter()
+                .filter(|c| c.0 >= lost + 0.5 + 0.05)
+                .all(|c| c.1 == 0.0 && c.2 == 0.0),
+            "invalid {invalid}: the wheels run on with sonar 3 unseen"
+        );
+        assert!(
+            has_text(&lb, "failsafe: sonar 3 gives no valid reading"),
+            "{:?}",
+            texts(&lb)
+        );
+        lb.fault = None;
+        run_with_heartbeats(&mut lb, lost + 2.5, |_| false);
+        assert!(has_text(&lb, "board readings back"));
+        assert!(moving_lately(&lb, 10), "invalid {invalid}");
+    }
+}
+
 #[test]
 fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
     let (mut lb, w) = driving_in_paper(8.0);
