@@ -140,6 +140,8 @@ impl Station {
                     continue;
                 }
                 if let Ok(m) = f.message() {
+                    // On udpin, replies go to whoever sent the robot's good frames.
+                    self.link.confirm_sender();
                     if let MavMessage::HEARTBEAT(h) = &m {
                         self.robot = Some((f.sys(), f.comp()));
                         self.mode = Some(h.custom_mode);

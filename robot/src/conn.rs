@@ -54,13 +54,20 @@ impl std::str::FromStr for Conn {
     }
 }
 
+/// How long a send may wait for a link to take its bytes. A peer that stops reading (a stuck
+/// radio, a ground station that does not read its socket) loses frames rather than stalling the
+/// caller's event loop: the board, the failsafes and Ctrl-C carry on.
+pub const SEND_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(20);
+
 /// An open link.
 #[derive(Debug)]
 pub enum Link {
     /// A serial port.
     Serial(tokio_serial::SerialStream),
-    /// A UDP socket and the peer replies go to.
-    Udp(UdpSocket, Option<SocketAddr>, bool),
+    /// A UDP socket, the peer replies go to, whether that peer is fixed (`udpout`), and the
+    /// sender of the last datagram (`udpin`: it becomes the peer once the caller has found a
+    /// good frame in what it sent, see [`Link::confirm_sender`]).
+    Udp(UdpSocket, Option<SocketAddr>, bool, Option<SocketAddr>),
     /// A TCP listener and its current client.
     TcpIn(TcpListener, Option<TcpStream>),
     /// A TCP client.
@@ -78,14 +85,14 @@ impl Link {
                     .map_err(io::Error::other)?;
                 Link::Serial(port)
             }
-            Conn::UdpIn(a) => Link::Udp(UdpSocket::bind(a).await?, None, false),
+            Conn::UdpIn(a) => Link::Udp(UdpSocket::bind(a).await?, None, false, None),
             Conn::UdpOut(a) => {
                 let any: SocketAddr = if a.is_ipv4() {
                     "0.0.0.0:0".parse().map_err(io::Error::other)?
                 } else {
                     "[::]:0".parse().map_err(io::Error::other)?
                 };
-                Link::Udp(UdpSocket::bind(any).await?, Some(*a), true)
+                Link::Udp(UdpSocket::bind(any).await?, Some(*a), true, None)
             }
             Conn::TcpIn(a) => Link::TcpIn(TcpListener::bind(a).await?, None),
             Conn::TcpOut(a) => {
@@ -100,11 +107,9 @@ impl Link {
     pub async fn recv(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         match self {
             Link::Serial(p) => p.read(buf).await,
-            Link::Udp(s, peer, fixed) => {
+            Link::Udp(s, _, _, sender) => {
                 let (n, from) = s.recv_from(buf).await?;
-                if !*fixed {
-                    *peer = Some(from);
-                }
+                *sender = Some(from);
                 Ok(n)
             }
             Link::TcpIn(l, client) => loop {
@@ -137,25 +142,41 @@ impl Link {
         }
     }
 
-    /// Sends bytes; on links with no peer yet (udpin before anything came, tcpin with no
-    /// client) they are dropped.
+    /// On `udpin`, makes the sender of the last datagram the peer replies go to: for the
+    /// caller to call once that datagram held a good frame (and a good signature, when frames
+    /// are signed), so that a stray datagram cannot take the replies away.
+    pub fn confirm_sender(&mut self) {
+        if let Link::Udp(_, peer, false, sender @ Some(_)) = self {
+            *peer = *sender;
+        }
+    }
+
+    /// Sends bytes within [`SEND_TIMEOUT`]; on links with no peer yet (udpin before a good
+    /// frame came, tcpin with no client) they are dropped. A send that times out may have
+    /// written part of a frame, which the peer's parser skips; a tcpin client that does not take
+    /// it is dropped (it may connect again).
     pub async fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let timed_out = || io::Error::new(io::ErrorKind::TimedOut, "the peer does not read");
+        let within = |r: Result<io::Result<()>, tokio::time::error::Elapsed>| {
+            r.unwrap_or_else(|_| Err(timed_out()))
+        };
         match self {
-            Link::Serial(p) => p.write_all(bytes).await,
-            Link::Udp(s, peer, _) => match peer {
+            Link::Serial(p) => within(tokio::time::timeout(SEND_TIMEOUT, p.write_all(bytes)).await),
+            Link::Udp(s, peer, _, _) => match peer {
                 Some(a) => s.send_to(bytes, *a).await.map(|_| ()),
                 None => Ok(()),
             },
             Link::TcpIn(_, client) => match client {
                 Some(c) => {
-                    if c.write_all(bytes).await.is_err() {
+                    let r = within(tokio::time::timeout(SEND_TIMEOUT, c.write_all(bytes)).await);
+                    if r.is_err() {
                         *client = None;
                     }
                     Ok(())
                 }
                 None => Ok(()),
             },
-            Link::TcpOut(s) => s.write_all(bytes).await,
+            Link::TcpOut(s) => within(tokio::time::timeout(SEND_TIMEOUT, s.write_all(bytes)).await),
         }
     }
 }

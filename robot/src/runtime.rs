@@ -6,7 +6,7 @@
 
 use crate::board::VirtualBoard;
 use crate::codec::{signing_timestamp, Decoder, Encoder, Frame, SigningKey, Verifier};
-use crate::conn::{Conn, Link};
+use crate::conn::{Conn, Link, SEND_TIMEOUT};
 use crate::params::RuntimeParams;
 use crate::vehicle::{Body, Dest, Vehicle, BOARD_COMPONENT, ROBOT_COMPONENT, SYSTEM_ID};
 use anyhow::{Context, Result};
@@ -48,6 +48,10 @@ pub struct RunOptions {
 /// Counters at the end of a run.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
+    /// Frames the board's line did not take within [`SEND_TIMEOUT`] (dropped).
+    pub board_frames_dropped: u64,
+    /// Times the ground link (tcpout or a serial radio) was opened again after it closed.
+    pub ground_reopens: u64,
     /// Frames with bad checksums or unknown ids, both links.
     pub bad_frames: u64,
     /// Ground frames refused by the signature check.
@@ -95,13 +99,16 @@ impl Tlog {
     }
 }
 
-async fn open_board(conn: &Conn) -> Option<Box<dyn BoardIo>> {
-    match Link::open(conn).await {
-        Ok(Link::Serial(p)) => Some(Box::new(p)),
-        Ok(_) => None,
-        Err(_) => None,
+async fn open_board(conn: &Conn) -> std::io::Result<Box<dyn BoardIo>> {
+    match Link::open(conn).await? {
+        Link::Serial(p) => Ok(Box::new(p)),
+        _ => Err(std::io::Error::other("not a serial port")),
     }
 }
+
+/// How long reopening a closed link may take before the next try (a tcpout connect to a host
+/// that does not answer would otherwise hold the event loop for minutes).
+const REOPEN_TIMEOUT: Duration = Duration::from_millis(200);
 
 async fn read_board(
     board: &mut Option<Box<dyn BoardIo>>,
@@ -110,6 +117,75 @@ async fn read_board(
     match board {
         Some(b) => b.read(buf).await,
         None => std::future::pending().await,
+    }
+}
+
+async fn recv_ground(ground: &mut Option<Link>, buf: &mut [u8]) -> std::io::Result<usize> {
+    match ground {
+        Some(g) => g.recv(buf).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// The links and encoders that the core's frames go out on, with the .tlog.
+struct Out {
+    board: Option<Box<dyn BoardIo>>,
+    ground: Option<Link>,
+    board_enc: Encoder,
+    ground_enc: Encoder,
+    tlog: Tlog,
+    /// The board's line is not taking frames (said once until it takes one again).
+    board_stalled: bool,
+    board_dropped: u64,
+}
+
+impl Out {
+    /// Sends what the core handed out, wheel commands first in line as they came.
+    async fn flush(&mut self, vehicle: &mut Vehicle) {
+        let ts = signing_timestamp(unix_now());
+        while let Some(tx) = vehicle.poll_transmit() {
+            let enc = match tx.dest {
+                Dest::Board => &mut self.board_enc,
+                Dest::Ground => &mut self.ground_enc,
+            };
+            let bytes = match &tx.body {
+                Body::Msg(m) => enc.encode(m, ts),
+                Body::Raw { msg_id, payload } => enc.encode_raw(*msg_id, payload, ts),
+            };
+            self.tlog.frame(&bytes);
+            match tx.dest {
+                Dest::Board => {
+                    let Some(b) = &mut self.board else { continue };
+                    match tokio::time::timeout(SEND_TIMEOUT, b.write_all(&bytes)).await {
+                        Ok(Ok(())) => {
+                            if self.board_stalled {
+                                self.board_stalled = false;
+                                eprintln!("robot: the board takes frames again");
+                            }
+                        }
+                        Ok(Err(_)) => {
+                            self.board = None;
+                            eprintln!("robot: board port lost; reopening");
+                        }
+                        Err(_) => {
+                            // The board does not read its line: the frame is lost (its parser
+                            // skips what part of it went out), the loop goes on.
+                            self.board_dropped += 1;
+                            if !self.board_stalled {
+                                self.board_stalled = true;
+                                eprintln!("robot: the board does not take frames; dropping them");
+                            }
+                        }
+                    }
+                }
+                Dest::Ground => {
+                    // A ground link that cannot take a frame loses it; the next one follows.
+                    if let Some(g) = &mut self.ground {
+                        let _ = g.send(&bytes).await;
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -127,33 +203,47 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
         }
         BoardSource::Stream(_) => None,
     };
-    let mut board: Option<Box<dyn BoardIo>> = match opts.board {
+    let board: Option<Box<dyn BoardIo>> = match opts.board {
         BoardSource::Stream(s) => Some(s),
-        BoardSource::Conn(c) => {
-            let b = open_board(&c).await;
-            if b.is_none() {
-                eprintln!("robot: board port not open yet; retrying every 0.5 s");
+        BoardSource::Conn(c) => match open_board(&c).await {
+            Ok(b) => Some(b),
+            Err(e) => {
+                let path = match &c {
+                    Conn::Serial(path, _) => path.as_str(),
+                    _ => "",
+                };
+                eprintln!("robot: cannot open the board port {path}: {e}; retrying every 0.5 s");
+                None
             }
-            b
-        }
+        },
     };
-    let mut ground = Link::open(&opts.ground)
+    let ground = Link::open(&opts.ground)
         .await
         .with_context(|| format!("cannot open the ground link {:?}", opts.ground))?;
+    // A stream that closes (tcpout, a serial radio) is opened again every 0.5 s; meanwhile no
+    // ground heartbeat comes, and the ground-loss failsafe acts as configured.
     let ground_is_stream = matches!(ground, Link::TcpOut(_) | Link::Serial(_));
-    let mut tlog = Tlog(match &opts.tlog {
+    let tlog = Tlog(match &opts.tlog {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
         )),
         None => None,
     });
-    let mut board_enc = Encoder::new(SYSTEM_ID, ROBOT_COMPONENT);
     let mut ground_enc = Encoder::new(SYSTEM_ID, ROBOT_COMPONENT);
     let mut verifier = None;
     if let Some(k) = opts.key {
         ground_enc = ground_enc.with_signing(k.clone(), 0);
         verifier = Some(Verifier::new(k, signing_timestamp(unix_now())));
     }
+    let mut out = Out {
+        board,
+        ground: Some(ground),
+        board_enc: Encoder::new(SYSTEM_ID, ROBOT_COMPONENT),
+        ground_enc,
+        tlog,
+        board_stalled: false,
+        board_dropped: 0,
+    };
     let mut board_dec = Decoder::new();
     let mut ground_dec = Decoder::new();
     let mut summary = RunSummary::default();
@@ -166,11 +256,12 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     loop {
         let wake = t0 + crate::args::duration(vehicle.poll_timeout().max(now() + 2e-4));
         let wake = end.map_or(wake, |e| wake.min(e));
+        let closed = (out.board.is_none() && board_conn.is_some()) || out.ground.is_none();
         let event = tokio::select! {
-            r = read_board(&mut board, &mut bbuf) => Event::Board(r),
-            r = ground.recv(&mut gbuf) => Event::Ground(r),
+            r = read_board(&mut out.board, &mut bbuf) => Event::Board(r),
+            r = recv_ground(&mut out.ground, &mut gbuf) => Event::Ground(r),
             _ = tokio::time::sleep_until(wake.into()) => Event::Timeout,
-            _ = reopen.tick(), if board.is_none() && board_conn.is_some() => Event::Reopen,
+            _ = reopen.tick(), if closed => Event::Reopen,
             _ = &mut ctrl_c => Event::Stop,
         };
         let t = now();
@@ -179,7 +270,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             Event::Board(Ok(n)) if n > 0 => {
                 board_dec.push(&bbuf[..n]);
                 while let Some(f) = board_dec.next_frame() {
-                    tlog.frame(f.bytes());
+                    out.tlog.frame(f.bytes());
                     if let Ok(m) = f.message() {
                         vehicle.handle_board(t, f.sys(), f.comp(), &m);
                     }
@@ -187,7 +278,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             }
             Event::Board(_) => {
                 // End of stream or an error: the port went away.
-                board = None;
+                out.board = None;
                 if board_conn.is_none() {
                     eprintln!("robot: the board stream closed");
                 } else {
@@ -195,26 +286,41 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 }
             }
             Event::Reopen => {
-                if let Some(c) = &board_conn {
-                    if let Some(b) = open_board(c).await {
-                        board = Some(b);
+                if let (None, Some(c)) = (&out.board, &board_conn) {
+                    if let Ok(b) = open_board(c).await {
+                        out.board = Some(b);
                         summary.reopens += 1;
                         board_dec = Decoder::new();
                         eprintln!("robot: board port open");
                     }
                 }
+                if out.ground.is_none() {
+                    let open = tokio::time::timeout(REOPEN_TIMEOUT, Link::open(&opts.ground));
+                    if let Ok(Ok(g)) = open.await {
+                        out.ground = Some(g);
+                        summary.ground_reopens += 1;
+                        ground_dec = Decoder::new();
+                        eprintln!("robot: ground link open again");
+                    }
+                }
             }
             Event::Ground(Ok(0)) if ground_is_stream => {
-                anyhow::bail!("the ground link closed");
+                out.ground = None;
+                eprintln!("robot: the ground link closed; reopening every 0.5 s");
             }
             Event::Ground(Ok(n)) => {
                 ground_dec.push(&gbuf[..n]);
                 while let Some(f) = ground_dec.next_frame() {
-                    tlog.frame(f.bytes());
+                    out.tlog.frame(f.bytes());
                     if !accept(&mut verifier, &f) {
                         summary.refused += 1;
                         vehicle.add_link_errors(1);
                         continue;
+                    }
+                    // A good (and, with a key, well signed) frame: on udpin its sender is
+                    // where replies go.
+                    if let Some(g) = &mut out.ground {
+                        g.confirm_sender();
                     }
                     match f.message() {
                         Ok(m) => vehicle.handle_ground(t, f.sys(), f.comp(), &m),
@@ -231,7 +337,8 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             Event::Ground(Err(e)) => {
                 // UDP reports a peer's closed port as an error on the next receive; carry on.
                 if ground_is_stream {
-                    return Err(e).context("ground link");
+                    out.ground = None;
+                    eprintln!("robot: ground link: {e}; reopening every 0.5 s");
                 }
             }
             Event::Timeout => {
@@ -239,7 +346,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                     break;
                 }
                 vehicle.handle_timeout(t);
-                tlog.flush();
+                out.tlog.flush();
             }
         }
         let bad = board_dec.stats().bad_frames + ground_dec.stats().bad_frames;
@@ -247,35 +354,13 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             vehicle.add_link_errors(bad - summary.bad_frames);
             summary.bad_frames = bad;
         }
-        // Send what the core handed out, wheel commands first in line as they came.
-        let ts = signing_timestamp(unix_now());
-        while let Some(tx) = vehicle.poll_transmit() {
-            let enc = match tx.dest {
-                Dest::Board => &mut board_enc,
-                Dest::Ground => &mut ground_enc,
-            };
-            let bytes = match &tx.body {
-                Body::Msg(m) => enc.encode(m, ts),
-                Body::Raw { msg_id, payload } => enc.encode_raw(*msg_id, payload, ts),
-            };
-            tlog.frame(&bytes);
-            match tx.dest {
-                Dest::Board => {
-                    if let Some(b) = &mut board {
-                        if b.write_all(&bytes).await.is_err() {
-                            board = None;
-                            eprintln!("robot: board port lost; reopening");
-                        }
-                    }
-                }
-                Dest::Ground => {
-                    // A ground link that cannot take a frame loses it; the next one follows.
-                    let _ = ground.send(&bytes).await;
-                }
-            }
-        }
+        out.flush(&mut vehicle).await;
     }
-    tlog.flush();
+    // Stopped (Ctrl-C or the duration): the wheels are commanded to zero on the way out.
+    vehicle.shutdown(now());
+    out.flush(&mut vehicle).await;
+    out.tlog.flush();
+    summary.board_frames_dropped = out.board_dropped;
     summary.steps = vehicle.stats().steps;
     Ok(summary)
 }

@@ -603,6 +603,16 @@ impl Vehicle {
         }
     }
 
+    /// Before the runtime exits: commands the wheels to zero and says so (the board would stop
+    /// them only after its own timeout, with the last command running until then).
+    pub fn shutdown(&mut self, now: f64) {
+        self.command_wheels(now, 0.0, 0.0);
+        self.say(
+            MavSeverity::MAV_SEVERITY_NOTICE,
+            "shutting down: wheels stopped",
+        );
+    }
+
     fn command_wheels(&mut self, now: f64, left: f64, right: f64) {
         let max = self.cfg.robot.max_wheel_speed;
         let f = |v: f64| finite_or(v / max, 0.0).clamp(-1.0, 1.0) as f32;

@@ -539,6 +539,27 @@ fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_a
 }
 
 #[test]
+fn shutting_down_while_driving_commands_the_wheels_to_zero_and_says_so() {
+    let (mut lb, _) = driving_in_paper(3.0);
+    let now = lb.now;
+    lb.vehicle.shutdown(now);
+    let sent: Vec<_> = std::iter::from_fn(|| lb.vehicle.poll_transmit()).collect();
+    let zero = sent.iter().any(|tx| {
+        matches!(&tx.body, robot::vehicle::Body::Msg(MavMessage::SET_ACTUATOR_CONTROL_TARGET(c))
+            if c.controls[0] == 0.0 && c.controls[1] == 0.0)
+    });
+    assert!(zero, "no zero wheel command on the way out");
+    let mut joiner = robot::gcs::TextJoiner::default();
+    let said = sent.iter().any(|tx| match &tx.body {
+        robot::vehicle::Body::Msg(MavMessage::STATUSTEXT(t)) => {
+            joiner.push(t).is_some_and(|s| s.contains("shutting down"))
+        }
+        _ => false,
+    });
+    assert!(said);
+}
+
+#[test]
 fn a_board_restart_keeps_the_pose_and_the_goal_is_reached() {
     let (mut lb, w) = driving_in_paper(8.0);
     let travelled = lb.board.plant().wheel_distances();

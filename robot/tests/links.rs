@@ -1,0 +1,202 @@
+//! The robot runtime (`robot::runtime::run`, the driver of `robot run`) against links that
+//! misbehave: a board that stops reading its line, a tcpout ground station that goes away and
+//! comes back, and stray datagrams on a udpin ground port. The robot must go on serving the
+//! other link, reconnect, and keep its replies for the ground station that speaks MAVLink.
+
+use mavlink::dialects::common::*;
+use models::config::Config;
+use models::plant::world::World;
+use models::plant::Plant;
+use robot::board::VirtualBoard;
+use robot::codec::{Decoder, Encoder};
+use robot::gcs::heartbeat;
+use robot::params::RuntimeParams;
+use robot::runtime::{run, run_board, BoardSource, RunOptions, RunSummary};
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, UdpSocket};
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// Options for a robot on `board` and `ground` for `secs` seconds, in the paper world.
+fn options(board: BoardSource, ground: &str, secs: f64) -> RunOptions {
+    let w = World::builtin("paper", 1).expect("world");
+    RunOptions {
+        cfg: Config::default(),
+        rt: RuntimeParams {
+            start: [w.start.x, w.start.y, w.start.theta],
+            ..RuntimeParams::default()
+        },
+        board,
+        ground: ground.parse().expect("conn"),
+        key: None,
+        tlog: None,
+        duration: Some(secs),
+    }
+}
+
+/// The virtual board of the paper world on an in-process stream.
+fn virtual_board() -> BoardSource {
+    let cfg = Config::default();
+    let w = World::builtin("paper", 1).expect("world");
+    let plant = Plant::in_world(models::sim::plant_for(&cfg), &w).expect("plant");
+    let (a, b) = tokio::io::duplex(1 << 16);
+    tokio::spawn(run_board(VirtualBoard::new(plant, 50.0, 0.0), b, None));
+    BoardSource::Stream(Box::new(a))
+}
+
+/// The robot's heartbeats in `bytes`.
+fn heartbeats(dec: &mut Decoder, bytes: &[u8]) -> usize {
+    dec.push(bytes);
+    let mut n = 0;
+    while let Some(f) = dec.next_frame() {
+        if f.sys() == 1 && f.comp() == 1 && matches!(f.message(), Ok(MavMessage::HEARTBEAT(_))) {
+            n += 1;
+        }
+    }
+    n
+}
+
+/// Heartbeats that reach `sock` within `secs` (datagrams from anyone).
+async fn udp_heartbeats(sock: &UdpSocket, secs: f64) -> usize {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    let (mut dec, mut buf, mut n) = (Decoder::new(), vec![0u8; 65536], 0);
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        if let Ok(Ok((k, _))) = tokio::time::timeout(left, sock.recv_from(&mut buf)).await {
+            n += heartbeats(&mut dec, &buf[..k]);
+        }
+    }
+    n
+}
+
+#[test]
+fn a_board_that_stops_reading_costs_frames_not_the_ground_link_nor_the_stop() {
+    runtime().block_on(async {
+        let sock = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let port = sock.local_addr().expect("addr").port();
+        // A board line of 256 bytes whose far end is never read: full within the first second.
+        let (a, _never_read) = tokio::io::duplex(256);
+        let start = Instant::now();
+        let robot = tokio::spawn(run(options(
+            BoardSource::Stream(Box::new(a)),
+            &format!("udpout:127.0.0.1:{port}"),
+            3.0,
+        )));
+        // Heartbeats keep coming to the ground in the last two seconds.
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        let late = udp_heartbeats(&sock, 1.8).await;
+        let summary: RunSummary = tokio::time::timeout(Duration::from_secs(5), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("run");
+        assert!(
+            late >= 1,
+            "{late} heartbeats to the ground with the board line full"
+        );
+        assert!(summary.board_frames_dropped > 0, "{summary:?}");
+        assert!(start.elapsed() < Duration::from_secs(5));
+    });
+}
+
+#[test]
+fn a_tcpout_ground_that_goes_away_is_reconnected_and_the_robot_carries_on() {
+    runtime().block_on(async {
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let port = listener.local_addr().expect("addr").port();
+        let robot = tokio::spawn(run(options(
+            virtual_board(),
+            &format!("tcpout:127.0.0.1:{port}"),
+            5.0,
+        )));
+        let mut buf = vec![0u8; 65536];
+        let hb_within = |secs: f64| {
+            let end = Instant::now() + Duration::from_secs_f64(secs);
+            (end, Decoder::new())
+        };
+        // The first connection: heartbeats, then the ground station closes it.
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(2), listener.accept())
+            .await
+            .expect("the robot connects")
+            .expect("accept");
+        let (end, mut dec) = hb_within(1.5);
+        let mut n = 0;
+        while n == 0 && Instant::now() < end {
+            let k = tokio::time::timeout(Duration::from_millis(200), s.read(&mut buf)).await;
+            if let Ok(Ok(k)) = k {
+                n += heartbeats(&mut dec, &buf[..k]);
+            }
+        }
+        assert!(n > 0, "no heartbeat on the first connection");
+        drop(s);
+        // The robot connects again and heartbeats go on.
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(2), listener.accept())
+            .await
+            .expect("the robot connects again")
+            .expect("accept");
+        s.write_all(&Encoder::new(255, 190).encode(&heartbeat(), 0))
+            .await
+            .expect("write");
+        let (end, mut dec) = hb_within(1.5);
+        let mut n = 0;
+        while n == 0 && Instant::now() < end {
+            let k = tokio::time::timeout(Duration::from_millis(200), s.read(&mut buf)).await;
+            if let Ok(Ok(k)) = k {
+                n += heartbeats(&mut dec, &buf[..k]);
+            }
+        }
+        assert!(n > 0, "no heartbeat on the second connection");
+        let summary = tokio::time::timeout(Duration::from_secs(6), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("the run ends well, not with the closed link");
+        assert_eq!(summary.ground_reopens, 1, "{summary:?}");
+    });
+}
+
+#[test]
+fn stray_datagrams_on_udpin_do_not_take_the_replies_from_the_ground_station() {
+    runtime().block_on(async {
+        // A free port for the robot's udpin.
+        let port = {
+            let probe = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+            probe.local_addr().expect("addr").port()
+        };
+        let robot = tokio::spawn(run(options(
+            virtual_board(),
+            &format!("udpin:127.0.0.1:{port}"),
+            4.0,
+        )));
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let stray = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let to = format!("127.0.0.1:{port}");
+        let hb = Encoder::new(255, 190).encode(&heartbeat(), 0);
+        ground.send_to(&hb, &to).await.expect("send");
+        // A byte that is no MAVLink from another sender every 0.2 s, while the ground listens.
+        let noise = async {
+            for _ in 0..12 {
+                stray.send_to(&[0x42], &to).await.expect("send");
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        };
+        let (_, heard) = tokio::join!(noise, udp_heartbeats(&ground, 2.4));
+        assert!(heard >= 2, "{heard} heartbeats reached the ground station");
+        assert_eq!(
+            udp_heartbeats(&stray, 0.1).await,
+            0,
+            "the stray sender got heartbeats"
+        );
+        tokio::time::timeout(Duration::from_secs(5), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("run");
+    });
+}
