@@ -1021,6 +1021,24 @@ impl Vehicle {
                 }
             }
             MavMessage::COMMAND_LONG(c) => self.command(now, sys, comp, c),
+            // The same commands in their integer form (ground stations send some that way);
+            // none of those handled takes a position, so x and y pass as plain numbers.
+            MavMessage::COMMAND_INT(c) => {
+                let long = COMMAND_LONG_DATA {
+                    param1: c.param1,
+                    param2: c.param2,
+                    param3: c.param3,
+                    param4: c.param4,
+                    param5: c.x as f32,
+                    param6: c.y as f32,
+                    param7: c.z,
+                    command: c.command,
+                    target_system: c.target_system,
+                    target_component: c.target_component,
+                    confirmation: 0,
+                };
+                self.command(now, sys, comp, &long)
+            }
             MavMessage::SET_MODE(m) => {
                 if let Some(mode) = Mode::from_custom(m.custom_mode) {
                     self.set_mode(mode);
@@ -1259,6 +1277,12 @@ impl Vehicle {
                 self.send_version();
                 MAV_RESULT_ACCEPTED
             }
+            // A message id is a whole number (NaN read as an id would be 0, the heartbeat).
+            MavCmd::MAV_CMD_REQUEST_MESSAGE
+                if !(c.param1 >= 0.0 && c.param1.fract() == 0.0 && c.param1 < 1e7) =>
+            {
+                MAV_RESULT_DENIED
+            }
             MavCmd::MAV_CMD_REQUEST_MESSAGE => match c.param1 as u32 {
                 242 => {
                     self.send_home();
@@ -1322,6 +1346,10 @@ impl Vehicle {
         }
         let (x, y) = ned_to_enu(t.x as f64, t.y as f64);
         if !(x.is_finite() && y.is_finite()) {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: position not finite",
+            );
             return;
         }
         if self.guided_goal != Some((x, y)) {

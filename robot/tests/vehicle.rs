@@ -242,6 +242,61 @@ fn every_command_long_is_answered() {
     }
 }
 
+#[test]
+fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_number() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    let int = |cmd, p1, p2| {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            command: cmd,
+            param1: p1,
+            param2: p2,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    lb.send_ground(&int(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
+    lb.send_ground(&int(MavCmd::MAV_CMD_DO_REPOSITION, -1.0, 0.0));
+    lb.send_ground(&int(MavCmd::MAV_CMD_REQUEST_MESSAGE, 242.0, 0.0));
+    for id in [f32::NAN, -1.0, 2.5, f32::INFINITY] {
+        lb.send_ground(&command(MavCmd::MAV_CMD_REQUEST_MESSAGE, id, 0.0));
+    }
+    let denied = (
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        MavResult::MAV_RESULT_DENIED,
+    );
+    assert_eq!(
+        acks(&lb),
+        vec![
+            (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+            (
+                MavCmd::MAV_CMD_DO_REPOSITION,
+                MavResult::MAV_RESULT_UNSUPPORTED
+            ),
+            (
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                MavResult::MAV_RESULT_ACCEPTED
+            ),
+            denied,
+            denied,
+            denied,
+            denied,
+        ]
+    );
+}
+
+#[test]
+fn a_target_that_is_not_a_position_is_ignored_with_a_statustext() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    let goal = lb.vehicle.goal();
+    assert!(goal.is_some());
+    lb.send_ground(&position_target(f64::NAN, 3.0));
+    assert!(has_text(&lb, "target ignored: position not finite"));
+    assert_eq!(lb.vehicle.goal(), goal);
+}
+
 fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
     let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
     lb.send_ground(&mission_count(points.len() as u16, mission));
