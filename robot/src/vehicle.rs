@@ -1052,23 +1052,21 @@ impl Vehicle {
             MavMessage::MISSION_COUNT(c) => self.mission_count(now, sys, comp, c.count),
             MavMessage::MISSION_ITEM_INT(i) => {
                 let xy = match i.frame {
-                    MavFrame::MAV_FRAME_LOCAL_NED => {
-                        Some(ned_to_enu(i.x as f64 / 1e4, i.y as f64 / 1e4))
-                    }
-                    f if is_global(f) => {
-                        Some(self.origin.to_world(i.x as f64 / 1e7, i.y as f64 / 1e7))
-                    }
-                    _ => None,
+                    MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64 / 1e4, i.y as f64 / 1e4)),
+                    f if is_global(f) => Err((i.x as f64 / 1e7, i.y as f64 / 1e7)),
+                    _ => return self.mission_item(now, sys, comp, i.seq, i.command, None),
                 };
-                self.mission_item(now, sys, comp, i.seq, i.command, xy);
+                let xy = self.item_position(xy);
+                self.mission_item(now, sys, comp, i.seq, i.command, Some(xy));
             }
             MavMessage::MISSION_ITEM(i) => {
                 let xy = match i.frame {
-                    MavFrame::MAV_FRAME_LOCAL_NED => Some(ned_to_enu(i.x as f64, i.y as f64)),
-                    f if is_global(f) => Some(self.origin.to_world(i.x as f64, i.y as f64)),
-                    _ => None,
+                    MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64, i.y as f64)),
+                    f if is_global(f) => Err((i.x as f64, i.y as f64)),
+                    _ => return self.mission_item(now, sys, comp, i.seq, i.command, None),
                 };
-                self.mission_item(now, sys, comp, i.seq, i.command, xy);
+                let xy = self.item_position(xy);
+                self.mission_item(now, sys, comp, i.seq, i.command, Some(xy));
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
                 let n = self.mission.len() as u16;
@@ -1474,6 +1472,31 @@ impl Vehicle {
         self.request_item((sys, comp), 0);
     }
 
+    /// A waypoint's world position from its x and y: `Ok` north and east metres (LOCAL_NED),
+    /// `Err` latitude and longitude in degrees (a global frame). Refused with the parameter
+    /// that is not a position: x for a NaN north or a latitude beyond ±90°, y likewise.
+    fn item_position(
+        &self,
+        xy: Result<(f64, f64), (f64, f64)>,
+    ) -> Result<(f64, f64), MavMissionResult> {
+        let ((x, y), (x_max, y_max)) = match xy {
+            Ok(ne) => (ne, (f64::INFINITY, f64::INFINITY)),
+            Err(ll) => (ll, (90.0, 180.0)),
+        };
+        if x.is_nan() || x.abs() > x_max {
+            return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X);
+        }
+        if y.is_nan() || y.abs() > y_max {
+            return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y);
+        }
+        Ok(match xy {
+            Ok(_) => ned_to_enu(x, y),
+            Err(_) => self.origin.to_world(x, y),
+        })
+    }
+
+    /// A mission item arriving: `xy` is `None` for a frame not taken, else its position or
+    /// why that is refused.
     fn mission_item(
         &mut self,
         now: f64,
@@ -1481,7 +1504,7 @@ impl Vehicle {
         comp: u8,
         seq: u16,
         command: MavCmd,
-        xy: Option<(f64, f64)>,
+        xy: Option<Result<(f64, f64), MavMissionResult>>,
     ) {
         let Some(u) = &mut self.upload else {
             return;
@@ -1497,25 +1520,38 @@ impl Vehicle {
             return;
         }
         let from = u.from;
-        let fail = if command != MavCmd::MAV_CMD_NAV_WAYPOINT {
-            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
-        } else if xy.is_none_or(|(x, y)| !(x.is_finite() && y.is_finite())) {
-            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
-        } else {
-            None
+        let fail = match xy {
+            _ if command != MavCmd::MAV_CMD_NAV_WAYPOINT => Err((
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                "only NAV_WAYPOINT in LOCAL_NED or global frames",
+            )),
+            None => Err((
+                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+                "only NAV_WAYPOINT in LOCAL_NED or global frames",
+            )),
+            Some(Err(r)) => Err((
+                r,
+                if r == MavMissionResult::MAV_MISSION_INVALID_PARAM5_X {
+                    "x (north or latitude) is not a position"
+                } else {
+                    "y (east or longitude) is not a position"
+                },
+            )),
+            Some(Ok(xy)) => Ok(xy),
         };
-        if let Some(r) = fail {
-            self.upload = None;
-            self.mission_ack(from, r);
-            self.say(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                &format!(
-                    "mission item {seq} refused: only NAV_WAYPOINT in LOCAL_NED or global frames"
-                ),
-            );
-            return;
-        }
-        let Some((x, y)) = xy else { return };
+        let (x, y) = match fail {
+            Ok(xy) => xy,
+            Err((r, why)) => {
+                self.upload = None;
+                self.mission_ack(from, r);
+                self.say(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("mission item {seq} refused: {why}"),
+                );
+                return;
+            }
+        };
+        let Some(u) = &mut self.upload else { return };
         u.items.push((x, y));
         u.deadline = now + self.rt.mission_item_timeout_s;
         u.tries_left = self.rt.mission_retries - 1;

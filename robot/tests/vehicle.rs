@@ -491,6 +491,61 @@ fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
 }
 
 #[test]
+#[allow(deprecated)] // MISSION_ITEM, which older ground stations still send
+fn a_waypoint_that_is_not_a_position_is_refused_naming_its_parameter() {
+    let last_ack = |lb: &Loopback| {
+        lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        })
+    };
+    let nan_north = MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+        x: f32::NAN,
+        y: 1.0,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let global = |lat: f64, lon: f64| {
+        MavMessage::MISSION_ITEM_INT(waypoint(
+            0,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            (lat * 1e7) as i32,
+            (lon * 1e7) as i32,
+        ))
+    };
+    use MavMissionResult::*;
+    for (item, result, why) in [
+        (
+            nan_north,
+            MAV_MISSION_INVALID_PARAM5_X,
+            "x (north or latitude)",
+        ),
+        (
+            global(214.7, 8.0),
+            MAV_MISSION_INVALID_PARAM5_X,
+            "x (north or latitude)",
+        ),
+        (
+            global(47.0, -181.0),
+            MAV_MISSION_INVALID_PARAM6_Y,
+            "y (east or longitude)",
+        ),
+    ] {
+        let (mut lb, _) = setup("paper", Config::default());
+        lb.run_until(0.2, |_| false);
+        lb.send_ground(&mission_count(1, MavMissionType::MAV_MISSION_TYPE_MISSION));
+        lb.send_ground(&item);
+        assert_eq!(last_ack(&lb), Some(result), "{item:?}");
+        let text = format!("mission item 0 refused: {why} is not a position");
+        assert!(texts(&lb).contains(&text), "{:?}", texts(&lb));
+        assert!(lb.vehicle.mission().is_empty());
+    }
+}
+
+#[test]
 fn mission_upload_retries_then_gives_up() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
