@@ -29,9 +29,14 @@ impl std::str::FromStr for Conn {
         let (kind, rest) = s.split_once(':').ok_or_else(|| {
             format!("connection {s:?} has no kind (serial:, udpin:, udpout:, tcpin:, tcpout:)")
         })?;
-        let addr = || {
-            rest.parse::<SocketAddr>()
-                .map_err(|e| format!("connection {s:?}: {rest:?} is not HOST:PORT ({e})"))
+        // An address, or a host name resolved once here (as rust-mavlink does): the first
+        // address it has.
+        let addr = || match rest.parse::<SocketAddr>() {
+            Ok(a) => Ok(a),
+            Err(e) => std::net::ToSocketAddrs::to_socket_addrs(rest)
+                .ok()
+                .and_then(|mut a| a.next())
+                .ok_or_else(|| format!("connection {s:?}: {rest:?} is not HOST:PORT ({e})")),
         };
         match kind {
             "serial" => {
@@ -207,6 +212,11 @@ mod tests {
             "tcpout:127.0.0.1:5760".parse::<Conn>(),
             Ok(Conn::TcpOut(_))
         ));
+        // A host name, as rust-mavlink takes it.
+        match "udpout:localhost:14550".parse::<Conn>() {
+            Ok(Conn::UdpOut(a)) => assert!(a.ip().is_loopback() && a.port() == 14550),
+            other => panic!("{other:?}"),
+        }
         for bad in [
             "",
             "udpin",
