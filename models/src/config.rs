@@ -236,6 +236,13 @@ impl Config {
         positive("robot.wheel_base", self.robot.wheel_base)?;
         positive("robot.radius", self.robot.radius)?;
         positive("robot.max_wheel_speed", self.robot.max_wheel_speed)?;
+        use crate::plant::{MAX_SONAR_RANGE, MAX_WHEEL_SPEED};
+        if self.robot.max_wheel_speed > MAX_WHEEL_SPEED {
+            return Err(inv(format!(
+                "robot.max_wheel_speed must be at most {MAX_WHEEL_SPEED} m/s (got {})",
+                self.robot.max_wheel_speed
+            )));
+        }
         // The sonar map takes beams narrower than a half-plane only (OccupancyGrid::integrate).
         if !(self.sonar.fov > 0.0 && self.sonar.fov < std::f64::consts::PI) {
             return Err(inv(format!(
@@ -244,6 +251,18 @@ impl Config {
             )));
         }
         positive("sonar.max_range", self.sonar.max_range)?;
+        if self.sonar.max_range > MAX_SONAR_RANGE {
+            return Err(inv(format!(
+                "sonar.max_range must be at most {MAX_SONAR_RANGE} m (got {})",
+                self.sonar.max_range
+            )));
+        }
+        if self.sonar.mounts.is_empty() {
+            return Err(inv(
+                "sonar.mounts must hold at least one sonar (with none the robot drives blind)"
+                    .into(),
+            ));
+        }
         if !(self.sonar.min_range.is_finite()
             && self.sonar.min_range >= 0.0
             && self.sonar.min_range < self.sonar.max_range)
@@ -311,6 +330,9 @@ impl Config {
         self.vff.validate().map_err(inv)?;
         self.cost_params()
             .validate()
+            .map_err(|e| inv(format!("cost: {e}")))?;
+        // The bells' and the inflation's reach in cells, at the map's cell size.
+        crate::costmap::CostKernel::new(&self.cost_params(), self.grid.cell_size)
             .map_err(|e| inv(format!("cost: {e}")))?;
         self.window.validate().map_err(inv)?;
         self.heading.validate().map_err(inv)?;

@@ -64,6 +64,12 @@ fn config_errors_name_the_key() {
         // A beam of a half-plane or wider: the map would take none of its readings.
         ("[sonar]\nfov = 3.1416\n", "sonar.fov"),
         ("[sonar]\nfov = 0.0\n", "sonar.fov"),
+        // Limits that keep a step's work bounded (a range of 1e5 m or a speed of 1e6 m/s hung
+        // the simulation), a ring with no sonar, and bells wider than the stamp kernel.
+        ("[sonar]\nmax_range = 1e5\n", "sonar.max_range"),
+        ("[robot]\nmax_wheel_speed = 1e6\n", "robot.max_wheel_speed"),
+        ("[sonar]\nmounts = []\n", "sonar.mounts"),
+        ("[cost]\nbell_radius = 13.0\n", "bell_radius"),
     ];
     for (text, key) in cases {
         let err = Config::from_toml(text).expect_err(text);

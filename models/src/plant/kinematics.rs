@@ -46,6 +46,13 @@ impl KinematicsParams {
     pub fn validate(&self) -> Result<(), PlantError> {
         positive_finite("kinematics.wheel_base", self.wheel_base)?;
         positive_finite("kinematics.max_wheel_speed", self.max_wheel_speed)?;
+        if self.max_wheel_speed > super::MAX_WHEEL_SPEED {
+            return Err(PlantError::param(
+                "kinematics.max_wheel_speed",
+                self.max_wheel_speed,
+                "must be at most 10 m/s",
+            ));
+        }
         positive_finite("kinematics.robot_radius", self.robot_radius)?;
         if self.max_wheel_accel.is_nan() || self.max_wheel_accel <= 0.0 {
             return Err(PlantError::param(

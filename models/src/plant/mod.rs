@@ -152,6 +152,13 @@ mod f64_bits {
     }
 }
 
+/// The fastest wheel rim speed a configuration may give, m/s: far above any AGV, and low enough
+/// that the plant's collision checks (one every quarter radius of travel) stay few a step.
+pub const MAX_WHEEL_SPEED: f64 = 10.0;
+/// The longest sonar range a configuration may give, m: far above any ultrasonic sonar, and
+/// low enough that a reading's cone and the plant's ray march stay small.
+pub const MAX_SONAR_RANGE: f64 = 50.0;
+
 /// The most collision checks one [`Plant::step`] takes (about a second of computing): a longer
 /// step is refused before it moves the plant.
 pub const MAX_COLLISION_CHECKS: usize = 1_000_000;

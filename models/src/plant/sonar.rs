@@ -100,6 +100,13 @@ impl SonarLayout {
                 "must be finite and above min_range",
             ));
         }
+        if self.max_range > super::MAX_SONAR_RANGE {
+            return Err(PlantError::param(
+                "sonar.max_range",
+                self.max_range,
+                "must be at most 50 m",
+            ));
+        }
         for m in &self.mounts {
             for (field, v) in [
                 ("sonar.mounts.angle", m.angle),
