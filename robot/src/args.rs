@@ -13,9 +13,18 @@ pub fn seconds(s: &str) -> Result<f64, String> {
     bounded(s, MAX_SECONDS, "(0, 1e9] s")
 }
 
-/// A rate in Hz: a number in (0, [`MAX_RATE_HZ`]].
+/// The slowest control or board rate taken on a command line, in Hz: a board cycle must come
+/// well within the robot's board timeout (0.5 s), or every step is a failsafe.
+pub const MIN_RATE_HZ: f64 = 5.0;
+
+/// A rate in Hz: a number in [[`MIN_RATE_HZ`], [`MAX_RATE_HZ`]].
 pub fn rate_hz(s: &str) -> Result<f64, String> {
-    bounded(s, MAX_RATE_HZ, "(0, 10000] Hz")
+    const RANGE: &str = "[5, 10000] Hz (a board cycle well within the 0.5 s board timeout)";
+    match bounded(s, MAX_RATE_HZ, RANGE) {
+        Ok(v) if v >= MIN_RATE_HZ => Ok(v),
+        Ok(_) => Err(format!("must be in {RANGE}")),
+        Err(e) => Err(e),
+    }
 }
 
 /// `secs` seconds as a timer's duration, clamped to [0, [`MAX_SECONDS`]] (NaN gives zero):
@@ -52,9 +61,12 @@ mod tests {
             let e = seconds(bad).expect_err(bad);
             assert!(e.contains("(0, 1e9] s"), "{bad}: {e}");
         }
-        for bad in ["nan", "0", "10001", "1e300"] {
+        assert_eq!(rate_hz("5"), Ok(5.0));
+        // Below 5 Hz the board's cycles come too seldom for its timeout; 1e-300 Hz made a
+        // step of 1e300 s.
+        for bad in ["nan", "0", "10001", "1e300", "1e-300", "1.9", "4.99"] {
             let e = rate_hz(bad).expect_err(bad);
-            assert!(e.contains("(0, 10000] Hz"), "{bad}: {e}");
+            assert!(e.contains("[5, 10000] Hz"), "{bad}: {e}");
         }
     }
 

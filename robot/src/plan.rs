@@ -18,10 +18,12 @@ pub struct PlanArgs {
     #[arg(long)]
     map: PathBuf,
     /// Start position X,Y in metres (world frame).
-    #[arg(long)]
+    // A value may start with a minus sign: `--start -2.25,3.0` (BARN's starts are negative).
+    #[arg(long, allow_hyphen_values = true)]
     start: Option<String>,
     /// Goal position X,Y in metres (world frame).
-    #[arg(long)]
+    // A value may start with a minus sign: `--goal -2.25,3.0` (BARN's starts are negative).
+    #[arg(long, allow_hyphen_values = true)]
     goal: Option<String>,
     /// MovingAI scenario file: plan every row and print CSV.
     #[arg(long)]

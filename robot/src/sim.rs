@@ -24,10 +24,12 @@ pub struct SimArgs {
     #[arg(long, default_value = "paper")]
     world: String,
     /// Start pose X,Y[,THETA] in metres and radians (default: the world's).
-    #[arg(long)]
+    // A value may start with a minus sign: `--start -2.25,3.0` (BARN's starts are negative).
+    #[arg(long, allow_hyphen_values = true)]
     start: Option<String>,
     /// Goal X,Y in metres (default: the world's).
-    #[arg(long)]
+    // A value may start with a minus sign: `--goal -2.25,3.0` (BARN's starts are negative).
+    #[arg(long, allow_hyphen_values = true)]
     goal: Option<String>,
     /// Planner: `fallback` (default: the paper's window plus whole-map planning in cul-de-sacs)
     /// `paper` (the window only, as published) or `vff` (the Virtual Force Field baseline).
@@ -115,6 +117,18 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         if !robot::args::within(t, MAX_TIME_LIMIT_S) {
             bail!("--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {t})");
         }
+    }
+    // A map file (MovingAI or map_server) holds no start or goal, unlike the built-in worlds
+    // and the BARN arenas: both must be given (the map's centre for both was a run that
+    // "reached the goal" at once).
+    let map_file = !models::plant::world::BUILTIN_WORLDS.contains(&args.world.as_str())
+        && std::path::Path::new(&args.world).exists()
+        && !args.world.ends_with(".txt");
+    if map_file && (args.start.is_none() || args.goal.is_none()) {
+        bail!(
+            "world {:?} is a map file, with no start or goal of its own: give --start X,Y and --goal X,Y",
+            args.world
+        );
     }
     let mut world = load_world(&args.world, args.seed, args.cell_size)?;
     if let Some(s) = &args.start {

@@ -222,13 +222,44 @@ fn sim_errors_name_what_was_wrong() {
     let o = robot(&["sim", "--planner", "astar"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("astar"));
+    // A map file has no start or goal of its own.
+    let o = robot(&["sim", "--world", "tests/data/movingai/arena.map"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("--start X,Y and --goal X,Y"),
+        "{}",
+        text(&o).1
+    );
+}
+
+#[test]
+fn coordinates_may_be_negative_without_an_equals_sign() {
+    // BARN's start pose, as its arena_meta.json gives it.
+    let o = robot(&[
+        "sim",
+        "--world",
+        "tests/data/barn/world_0_arena.txt",
+        "--start",
+        "-2.25,3.0,1.5708",
+        "--json",
+    ]);
+    let (out, err) = text(&o);
+    let v: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
+    assert_eq!(v["reached"], true, "{out}");
+    let o = robot(&["plan", "--map", "paper", "--start", "-1,1", "--goal", "2,2"]);
+    assert!(
+        text(&o).1.contains("start (-1, 1) is outside the map"),
+        "{}",
+        text(&o).1
+    );
 }
 
 #[test]
 fn bad_rates_and_durations_are_refused_with_their_bounds() {
     // Each once reached a timer: a huge duration panicked, NaN and negatives ended the run at
     // once, and a huge board rate spun without end.
-    let cases: [(&[&str], &str, &str); 7] = [
+    let cases: [(&[&str], &str, &str); 8] = [
         (
             &["board", "--pty", "--duration=1e300"],
             "--duration",
@@ -242,16 +273,17 @@ fn bad_rates_and_durations_are_refused_with_their_bounds() {
         (
             &["board", "--pty", "--rate=1e300"],
             "--rate",
-            "(0, 10000] Hz",
+            "[5, 10000] Hz",
         ),
         (
             &["run", "--board", "serial:/dev/null:115200", "--duration=-1"],
             "--duration",
             "(0, 1e9] s",
         ),
-        (&["sim", "--rate=0"], "--rate", "(0, 10000] Hz"),
-        (&["sim", "--rate=inf"], "--rate", "(0, 10000] Hz"),
-        (&["bench", "--rate=nan"], "--rate", "(0, 10000] Hz"),
+        (&["sim", "--rate=0"], "--rate", "[5, 10000] Hz"),
+        (&["sim", "--rate=inf"], "--rate", "[5, 10000] Hz"),
+        (&["bench", "--rate=nan"], "--rate", "[5, 10000] Hz"),
+        (&["sim", "--rate=1"], "--rate", "[5, 10000] Hz"),
     ];
     for (args, flag, range) in cases {
         let o = robot(args);
