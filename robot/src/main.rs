@@ -59,7 +59,8 @@ enum Command {
     Board(mav::BoardArgs),
     /// Run the scenario suites (BARN, traps, clutter, MovingAI cuts) for every planner, with metrics.
     Bench(bench::BenchArgs),
-    /// Print the effective configuration as TOML (the defaults when no file is given).
+    /// Print the effective configuration as TOML, `[runtime]` included (the defaults when no
+    /// file is given).
     Config {
         /// Configuration file (TOML).
         #[arg(long)]
@@ -101,9 +102,17 @@ fn main() -> ExitCode {
         Command::Run(args) => mav::run(&args),
         Command::Board(args) => mav::board(&args),
         Command::Bench(args) => bench::run(&args),
-        Command::Config { config } => load_config(config.as_deref()).map(|c| {
-            outln!("{}", c.to_toml().trim_end());
-            ExitCode::SUCCESS
+        Command::Config { config } => load_all(config.as_deref()).and_then(|(c, rt)| {
+            // The navigator's keys, then the runtime's `[runtime]` table: the whole file
+            // `--config` takes, so that an edited copy loses nothing.
+            let mut runtime = toml::Table::new();
+            runtime.insert("runtime".into(), toml::Value::try_from(&rt)?);
+            outln!(
+                "{}\n\n{}",
+                c.to_toml().trim_end(),
+                toml::to_string(&runtime)?.trim_end()
+            );
+            Ok(ExitCode::SUCCESS)
         }),
     };
     match result {

@@ -34,8 +34,26 @@ fn config_prints_defaults_that_parse_back() {
     let o = robot(&["config"]);
     assert!(o.status.success());
     let (out, _) = text(&o);
-    let cfg = models::config::Config::from_toml(&out).expect("printed configuration parses");
+    let (cfg, rt) = robot::params::parse_config(&out).expect("printed configuration parses");
     assert_eq!(cfg, models::config::Config::default());
+    assert_eq!(rt, robot::params::RuntimeParams::default());
+    assert!(out.contains("\n[runtime]\n"), "{out}");
+    // What a file sets in [runtime] is printed back, not dropped.
+    let f = scratch("runtime").join("rt.toml");
+    std::fs::write(
+        &f,
+        "[runtime]\ncontrol_rate_hz = 20.0\nground_loss_action = \"continue\"\n",
+    )
+    .unwrap();
+    let o = robot(&["config", "--config", f.to_str().unwrap()]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let (_, rt) = robot::params::parse_config(&out).expect("printed configuration parses");
+    assert_eq!(rt.control_rate_hz, 20.0);
+    assert_eq!(
+        rt.ground_loss_action,
+        robot::params::GroundLossAction::Continue
+    );
 }
 
 #[test]
