@@ -139,10 +139,21 @@ fn num(s: Option<&String>, default: f64) -> Result<f64> {
     })
 }
 
+/// A DURATION_S argument: a number of seconds in (0, a day] (the outputs of a longer run would
+/// fill memory before they were printed).
+fn duration(s: Option<&String>, default: f64) -> Result<f64> {
+    let v = num(s, default)?;
+    anyhow::ensure!(
+        v > 0.0 && v <= 86_400.0,
+        "DURATION_S must be in (0, 86400] s (got {v:?})"
+    );
+    Ok(v)
+}
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let text = match args.first().map(String::as_str) {
-        Some("record") => record(args.get(1).map_or("paper", String::as_str), num(args.get(2), 10.0)?)?,
+        Some("record") => record(args.get(1).map_or("paper", String::as_str), duration(args.get(2), 10.0)?)?,
         Some("replay") => replay(args.get(1).context("replay needs an input CSV")?)?,
         Some("time") => {
             let path = args.get(1).context("time needs an input CSV")?;
@@ -154,7 +165,7 @@ fn main() -> Result<()> {
             }
             format!("{:.2} us per navigator step\n", best * 1e6)
         }
-        Some("plant") => plant(num(args.get(1), 0.3)?, num(args.get(2), 0.25)?, num(args.get(3), 5.0)?)?,
+        Some("plant") => plant(num(args.get(1), 0.3)?, num(args.get(2), 0.25)?, duration(args.get(3), 5.0)?)?,
         _ => bail!("usage: nav-replay record [WORLD [DURATION_S]] | replay INPUT.csv | plant [LEFT RIGHT [DURATION_S]] | time INPUT.csv [REPEATS]"),
     };
     print!("{text}");

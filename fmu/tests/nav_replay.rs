@@ -1,0 +1,34 @@
+//! The reference harness's command line: a DURATION_S that is not a number of seconds up to a
+//! day is refused before the run (1e300 filled memory, NaN and negative ones ran).
+
+use std::process::Command;
+
+#[test]
+fn durations_out_of_range_are_refused() {
+    let exe = env!("CARGO_BIN_EXE_nav-replay");
+    for args in [
+        ["plant", "0.3", "0.3", "1e300"],
+        ["plant", "0.3", "0.3", "nan"],
+        ["plant", "0.3", "0.3", "-5"],
+        ["record", "paper", "0", ""],
+    ] {
+        let args: Vec<&str> = args.into_iter().filter(|a| !a.is_empty()).collect();
+        let o = Command::new(exe)
+            .args(&args)
+            .output()
+            .expect("run nav-replay");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(
+            err.contains("DURATION_S must be in (0, 86400] s"),
+            "{args:?}: {err}"
+        );
+        assert!(o.stdout.is_empty(), "{args:?}");
+    }
+    let o = Command::new(exe)
+        .args(["plant", "0.3", "0.3", "0.1"])
+        .output()
+        .expect("run nav-replay");
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).lines().count() > 5);
+}
