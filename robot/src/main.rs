@@ -74,8 +74,7 @@ pub fn load_all(path: Option<&Path>) -> Result<(Config, robot::params::RuntimePa
     let Some(path) = path else {
         return Ok((Config::default(), robot::params::RuntimeParams::default()));
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read configuration file {}", path.display()))?;
+    let text = maps::read_text(path, "configuration file", maps::MAX_CONFIG_BYTES)?;
     let has_runtime = toml::from_str::<toml::Table>(&text).is_ok_and(|t| t.contains_key("runtime"));
     if has_runtime {
         // The [runtime] table belongs to the robot runtime; the navigator takes the rest.

@@ -6,6 +6,42 @@ use models::mapfile::{known_map_from_pgm, parse_map_yaml, parse_movingai_map};
 use models::plant::world::World;
 use std::path::Path;
 
+/// The largest map, image or world file read, bytes: a 16384 × 16384 MovingAI map is 270 MB.
+pub const MAX_MAP_BYTES: u64 = 512 << 20;
+/// The largest configuration file read, bytes (64 sonars and every key take about 10 kB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// The bytes of the regular file at `path`, of at most `max` bytes; `what` names it in the
+/// error. A device, a pipe or a directory is refused before anything is read from it.
+pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
+    let shown = path.display();
+    let meta = std::fs::metadata(path).with_context(|| format!("cannot read {what} {shown}"))?;
+    if !meta.is_file() {
+        bail!("cannot read {what} {shown}: not a regular file");
+    }
+    if meta.len() > max {
+        bail!(
+            "cannot read {what} {shown}: {} bytes, more than the {max} read",
+            meta.len()
+        );
+    }
+    let mut bytes = Vec::new();
+    use std::io::Read;
+    std::fs::File::open(path)
+        .and_then(|f| f.take(max + 1).read_to_end(&mut bytes))
+        .with_context(|| format!("cannot read {what} {shown}"))?;
+    if bytes.len() as u64 > max {
+        bail!("cannot read {what} {shown}: it grew past {max} bytes as it was read");
+    }
+    Ok(bytes)
+}
+
+/// [`read_file`] as UTF-8 text.
+pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
+    String::from_utf8(read_file(path, what, max)?)
+        .map_err(|e| anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))
+}
+
 /// Loads a MovingAI `.map` (cells of `cell_size` m) or a map_server `.yaml` (with its image).
 pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
     let ext = path
@@ -15,27 +51,25 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
         .to_ascii_lowercase();
     match ext.as_str() {
         "map" => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read map file {}", path.display()))?;
+            let text = read_text(path, "map file", MAX_MAP_BYTES)?;
             parse_movingai_map(&text, cell_size)
                 .with_context(|| format!("in map file {}", path.display()))
         }
         "yaml" | "yml" => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read map file {}", path.display()))?;
+            let text = read_text(path, "map file", MAX_MAP_BYTES)?;
             let yaml =
                 parse_map_yaml(&text).with_context(|| format!("in map file {}", path.display()))?;
             let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
-            let bytes = std::fs::read(&image).with_context(|| {
-                format!(
-                    "cannot read map image {} (named by {})",
-                    image.display(),
-                    path.display()
-                )
-            })?;
+            let bytes = read_file(&image, "map image", MAX_MAP_BYTES)
+                .with_context(|| format!("named by {}", path.display()))?;
             known_map_from_pgm(&bytes, &yaml)
                 .with_context(|| format!("in map image {}", image.display()))
         }
+        _ if !path.exists() => bail!(
+            "map {} is neither a built-in world ({}) nor an existing file",
+            path.display(),
+            models::plant::world::BUILTIN_WORLDS.join(", ")
+        ),
         _ => bail!(
             "map file {} has an unknown type: expected a MovingAI .map or a map_server .yaml",
             path.display()
@@ -62,8 +96,7 @@ pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
         .unwrap_or("world")
         .to_string();
     if spec.ends_with(".txt") {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read world file {}", path.display()))?;
+        let text = read_text(path, "world file", MAX_MAP_BYTES)?;
         let mut world = World::from_barn_arena(&name, &text)
             .with_context(|| format!("in world file {}", path.display()))?;
         let meta = path.with_file_name("arena_meta.json");
@@ -96,8 +129,7 @@ fn apply_barn_meta(world: &mut World, meta: &Path) -> Result<()> {
         success_radius_m: f64,
         time_limit_s: f64,
     }
-    let text =
-        std::fs::read_to_string(meta).with_context(|| format!("cannot read {}", meta.display()))?;
+    let text = read_text(meta, "arena metadata", MAX_CONFIG_BYTES)?;
     let m: Meta = serde_json::from_str(&text).with_context(|| format!("in {}", meta.display()))?;
     let finite = m
         .start_world

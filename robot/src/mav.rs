@@ -61,8 +61,7 @@ pub struct BoardArgs {
 
 /// Reads a key file; warns when others may read it.
 pub fn load_key(path: &Path) -> Result<SigningKey> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read signing key file {}", path.display()))?;
+    let text = crate::maps::read_text(path, "signing key file", crate::maps::MAX_CONFIG_BYTES)?;
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -7,7 +7,7 @@ use models::costmap::fill_costs_known_map;
 use models::dijkstra::{descend_path, path_length, CostGrid, Dijkstra};
 use models::grid::KnownMap;
 use models::mapfile::{parse_movingai_map, parse_scen};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `robot plan`.
@@ -147,13 +147,11 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run_scen(args: &PlanArgs, scen: &PathBuf) -> Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.map)
-        .with_context(|| format!("cannot read map file {}", args.map.display()))?;
+fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
+    let text = crate::maps::read_text(&args.map, "map file", crate::maps::MAX_MAP_BYTES)?;
     let map = parse_movingai_map(&text, 1.0)
         .with_context(|| format!("in map file {}", args.map.display()))?;
-    let stext = std::fs::read_to_string(scen)
-        .with_context(|| format!("cannot read scenario file {}", scen.display()))?;
+    let stext = crate::maps::read_text(scen, "scenario file", crate::maps::MAX_MAP_BYTES)?;
     let rows =
         parse_scen(&stext).with_context(|| format!("in scenario file {}", scen.display()))?;
     let grid = CostGrid::from_blocked(&map.blocked, 1.0)?;

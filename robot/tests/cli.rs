@@ -138,6 +138,27 @@ fn plan_errors_name_what_was_wrong() {
     let o = robot(&["plan", "--map", "paper", "--start", "50,50"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("outside the map"));
+    // A name that is neither a file nor a built-in world says so (not "an unknown type").
+    let o = robot(&["plan", "--map", "papr", "--start", "1,1", "--goal", "2,2"]);
+    assert!(
+        text(&o).1.contains("neither a built-in world") && text(&o).1.contains("paper"),
+        "{}",
+        text(&o).1
+    );
+    // A directory, or a device that never ends, is refused before it is read.
+    let mut files = vec![dir.to_str().unwrap().to_string()];
+    if cfg!(unix) {
+        files.push("/dev/zero".into());
+    }
+    for f in &files {
+        let o = robot(&["sim", "--config", f]);
+        assert_eq!(o.status.code(), Some(2), "{f}");
+        assert!(
+            text(&o).1.contains("not a regular file"),
+            "{f}: {}",
+            text(&o).1
+        );
+    }
     let o = robot(&["plan", "--map", "paper", "--start", "0.1,0.1"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("obstacle"), "{}", text(&o).1);
