@@ -40,6 +40,14 @@ pub enum MapError {
         /// Cells in the row.
         found: usize,
     },
+    /// A line that is not blank follows the rows the header declares.
+    #[error("line {line}: more rows than the {height} the header declares")]
+    ExtraRow {
+        /// The first such line.
+        line: usize,
+        /// Height from the header.
+        height: usize,
+    },
     /// The map ends before all rows were read.
     #[error("line {line}: map ends after {found} rows, expected {expected}")]
     MissingRows {
@@ -186,6 +194,10 @@ pub fn parse_movingai_map(text: &str, cell_size: f64) -> Result<KnownMap, MapErr
             expected: height,
             found: rows,
         });
+    }
+    // Blank lines may end the file; anything else is a row the header does not count.
+    if let Some((line, _)) = lines.find(|(_, l)| !l.trim().is_empty()) {
+        return Err(MapError::ExtraRow { line, height });
     }
     let blocked = Grid::from_vec(width, height, blocked).ok_or(MapError::MissingRows {
         line: last_line + 1,

@@ -70,11 +70,16 @@ fn movingai_map_errors() {
             &format!("{ok_head}.@.\n"),
             "line 6: map ends after 1 rows, expected 2",
         ),
+        (
+            &format!("{ok_head}...\n.@.\n\n@@@\n"),
+            "line 8: more rows than the 2 the header declares",
+        ),
     ];
     for (text, expected) in cases {
         check(parse_movingai_map(text, 1.0), expected);
     }
-    let map = parse_movingai_map(&format!("{ok_head}.GS\r\n@OT\r\n"), 1.0).unwrap();
+    // Blank lines may end the file.
+    let map = parse_movingai_map(&format!("{ok_head}.GS\r\n@OT\r\n\r\n\n"), 1.0).unwrap();
     assert_eq!(map.blocked.data(), &[false, false, false, true, true, true]);
 }
 

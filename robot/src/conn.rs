@@ -45,7 +45,12 @@ impl std::str::FromStr for Conn {
                     .ok_or_else(|| format!("connection {s:?}: serial takes PATH:BAUD"))?;
                 let baud = baud
                     .parse()
-                    .map_err(|_| format!("connection {s:?}: {baud:?} is not a baud rate"))?;
+                    .ok()
+                    .filter(|&b: &u32| b > 0)
+                    .ok_or_else(|| format!("connection {s:?}: {baud:?} is not a baud rate"))?;
+                if path.is_empty() {
+                    return Err(format!("connection {s:?}: no serial device path"));
+                }
                 Ok(Conn::Serial(path.to_string(), baud))
             }
             "udpin" => Ok(Conn::UdpIn(addr()?)),
@@ -223,6 +228,8 @@ mod tests {
             "udpin:nowhere",
             "serial:/dev/ttyS0",
             "serial:/dev/ttyS0:fast",
+            "serial:/dev/ttyS0:0",
+            "serial::115200",
             "ftp:1.2.3.4:5",
         ] {
             assert!(bad.parse::<Conn>().is_err(), "{bad}");

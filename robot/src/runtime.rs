@@ -225,7 +225,8 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let ground_is_stream = matches!(ground, Link::TcpOut(_) | Link::Serial(_));
     let tlog = Tlog(match &opts.tlog {
         Some(p) => Some(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+            std::fs::File::create(p)
+                .with_context(|| format!("cannot create the tlog {}", p.display()))?,
         )),
         None => None,
     });

@@ -266,11 +266,15 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         robot::simloop::run(&world, &cfg, &rt, &plant, params.time_limit_s, on_step)?
     };
     bar.finish_and_clear();
+    let log_name = || {
+        let p = args.log.as_deref().unwrap_or(std::path::Path::new(""));
+        format!("writing the log file {}", p.display())
+    };
     if let Some(mut w) = log {
-        w.flush().context("writing the log file")?;
+        w.flush().with_context(log_name)?;
     }
     if let Some(e) = log_err {
-        return Err(e).context("writing the log file");
+        return Err(e).with_context(log_name);
     }
     if args.json {
         /// The outcome and the loop that ran it.
