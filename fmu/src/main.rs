@@ -411,8 +411,20 @@ fn main() -> Result<()> {
     let mut profile = "release".to_string();
     let mut out_dir: Option<PathBuf> = None;
     let mut args = std::env::args().skip(1);
+    let usage = format!(
+        "usage: fmu [--no-build] [--platforms {}] [--profile NAME] [--out DIR]",
+        Platform::names(",")
+    );
     while let Some(a) = args.next() {
         match a.as_str() {
+            "--help" | "-h" => {
+                println!(
+                    "{usage}\n\nBuilds the FMU library (cargo build --profile NAME, release by \
+                     default) for each platform and writes agvnav.fmu, agvplant.fmu, \
+                     agvpass.fmu and agv_closed_loop.ssp to DIR (default target/fmu)."
+                );
+                return Ok(());
+            }
             "--no-build" => build = false,
             "--profile" => {
                 profile = flag_value(
@@ -434,10 +446,7 @@ fn main() -> Result<()> {
                     .collect::<Result<Vec<_>>>()?;
                 required = Some(platforms);
             }
-            _ => bail!(
-                "usage: fmu [--no-build] [--platforms {}] [--profile NAME] [--out DIR]",
-                Platform::names(",")
-            ),
+            _ => bail!("unknown argument {a:?}; {usage}"),
         }
     }
     let root = workspace_root();

@@ -46,6 +46,18 @@ fn an_unknown_argument_shows_the_usage() {
 }
 
 #[test]
+fn help_prints_the_usage_and_succeeds() {
+    let out = Command::new(env!("CARGO_BIN_EXE_fmu"))
+        .arg("--help")
+        .output()
+        .expect("run the packager");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("usage: fmu [--no-build]"), "{text}");
+    assert!(out.stderr.is_empty());
+}
+
+#[test]
 fn a_profile_and_a_folder_are_required_after_their_flags() {
     for args in [
         &["--profile"][..],
