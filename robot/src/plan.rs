@@ -26,7 +26,7 @@ pub struct PlanArgs {
     #[arg(long, allow_hyphen_values = true)]
     goal: Option<String>,
     /// MovingAI scenario file: plan every row and print CSV.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["start", "goal"])]
     scen: Option<PathBuf>,
     /// Octile costs (1 per straight move, √2 per diagonal, no bells); required with --scen.
     #[arg(long)]

@@ -60,7 +60,7 @@ pub struct SimArgs {
     #[arg(long)]
     plot: Option<PathBuf>,
     /// Also write the potential surface of the window at this step (with --plot).
-    #[arg(long)]
+    #[arg(long, requires = "plot")]
     plot_step: Option<u64>,
     /// Write a CSV log of every control step here.
     #[arg(long)]
@@ -74,7 +74,7 @@ pub struct SimArgs {
     #[arg(long)]
     ground: Option<String>,
     /// Signing key file for the ground link (with --ground).
-    #[arg(long)]
+    #[arg(long, requires = "ground")]
     signing_key: Option<PathBuf>,
 }
 
@@ -334,6 +334,12 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         )?;
         if !args.json {
             outln!("figures: {}", dir.display());
+        }
+        if let (None, Some(k)) = (&window_capture, args.plot_step) {
+            eprintln!(
+                "robot: --plot-step {k} is past the run's {} steps: no window_potential figure",
+                outcome.steps
+            );
         }
     }
     Ok(if outcome.reached {

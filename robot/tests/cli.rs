@@ -261,6 +261,21 @@ fn sim_errors_name_what_was_wrong() {
     let o = robot(&["sim", "--planner", "astar"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("astar"));
+    // Options that only work with another are refused without it, not ignored.
+    for (args, needs) in [
+        (&["sim", "--plot-step", "5"][..], "--plot"),
+        (&["sim", "--signing-key", "k.txt"], "--ground"),
+        (
+            &[
+                "plan", "--map", "paper", "--scen", "s.scen", "--start", "1,1",
+            ],
+            "--start",
+        ),
+    ] {
+        let o = robot(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(text(&o).1.contains(needs), "{args:?}: {}", text(&o).1);
+    }
     // A map file has no start or goal of its own.
     let o = robot(&["sim", "--world", "tests/data/movingai/arena.map"]);
     assert_eq!(o.status.code(), Some(2));
