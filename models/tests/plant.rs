@@ -280,6 +280,34 @@ fn long_steps_do_not_tunnel_through_thin_walls() {
 }
 
 #[test]
+fn a_disc_far_outside_the_map_collides_with_its_edge() {
+    let world = World::paper();
+    // Far enough that a cell index would saturate: outside the map all the same.
+    for (x, y) in [
+        (1e19, 1.0),
+        (-1e19, 1.0),
+        (1.0, 1e300),
+        (f64::NAN, 1.0),
+        (-50.0, 3.0),
+    ] {
+        assert!(disc_collides(&world.map, x, y, 0.2), "({x}, {y})");
+    }
+    let e = Plant::new(
+        PlantConfig::default(),
+        &world.map,
+        Pose::new(1e19, 1.0, 0.0),
+    )
+    .unwrap_err();
+    assert!(matches!(e, PlantError::StartCollides { .. }), "{e}");
+    assert!(!disc_collides(
+        &world.map,
+        world.start.x,
+        world.start.y,
+        0.2
+    ));
+}
+
+#[test]
 fn bad_inputs_are_errors_not_panics() {
     let world = World::paper();
     let mut p = Plant::in_world(PlantConfig::default(), &world).unwrap();

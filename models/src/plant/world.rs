@@ -337,10 +337,21 @@ pub fn disc_collides(map: &KnownMap, x: f64, y: f64, r: f64) -> bool {
     let pl = map.placement;
     let s = pl.cell_size;
     let (w, h) = (map.blocked.width() as i64, map.blocked.height() as i64);
-    let i0 = ((x - r - pl.origin_x) / s).floor() as i64;
-    let i1 = ((x + r - pl.origin_x) / s).floor() as i64;
-    let j0 = ((y - r - pl.origin_y) / s).floor() as i64;
-    let j1 = ((y + r - pl.origin_y) / s).floor() as i64;
+    let (fi0, fi1) = (
+        ((x - r - pl.origin_x) / s).floor(),
+        ((x + r - pl.origin_x) / s).floor(),
+    );
+    let (fj0, fj1) = (
+        ((y - r - pl.origin_y) / s).floor(),
+        ((y + r - pl.origin_y) / s).floor(),
+    );
+    // A disc 1e15 cells or more from the map's corner (or at NaN) is outside every map, which
+    // is a wall; the casts below would saturate there and find the far cell clear.
+    const FAR: f64 = 1e15;
+    if !(fi0 > -FAR && fi1 < FAR && fj0 > -FAR && fj1 < FAR) {
+        return true;
+    }
+    let (i0, i1, j0, j1) = (fi0 as i64, fi1 as i64, fj0 as i64, fj1 as i64);
     let data = map.blocked.data();
     for j in j0..=j1 {
         for i in i0..=i1 {
