@@ -332,7 +332,7 @@ pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
                     line: n,
                     key,
                     value: v.to_string(),
-                    reason: "outside the map",
+                    reason: "outside the map size the row gives (its fields 3 and 4)",
                 });
             }
         }

@@ -117,7 +117,7 @@ fn scen_reads_and_rejects() {
         ),
         (
             "version 1\n0\tm\t4\t4\t1\t1\t4\t2\t3\n",
-            "line 2: bad value `4` for goal_x: outside the map",
+            "line 2: bad value `4` for goal_x: outside the map size the row gives (its fields 3 and 4)",
         ),
         (
             "version 1\n0\tm\t4\t4\t1\t1\t2\t2\tnan\n",

@@ -161,6 +161,16 @@ fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
     let mut bad = 0usize;
     outln!("index,start_x,start_y,goal_x,goal_y,expected,length");
     for (i, r) in rows.iter().enumerate() {
+        if (r.map_width, r.map_height) != (w, h) {
+            bail!(
+                "{} line {}: the scenario is for a {}x{} map, but {} is {w}x{h}",
+                scen.display(),
+                r.line,
+                r.map_width,
+                r.map_height,
+                args.map.display()
+            );
+        }
         if r.start_x >= w || r.goal_x >= w || r.start_y >= h || r.goal_y >= h {
             bail!(
                 "{} line {}: a cell lies outside the {w}x{h} map",

@@ -138,6 +138,27 @@ fn plan_errors_name_what_was_wrong() {
     let o = robot(&["plan", "--map", "paper", "--start", "50,50"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("outside the map"));
+    // A scenario written for a map of another size names both sizes.
+    let scen = dir.join("other.scen");
+    std::fs::write(
+        &scen,
+        "version 1\n0\tmaps/arena.map\t10\t10\t1\t1\t2\t2\t1.41421356\n",
+    )
+    .unwrap();
+    let o = robot(&[
+        "plan",
+        "--map",
+        "tests/data/movingai/arena.map",
+        "--scen",
+        scen.to_str().unwrap(),
+        "--octile",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("for a 10x10 map") && text(&o).1.contains("is 49x49"),
+        "{}",
+        text(&o).1
+    );
     // A name that is neither a file nor a built-in world says so (not "an unknown type").
     let o = robot(&["plan", "--map", "papr", "--start", "1,1", "--goal", "2,2"]);
     assert!(
