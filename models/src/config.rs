@@ -207,6 +207,9 @@ impl Default for Config {
     }
 }
 
+/// The farthest a sonar may sit from the robot's centre, m.
+pub const MAX_MOUNT_OFFSET: f64 = 10.0;
+
 fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -279,8 +282,20 @@ impl Config {
             )));
         }
         for (i, m) in self.sonar.mounts.iter().enumerate() {
-            if !(m.angle.is_finite() && m.x.is_finite() && m.y.is_finite()) {
-                return Err(inv(format!("sonar.mounts[{i}] has a non-finite value")));
+            for (key, v) in [("angle", m.angle), ("x", m.x), ("y", m.y)] {
+                if !v.is_finite() {
+                    return Err(inv(format!(
+                        "sonar.mounts[{i}].{key} is not finite (got {v})"
+                    )));
+                }
+            }
+            // A sonar sits on the robot: within 10 m of its centre (the map's cells are
+            // counted from the robot's pose, and 1e300 m put every reading beyond them).
+            if m.x * m.x + m.y * m.y > MAX_MOUNT_OFFSET * MAX_MOUNT_OFFSET {
+                return Err(inv(format!(
+                    "sonar.mounts[{i}] at ({}, {}) m lies more than {MAX_MOUNT_OFFSET} m from the robot's centre",
+                    m.x, m.y
+                )));
             }
         }
         positive("goal.tolerance", self.goal.tolerance)?;

@@ -105,14 +105,17 @@ impl CostParams {
                 expected,
             })
         };
-        if !(self.ck.is_finite() && self.ck > 0.0) {
-            return bad("ck", self.ck, "must be finite and positive");
+        // Potentials are sums of costs along paths of thousands of cells: costs within a
+        // million of each other keep the steps between neighbours well above the rounding
+        // (at 1e20 times ck the descent along the potential found no way down).
+        if !(self.ck > 0.0 && self.ck <= 1e6) {
+            return bad("ck", self.ck, "must be positive and at most 1e6");
         }
-        if !(self.bell_amplitude.is_finite() && self.bell_amplitude >= 0.0) {
+        if !(self.bell_amplitude >= 0.0 && self.bell_amplitude <= 1e6 * self.ck) {
             return bad(
                 "bell_amplitude",
                 self.bell_amplitude,
-                "must be finite and not negative",
+                "must be in [0, 1e6 × ck]",
             );
         }
         if !(self.bell_sigma.is_finite() && self.bell_sigma > 0.0) {

@@ -414,6 +414,7 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
     let mut negate = None;
     let mut occupied = None;
     let mut free = None;
+    let mut free_at = (0, String::new());
     let mut mode = None;
     let mut seen: Vec<String> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
@@ -493,7 +494,8 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
                     number(value)
                         .filter(|v| (0.0..=1.0).contains(v))
                         .ok_or(bad("free_thresh", "expected a number in [0, 1]"))?,
-                )
+                );
+                free_at = (line, value.to_string());
             }
             "mode" => {
                 mode = Some(match unquote(value) {
@@ -504,6 +506,17 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
                 })
             }
             _ => {}
+        }
+    }
+    // A cell can be free or occupied, not both.
+    if let (Some(f), Some(o)) = (free, occupied) {
+        if f >= o {
+            return Err(MapError::BadValue {
+                line: free_at.0,
+                key: "free_thresh",
+                value: free_at.1,
+                reason: "must be below occupied_thresh",
+            });
         }
     }
     Ok(MapYaml {

@@ -45,6 +45,9 @@ pub struct WindowParams {
     pub parallel_min_cells: usize,
 }
 
+/// The most cells a side of the moving window may have.
+pub const MAX_WINDOW_SIDE: usize = 512;
+
 impl Default for WindowParams {
     fn default() -> Self {
         WindowParams {
@@ -67,9 +70,11 @@ impl WindowParams {
                 self.width, self.height
             ));
         }
-        if self.width > 4096 || self.height > 4096 {
+        // Two potentials over the whole window every step: at 512 × 512 cells a step takes
+        // tens of milliseconds; a 4096-cell side took seconds a step.
+        if self.width > MAX_WINDOW_SIDE || self.height > MAX_WINDOW_SIDE {
             return Err(format!(
-                "window.width and window.height must be at most 4096 (got {} x {})",
+                "window.width and window.height must be at most {MAX_WINDOW_SIDE} (got {} x {})",
                 self.width, self.height
             ));
         }

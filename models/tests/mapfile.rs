@@ -171,6 +171,10 @@ fn yaml_reads_and_rejects() {
             YAML.replace("free_thresh: 0.196\n", ""),
             "missing key free_thresh",
         ),
+        (
+            YAML.replace("free_thresh: 0.196", "free_thresh: 0.9"),
+            "line 6: bad value `0.9` for free_thresh: must be below occupied_thresh",
+        ),
         (format!("{YAML}negate: 1\n"), "line 7: duplicate key negate"),
         (
             format!("{YAML}mode: fancy\n"),

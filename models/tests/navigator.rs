@@ -69,6 +69,12 @@ fn config_errors_name_the_key() {
         ("[sonar]\nmax_range = 1e5\n", "sonar.max_range"),
         ("[robot]\nmax_wheel_speed = 1e6\n", "robot.max_wheel_speed"),
         ("[sonar]\nmounts = []\n", "sonar.mounts"),
+        ("[window]\nwidth = 513\n", "window.width"),
+        ("[cost]\nbell_amplitude = 1e20\n", "bell_amplitude"),
+        (
+            "[[sonar.mounts]]\nangle = 0.0\nx = 1e300\ny = 0.0\n",
+            "sonar.mounts[0]",
+        ),
         ("[cost]\nbell_radius = 13.0\n", "bell_radius"),
     ];
     for (text, key) in cases {
