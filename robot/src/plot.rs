@@ -132,18 +132,34 @@ where
     if let Some(r) = &fig.raster {
         let (lo, hi) = finite_range(r.values);
         let (cw, ch) = ((x1 - x0) / r.width as f64, (y1 - y0) / r.height as f64);
+        // A rectangle a block of b × b cells, so that a figure holds at most MAX_SIDE² of
+        // them whatever the map's size: a block takes its highest value, or black when it
+        // holds an obstacle (b is 1 for every map up to MAX_SIDE cells a side).
+        let b = block(r.width, r.height);
+        let (bw, bh) = (r.width.div_ceil(b), r.height.div_ceil(b));
         chart
-            .draw_series((0..r.width * r.height).map(|i| {
-                let (row, col) = (i / r.width, i % r.width);
-                let v = r.values[i];
+            .draw_series((0..bw * bh).map(|i| {
+                let (br, bc) = (i / bw, i % bw);
+                let (rows, cols) = (
+                    br * b..((br + 1) * b).min(r.height),
+                    bc * b..((bc + 1) * b).min(r.width),
+                );
+                let cells = rows.clone().flat_map(|row| {
+                    &r.values[row * r.width + cols.start..row * r.width + cols.end]
+                });
+                let v = cells
+                    .copied()
+                    .try_fold(f64::NEG_INFINITY, |m, x| x.is_finite().then(|| m.max(x)))
+                    .unwrap_or(f64::NAN);
                 let color = if v.is_finite() {
                     colormap((v - lo) / (hi - lo))
                 } else {
                     BLACK
                 };
-                let xa = x0 + col as f64 * cw;
-                let ya = y1 - (row + 1) as f64 * ch;
-                Rectangle::new([(xa, ya), (xa + cw, ya + ch)], color.filled())
+                let xa = x0 + cols.start as f64 * cw;
+                let ya = y1 - rows.end as f64 * ch;
+                let (n_c, n_r) = (cols.len() as f64, rows.len() as f64);
+                Rectangle::new([(xa, ya), (xa + n_c * cw, ya + n_r * ch)], color.filled())
             }))
             .map_err(e)?;
         // Colour bar.
@@ -293,17 +309,40 @@ pub fn write(dir: &Path, name: &str, fig: &Figure<'_>) -> Result<()> {
     Ok(())
 }
 
-/// The blocked cells of a known map as rectangles.
+/// The most rectangles a side of a raster or of a map's obstacles is drawn with: a figure is
+/// at most about 700 pixels across, and a map of 3000 × 3000 cells drawn cell by cell made
+/// SVG files of 800 MB.
+pub const MAX_SIDE: usize = 400;
+
+/// The side, in cells, of the square blocks a `width` × `height` grid is drawn in.
+fn block(width: usize, height: usize) -> usize {
+    width.max(height).div_ceil(MAX_SIDE).max(1)
+}
+
+/// The blocked cells of a known map as rectangles (blocks of cells with one blocked among
+/// them, for maps of more than [`MAX_SIDE`] cells a side).
 pub fn obstacle_cells(map: &models::grid::KnownMap) -> Vec<[(f64, f64); 2]> {
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let s = map.placement.cell_size;
-    (0..w * h)
-        .filter(|&i| map.blocked.data()[i])
-        .map(|i| {
-            let (cx, cy) = map.cell_center(i / w, i % w);
-            [(cx - 0.5 * s, cy - 0.5 * s), (cx + 0.5 * s, cy + 0.5 * s)]
-        })
-        .collect()
+    let b = block(w, h);
+    let data = map.blocked.data();
+    let mut out = Vec::new();
+    for br in 0..h.div_ceil(b) {
+        for bc in 0..w.div_ceil(b) {
+            let (rows, cols) = (br * b..((br + 1) * b).min(h), bc * b..((bc + 1) * b).min(w));
+            if !rows
+                .clone()
+                .any(|r| data[r * w + cols.start..r * w + cols.end].contains(&true))
+            {
+                continue;
+            }
+            // From the bottom-left cell's lower-left corner to the top-right cell's upper-right.
+            let (xa, ya) = map.cell_center(rows.end - 1, cols.start);
+            let (xb, yb) = map.cell_center(rows.start, cols.end - 1);
+            out.push([(xa - 0.5 * s, ya - 0.5 * s), (xb + 0.5 * s, yb + 0.5 * s)]);
+        }
+    }
+    out
 }
 
 /// Contour segments of a field (row 0 at the top) at `n_levels` evenly spaced levels, by
@@ -318,17 +357,35 @@ pub fn contours(
     let (lo, hi) = finite_range(values);
     let (x0, _, x1, y1) = extent;
     let (cw, ch) = ((x1 - x0) / width as f64, (y1 - extent.1) / height as f64);
+    // On a grid of more than MAX_SIDE cells a side, the lines run between every b-th cell
+    // centre (and the last): as many segments as a figure can show.
+    let b = block(width, height);
+    let pick = |n: usize| -> Vec<usize> {
+        let mut v: Vec<usize> = (0..n).step_by(b).collect();
+        if v.last().is_some_and(|&l| l + 1 != n) {
+            v.push(n - 1);
+        }
+        v
+    };
+    let (rows, cols) = (pick(height), pick(width));
+    // A point `t` of the way from sampled row (col) k to k + 1, in the grid's cell units.
+    let at = |idx: &[usize], k: usize, d: f64, t: f64, e: f64| {
+        let a = idx[k + d as usize] as f64;
+        let b = idx[k + e as usize] as f64;
+        a + t * (b - a)
+    };
     let centre = |row: f64, col: f64| (x0 + (col + 0.5) * cw, y1 - (row + 0.5) * ch);
     let mut segs = Vec::new();
     for k in 1..=n_levels {
         let level = lo + (hi - lo) * k as f64 / (n_levels + 1) as f64;
-        for r in 0..height.saturating_sub(1) {
-            for c in 0..width.saturating_sub(1) {
+        for r in 0..rows.len().saturating_sub(1) {
+            for c in 0..cols.len().saturating_sub(1) {
+                let (r0, r1, c0, c1) = (rows[r], rows[r + 1], cols[c], cols[c + 1]);
                 let v = [
-                    values[r * width + c],
-                    values[r * width + c + 1],
-                    values[(r + 1) * width + c + 1],
-                    values[(r + 1) * width + c],
+                    values[r0 * width + c0],
+                    values[r0 * width + c1],
+                    values[r1 * width + c1],
+                    values[r1 * width + c0],
                 ];
                 if v.iter().any(|x| !x.is_finite()) {
                     continue;
@@ -342,10 +399,7 @@ pub fn contours(
                         let t = (level - a) / (b - a);
                         let (ra, ca) = corners[i];
                         let (rb, cb) = corners[j];
-                        pts.push(centre(
-                            r as f64 + ra + t * (rb - ra),
-                            c as f64 + ca + t * (cb - ca),
-                        ));
+                        pts.push(centre(at(&rows, r, ra, t, rb), at(&cols, c, ca, t, cb)));
                     }
                 }
                 if pts.len() >= 2 {
@@ -489,4 +543,67 @@ where
         .map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use models::grid::{Grid, KnownMap, Placement};
+
+    fn map(side: usize, blocked: &[(usize, usize)]) -> KnownMap {
+        let mut g = Grid::new(side, side, false);
+        for &(r, c) in blocked {
+            *g.get_mut(r, c).expect("inside") = true;
+        }
+        KnownMap {
+            blocked: g,
+            placement: Placement {
+                cell_size: 0.5,
+                origin_x: 0.0,
+                origin_y: 0.0,
+            },
+        }
+    }
+
+    #[test]
+    fn a_small_map_is_drawn_cell_by_cell_and_a_large_one_in_blocks() {
+        let small = obstacle_cells(&map(10, &[(0, 0), (9, 9)]));
+        assert_eq!(small.len(), 2);
+        // Row 0 is the top: cell (0, 0) spans x in [0, 0.5), y in [4.5, 5).
+        assert!(small.contains(&[(0.0, 4.5), (0.5, 5.0)]), "{small:?}");
+        // 1200 cells a side: blocks of 3 × 3, one for each blocked cell apart.
+        let big = obstacle_cells(&map(1200, &[(0, 0), (1, 1), (1199, 1199), (900, 4)]));
+        assert_eq!(big.len(), 3, "{big:?}");
+        assert!(big.contains(&[(0.0, 598.5), (1.5, 600.0)]), "{big:?}");
+        for [(xa, ya), (xb, yb)] in &big {
+            assert!((xb - xa - 1.5).abs() < 1e-9 && (yb - ya - 1.5).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn contours_of_a_large_field_are_as_many_as_a_figure_shows() {
+        let field = |side: usize| -> Vec<f64> {
+            (0..side * side)
+                .map(|i| {
+                    let (r, c) = ((i / side) as f64, (i % side) as f64);
+                    (r * r + c * c).sqrt()
+                })
+                .collect()
+        };
+        let ext = |side: usize| (0.0, 0.0, side as f64, side as f64);
+        let small = contours(50, 50, &field(50), ext(50), 4);
+        assert!(!small.is_empty());
+        let big = contours(3000, 3000, &field(3000), ext(3000), 4);
+        // Rings in a 3000-cell field drawn at 400 × 400 samples (every 8th cell):
+        // a few thousand segments, not tens of thousands.
+        assert!(
+            !big.is_empty() && big.len() < 4 * 4 * MAX_SIDE,
+            "{}",
+            big.len()
+        );
+        for ((ax, ay), (bx, by)) in &big {
+            assert!((0.0..=3000.0).contains(ax) && (0.0..=3000.0).contains(by));
+            assert!((ax - bx).abs() <= 8.0 + 1e-9 && (ay - by).abs() <= 8.0 + 1e-9);
+        }
+    }
 }
