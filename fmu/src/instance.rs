@@ -910,14 +910,20 @@ mod tests {
             .contains("unknown value reference 100000"));
     }
 
-    #[test]
-    fn serialized_state_round_trips_and_refuses_garbage() {
-        let (mut inst, _) = nav();
+    /// A navigator initialized and stepped once.
+    fn stepped_nav() -> (Instance, Recorder) {
+        let (mut inst, rec) = nav();
         init(&mut inst);
         assert_eq!(
             inst.call("s", Call::DoStep, |i| i.do_step(0.0, 0.02)),
             Status::Ok
         );
+        (inst, rec)
+    }
+
+    #[test]
+    fn serialized_state_round_trips_and_refuses_garbage() {
+        let (mut inst, _) = stepped_nav();
         let st = inst.save().unwrap();
         let bytes = st.to_bytes().unwrap();
         assert_eq!(FmuState::from_bytes(&bytes).unwrap(), st);
@@ -937,12 +943,7 @@ mod tests {
 
     #[test]
     fn a_state_that_no_instance_could_have_saved_is_refused() {
-        let (mut inst, rec) = nav();
-        init(&mut inst);
-        assert_eq!(
-            inst.call("s", Call::DoStep, |i| i.do_step(0.0, 0.02)),
-            Status::Ok
-        );
+        let (mut inst, rec) = stepped_nav();
         let good = inst.save().unwrap();
         assert!(inst.deserialize(&good.to_bytes().unwrap()).is_ok());
         type Edit = fn(&mut FmuState);

@@ -74,6 +74,21 @@ async fn udp_heartbeats(sock: &UdpSocket, secs: f64) -> usize {
     n
 }
 
+/// Whether a heartbeat of the robot's comes on `s` within `secs`.
+async fn tcp_heartbeat(s: &mut tokio::net::TcpStream, secs: f64) -> bool {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    let (mut dec, mut buf) = (Decoder::new(), vec![0u8; 65536]);
+    while Instant::now() < end {
+        let k = tokio::time::timeout(Duration::from_millis(200), s.read(&mut buf)).await;
+        if let Ok(Ok(k)) = k {
+            if heartbeats(&mut dec, &buf[..k]) > 0 {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 #[test]
 fn a_board_that_stops_reading_costs_frames_not_the_ground_link_nor_the_stop() {
     runtime().block_on(async {
@@ -114,25 +129,15 @@ fn a_tcpout_ground_that_goes_away_is_reconnected_and_the_robot_carries_on() {
             &format!("tcpout:127.0.0.1:{port}"),
             5.0,
         )));
-        let mut buf = vec![0u8; 65536];
-        let hb_within = |secs: f64| {
-            let end = Instant::now() + Duration::from_secs_f64(secs);
-            (end, Decoder::new())
-        };
         // The first connection: heartbeats, then the ground station closes it.
         let (mut s, _) = tokio::time::timeout(Duration::from_secs(2), listener.accept())
             .await
             .expect("the robot connects")
             .expect("accept");
-        let (end, mut dec) = hb_within(1.5);
-        let mut n = 0;
-        while n == 0 && Instant::now() < end {
-            let k = tokio::time::timeout(Duration::from_millis(200), s.read(&mut buf)).await;
-            if let Ok(Ok(k)) = k {
-                n += heartbeats(&mut dec, &buf[..k]);
-            }
-        }
-        assert!(n > 0, "no heartbeat on the first connection");
+        assert!(
+            tcp_heartbeat(&mut s, 1.5).await,
+            "no heartbeat on the first connection"
+        );
         drop(s);
         // The robot connects again and heartbeats go on.
         let (mut s, _) = tokio::time::timeout(Duration::from_secs(2), listener.accept())
@@ -142,15 +147,10 @@ fn a_tcpout_ground_that_goes_away_is_reconnected_and_the_robot_carries_on() {
         s.write_all(&Encoder::new(255, 190).encode(&heartbeat(), 0))
             .await
             .expect("write");
-        let (end, mut dec) = hb_within(1.5);
-        let mut n = 0;
-        while n == 0 && Instant::now() < end {
-            let k = tokio::time::timeout(Duration::from_millis(200), s.read(&mut buf)).await;
-            if let Ok(Ok(k)) = k {
-                n += heartbeats(&mut dec, &buf[..k]);
-            }
-        }
-        assert!(n > 0, "no heartbeat on the second connection");
+        assert!(
+            tcp_heartbeat(&mut s, 1.5).await,
+            "no heartbeat on the second connection"
+        );
         let summary = tokio::time::timeout(Duration::from_secs(6), robot)
             .await
             .expect("the robot stopped at its duration")
