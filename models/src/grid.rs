@@ -220,7 +220,8 @@ mod tests {
         for bad in [
             r#"{"width":3,"height":2,"data":[1,2,3]}"#,
             r#"{"width":1000000,"height":1000000,"data":[]}"#,
-            r#"{"width":18446744073709551615,"height":2,"data":[1]}"#,
+            // A product past usize on 32-bit boards, a mismatch on 64-bit ones.
+            r#"{"width":4294967295,"height":2,"data":[1]}"#,
         ] {
             let e = serde_json::from_str::<Grid<u8>>(bad)
                 .unwrap_err()
