@@ -308,6 +308,44 @@ fn sim_errors_name_what_was_wrong() {
 }
 
 #[test]
+fn errors_about_files_and_ports_name_them() {
+    // A log that cannot be written names its file.
+    if cfg!(target_os = "linux") {
+        let o = robot(&["sim", "--log", "/dev/full"]);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(
+            text(&o).1.contains("writing the log file /dev/full"),
+            "{}",
+            text(&o).1
+        );
+    }
+    // A tlog that cannot be created, and a board port that cannot be opened: both named, the
+    // latter with the reason (the robot goes on trying until its duration ends).
+    let dir = scratch("ports");
+    let o = robot(&[
+        "run",
+        "--board",
+        "serial:/nonexistent/tty:115200",
+        "--ground",
+        "udpout:127.0.0.1:9",
+        "--tlog",
+        dir.to_str().unwrap(),
+        "--duration",
+        "0.5",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o).1;
+    assert!(
+        err.contains("cannot create the tlog") && err.contains("ports"),
+        "{err}"
+    );
+    assert!(
+        err.contains("cannot open the board port /nonexistent/tty:"),
+        "{err}"
+    );
+}
+
+#[test]
 fn coordinates_may_be_negative_without_an_equals_sign() {
     // BARN's start pose, as its arena_meta.json gives it.
     let o = robot(&[
