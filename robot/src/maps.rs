@@ -42,6 +42,31 @@ pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
         .map_err(|e| anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))
 }
 
+/// The cell size of a MovingAI map when `--cell-size` is not given, m.
+pub const DEFAULT_CELL_SIZE: f64 = 0.2;
+
+/// The cell size for the map or world `spec` from `--cell-size` (`given`): a positive size,
+/// which only a MovingAI `.map` takes (the other maps and worlds carry their own scale, and a
+/// size given for them would be ignored), or [`DEFAULT_CELL_SIZE`] when none was given.
+pub fn cell_size_for(spec: &str, given: Option<f64>) -> Result<f64> {
+    let Some(s) = given else {
+        return Ok(DEFAULT_CELL_SIZE);
+    };
+    if !(s.is_finite() && s > 0.0) {
+        bail!("--cell-size must be positive (got {s})");
+    }
+    let movingai = Path::new(spec)
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("map"));
+    if !movingai {
+        bail!(
+            "--cell-size applies to MovingAI .map files only: {spec:?} has a cell size of its own"
+        );
+    }
+    Ok(s)
+}
+
 /// Loads a MovingAI `.map` (cells of `cell_size` m) or a map_server `.yaml` (with its image).
 pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
     let ext = path

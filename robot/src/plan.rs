@@ -31,9 +31,10 @@ pub struct PlanArgs {
     /// Octile costs (1 per straight move, √2 per diagonal, no bells); required with --scen.
     #[arg(long)]
     octile: bool,
-    /// Cell size in metres for MovingAI maps.
-    #[arg(long, default_value_t = 0.2)]
-    cell_size: f64,
+    /// Cell size in metres of a MovingAI map (default 0.2; the other maps have their own; a
+    /// scenario plans in cells).
+    #[arg(long, conflicts_with = "scen")]
+    cell_size: Option<f64>,
     /// Configuration file (cost map parameters and robot radius).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -44,9 +45,7 @@ pub struct PlanArgs {
 
 /// Runs `robot plan`.
 pub fn run(args: &PlanArgs) -> Result<ExitCode> {
-    if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
-        bail!("--cell-size must be positive (got {})", args.cell_size);
-    }
+    let cell_size = crate::maps::cell_size_for(&args.map.to_string_lossy(), args.cell_size)?;
     if let Some(scen) = &args.scen {
         if !args.octile {
             bail!("--scen plans with MovingAI's octile costs: add --octile");
@@ -83,7 +82,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let goal = point(&args.goal, "--goal", builtin.as_ref().map(|w| w.goal))?;
     let map = match builtin {
         Some(w) => w.map,
-        None => load_map(&args.map, args.cell_size)?,
+        None => load_map(&args.map, cell_size)?,
     };
     let cfg = crate::load_config(args.config.as_deref())?;
     let costs = if args.octile {

@@ -50,9 +50,9 @@ pub struct SimArgs {
     /// Time limit in seconds (default: the world's).
     #[arg(long)]
     time_limit: Option<f64>,
-    /// Cell size in metres for MovingAI worlds.
-    #[arg(long, default_value_t = 0.2)]
-    cell_size: f64,
+    /// Cell size in metres of a MovingAI world (default 0.2; the other worlds have their own).
+    #[arg(long)]
+    cell_size: Option<f64>,
     /// Print one JSON object with the outcome instead of the summary.
     #[arg(long)]
     json: bool,
@@ -110,9 +110,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             other => bail!("--planner {other:?} is not a planner: use fallback, paper or vff"),
         };
     }
-    if !(args.cell_size.is_finite() && args.cell_size > 0.0) {
-        bail!("--cell-size must be positive (got {})", args.cell_size);
-    }
+    let cell_size = crate::maps::cell_size_for(&args.world, args.cell_size)?;
     if let Some(t) = args.time_limit {
         if !robot::args::within(t, MAX_TIME_LIMIT_S) {
             bail!("--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {t})");
@@ -130,7 +128,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             args.world
         );
     }
-    let mut world = load_world(&args.world, args.seed, args.cell_size)?;
+    let mut world = load_world(&args.world, args.seed, cell_size)?;
     if let Some(s) = &args.start {
         let v = parse_point(s, "--start")?;
         if !(2..=3).contains(&v.len()) {

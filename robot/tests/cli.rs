@@ -186,6 +186,73 @@ fn plan_errors_name_what_was_wrong() {
 }
 
 #[test]
+fn cell_size_is_taken_by_movingai_maps_and_refused_elsewhere() {
+    // A MovingAI map takes its scale from --cell-size: arena.map is 49 cells a side, 9.8 m at
+    // the default 0.2 m and 24.5 m at 0.5 m.
+    let arena = "tests/data/movingai/arena.map";
+    let plan = |extra: &[&str]| {
+        let mut a = vec!["plan", "--map", arena, "--start", "1,1", "--goal", "10,10"];
+        a.extend_from_slice(extra);
+        robot(&a)
+    };
+    let o = plan(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("outside the map"), "{}", text(&o).1);
+    let o = plan(&["--cell-size", "0.5"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("path length"), "{}", text(&o).0);
+    let o = plan(&["--cell-size=-0.5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("--cell-size must be positive"),
+        "{}",
+        text(&o).1
+    );
+    // The other maps and worlds have a scale of their own, which a --cell-size would not
+    // change: refused, not ignored.
+    let yaml = "tests/data/nav2_bench/100by100_10.yaml";
+    let runs: [&[&str]; 3] = [
+        &[
+            "plan",
+            "--map",
+            yaml,
+            "--start",
+            "1,1",
+            "--goal",
+            "3,3",
+            "--cell-size",
+            "0.1",
+        ],
+        &["sim", "--cell-size", "0.1"],
+        &["plan", "--map", "paper", "--cell-size", "0.1"],
+    ];
+    for args in runs {
+        let o = robot(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(
+            text(&o)
+                .1
+                .contains("--cell-size applies to MovingAI .map files only"),
+            "{args:?}: {}",
+            text(&o).1
+        );
+    }
+    // A scenario plans in cells.
+    let o = robot(&[
+        "plan",
+        "--map",
+        arena,
+        "--scen",
+        "tests/data/movingai/arena.map.scen",
+        "--octile",
+        "--cell-size",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("cannot be used with"), "{}", text(&o).1);
+}
+
+#[test]
 fn sim_paper_reaches_and_reports_json() {
     let o = robot(&["sim", "--json"]);
     let (out, err) = text(&o);
