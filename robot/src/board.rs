@@ -30,6 +30,8 @@ pub struct VirtualBoard {
     clock_base: f64,
     distance_base: (f64, f64),
     garbled_until: f64,
+    /// The run's measures on the true plant, when asked for ([`VirtualBoard::measure`]).
+    meter: Option<models::sim::RunMeter>,
 }
 
 impl VirtualBoard {
@@ -49,7 +51,25 @@ impl VirtualBoard {
             clock_base: 0.0,
             distance_base: (0.0, 0.0),
             garbled_until: f64::NEG_INFINITY,
+            meter: None,
         }
+    }
+
+    /// Measures the run from here on, cycle by cycle, as the closed loops do (path length,
+    /// turning, clearance on the true map): for a run whose navigator is out of reach, behind
+    /// a MAVLink line. The plant must be in `world`.
+    pub fn measure(&mut self, world: &models::plant::world::World) {
+        let radius = self.plant.config().kinematics.robot_radius;
+        self.meter = Some(models::sim::RunMeter::new(
+            world,
+            self.plant.true_pose(),
+            radius,
+        ));
+    }
+
+    /// The measures taken since [`VirtualBoard::measure`].
+    pub fn take_meter(&mut self) -> Option<models::sim::RunMeter> {
+        self.meter.take()
     }
 
     /// The plant (true pose, collisions).
@@ -163,6 +183,10 @@ impl VirtualBoard {
         // The plant refuses only non-finite commands, which `handle_message` never stores.
         let _ = self.plant.step(l, r, self.period);
         self.cycles += 1;
+        if let Some(m) = self.meter.as_mut() {
+            let p = &self.plant;
+            m.step(p.map(), p.true_pose(), self.cycles, p.elapsed_s());
+        }
         if silent {
             return;
         }

@@ -179,10 +179,11 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
     let key = s.key.as_deref().map(load_key).transpose()?;
     let mut rt = s.rt;
     rt.start = [s.world.start.x, s.world.start.y, s.world.start.theta];
-    let board = make_board(s.world, &s.cfg, s.noise, s.seed, rt.control_rate_hz)?;
+    let mut board = make_board(s.world, &s.cfg, s.noise, s.seed, rt.control_rate_hz)?;
+    board.measure(s.world);
     let (a, b) = tokio::io::duplex(1 << 16);
     let runtime = runtime()?;
-    let (summary, board) = runtime.block_on(async {
+    let (summary, mut board) = runtime.block_on(async {
         let board_task = tokio::spawn(async move { run_board(board, b, None).await });
         let r = robot::runtime::run(RunOptions {
             cfg: s.cfg,
@@ -199,29 +200,72 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
         Ok::<_, anyhow::Error>((r?, board))
     })?;
     let p = board.plant().true_pose();
+    let collided = board.plant().collided();
+    let mut meter = board.take_meter().context("the board measured nothing")?;
+    if let Some(state) = summary.nav_state {
+        meter.end_step(collided, state);
+    } else if collided {
+        meter.end_step(true, models::navigator::NavState::Idle);
+    }
+    let goal = summary.goal;
+    let mut outcome = meter.finish(p, summary.believed, goal.unwrap_or(s.world.goal));
+    // Control steps, as the closed loops count them (the board counted its cycles).
+    outcome.steps = summary.steps;
+    if goal.is_none() {
+        // No goal came from the ground: no distance to one (null in the JSON).
+        outcome.final_goal_distance_m = f64::NAN;
+    }
+    let state = summary.nav_state.map_or("idle", crate::sim::state_name);
     let (gx, gy) = s.world.goal;
     if s.json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "world": s.world.name,
-                "true_x": p.x, "true_y": p.y, "true_theta": p.theta,
-                "collided": board.plant().collided(),
-                "steps": summary.steps,
-                "bad_frames": summary.bad_frames,
-                "refused_frames": summary.refused,
-                "world_goal_distance_m": p.distance_to(gx, gy),
-            })
-        );
+        /// The outcome of a run driven from the ground, the links' counters, and where the
+        /// robot truly stopped.
+        #[derive(serde::Serialize)]
+        struct Report<'a> {
+            #[serde(flatten)]
+            outcome: &'a models::sim::SimOutcome,
+            link: &'a str,
+            /// The navigator's state at its last step.
+            state: &'a str,
+            /// The goal of that step (null when the ground sent none).
+            goal: Option<[f64; 2]>,
+            true_x: f64,
+            true_y: f64,
+            true_theta: f64,
+            /// Distance to the world's own goal, which the ground need not have sent.
+            world_goal_distance_m: f64,
+            bad_frames: u64,
+            refused_frames: u64,
+            board_frames_dropped: u64,
+            ground_reopens: u64,
+        }
+        let report = Report {
+            outcome: &outcome,
+            link: "ground",
+            state,
+            goal: goal.map(|(x, y)| [x, y]),
+            true_x: p.x,
+            true_y: p.y,
+            true_theta: p.theta,
+            world_goal_distance_m: p.distance_to(gx, gy),
+            bad_frames: summary.bad_frames,
+            refused_frames: summary.refused,
+            board_frames_dropped: summary.board_frames_dropped,
+            ground_reopens: summary.ground_reopens,
+        };
+        println!("{}", serde_json::to_string(&report)?);
     } else {
+        let verdict = match goal {
+            None if !outcome.collided => "no goal came from the ground".to_string(),
+            None => "collided".to_string(),
+            Some((x, y)) => format!("goal ({x:.2}, {y:.2}): {}", crate::sim::verdict(&outcome)),
+        };
         println!(
-            "world {}: stopped after {} control steps at ({:.2}, {:.2}), collided {}",
-            s.world.name,
-            summary.steps,
-            p.x,
-            p.y,
-            board.plant().collided()
+            "world {} (robot runtime and virtual board, goals from the ground): {verdict}; \
+             stopped after {:.2} s ({} control steps) at ({:.2}, {:.2})",
+            outcome.world, outcome.time_s, outcome.steps, p.x, p.y
         );
+        println!("{}", crate::sim::measures(&outcome));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -45,9 +45,16 @@ pub struct RunOptions {
     pub duration: Option<f64>,
 }
 
-/// Counters at the end of a run.
+/// Counters at the end of a run, and where it left the robot.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
+    /// The navigator's state at its last step (None when it never stepped: no goal came, or
+    /// the robot was never armed with its board up).
+    pub nav_state: Option<models::navigator::NavState>,
+    /// The goal of that step, world frame.
+    pub goal: Option<(f64, f64)>,
+    /// The believed pose at the end (dead reckoning), world frame.
+    pub believed: models::geom::Pose,
     /// Frames the board's line did not take within [`SEND_TIMEOUT`] (dropped).
     pub board_frames_dropped: u64,
     /// Times the ground link (tcpout or a serial radio) was opened again after it closed.
@@ -363,6 +370,9 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     out.tlog.flush();
     summary.board_frames_dropped = out.board_dropped;
     summary.steps = vehicle.stats().steps;
+    summary.nav_state = vehicle.last_nav().map(|n| n.state);
+    summary.goal = vehicle.last_goal();
+    summary.believed = vehicle.pose();
     Ok(summary)
 }
 

@@ -56,14 +56,15 @@ pub struct SimArgs {
     /// Print one JSON object with the outcome instead of the summary.
     #[arg(long)]
     json: bool,
-    /// Write the figures (trajectory with echoes and cost contours, final cost map) here.
-    #[arg(long)]
+    /// Write the figures (trajectory with echoes and cost contours, final cost map) here (not
+    /// with --ground).
+    #[arg(long, conflicts_with = "ground")]
     plot: Option<PathBuf>,
     /// Also write the potential surface of the window at this step (with --plot).
     #[arg(long, requires = "plot")]
     plot_step: Option<u64>,
-    /// Write a CSV log of every control step here.
-    #[arg(long)]
+    /// Write a CSV log of every control step here (not with --ground).
+    #[arg(long, conflicts_with = "ground")]
     log: Option<PathBuf>,
     /// Run the navigator and the plant directly, without the robot's runtime and the MAVLink
     /// codec between them (the core loop that the FMU and the scenario benchmark run).
@@ -289,18 +290,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         };
         outln!("{}", serde_json::to_string(&report)?);
     } else {
-        let verdict = if outcome.reached {
-            "reached the goal".to_string()
-        } else if outcome.collided {
-            "collided".to_string()
-        } else if outcome.trapped {
-            format!(
-                "trapped ({})",
-                outcome.trap_reason.as_deref().unwrap_or("?")
-            )
-        } else {
-            "time limit passed".to_string()
-        };
+        let verdict = verdict(&outcome);
         let link = if args.direct {
             "navigator and plant directly"
         } else {
@@ -312,13 +302,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             outcome.time_s,
             outcome.steps
         );
-        outln!(
-            "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
-            outcome.path_length_m,
-            outcome.min_clearance_m,
-            outcome.total_turn_rad,
-            outcome.final_odometry_error_m
-        );
+        outln!("{}", measures(&outcome));
     }
     if let Some(dir) = &args.plot {
         sim_figures(
@@ -345,6 +329,33 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// How a run ended, for the summary line.
+pub fn verdict(outcome: &models::sim::SimOutcome) -> String {
+    if outcome.reached {
+        "reached the goal".to_string()
+    } else if outcome.collided {
+        "collided".to_string()
+    } else if outcome.trapped {
+        format!(
+            "trapped ({})",
+            outcome.trap_reason.as_deref().unwrap_or("?")
+        )
+    } else {
+        "time limit passed".to_string()
+    }
+}
+
+/// The measures of a run, for the summary's second line.
+pub fn measures(outcome: &models::sim::SimOutcome) -> String {
+    format!(
+        "path {:.2} m, min clearance {:.3} m, total turn {:.2} rad, odometry error {:.3} m",
+        outcome.path_length_m,
+        outcome.min_clearance_m,
+        outcome.total_turn_rad,
+        outcome.final_odometry_error_m
+    )
 }
 
 /// The window, its potential, the robot's pose and the local goal at the plotted step.

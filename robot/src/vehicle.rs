@@ -193,6 +193,8 @@ pub struct Vehicle {
     last_step: Option<f64>,
     last_cmd: Option<f64>,
     last_nav: Option<NavOutputs>,
+    /// The goal of the last navigator step.
+    last_goal: Option<(f64, f64)>,
     velocity: (f64, f64, f64),
     prev_pose: Option<(f64, Pose)>,
     next_heartbeat: f64,
@@ -300,6 +302,7 @@ impl Vehicle {
             last_step: None,
             last_cmd: None,
             last_nav: None,
+            last_goal: None,
             velocity: (0.0, 0.0, 0.0),
             prev_pose: None,
             next_heartbeat: now,
@@ -347,6 +350,11 @@ impl Vehicle {
     /// The navigator's outputs of the last control step.
     pub fn last_nav(&self) -> Option<&NavOutputs> {
         self.last_nav.as_ref()
+    }
+    /// The goal the navigator drove to at its last step (kept once it was reached, or given up
+    /// as trapped, when [`Vehicle::goal`] may be gone).
+    pub fn last_goal(&self) -> Option<(f64, f64)> {
+        self.last_goal
     }
     /// The navigator (its map memory and last window, for figures).
     pub fn navigator(&self) -> &Navigator {
@@ -658,6 +666,7 @@ impl Vehicle {
         let goal = self.goal();
         let driving = self.armed && self.board_ok && goal.is_some();
         if driving {
+            self.last_goal = goal;
             // Each reading is integrated once, at the pose of the step after it came.
             let out = self.nav.step_with_fresh(
                 &NavInputs {

@@ -359,6 +359,15 @@ fn sim_errors_name_what_was_wrong() {
             ],
             "--start",
         ),
+        // A run driven from the ground writes no figures or step log: refused, not ignored.
+        (
+            &["sim", "--ground", "udpout:127.0.0.1:9", "--plot", "out"],
+            "--ground",
+        ),
+        (
+            &["sim", "--ground", "udpout:127.0.0.1:9", "--log", "l.csv"],
+            "--ground",
+        ),
     ] {
         let o = robot(args);
         assert_eq!(o.status.code(), Some(2), "{args:?}");

@@ -1,7 +1,8 @@
 """pymavlink as the ground station of a simulated robot (`robot sim --ground`): GUIDED, armed,
 a position target (SET_POSITION_TARGET_LOCAL_NED, type_mask 3576), and LOCAL_POSITION_NED
-followed until it converges on the goal."""
+followed until it converges on the goal; and the outcome the run prints at its end (--json)."""
 
+import json
 import math
 import time
 
@@ -57,3 +58,39 @@ def test_guided_position_target_converges():
             assert p is not None and math.hypot(p.vx, p.vy) < 0.02
         finally:
             st.close()
+
+
+def test_a_run_from_the_ground_reports_its_outcome_as_json():
+    """`robot sim --ground --json` ends, at its time limit, with how the run went: the goal the
+    ground sent, whether the robot reached it, and the measures of the closed loops."""
+    port = free_udp_port()
+    with simulated_robot(port, seconds=25, extra=("--json",)) as proc:
+        st = Station(port)
+        try:
+            st.wait_heartbeat()
+            accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
+            assert st.set_mode(GUIDED) == accepted
+            assert st.arm() == accepted
+            st.mav.mav.set_position_target_local_ned_send(
+                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 3576,
+                GOAL[1], GOAL[0], 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            # Keep the ground link alive until the robot's time limit ends the run.
+            deadline = time.monotonic() + 60
+            while proc.poll() is None and time.monotonic() < deadline:
+                st.recv(set(), 0.5)
+        finally:
+            st.close()
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    report = json.loads(out)
+    assert report["link"] == "ground"
+    # The goal as it came over MAVLink, in single precision.
+    assert all(abs(g - w) < 1e-6 for g, w in zip(report["goal"], GOAL)), report
+    assert report["reached"] and report["state"] == "reached", report
+    assert not report["collided"] and not report["timed_out"], report
+    assert report["final_goal_distance_m"] < 0.3, report
+    # From the start (0.9, 0.9), 1.74 m away, along some curve.
+    straight = math.hypot(GOAL[0] - 0.9, GOAL[1] - 0.9)
+    assert straight <= report["path_length_m"] < 2 * straight, report
+    assert report["min_clearance_m"] > 0, report
+    assert 24 < report["time_s"] < 27 and report["steps"] > 1000, report
