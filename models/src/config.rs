@@ -239,7 +239,17 @@ impl Config {
         positive("robot.wheel_base", self.robot.wheel_base)?;
         positive("robot.radius", self.robot.radius)?;
         positive("robot.max_wheel_speed", self.robot.max_wheel_speed)?;
-        use crate::plant::{MAX_SONAR_RANGE, MAX_WHEEL_SPEED};
+        use crate::plant::{MAX_ROBOT_SIZE, MAX_SONAR_RANGE, MAX_WHEEL_SPEED};
+        for (key, v) in [
+            ("robot.wheel_base", self.robot.wheel_base),
+            ("robot.radius", self.robot.radius),
+        ] {
+            if v > MAX_ROBOT_SIZE {
+                return Err(inv(format!(
+                    "{key} must be at most {MAX_ROBOT_SIZE} m (got {v})"
+                )));
+            }
+        }
         if self.robot.max_wheel_speed > MAX_WHEEL_SPEED {
             return Err(inv(format!(
                 "robot.max_wheel_speed must be at most {MAX_WHEEL_SPEED} m/s (got {})",

@@ -68,6 +68,9 @@ fn config_errors_name_the_key() {
         // the simulation), a ring with no sonar, and bells wider than the stamp kernel.
         ("[sonar]\nmax_range = 1e5\n", "sonar.max_range"),
         ("[robot]\nmax_wheel_speed = 1e6\n", "robot.max_wheel_speed"),
+        // A robot that cannot turn (it drove until trapped), or wider than a room.
+        ("[robot]\nwheel_base = 1e300\n", "robot.wheel_base"),
+        ("[robot]\nradius = 11.0\n", "robot.radius"),
         ("[sonar]\nmounts = []\n", "sonar.mounts"),
         ("[window]\nwidth = 513\n", "window.width"),
         ("[cost]\nbell_amplitude = 1e20\n", "bell_amplitude"),

@@ -324,6 +324,16 @@ fn sim_logs_are_identical_across_runs_and_figures_are_written() {
 #[test]
 fn sim_errors_name_what_was_wrong() {
     let dir = scratch("simbad");
+    // A robot too wide for its start: the error gives the radius, which the configuration set.
+    let wide = dir.join("wide.toml");
+    std::fs::write(&wide, "[robot]\nradius = 3.0\n").unwrap();
+    let o = robot(&["sim", "--config", wide.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).1.contains("collides") && text(&o).1.contains("radius 3 m"),
+        "{}",
+        text(&o).1
+    );
     let o = robot(&["sim", "--world", "nowhere"]);
     assert!(!o.status.success());
     assert!(

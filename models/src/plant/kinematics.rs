@@ -54,6 +54,14 @@ impl KinematicsParams {
             ));
         }
         positive_finite("kinematics.robot_radius", self.robot_radius)?;
+        for (field, v) in [
+            ("kinematics.wheel_base", self.wheel_base),
+            ("kinematics.robot_radius", self.robot_radius),
+        ] {
+            if v > super::MAX_ROBOT_SIZE {
+                return Err(PlantError::param(field, v, "must be at most 10 m"));
+            }
+        }
         if self.max_wheel_accel.is_nan() || self.max_wheel_accel <= 0.0 {
             return Err(PlantError::param(
                 "kinematics.max_wheel_accel",
@@ -301,6 +309,23 @@ mod tests {
         (a.x - b.x).abs() < tol
             && (a.y - b.y).abs() < tol
             && wrap_angle(a.theta - b.theta).abs() < tol
+    }
+
+    #[test]
+    fn sizes_beyond_any_agv_are_refused_by_name() {
+        assert!(KinematicsParams::default().validate().is_ok());
+        for (wheel_base, robot_radius, field) in [
+            (1e300, 0.2, "kinematics.wheel_base"),
+            (0.4, 10.5, "kinematics.robot_radius"),
+        ] {
+            let p = KinematicsParams {
+                wheel_base,
+                robot_radius,
+                ..KinematicsParams::default()
+            };
+            let e = p.validate().unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains("at most 10 m"), "{e}");
+        }
     }
 
     #[test]

@@ -51,12 +51,17 @@ pub enum PlantError {
         reason: &'static str,
     },
     /// The start pose overlaps an obstacle or lies outside the map.
-    #[error("start pose ({x}, {y}) collides with an obstacle or the map edge")]
+    #[error(
+        "start pose ({x}, {y}) collides with an obstacle or the map edge, for a robot of \
+         radius {radius} m"
+    )]
     StartCollides {
         /// Start x, m.
         x: f64,
         /// Start y, m.
         y: f64,
+        /// The robot's radius, m (`kinematics.robot_radius`).
+        radius: f64,
     },
     /// A state to restore does not fit this plant.
     #[error("state does not fit this plant: {0}")]
@@ -158,6 +163,9 @@ pub const MAX_WHEEL_SPEED: f64 = 10.0;
 /// The longest sonar range a configuration may give, m: far above any ultrasonic sonar, and
 /// low enough that a reading's cone and the plant's ray march stay small.
 pub const MAX_SONAR_RANGE: f64 = 50.0;
+/// The largest wheel base and robot radius a configuration may give, m: far above any AGV (a
+/// wheel base of 1e300 m made a robot that could not turn, and drove on until trapped).
+pub const MAX_ROBOT_SIZE: f64 = 10.0;
 
 /// The most collision checks one [`Plant::step`] takes (about a second of computing): a longer
 /// step is refused before it moves the plant.
@@ -234,6 +242,7 @@ impl Plant {
             return Err(PlantError::StartCollides {
                 x: start.x,
                 y: start.y,
+                radius: config.kinematics.robot_radius,
             });
         }
         let seed = config.noise.seed;
