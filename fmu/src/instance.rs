@@ -999,12 +999,19 @@ mod tests {
             .find(|(_, m)| m.contains("sonar[1]"))
             .expect("a message about sonar[1]");
         assert_eq!(first.0, Status::Warning);
+        // All sixteen in one message, with their ranges.
+        let threes = vec!["3"; 16].join(", ");
         assert!(
-            first.1.contains("beyond what the map can hold") && first.1.contains("(3)"),
+            first.1.contains("sonar[1], sonar[2], ")
+                && first.1.contains(
+                    ", sonar[16] gave readings whose cones lie beyond what the map can hold"
+                )
+                && first.1.contains(&format!("({threes}): ignored")),
             "{}",
             first.1
         );
-        assert!(!log.iter().any(|(_, m)| m.contains("an invalid reading")));
+        assert_eq!(log.iter().filter(|(_, m)| m.contains("sonar[")).count(), 1);
+        assert!(!log.iter().any(|(_, m)| m.contains("invalid reading")));
     }
 
     #[test]

@@ -548,23 +548,51 @@ impl NavRuntime {
             dt,
         );
         let cfg = self.nav.config();
+        // What the map refused each new reading for: the contract's invalid values, a range
+        // below the sonar's minimum, or else a cone beyond the cells the map can span. One
+        // message per reason and step, naming every sonar (a master that starts its
+        // connections at 0 gives all sixteen at once).
+        let mut refused: [Vec<(usize, f64)>; 3] = Default::default();
         for (i, &range) in self.ranges.iter().enumerate().take(64) {
             if out.newly_invalid & (1u64 << i) != 0 {
-                // What the map refused the reading for: the contract's invalid values, a range
-                // below the sonar's minimum, or else a cone beyond the cells the map can span.
                 let why = if !(range.is_finite() && range >= 0.0) {
-                    "an invalid reading".to_string()
+                    0
                 } else if range < cfg.sonar.min_range {
-                    format!("a reading below sonar_min_range {} m", cfg.sonar.min_range)
+                    1
                 } else {
-                    format!(
-                        "a reading whose cone lies beyond what the map can hold with the cells \
-                         mapped so far ({} cells a side, grid.max_side_cells)",
-                        cfg.grid.max_side_cells
-                    )
+                    2
                 };
-                warnings.push(format!("sonar[{}] gave {why} ({range}): ignored", i + 1));
+                refused[why].push((i + 1, range));
             }
+        }
+        for (why, list) in refused.iter().enumerate() {
+            if list.is_empty() {
+                continue;
+            }
+            let one = list.len() == 1;
+            let reason = match (why, one) {
+                (0, true) => "an invalid reading".to_string(),
+                (0, false) => "invalid readings".to_string(),
+                (1, true) => format!("a reading below sonar_min_range {} m", cfg.sonar.min_range),
+                (1, false) => format!("readings below sonar_min_range {} m", cfg.sonar.min_range),
+                (_, true) => format!(
+                    "a reading whose cone lies beyond what the map can hold with the cells \
+                     mapped so far ({} cells a side, grid.max_side_cells)",
+                    cfg.grid.max_side_cells
+                ),
+                (_, false) => format!(
+                    "readings whose cones lie beyond what the map can hold with the cells \
+                     mapped so far ({} cells a side, grid.max_side_cells)",
+                    cfg.grid.max_side_cells
+                ),
+            };
+            let names: Vec<String> = list.iter().map(|(k, _)| format!("sonar[{k}]")).collect();
+            let ranges: Vec<String> = list.iter().map(|(_, r)| r.to_string()).collect();
+            warnings.push(format!(
+                "{} gave {reason} ({}): ignored",
+                names.join(", "),
+                ranges.join(", ")
+            ));
         }
         let (x, y, theta) = (pose.x, pose.y, pose.theta);
         if out.invalid_pose && !self.flags.pose_warned {

@@ -100,8 +100,10 @@ def test_nan_and_inf_inputs_keep_outputs_finite_and_are_reported_once(nav):
             assert math.isfinite(nav.get(name)), name
     assert nav.get("invalid_readings") == 3
     warned = nav.warnings()
-    for i in (1, 2, 3):
-        assert sum(f"sonar[{i}] gave an invalid reading" in m for m in warned) == 1, warned
+    # One message for the three, at the step they came, with their values; not again after.
+    named = "sonar[1], sonar[2], sonar[3] gave invalid readings (NaN, inf, -1): ignored"
+    assert sum(named in m for m in warned) == 1, warned
+    assert sum("sonar[" in m for m in warned) == 1, warned
     pose = list(base)
     pose[0] = math.nan
     pose[2] = -math.inf
