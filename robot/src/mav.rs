@@ -258,7 +258,11 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
         let verdict = match goal {
             None if !outcome.collided => "no goal came from the ground".to_string(),
             None => "collided".to_string(),
-            Some((x, y)) => format!("goal ({x:.2}, {y:.2}): {}", crate::sim::verdict(&outcome)),
+            Some((x, y)) if outcome.reached => format!("reached the goal ({x:.2}, {y:.2})"),
+            Some((x, y)) => format!(
+                "{} on the way to ({x:.2}, {y:.2})",
+                crate::sim::verdict(&outcome)
+            ),
         };
         println!(
             "world {} (robot runtime and virtual board, goals from the ground): {verdict}; \
