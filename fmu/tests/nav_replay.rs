@@ -1,5 +1,6 @@
 //! The reference harness's command line: a DURATION_S that is not a number of seconds up to a
-//! day is refused before the run (1e300 filled memory, NaN and negative ones ran).
+//! day is refused before the run (1e300 filled memory, NaN and negative ones ran), and so is an
+//! input table that is no regular file.
 
 use std::process::Command;
 
@@ -31,4 +32,27 @@ fn durations_out_of_range_are_refused() {
         .expect("run nav-replay");
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).lines().count() > 5);
+}
+
+#[test]
+fn an_input_table_that_is_no_regular_file_is_refused() {
+    let exe = env!("CARGO_BIN_EXE_nav-replay");
+    let mut files = vec![std::env::temp_dir()];
+    if cfg!(unix) {
+        // A device that never ends filled memory.
+        files.push("/dev/zero".into());
+    }
+    for f in files {
+        for mode in ["replay", "time"] {
+            let o = Command::new(exe)
+                .arg(mode)
+                .arg(&f)
+                .output()
+                .expect("run nav-replay");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success(), "{mode} {}", f.display());
+            assert!(err.contains("is not a regular file"), "{mode}: {err}");
+            assert!(o.stdout.is_empty(), "{mode}");
+        }
+    }
 }

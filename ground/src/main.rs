@@ -481,8 +481,9 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     // The mission file is read and checked before connecting, so that a bad one fails at once.
     let mission = match &cli.command {
         Cmd::Mission { file, .. } => {
-            let text = std::fs::read_to_string(file)
-                .or_else(|e| fail(2, format!("cannot read {}: {e}", file.display())))?;
+            let text =
+                robot::files::read_text(file, "mission file", robot::files::MAX_MISSION_BYTES)
+                    .or_else(|e| fail(2, format!("{e:#}")))?;
             let items =
                 parse_mission(&text).or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
             Some(items)
@@ -692,8 +693,7 @@ async fn param_one(
 }
 
 fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
-    let text = std::fs::read_to_string(p)
-        .with_context(|| format!("cannot read signing key file {}", p.display()))?;
+    let text = robot::files::read_text(p, "signing key file", robot::files::MAX_CONFIG_BYTES)?;
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -81,6 +81,28 @@ fn a_bad_mission_file_is_refused_before_connecting_with_its_line() {
         assert_eq!(o.status.code(), Some(2), "{text:?}: {err}");
         assert!(err.contains(why), "{text:?}: {err}");
     }
+    // A directory, or a device that never ends (it filled memory), is refused before it is
+    // read; so is a signing key file of that kind.
+    let mut files = vec![dir.to_str().unwrap().to_string()];
+    if cfg!(unix) {
+        files.push("/dev/zero".into());
+    }
+    for f in &files {
+        let o = unconnected(&["mission", f]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{f}: {err}");
+        assert!(
+            err.contains("cannot read mission file") && err.contains("not a regular file"),
+            "{f}: {err}"
+        );
+        let o = unconnected(&["--signing-key", f, "stop"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{f}: {err}");
+        assert!(
+            err.contains("cannot read signing key file") && err.contains("not a regular file"),
+            "{f}: {err}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

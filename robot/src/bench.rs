@@ -453,15 +453,13 @@ fn barn_scenarios(dir: &Path, limit: Option<usize>) -> Result<Vec<Scenario>> {
     found
         .into_iter()
         .map(|(n, path)| {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
+            let text = crate::maps::read_text(&path, "world file", crate::maps::MAX_MAP_BYTES)?;
             let world = World::from_barn_arena(&format!("world_{n}"), &text)
                 .with_context(|| format!("in {}", path.display()))?;
             let ref_file = paths_dir.as_ref().map(|d| d.join(format!("path_{n}.txt")));
             let barn_ref_m = match ref_file.filter(|f| f.exists()) {
                 Some(f) => {
-                    let t = std::fs::read_to_string(&f)
-                        .with_context(|| format!("cannot read {}", f.display()))?;
+                    let t = crate::maps::read_text(&f, "path file", crate::maps::MAX_MAP_BYTES)?;
                     Some(
                         barn_reference_length(&t, &world)
                             .with_context(|| format!("in {}", f.display()))?,

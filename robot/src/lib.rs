@@ -7,6 +7,7 @@ pub mod args;
 pub mod board;
 pub mod codec;
 pub mod conn;
+pub mod files;
 pub mod frames;
 pub mod gcs;
 pub mod loopback;

@@ -6,41 +6,7 @@ use models::mapfile::{known_map_from_pgm, parse_map_yaml, parse_movingai_map};
 use models::plant::world::World;
 use std::path::Path;
 
-/// The largest map, image or world file read, bytes: a 16384 × 16384 MovingAI map is 270 MB.
-pub const MAX_MAP_BYTES: u64 = 512 << 20;
-/// The largest configuration file read, bytes (64 sonars and every key take about 10 kB).
-pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
-
-/// The bytes of the regular file at `path`, of at most `max` bytes; `what` names it in the
-/// error. A device, a pipe or a directory is refused before anything is read from it.
-pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
-    let shown = path.display();
-    let meta = std::fs::metadata(path).with_context(|| format!("cannot read {what} {shown}"))?;
-    if !meta.is_file() {
-        bail!("cannot read {what} {shown}: not a regular file");
-    }
-    if meta.len() > max {
-        bail!(
-            "cannot read {what} {shown}: {} bytes, more than the {max} read",
-            meta.len()
-        );
-    }
-    let mut bytes = Vec::new();
-    use std::io::Read;
-    std::fs::File::open(path)
-        .and_then(|f| f.take(max + 1).read_to_end(&mut bytes))
-        .with_context(|| format!("cannot read {what} {shown}"))?;
-    if bytes.len() as u64 > max {
-        bail!("cannot read {what} {shown}: it grew past {max} bytes as it was read");
-    }
-    Ok(bytes)
-}
-
-/// [`read_file`] as UTF-8 text.
-pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
-    String::from_utf8(read_file(path, what, max)?)
-        .map_err(|e| anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))
-}
+pub use robot::files::{read_file, read_text, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
 
 /// The cell size of a MovingAI map when `--cell-size` is not given, m.
 pub const DEFAULT_CELL_SIZE: f64 = 0.2;

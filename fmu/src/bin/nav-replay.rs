@@ -65,7 +65,8 @@ fn replay(path: &str) -> Result<String> {
 
 /// The replay's outputs and the time the navigator's steps took (parsing excluded).
 fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
+    let text = agvfmu::runtime::read_text_file(std::path::Path::new(path), "input table")
+        .map_err(anyhow::Error::msg)?;
     let cfg = Config::default();
     let n = cfg.sonar.mounts.len();
     // Time, then the pose, the goal and the ranges.
