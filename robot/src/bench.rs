@@ -66,20 +66,20 @@ pub struct BenchArgs {
     /// Run only the first N BARN arenas (by number).
     #[arg(long)]
     barn_limit: Option<usize>,
-    /// Number of seeded clutter worlds (seeds 1..=N).
-    #[arg(long, default_value_t = 10)]
+    /// Number of seeded clutter worlds (seeds 1..=N), at most 10000.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=MAX_WORLDS as u64))]
     clutter: u64,
     /// Directory of MovingAI `.map` files to cut windows from.
     #[arg(long, default_value = "tests/data/movingai")]
     movingai: PathBuf,
-    /// Number of 40 × 40-cell windows cut from the MovingAI maps.
-    #[arg(long, default_value_t = 10)]
+    /// Number of 40 × 40-cell windows cut from the MovingAI maps, at most 10000.
+    #[arg(long, default_value_t = 10, value_parser = count(MAX_WORLDS))]
     movingai_cuts: usize,
     /// Seed of the MovingAI windows, starts and goals.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Worker threads (default: the available cores).
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: the available cores; never more than runs).
+    #[arg(long, value_parser = jobs_count)]
     jobs: Option<usize>,
     /// Control rate in Hz.
     #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
@@ -936,6 +936,28 @@ fn figures(
     Ok(())
 }
 
+/// The most worlds `--clutter` and `--movingai-cuts` make each: every world is built before the
+/// runs start (1e8 clutter worlds filled memory before the first run).
+pub const MAX_WORLDS: usize = 10_000;
+/// The most worker threads `--jobs` starts.
+pub const MAX_JOBS: usize = 1024;
+
+/// A parser of a count in 0..=`max`.
+fn count(max: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
+    move |s| match s.parse::<usize>() {
+        Ok(n) if n <= max => Ok(n),
+        _ => Err(format!("must be a whole number from 0 to {max}")),
+    }
+}
+
+/// `--jobs`: 1..=[`MAX_JOBS`].
+fn jobs_count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX_JOBS).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from 1 to {MAX_JOBS}")),
+    }
+}
+
 /// Runs `robot bench`.
 pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     let cfg = crate::load_config(args.config.as_deref())?;
@@ -947,10 +969,12 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     if scns.is_empty() {
         bail!("--suites selects no world");
     }
+    let total = (scns.len() * planners.len()) as u64;
+    // No more threads than runs: the others would have nothing to do.
     let jobs = args
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let total = (scns.len() * planners.len()) as u64;
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, total.max(1) as usize);
     let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
     bar.set_style(
         ProgressStyle::with_template("{spinner} runs {pos}/{len} [{bar:30}] {elapsed} (eta {eta})")

@@ -608,4 +608,30 @@ fn bench_names_bad_suites_and_planners() {
     );
     let o = robot(&["bench", "--suites", "barn", "--barn", "no/such/dir"]);
     assert!(text(&o).1.contains("no/such/dir"), "{}", text(&o).1);
+    // Counts that would fill memory with worlds before the first run, or start threads by
+    // the hundred thousand (or none), are refused with their bounds.
+    for (args, why) in [
+        (&["--clutter", "100000000"][..], "not in 0..=10000"),
+        (&["--movingai-cuts", "1000000000"], "from 0 to 10000"),
+        (&["--jobs", "0"], "from 1 to 1024"),
+        (&["--jobs", "100000"], "from 1 to 1024"),
+    ] {
+        let mut a = vec!["bench"];
+        a.extend_from_slice(args);
+        let o = robot(&a);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(text(&o).1.contains(why), "{args:?}: {}", text(&o).1);
+    }
+    // No more threads than runs.
+    let o = robot(&[
+        "bench",
+        "--suites",
+        "traps",
+        "--planners",
+        "paper",
+        "--jobs",
+        "64",
+    ]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("3 runs on 3 threads"), "{}", text(&o).0);
 }
