@@ -271,5 +271,10 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
         );
         println!("{}", crate::sim::measures(&outcome));
     }
-    Ok(ExitCode::SUCCESS)
+    // As `robot sim`: 0 when the goal (here the ground's last) was reached.
+    Ok(if outcome.reached {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

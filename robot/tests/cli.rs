@@ -253,6 +253,39 @@ fn cell_size_is_taken_by_movingai_maps_and_refused_elsewhere() {
 }
 
 #[test]
+fn sim_from_a_silent_ground_ends_unreached_and_says_so() {
+    // No ground station answers: no goal comes, and the run ends at its time limit with the
+    // robot where it started, not reached (exit 1, as `robot sim` without the goal).
+    let o = robot(&[
+        "sim",
+        "--ground",
+        "udpout:127.0.0.1:9",
+        "--time-limit",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o).1);
+    let v: serde_json::Value = serde_json::from_str(text(&o).0.trim()).expect("one JSON object");
+    assert_eq!(v["link"], "ground");
+    assert_eq!(v["state"], "idle");
+    assert!(
+        v["goal"].is_null() && v["final_goal_distance_m"].is_null(),
+        "{v}"
+    );
+    assert_eq!(v["reached"], false);
+    assert_eq!(v["timed_out"], true);
+    assert_eq!(v["path_length_m"], 0.0);
+    assert!(v["steps"].as_u64().is_some_and(|n| n > 10), "{v}");
+    let o = robot(&["sim", "--ground", "udpout:127.0.0.1:9", "--time-limit", "1"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o).0.contains("no goal came from the ground"),
+        "{}",
+        text(&o).0
+    );
+}
+
+#[test]
 fn sim_paper_reaches_and_reports_json() {
     let o = robot(&["sim", "--json"]);
     let (out, err) = text(&o);
