@@ -13,6 +13,17 @@ GUIDED, HOLD = 15, 4
 GOAL = (2.5, 1.6)
 
 
+def send_guided_goal(st):
+    """GUIDED, armed, and GOAL as a position target, each accepted."""
+    accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
+    assert st.set_mode(GUIDED) == accepted
+    assert st.arm() == accepted
+    # NED: x north = world y, y east = world x.
+    st.mav.mav.set_position_target_local_ned_send(
+        0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 3576,
+        GOAL[1], GOAL[0], 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+
 def test_guided_position_target_converges():
     port = free_udp_port()
     with simulated_robot(port, seconds=90):
@@ -22,13 +33,7 @@ def test_guided_position_target_converges():
             assert hb.type == mavutil.mavlink.MAV_TYPE_GROUND_ROVER
             assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_GENERIC
             assert hb.custom_mode == HOLD
-            accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
-            assert st.set_mode(GUIDED) == accepted
-            assert st.arm() == accepted
-            # NED: x north = world y, y east = world x.
-            st.mav.mav.set_position_target_local_ned_send(
-                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 3576,
-                GOAL[1], GOAL[0], 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            send_guided_goal(st)
             echo = st.recv({"POSITION_TARGET_LOCAL_NED"}, 5)
             assert echo is not None, "the robot did not confirm the target"
             assert abs(echo.x - GOAL[1]) < 1e-4 and abs(echo.y - GOAL[0]) < 1e-4
@@ -68,12 +73,7 @@ def test_a_run_from_the_ground_reports_its_outcome_as_json():
         st = Station(port)
         try:
             st.wait_heartbeat()
-            accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
-            assert st.set_mode(GUIDED) == accepted
-            assert st.arm() == accepted
-            st.mav.mav.set_position_target_local_ned_send(
-                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 3576,
-                GOAL[1], GOAL[0], 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            send_guided_goal(st)
             # Keep the ground link alive until the robot's time limit ends the run.
             deadline = time.monotonic() + 60
             while proc.poll() is None and time.monotonic() < deadline:
