@@ -188,9 +188,11 @@ impl Station {
     }
 
     /// Sends a COMMAND_LONG until its COMMAND_ACK comes (3 tries, 1 s each). A temporary
-    /// refusal (e.g. arming before the board's first readings) is tried again after the second.
+    /// refusal (e.g. arming before the board's first readings) is tried again after the second;
+    /// IN_PROGRESS is no answer yet (the final ACK follows).
     async fn command(&mut self, cmd: MavCmd, p1: f32, p2: f32) -> std::result::Result<(), Failure> {
         let mut refused = None;
+        let mut in_progress = false;
         for _ in 0..3 {
             self.send(&robot::gcs::command(cmd, p1, p2)).await;
             let deadline = Instant::now() + Duration::from_secs(1);
@@ -201,6 +203,7 @@ impl Station {
                     }
                     match a.result {
                         MavResult::MAV_RESULT_ACCEPTED => return Ok(()),
+                        MavResult::MAV_RESULT_IN_PROGRESS => in_progress = true,
                         MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
                             refused = Some(a.result);
                             // Wait out the second (heartbeats go on), then try again.
@@ -214,6 +217,10 @@ impl Station {
         }
         match refused {
             Some(r) => fail(5, format!("the robot refused {cmd:?}: {r:?} (3 tries)")),
+            None if in_progress => fail(
+                4,
+                format!("the robot began {cmd:?} but did not say it finished (3 tries)"),
+            ),
             None => fail(4, format!("the robot did not answer {cmd:?} (3 tries)")),
         }
     }

@@ -1,0 +1,289 @@
+//! `ground` against a fake robot that misbehaves: a UDP socket speaking MAVLink 2 through the
+//! robot library's codec, answering (or not) as each test tells it.
+
+#![allow(deprecated)]
+
+use mavlink::dialects::common::*;
+use robot::codec::{Decoder, Encoder};
+use std::net::{SocketAddr, UdpSocket};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The fake robot's side of the link.
+struct Fake {
+    sock: UdpSocket,
+    dec: Decoder,
+    encs: Vec<((u8, u8), Encoder)>,
+    peer: Option<SocketAddr>,
+    /// Custom mode its heartbeat reports.
+    mode: u32,
+}
+
+impl Fake {
+    fn bind() -> (Fake, u16) {
+        let sock = UdpSocket::bind("127.0.0.1:0").expect("a port");
+        sock.set_read_timeout(Some(Duration::from_millis(50)))
+            .unwrap();
+        let port = sock.local_addr().unwrap().port();
+        let fake = Fake {
+            sock,
+            dec: Decoder::new(),
+            encs: Vec::new(),
+            peer: None,
+            mode: 4,
+        };
+        (fake, port)
+    }
+
+    /// Sends `m` as (`sys`, `comp`).
+    fn send_as(&mut self, sys: u8, comp: u8, m: &MavMessage) {
+        let i = match self.encs.iter().position(|(k, _)| *k == (sys, comp)) {
+            Some(i) => i,
+            None => {
+                self.encs.push(((sys, comp), Encoder::new(sys, comp)));
+                self.encs.len() - 1
+            }
+        };
+        let bytes = self.encs[i].1.encode(m, 0);
+        self.raw(&bytes);
+    }
+
+    /// Sends `m` as the robot (system 1, component 1).
+    fn send(&mut self, m: &MavMessage) {
+        self.send_as(1, 1, m);
+    }
+
+    fn raw(&mut self, bytes: &[u8]) {
+        if let Some(p) = self.peer {
+            let _ = self.sock.send_to(bytes, p);
+        }
+    }
+
+    fn heartbeat(&mut self) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.mode,
+            mavtype: MavType::MAV_TYPE_GROUND_ROVER,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    /// Messages from the ground station received within the read timeout.
+    fn recv(&mut self) -> Vec<MavMessage> {
+        let mut buf = [0u8; 2048];
+        if let Ok((n, from)) = self.sock.recv_from(&mut buf) {
+            self.peer = Some(from);
+            self.dec.push(&buf[..n]);
+        }
+        let mut out = Vec::new();
+        while let Some(f) = self.dec.next_frame() {
+            if let Ok(m) = f.message() {
+                out.push(m);
+            }
+        }
+        out
+    }
+}
+
+/// What the fake robot does: called with each message from the ground station (`Some`) and
+/// after each heartbeat it sent (`None`, every 0.5 s).
+type Behaviour = Box<dyn FnMut(&mut Fake, Option<&MavMessage>) + Send>;
+
+/// Runs the fake robot in a thread until the returned flag is set.
+fn start(
+    mut fake: Fake,
+    heartbeat: bool,
+    mut behave: Behaviour,
+) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let h = std::thread::spawn(move || {
+        let mut next_hb = Instant::now();
+        while !s.load(Ordering::Relaxed) {
+            for m in fake.recv() {
+                behave(&mut fake, Some(&m));
+            }
+            if Instant::now() >= next_hb {
+                next_hb = Instant::now() + Duration::from_millis(500);
+                if heartbeat {
+                    let hb = fake.heartbeat();
+                    fake.send(&hb);
+                }
+                behave(&mut fake, None);
+            }
+        }
+    });
+    (stop, h)
+}
+
+/// Runs `ground ARGS` against a fake robot behaving as `behave`: its status, stdout, stderr.
+fn against(args: &[&str], heartbeat: bool, behave: Behaviour) -> (Option<i32>, String, String) {
+    let (fake, port) = Fake::bind();
+    let (stop, h) = start(fake, heartbeat, behave);
+    let link = format!("udpout:127.0.0.1:{port}");
+    let mut all = vec!["--link", &link, "--connect-timeout", "3"];
+    all.extend_from_slice(args);
+    let o = Command::new(env!("CARGO_BIN_EXE_ground"))
+        .args(&all)
+        .output()
+        .expect("ground runs");
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
+
+fn ack(command: MavCmd, result: MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result,
+        target_system: 255,
+        target_component: 190,
+        ..Default::default()
+    })
+}
+
+/// Answers every COMMAND_LONG with `result`.
+fn answering(result: MavResult) -> Behaviour {
+    Box::new(move |f, m| {
+        if let Some(MavMessage::COMMAND_LONG(c)) = m {
+            f.send(&ack(c.command, result));
+        }
+    })
+}
+
+#[test]
+fn a_robot_that_never_acks_is_reported_as_not_answering() {
+    let (code, _, err) = against(&["stop"], true, Box::new(|_, _| {}));
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("did not answer MAV_CMD_DO_SET_MODE"), "{err}");
+}
+
+#[test]
+fn an_ack_for_another_command_is_not_taken() {
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::COMMAND_LONG(_)) = m {
+                f.send(&ack(
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    MavResult::MAV_RESULT_ACCEPTED,
+                ));
+            }
+        }),
+    );
+    assert_eq!(code, Some(4), "{err}");
+}
+
+#[test]
+fn a_refusal_names_the_command_and_the_result() {
+    for (result, name) in [
+        (MavResult::MAV_RESULT_DENIED, "MAV_RESULT_DENIED"),
+        (MavResult::MAV_RESULT_UNSUPPORTED, "MAV_RESULT_UNSUPPORTED"),
+        (MavResult::MAV_RESULT_FAILED, "MAV_RESULT_FAILED"),
+    ] {
+        let (code, _, err) = against(&["stop"], true, answering(result));
+        assert_eq!(code, Some(5), "{err}");
+        assert!(
+            err.contains("MAV_CMD_DO_SET_MODE") && err.contains(name),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn accepted_stop_exits_0() {
+    let (code, out, err) = against(&["stop"], true, answering(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "holding");
+}
+
+#[test]
+fn other_systems_heartbeats_and_acks_are_not_the_robots() {
+    // Another vehicle and another ground station heartbeat; the robot never does.
+    let (code, _, err) = against(
+        &["stop"],
+        false,
+        Box::new(|f, m| {
+            if m.is_none() {
+                let hb = f.heartbeat();
+                f.send_as(2, 1, &hb);
+                f.send_as(1, 2, &hb);
+                f.send_as(255, 190, &robot::gcs::heartbeat());
+            }
+        }),
+    );
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("no heartbeat from the robot"), "{err}");
+    // Another vehicle refuses; the robot accepts.
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                f.send_as(2, 1, &ack(c.command, MavResult::MAV_RESULT_DENIED));
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+}
+
+#[test]
+fn garbage_and_truncated_frames_on_the_link_cost_nothing() {
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(|f, m| {
+            if m.is_none() {
+                f.raw(&[0xfd, 0xfd, 0x00, 0x13, 0x55, 0xfe, 0xfd]);
+                // A truncated frame claiming a long payload.
+                let hb = f.heartbeat();
+                let mut e = Encoder::new(1, 1);
+                let mut b = e.encode(&hb, 0);
+                b[1] = 200;
+                f.raw(&b);
+                f.raw(&(0..=255u8).collect::<Vec<_>>());
+            }
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                f.raw(&[0xfd, 9, 0, 0]);
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+}
+
+#[test]
+fn in_progress_is_not_a_refusal() {
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_IN_PROGRESS));
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    // Only ever in progress: no answer (status 4), said so.
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        answering(MavResult::MAV_RESULT_IN_PROGRESS),
+    );
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("began MAV_CMD_DO_SET_MODE but did not say it finished"),
+        "{err}"
+    );
+}
