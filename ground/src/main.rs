@@ -425,11 +425,17 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     Ok(items)
 }
 
+/// How often one item of an upload is sent on request before the upload is given up: a robot
+/// asks again for an item it did not get, but one that asks on and on would hold the upload
+/// forever.
+const MAX_SENDS_PER_ITEM: u32 = 5;
+
 async fn upload(
     st: &mut Station,
     items: &[MISSION_ITEM_INT_DATA],
 ) -> std::result::Result<(), Failure> {
     for attempt in 0..3 {
+        let mut sent = vec![0u32; items.len()];
         if attempt > 0 {
             eprintln!("no answer to the mission upload; trying again");
         }
@@ -459,6 +465,17 @@ async fn upload(
                     format!("the robot asked for item {seq} of {}", items.len()),
                 );
             };
+            let times = &mut sent[seq as usize];
+            if *times == MAX_SENDS_PER_ITEM {
+                return fail(
+                    4,
+                    format!(
+                        "the robot asked for item {seq} more than {MAX_SENDS_PER_ITEM} times \
+                         (the items do not reach it)"
+                    ),
+                );
+            }
+            *times += 1;
             st.send(&MavMessage::MISSION_ITEM_INT(item.clone())).await;
             deadline = Instant::now() + Duration::from_secs(3);
         }

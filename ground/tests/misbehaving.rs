@@ -6,7 +6,7 @@
 use mavlink::dialects::common::*;
 use robot::codec::{Decoder, Encoder};
 use std::net::{SocketAddr, UdpSocket};
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -127,10 +127,19 @@ fn against(args: &[&str], heartbeat: bool, behave: Behaviour) -> (Option<i32>, S
     let link = format!("udpout:127.0.0.1:{port}");
     let mut all = vec!["--link", &link, "--connect-timeout", "3"];
     all.extend_from_slice(args);
-    let o = Command::new(env!("CARGO_BIN_EXE_ground"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ground"))
         .args(&all)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .expect("ground runs");
+    // A ground that hangs is killed after a minute (its status is then None).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while child.try_wait().expect("ground runs").is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let o = child.wait_with_output().expect("ground's output");
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     (
@@ -286,4 +295,98 @@ fn in_progress_is_not_a_refusal() {
         err.contains("began MAV_CMD_DO_SET_MODE but did not say it finished"),
         "{err}"
     );
+}
+
+/// A mission file of `n` waypoints.
+fn mission_file(tag: &str, n: usize) -> std::path::PathBuf {
+    let p = std::env::temp_dir().join(format!(
+        "agvnav-misbehaving-{}-{tag}.txt",
+        std::process::id()
+    ));
+    let text: String = (0..n).map(|i| format!("{i} 1\n")).collect();
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn request(seq: u16) -> MavMessage {
+    MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: 255,
+        target_component: 190,
+        ..Default::default()
+    })
+}
+
+fn mission_ack(t: MavMissionResult) -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 255,
+        target_component: 190,
+        mavtype: t,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn mission_upload_misbehaviours() {
+    let file = mission_file("upload", 2);
+    let f = file.to_str().unwrap();
+    // Out of range.
+    let (code, _, err) = against(
+        &["mission", f, "--no-wait"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::MISSION_COUNT(_)) = m {
+                f.send(&request(7));
+            }
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("item 7 of 2"), "{err}");
+    // Refused with a result.
+    let (code, _, err) = against(
+        &["mission", f, "--no-wait"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::MISSION_COUNT(_)) = m {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+            }
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("MAV_MISSION_NO_SPACE"), "{err}");
+    // Same item asked again and again.
+    let start = Instant::now();
+    let (code, _, err) = against(
+        &["mission", f, "--no-wait", "--timeout", "10"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::MISSION_COUNT(_) | MavMessage::MISSION_ITEM_INT(_)) = m {
+                f.send(&request(0));
+            }
+        }),
+    );
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("asked for item 0 more than 5 times"), "{err}");
+    assert!(start.elapsed() < Duration::from_secs(20), "it went on");
+    // Asked for twice (the first item lost), then accepted: done.
+    let (code, _, err) = against(
+        &["mission", f, "--no-wait"],
+        true,
+        Box::new(|f, m| match m {
+            Some(MavMessage::MISSION_COUNT(_)) => {
+                f.send(&request(0));
+                f.send(&request(0));
+            }
+            Some(MavMessage::MISSION_ITEM_INT(i)) if i.seq == 0 => f.send(&request(1)),
+            Some(MavMessage::MISSION_ITEM_INT(_)) => {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+            }
+            Some(MavMessage::COMMAND_LONG(c)) => {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED))
+            }
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let _ = std::fs::remove_file(&file);
 }
