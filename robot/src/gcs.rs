@@ -129,8 +129,9 @@ pub fn param_set(id: &str, value: f32) -> MavMessage {
 /// one non-zero `id`, numbered by `chunk_seq`, the last shorter than 50 bytes).
 #[derive(Debug, Default)]
 pub struct TextJoiner {
-    /// Texts begun: id, next chunk_seq, the text so far.
-    open: Vec<(u16, u8, String)>,
+    /// Texts begun: id, next chunk_seq, the text's bytes so far (chunks are cut by bytes, so a
+    /// character may straddle two).
+    open: Vec<(u16, u8, Vec<u8>)>,
 }
 
 impl TextJoiner {
@@ -139,12 +140,15 @@ impl TextJoiner {
 
     /// The whole text once `t` completes one: at once for an unchunked text (id 0), at the
     /// last chunk for a chunked one. A chunk out of order drops what was begun under its id
-    /// (a chunk was lost) and shows what it carries, marked by "…".
+    /// (a chunk was lost) and shows what it carries, marked by "…". Bytes that are not UTF-8
+    /// show as U+FFFD.
     pub fn push(&mut self, t: &STATUSTEXT_DATA) -> Option<String> {
-        let part = t.text.to_str().unwrap_or("").trim_end_matches('\0');
+        let raw: &[u8] = &t.text[..];
+        let part = &raw[..raw.iter().position(|&b| b == 0).unwrap_or(raw.len())];
         let complete = part.len() < 50;
+        let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
         if t.id == 0 {
-            return Some(part.to_string());
+            return Some(text(part));
         }
         let i = match self.open.iter().position(|o| o.0 == t.id) {
             Some(i) if self.open[i].1 == t.chunk_seq => i,
@@ -155,20 +159,17 @@ impl TextJoiner {
                 if self.open.len() == Self::MAX_OPEN {
                     self.open.remove(0);
                 }
-                let text = if t.chunk_seq == 0 {
-                    String::new()
-                } else {
-                    "…".to_string()
-                };
-                self.open.push((t.id, t.chunk_seq, text));
+                let begun = if t.chunk_seq == 0 { "" } else { "…" };
+                self.open
+                    .push((t.id, t.chunk_seq, begun.as_bytes().to_vec()));
                 self.open.len() - 1
             }
         };
         let o = &mut self.open[i];
-        o.2.push_str(part);
+        o.2.extend_from_slice(part);
         o.1 = o.1.wrapping_add(1);
         if complete {
-            Some(self.open.remove(i).2)
+            Some(text(&self.open.remove(i).2))
         } else {
             None
         }
@@ -180,8 +181,12 @@ mod tests {
     use super::*;
 
     fn chunk(text: &str, id: u16, chunk_seq: u8) -> STATUSTEXT_DATA {
+        raw_chunk(text.as_bytes(), id, chunk_seq)
+    }
+
+    fn raw_chunk(text: &[u8], id: u16, chunk_seq: u8) -> STATUSTEXT_DATA {
         let mut t = [0u8; 50];
-        t[..text.len()].copy_from_slice(text.as_bytes());
+        t[..text.len()].copy_from_slice(text);
         STATUSTEXT_DATA {
             severity: MavSeverity::MAV_SEVERITY_INFO,
             text: t.into(),
@@ -203,5 +208,25 @@ mod tests {
         // Chunk 1 of id 5 lost: what chunk 2 carries is shown, marked.
         assert_eq!(j.push(&chunk(&fifty, 5, 0)), None);
         assert_eq!(j.push(&chunk("tail", 5, 2)).as_deref(), Some("…tail"));
+    }
+
+    #[test]
+    fn a_character_split_between_chunks_and_bad_bytes_are_kept() {
+        // The robot cuts a long text every 50 bytes, so a character of two bytes may straddle
+        // two chunks: neither chunk is UTF-8 on its own.
+        let text = format!("{}é and the rest", "a".repeat(49));
+        let b = text.as_bytes();
+        let mut j = TextJoiner::default();
+        assert_eq!(j.push(&raw_chunk(&b[..50], 9, 0)), None);
+        assert_eq!(j.push(&raw_chunk(&b[50..], 9, 1)), Some(text.clone()));
+        // Bytes that are no UTF-8 at all show as U+FFFD, the rest of the text kept.
+        assert_eq!(
+            j.push(&raw_chunk(b"trapped \xff\xfe near x", 0, 0))
+                .as_deref(),
+            Some("trapped \u{fffd}\u{fffd} near x")
+        );
+        // 50 bytes and no NUL: the whole of them, unchunked.
+        let fifty = "b".repeat(50);
+        assert_eq!(j.push(&chunk(&fifty, 0, 0)), Some(fifty));
     }
 }
