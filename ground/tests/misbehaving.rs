@@ -390,3 +390,88 @@ fn mission_upload_misbehaviours() {
     assert_eq!(code, Some(0), "{err}");
     let _ = std::fs::remove_file(&file);
 }
+
+/// `ground watch --json` against a fake robot behaving as `behave`: the JSON lines printed
+/// until every type in `wanted` came (at most 20 s).
+fn watch_json(behave: Behaviour, wanted: &[&str]) -> Vec<serde_json::Value> {
+    use std::io::BufRead;
+    let (fake, port) = Fake::bind();
+    let (stop, h) = start(fake, true, behave);
+    let link = format!("udpout:127.0.0.1:{port}");
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
+        .args(["--link", &link, "--connect-timeout", "3", "watch", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("ground watch runs");
+    let out = watch.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines() {
+            if tx.send(line.expect("a line")).is_err() {
+                break;
+            }
+        }
+    });
+    let mut lines = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        let v: serde_json::Value =
+            serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"));
+        lines.push(v);
+        if wanted.iter().all(|w| lines.iter().any(|v| v["type"] == *w)) {
+            break;
+        }
+    }
+    let _ = watch.kill();
+    let _ = watch.wait();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    lines
+}
+
+#[test]
+fn watch_prints_valid_json_for_nan_and_infinite_telemetry() {
+    let lines = watch_json(
+        Box::new(|f, m| {
+            if m.is_some() {
+                return;
+            }
+            f.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                x: f32::NAN,
+                y: f32::INFINITY,
+                vx: f32::NEG_INFINITY,
+                vy: 1.0,
+                ..Default::default()
+            }));
+            f.send(&MavMessage::ATTITUDE(ATTITUDE_DATA {
+                yaw: f32::NAN,
+                ..Default::default()
+            }));
+            let mut t = [b'x'; 50];
+            t[..9].copy_from_slice(b"bad \xff\xfe \xc3 ");
+            f.send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_INFO,
+                text: t.into(),
+                id: 0,
+                chunk_seq: 0,
+            }));
+        }),
+        &["LOCAL_POSITION_NED", "ATTITUDE", "STATUSTEXT", "HEARTBEAT"],
+    );
+    let of = |k: &str| lines.iter().find(|v| v["type"] == k).cloned();
+    let p = of("LOCAL_POSITION_NED").expect("a position");
+    // NaN and infinities print as null; the finite value as it is (east 1 m/s is vx).
+    assert!(
+        p["x"].is_null() && p["y"].is_null() && p["vy"].is_null(),
+        "{p}"
+    );
+    assert_eq!(p["vx"], 1.0, "{p}");
+    let a = of("ATTITUDE").expect("an attitude");
+    assert!(a["theta"].is_null(), "{a}");
+    let t = of("STATUSTEXT").expect("a text");
+    assert!(
+        t["text"].as_str().unwrap().starts_with("bad \u{fffd}"),
+        "{t}"
+    );
+}
