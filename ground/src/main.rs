@@ -126,8 +126,12 @@ impl Station {
         }
     }
 
-    /// The next message from the robot, or `None` at `deadline`; keeps the heartbeat going.
-    async fn next(&mut self, deadline: Instant) -> Option<MavMessage> {
+    /// The next message from the robot, or `None` at `deadline`; keeps the heartbeat going. A
+    /// stream link (tcpout, serial) that closes or fails ends the command (status 4).
+    async fn next(
+        &mut self,
+        deadline: Instant,
+    ) -> std::result::Result<Option<MavMessage>, Failure> {
         loop {
             while let Some(f) = self.dec.next_frame() {
                 if let Some(v) = &mut self.verifier {
@@ -146,19 +150,26 @@ impl Station {
                         self.robot = Some((f.sys(), f.comp()));
                         self.mode = Some(h.custom_mode);
                     }
-                    return Some(m);
+                    return Ok(Some(m));
                 }
             }
             self.heartbeat_if_due().await;
             let wake = deadline.min(self.next_hb);
             if Instant::now() >= deadline {
-                return None;
+                return Ok(None);
             }
             tokio::select! {
                 r = self.link.recv(&mut self.buf) => {
-                    if let Ok(n) = r {
-                        let chunk = self.buf[..n].to_vec();
-                        self.dec.push(&chunk);
+                    // On UDP an empty datagram is no end, and an error (an ICMP report) passes.
+                    let udp = matches!(self.link, Link::Udp(..));
+                    match r {
+                        Ok(0) if !udp => return fail(4, "the robot closed the link"),
+                        Err(e) if !udp => return fail(4, format!("the link to the robot failed: {e}")),
+                        Ok(n) => {
+                            let chunk = self.buf[..n].to_vec();
+                            self.dec.push(&chunk);
+                        }
+                        Err(_) => {}
                     }
                 }
                 _ = tokio::time::sleep_until(wake.into()) => {}
@@ -169,7 +180,7 @@ impl Station {
     async fn connect(&mut self, timeout: f64, what: &str) -> std::result::Result<(), Failure> {
         let deadline = Instant::now() + robot::args::duration(timeout);
         while self.robot.is_none() {
-            if self.next(deadline).await.is_none() {
+            if self.next(deadline).await?.is_none() {
                 let extra = if self.refused > 0 {
                     format!(
                         " ({} frames failed the signature check: is the key right?)",
@@ -196,7 +207,7 @@ impl Station {
         for _ in 0..3 {
             self.send(&robot::gcs::command(cmd, p1, p2)).await;
             let deadline = Instant::now() + Duration::from_secs(1);
-            while let Some(m) = self.next(deadline).await {
+            while let Some(m) = self.next(deadline).await? {
                 if let MavMessage::COMMAND_ACK(a) = m {
                     if a.command != cmd {
                         continue;
@@ -207,7 +218,7 @@ impl Station {
                         MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
                             refused = Some(a.result);
                             // Wait out the second (heartbeats go on), then try again.
-                            while self.next(deadline).await.is_some() {}
+                            while self.next(deadline).await?.is_some() {}
                             break;
                         }
                         r => return fail(5, format!("the robot refused {cmd:?}: {r:?}")),
@@ -244,7 +255,7 @@ async fn follow(
     let mut pos = None;
     loop {
         let soon = (Instant::now() + Duration::from_secs(1)).min(deadline);
-        let Some(m) = st.next(soon).await else {
+        let Some(m) = st.next(soon).await? else {
             if Instant::now() >= deadline {
                 return fail(6, format!("timeout: {timeout} s passed"));
             }
@@ -446,7 +457,7 @@ async fn upload(
         ))
         .await;
         let mut deadline = Instant::now() + Duration::from_secs(3);
-        while let Some(m) = st.next(deadline).await {
+        while let Some(m) = st.next(deadline).await? {
             let seq = match &m {
                 MavMessage::MISSION_REQUEST_INT(r) => r.seq,
                 MavMessage::MISSION_REQUEST(r) => r.seq,
@@ -553,7 +564,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             for _ in 0..3 {
                 st.send(&target).await;
                 let deadline = Instant::now() + Duration::from_secs(1);
-                while let Some(m) = st.next(deadline).await {
+                while let Some(m) = st.next(deadline).await? {
                     if matches!(m, MavMessage::POSITION_TARGET_LOCAL_NED(_)) {
                         accepted = true;
                         break;
@@ -621,7 +632,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         }
         Cmd::Watch { json } => loop {
             let deadline = Instant::now() + Duration::from_secs(3600);
-            if let Some(m) = st.next(deadline).await {
+            if let Some(m) = st.next(deadline).await? {
                 let text = st.text_of(&m);
                 print_telemetry(&m, text, json);
             }
@@ -643,7 +654,7 @@ async fn param_list(st: &mut Station) -> std::result::Result<Vec<(String, f32)>,
         }
         // Until a second passes with no new value.
         let mut deadline = Instant::now() + Duration::from_secs(1);
-        while let Some(m) = st.next(deadline).await {
+        while let Some(m) = st.next(deadline).await? {
             if let MavMessage::PARAM_VALUE(p) = m {
                 let n = p.param_count as usize;
                 if got.len() != n {
@@ -683,7 +694,7 @@ async fn param_one(
     for _ in 0..3 {
         st.send(&request).await;
         let deadline = Instant::now() + Duration::from_secs(1);
-        while let Some(m) = st.next(deadline).await {
+        while let Some(m) = st.next(deadline).await? {
             if let Some(t) = st.text_of(&m) {
                 if t.starts_with(name) {
                     reason = Some(t);

@@ -475,3 +475,38 @@ fn watch_prints_valid_json_for_nan_and_infinite_telemetry() {
         "{t}"
     );
 }
+
+#[test]
+fn a_robot_that_closes_its_tcp_link_ends_watch_and_commands() {
+    use std::io::Write;
+    for cmd in [&["watch", "--json"][..], &["stop"][..]] {
+        let server = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let link = format!("tcpout:127.0.0.1:{}", server.local_addr().unwrap().port());
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ground"))
+            .args(["--link", &link, "--connect-timeout", "3"])
+            .args(cmd)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("ground runs");
+        let (mut robot, _) = server.accept().unwrap();
+        let (mut fake, _) = Fake::bind();
+        let hb = fake.heartbeat();
+        robot.write_all(&Encoder::new(1, 1).encode(&hb, 0)).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        drop(robot);
+        // It used to spin on the closed stream (a core's worth of CPU), silently, for ever.
+        let deadline = Instant::now() + Duration::from_secs(15);
+        while child.try_wait().unwrap().is_none() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = child.kill();
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{cmd:?}: {err}");
+        assert!(
+            err.contains("link to the robot") || err.contains("closed the link"),
+            "{cmd:?}: {err}"
+        );
+    }
+}
