@@ -569,6 +569,12 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                         accepted = true;
                         break;
                     }
+                    // The robot says why it ignores a target (not in GUIDED, ...).
+                    if let Some(t) = st.text_of(&m) {
+                        if t.starts_with("target ignored") {
+                            return fail(5, format!("the robot refused the goal: {t}"));
+                        }
+                    }
                 }
                 if accepted {
                     break;

@@ -510,3 +510,33 @@ fn a_robot_that_closes_its_tcp_link_ends_watch_and_commands() {
         );
     }
 }
+
+#[test]
+fn a_goal_the_robot_ignores_is_a_refusal_with_its_reason() {
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--no-wait"],
+        true,
+        Box::new(|f, m| match m {
+            Some(MavMessage::COMMAND_LONG(c)) => {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED))
+            }
+            Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) => {
+                let mut t = [0u8; 50];
+                let why = b"target ignored: not in GUIDED";
+                t[..why.len()].copy_from_slice(why);
+                f.send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                    severity: MavSeverity::MAV_SEVERITY_WARNING,
+                    text: t.into(),
+                    id: 0,
+                    chunk_seq: 0,
+                }));
+            }
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(
+        err.contains("refused the goal: target ignored: not in GUIDED"),
+        "{err}"
+    );
+}
