@@ -153,6 +153,10 @@ impl Station {
                     return Ok(Some(m));
                 }
             }
+            // A UDP datagram holds whole frames: one still incomplete at its end is cut short.
+            if matches!(self.link, Link::Udp(..)) && self.dec.give_up_partial() {
+                continue;
+            }
             self.heartbeat_if_due().await;
             let wake = deadline.min(self.next_hb);
             if Instant::now() >= deadline {

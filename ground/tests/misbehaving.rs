@@ -540,3 +540,27 @@ fn a_goal_the_robot_ignores_is_a_refusal_with_its_reason() {
         "{err}"
     );
 }
+
+#[test]
+fn a_datagram_cut_short_does_not_hold_back_the_next_ones() {
+    let mut cut_sent = false;
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(move |f, m| {
+            if !cut_sent && m.is_none() && f.peer.is_some() {
+                // A HEARTBEAT frame whose length byte says 255 and whose rest never comes:
+                // each datagram holds whole frames, so nothing after it completes it.
+                let hb = f.heartbeat();
+                let mut b = Encoder::new(1, 1).encode(&hb, 0);
+                b[1] = 255;
+                f.raw(&b);
+                cut_sent = true;
+            }
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+}

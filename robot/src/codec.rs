@@ -119,6 +119,20 @@ impl Decoder {
         self.stats.bytes_skipped += n as u64;
     }
 
+    /// Gives up the frame begun in the pending bytes, for datagram links (UDP), where a frame
+    /// never spans two datagrams: at the end of one, a frame still incomplete is cut short, and
+    /// would otherwise hold back the frames after it until enough bytes came to fail its
+    /// checksum. Its start byte is skipped, as for a bad frame, so that frames behind it come
+    /// out of [`Decoder::next_frame`]; call it until it returns `false` (nothing pending).
+    pub fn give_up_partial(&mut self) -> bool {
+        if self.pending() == 0 {
+            return false;
+        }
+        self.stats.bad_frames += 1;
+        self.skip(1);
+        true
+    }
+
     /// The next complete, checked frame, or `None` until more bytes come.
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
@@ -449,6 +463,29 @@ mod tests {
             assert_eq!(msgs, vec![wheel(2.0)], "split {split}");
             assert!(stats.bad_frames >= 4, "split {split}: {stats:?}");
         }
+    }
+
+    #[test]
+    fn a_frame_cut_short_gives_way_to_the_frames_behind_it() {
+        let mut e = Encoder::new(1, 158);
+        let mut cut = e.encode(&heartbeat(), 0);
+        cut[1] = 255;
+        let mut datagram = cut.clone();
+        datagram.extend(e.encode(&wheel(1.0), 0));
+        let mut d = Decoder::new();
+        d.push(&datagram);
+        assert!(d.next_frame().is_none(), "the cut frame waits for bytes");
+        let mut out = Vec::new();
+        loop {
+            while let Some(f) = d.next_frame() {
+                out.push(f.message().expect("frames decode"));
+            }
+            if !d.give_up_partial() {
+                break;
+            }
+        }
+        assert_eq!(out, vec![wheel(1.0)]);
+        assert_eq!((d.pending(), d.stats().bad_frames), (0, 1));
     }
 
     #[test]
