@@ -333,9 +333,10 @@ fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
     })
 }
 
-/// The `seq`-th NAV_WAYPOINT of an upload.
+/// The `seq`-th NAV_WAYPOINT of an upload; MISSION_COUNT's u16 counts at most 65535 of them
+/// (seq 0 to 65534).
 fn waypoint(seq: usize, (frame, x, y): (MavFrame, i32, i32)) -> Result<MISSION_ITEM_INT_DATA> {
-    let Ok(seq) = u16::try_from(seq) else {
+    let Some(seq) = u16::try_from(seq).ok().filter(|&s| s < u16::MAX) else {
         bail!("a mission holds at most 65535 waypoints");
     };
     Ok(robot::gcs::waypoint(seq, frame, x, y))
@@ -857,6 +858,21 @@ mod tests {
         assert_eq!((items[0].x, items[0].y), (473_977_419, 85_455_939));
         assert_eq!((items[1].seq, items[1].current), (1, 0));
         assert_eq!(items[0].current, 1);
+    }
+
+    #[test]
+    fn a_mission_holds_at_most_65535_waypoints() {
+        // 65536 of them made MISSION_COUNT 0 (u16), which clears the robot's mission.
+        let most: String = "1 2\n".repeat(65535);
+        assert_eq!(parse_mission(&most).expect("65535 parse").len(), 65535);
+        let e = match parse_mission(&format!("{most}3 4\n")) {
+            Ok(items) => panic!("{} waypoints parsed", items.len()),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(
+            e.contains("line 65536: a mission holds at most 65535 waypoints"),
+            "{e}"
+        );
     }
 
     #[test]
