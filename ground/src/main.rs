@@ -81,6 +81,33 @@ enum Cmd {
 
 struct Failure(u8, String);
 
+/// The ground station's system and component ids (a GCS's, as QGroundControl's).
+const GCS_SYSTEM: u8 = 255;
+const GCS_COMPONENT: u8 = 190;
+
+/// A reply the robot addressed to another ground station (its target neither this one nor
+/// broadcast, 0), or for a mission of another type (a geofence upload, say).
+fn not_for_us(m: &MavMessage) -> bool {
+    let mission = |t: MavMissionType| t != MavMissionType::MAV_MISSION_TYPE_MISSION;
+    let (sys, comp) = match m {
+        MavMessage::COMMAND_ACK(a) => (a.target_system, a.target_component),
+        MavMessage::MISSION_REQUEST_INT(r) if !mission(r.mission_type) => {
+            (r.target_system, r.target_component)
+        }
+        MavMessage::MISSION_REQUEST(r) if !mission(r.mission_type) => {
+            (r.target_system, r.target_component)
+        }
+        MavMessage::MISSION_ACK(a) if !mission(a.mission_type) => {
+            (a.target_system, a.target_component)
+        }
+        MavMessage::MISSION_REQUEST_INT(_)
+        | MavMessage::MISSION_REQUEST(_)
+        | MavMessage::MISSION_ACK(_) => return true,
+        _ => return false,
+    };
+    (sys != 0 && sys != GCS_SYSTEM) || (comp != 0 && comp != GCS_COMPONENT)
+}
+
 fn fail<T>(code: u8, msg: impl Into<String>) -> std::result::Result<T, Failure> {
     Err(Failure(code, msg.into()))
 }
@@ -144,6 +171,9 @@ impl Station {
                     continue;
                 }
                 if let Ok(m) = f.message() {
+                    if not_for_us(&m) {
+                        continue;
+                    }
                     // On udpin, replies go to whoever sent the robot's good frames.
                     self.link.confirm_sender();
                     if let MavMessage::HEARTBEAT(h) = &m {
@@ -534,7 +564,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     let link = Link::open(&conn)
         .await
         .or_else(|e| fail(2, format!("cannot open {}: {e}", cli.link)))?;
-    let mut enc = Encoder::new(255, 190);
+    let mut enc = Encoder::new(GCS_SYSTEM, GCS_COMPONENT);
     let mut verifier = None;
     if let Some(p) = &cli.signing_key {
         let key = robot_key(p).or_else(|e| fail(2, format!("{e:#}")))?;

@@ -564,3 +564,53 @@ fn a_datagram_cut_short_does_not_hold_back_the_next_ones() {
     );
     assert_eq!(code, Some(0), "{err}");
 }
+
+#[test]
+fn replies_to_another_ground_station_are_not_taken() {
+    // The robot refuses another ground station's command and accepts this one's.
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                let mut other = ack(c.command, MavResult::MAV_RESULT_DENIED);
+                if let MavMessage::COMMAND_ACK(a) = &mut other {
+                    a.target_component = 230;
+                }
+                f.send(&other);
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    // A mission upload beside another station's geofence upload, refused.
+    let file = mission_file("others", 1);
+    let (code, _, err) = against(
+        &["mission", file.to_str().unwrap(), "--no-wait"],
+        true,
+        Box::new(|f, m| match m {
+            Some(MavMessage::MISSION_COUNT(_)) => {
+                let mut fence = mission_ack(MavMissionResult::MAV_MISSION_UNSUPPORTED);
+                if let MavMessage::MISSION_ACK(a) = &mut fence {
+                    a.mission_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
+                }
+                f.send(&fence);
+                let mut other = request(3);
+                if let MavMessage::MISSION_REQUEST_INT(r) = &mut other {
+                    r.target_system = 254;
+                }
+                f.send(&other);
+                f.send(&request(0));
+            }
+            Some(MavMessage::MISSION_ITEM_INT(_)) => {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+            }
+            Some(MavMessage::COMMAND_LONG(c)) => {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED))
+            }
+            _ => {}
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(0), "{err}");
+}
