@@ -168,7 +168,9 @@ impl TextJoiner {
         let o = &mut self.open[i];
         o.2.extend_from_slice(part);
         o.1 = o.1.wrapping_add(1);
-        if complete {
+        // chunk_seq counts 256 chunks: a text has no more (else its chunks, all full, would be
+        // joined on and on, never shown).
+        if complete || t.chunk_seq == u8::MAX {
             Some(text(&self.open.remove(i).2))
         } else {
             None
@@ -228,5 +230,20 @@ mod tests {
         // 50 bytes and no NUL: the whole of them, unchunked.
         let fifty = "b".repeat(50);
         assert_eq!(j.push(&chunk(&fifty, 0, 0)), Some(fifty));
+    }
+
+    #[test]
+    fn a_text_of_full_chunks_ends_at_the_256th() {
+        let fifty = "c".repeat(50);
+        let mut j = TextJoiner::default();
+        for seq in 0..255 {
+            assert_eq!(j.push(&chunk(&fifty, 6, seq)), None, "chunk {seq}");
+        }
+        let text = j
+            .push(&chunk(&fifty, 6, 255))
+            .expect("the 256th chunk ends it");
+        assert_eq!(text.len(), 256 * 50);
+        // A chunk 0 under the id again begins a new text.
+        assert_eq!(j.push(&chunk("new", 6, 0)).as_deref(), Some("new"));
     }
 }
