@@ -641,12 +641,17 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 return Ok(());
             }
             let last = items.len() as u16 - 1;
-            follow(&mut st, timeout, None, |m, _| {
-                if let MavMessage::MISSION_ITEM_REACHED(r) = m {
+            follow(&mut st, timeout, None, |m, _| match m {
+                MavMessage::MISSION_ITEM_REACHED(r) => {
                     eprintln!("reached waypoint {}", r.seq);
-                    return r.seq == last;
+                    r.seq == last
                 }
-                false
+                // The robot's MISSION_CURRENT, once a second, says so too: the last
+                // MISSION_ITEM_REACHED may be lost on the way.
+                MavMessage::MISSION_CURRENT(c) => {
+                    c.mission_state == MissionState::MISSION_STATE_COMPLETE && c.total == last + 1
+                }
+                _ => false,
             })
             .await?;
             println!("mission complete");
