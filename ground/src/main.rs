@@ -707,9 +707,14 @@ async fn param_list(st: &mut Station) -> std::result::Result<Vec<(String, f32)>,
                     got.resize(n, None);
                 }
                 if let Some(slot) = got.get_mut(p.param_index as usize) {
+                    if slot.is_none() {
+                        // Only a new value extends the wait: one the robot sends again and
+                        // again (a broadcast on change, another station's reads) would hold
+                        // the list for ever.
+                        deadline = Instant::now() + Duration::from_secs(1);
+                    }
                     *slot = Some((p.param_id.to_str().unwrap_or("").to_string(), p.param_value));
                 }
-                deadline = Instant::now() + Duration::from_secs(1);
             }
             if !got.is_empty() && got.iter().all(Option::is_some) {
                 return Ok(got.into_iter().flatten().collect());

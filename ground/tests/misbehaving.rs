@@ -662,3 +662,31 @@ fn a_mission_whose_last_item_reached_is_lost_still_completes() {
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(out.trim(), "mission complete");
 }
+
+fn param_value(id: &str, index: u16, count: u16, value: f32) -> MavMessage {
+    let mut param_id = [0u8; 16];
+    param_id[..id.len()].copy_from_slice(id.as_bytes());
+    MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+        param_value: value,
+        param_count: count,
+        param_index: index,
+        param_id: param_id.into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+#[test]
+fn a_parameter_list_with_one_missing_ends_though_others_repeat() {
+    // The robot has two parameters; the second never comes, the first again and again.
+    let (code, _, err) = against(
+        &["param"],
+        true,
+        Box::new(|f, m| {
+            if m.is_none() || matches!(m, Some(MavMessage::PARAM_REQUEST_LIST(_))) {
+                f.send(&param_value("ONE", 0, 2, 1.0));
+            }
+        }),
+    );
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("1 of 2 parameters did not come"), "{err}");
+}
