@@ -318,27 +318,37 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             }
             Event::Ground(Ok(n)) => {
                 ground_dec.push(&gbuf[..n]);
-                while let Some(f) = ground_dec.next_frame() {
-                    out.tlog.frame(f.bytes());
-                    if !accept(&mut verifier, &f) {
-                        summary.refused += 1;
-                        vehicle.add_link_errors(1);
-                        continue;
+                // On UDP a datagram holds whole frames: one still incomplete at its end was cut
+                // short, and is given up so that the frames behind it are read now (it would
+                // hold them back until enough bytes came to fail its checksum, seconds of a
+                // ground station's heartbeats).
+                let udp = matches!(out.ground, Some(Link::Udp(..)));
+                loop {
+                    while let Some(f) = ground_dec.next_frame() {
+                        out.tlog.frame(f.bytes());
+                        if !accept(&mut verifier, &f) {
+                            summary.refused += 1;
+                            vehicle.add_link_errors(1);
+                            continue;
+                        }
+                        // A good (and, with a key, well signed) frame: on udpin its sender is
+                        // where replies go.
+                        if let Some(g) = &mut out.ground {
+                            g.confirm_sender();
+                        }
+                        match f.message() {
+                            Ok(m) => vehicle.handle_ground(t, f.sys(), f.comp(), &m),
+                            Err(_) => vehicle.handle_ground_undecoded(
+                                t,
+                                f.sys(),
+                                f.comp(),
+                                f.msg_id(),
+                                f.payload(),
+                            ),
+                        }
                     }
-                    // A good (and, with a key, well signed) frame: on udpin its sender is
-                    // where replies go.
-                    if let Some(g) = &mut out.ground {
-                        g.confirm_sender();
-                    }
-                    match f.message() {
-                        Ok(m) => vehicle.handle_ground(t, f.sys(), f.comp(), &m),
-                        Err(_) => vehicle.handle_ground_undecoded(
-                            t,
-                            f.sys(),
-                            f.comp(),
-                            f.msg_id(),
-                            f.payload(),
-                        ),
+                    if !(udp && ground_dec.give_up_partial()) {
+                        break;
                     }
                 }
             }

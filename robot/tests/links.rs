@@ -1,7 +1,8 @@
 //! The robot runtime (`robot::runtime::run`, the driver of `robot run`) against links that
 //! misbehave: a board that stops reading its line, a tcpout ground station that goes away and
-//! comes back, and stray datagrams on a udpin ground port. The robot must go on serving the
-//! other link, reconnect, and keep its replies for the ground station that speaks MAVLink.
+//! comes back, and stray datagrams on a udpin ground port, or a frame cut short in one. The
+//! robot must go on serving the other link, reconnect, and keep its replies for the ground
+//! station that speaks MAVLink.
 
 use mavlink::dialects::common::*;
 use models::config::Config;
@@ -198,5 +199,42 @@ fn stray_datagrams_on_udpin_do_not_take_the_replies_from_the_ground_station() {
             .expect("the robot stopped at its duration")
             .expect("join")
             .expect("run");
+    });
+}
+
+#[test]
+fn a_frame_cut_short_in_a_datagram_does_not_hold_back_the_frames_after_it() {
+    runtime().block_on(async {
+        let port = {
+            let probe = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+            probe.local_addr().expect("addr").port()
+        };
+        let robot = tokio::spawn(run(options(
+            virtual_board(),
+            &format!("udpin:127.0.0.1:{port}"),
+            3.0,
+        )));
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let mut enc = Encoder::new(255, 190);
+        // One datagram: a frame whose length byte says 255 (cut short: its datagram ends long
+        // before), then the ground station's heartbeat. Held back behind the cut frame until
+        // some 270 more bytes came, the heartbeat would leave the robot without a ground
+        // station to answer.
+        let mut datagram = enc.encode(&heartbeat(), 0);
+        datagram[1] = 255;
+        datagram.extend(enc.encode(&heartbeat(), 0));
+        ground
+            .send_to(&datagram, format!("127.0.0.1:{port}"))
+            .await
+            .expect("send");
+        let heard = udp_heartbeats(&ground, 1.5).await;
+        assert!(heard >= 1, "{heard} heartbeats reached the ground station");
+        let summary: RunSummary = tokio::time::timeout(Duration::from_secs(5), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("run");
+        assert!(summary.bad_frames >= 1, "{summary:?}");
     });
 }
