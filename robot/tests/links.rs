@@ -51,6 +51,22 @@ fn virtual_board() -> BoardSource {
     BoardSource::Stream(Box::new(a))
 }
 
+/// A robot on the virtual board for `secs` seconds, its ground link udpin on a free port of
+/// 127.0.0.1 (returned), given 0.3 s to open it.
+async fn udpin_robot(secs: f64) -> (tokio::task::JoinHandle<anyhow::Result<RunSummary>>, u16) {
+    let port = {
+        let probe = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+        probe.local_addr().expect("addr").port()
+    };
+    let robot = tokio::spawn(run(options(
+        virtual_board(),
+        &format!("udpin:127.0.0.1:{port}"),
+        secs,
+    )));
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    (robot, port)
+}
+
 /// The robot's heartbeats in `bytes`.
 fn heartbeats(dec: &mut Decoder, bytes: &[u8]) -> usize {
     dec.push(bytes);
@@ -164,17 +180,7 @@ fn a_tcpout_ground_that_goes_away_is_reconnected_and_the_robot_carries_on() {
 #[test]
 fn stray_datagrams_on_udpin_do_not_take_the_replies_from_the_ground_station() {
     runtime().block_on(async {
-        // A free port for the robot's udpin.
-        let port = {
-            let probe = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
-            probe.local_addr().expect("addr").port()
-        };
-        let robot = tokio::spawn(run(options(
-            virtual_board(),
-            &format!("udpin:127.0.0.1:{port}"),
-            4.0,
-        )));
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (robot, port) = udpin_robot(4.0).await;
         let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
         let stray = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
         let to = format!("127.0.0.1:{port}");
@@ -205,16 +211,7 @@ fn stray_datagrams_on_udpin_do_not_take_the_replies_from_the_ground_station() {
 #[test]
 fn a_frame_cut_short_in_a_datagram_does_not_hold_back_the_frames_after_it() {
     runtime().block_on(async {
-        let port = {
-            let probe = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
-            probe.local_addr().expect("addr").port()
-        };
-        let robot = tokio::spawn(run(options(
-            virtual_board(),
-            &format!("udpin:127.0.0.1:{port}"),
-            3.0,
-        )));
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (robot, port) = udpin_robot(3.0).await;
         let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
         let mut enc = Encoder::new(255, 190);
         // One datagram: a frame whose length byte says 255 (cut short: its datagram ends long
