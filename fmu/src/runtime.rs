@@ -570,18 +570,17 @@ impl NavRuntime {
                 continue;
             }
             let one = list.len() == 1;
-            let reason = match (why, one) {
-                (0, true) => "an invalid reading".to_string(),
-                (0, false) => "invalid readings".to_string(),
-                (1, true) => format!("a reading below sonar_min_range {} m", cfg.sonar.min_range),
-                (1, false) => format!("readings below sonar_min_range {} m", cfg.sonar.min_range),
-                (_, true) => format!(
-                    "a reading whose cone lies beyond what the map can hold with the cells \
-                     mapped so far ({} cells a side, grid.max_side_cells)",
-                    cfg.grid.max_side_cells
-                ),
-                (_, false) => format!(
-                    "readings whose cones lie beyond what the map can hold with the cells \
+            let (readings, cones) = if one {
+                ("a reading", "cone lies")
+            } else {
+                ("readings", "cones lie")
+            };
+            let reason = match why {
+                0 if one => "an invalid reading".to_string(),
+                0 => "invalid readings".to_string(),
+                1 => format!("{readings} below sonar_min_range {} m", cfg.sonar.min_range),
+                _ => format!(
+                    "{readings} whose {cones} beyond what the map can hold with the cells \
                      mapped so far ({} cells a side, grid.max_side_cells)",
                     cfg.grid.max_side_cells
                 ),
