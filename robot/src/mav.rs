@@ -202,11 +202,11 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
     let p = board.plant().true_pose();
     let collided = board.plant().collided();
     let mut meter = board.take_meter().context("the board measured nothing")?;
-    if let Some(state) = summary.nav_state {
-        meter.end_step(collided, state);
-    } else if collided {
-        meter.end_step(true, models::navigator::NavState::Idle);
-    }
+    // A navigator that never stepped is idle (which ends nothing but a collision).
+    let last = summary
+        .nav_state
+        .unwrap_or(models::navigator::NavState::Idle);
+    meter.end_step(collided, last);
     let goal = summary.goal;
     let mut outcome = meter.finish(p, summary.believed, goal.unwrap_or(s.world.goal));
     // Control steps, as the closed loops count them (the board counted its cycles).
