@@ -4,7 +4,7 @@
 //!
 //! Exit status: 0 done (goal reached, mission complete, command accepted), 2 bad usage or
 //! input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot refused,
-//! 6 the timeout passed.
+//! 6 the timeout passed, 7 the robot left the command's mode (GUIDED, AUTO) before it was done.
 
 #![allow(deprecated)] // MISSION_REQUEST (float) still comes from older peers.
 
@@ -277,18 +277,52 @@ impl Station {
 }
 
 /// Follows the robot until `done` says so; reports progress on stderr once a second.
+/// How long [`follow`] waits, once the robot has left the command's mode, for the news that
+/// explains it (a trap, the mission's end, which a MISSION_CURRENT repeats within a second) or
+/// for the mode to come back, before it gives up on the command.
+const LEFT_MODE_GRACE: Duration = Duration::from_secs(3);
+
+/// The start of the robot's text when the ground-link failsafe holds it: it resumes the mode
+/// when it hears a ground station again, so the command is paused, not over.
+const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
+
+/// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) until `done`
+/// says the command is over. Fails with 3 on a trap, 6 at the timeout, and 7 when the robot
+/// leaves `mode` for good (another station's command, a mode switch on the robot).
 async fn follow(
     st: &mut Station,
     timeout: f64,
     goal: Option<(f64, f64)>,
+    mode: Mode,
     mut done: impl FnMut(&MavMessage, Option<&str>) -> bool,
 ) -> std::result::Result<(), Failure> {
     let deadline = Instant::now() + robot::args::duration(timeout);
     let mut last_print = Instant::now();
     let mut last_heard = Instant::now();
     let mut pos = None;
+    // Whether a heartbeat showed the robot in `mode` (one sent before the switch may still say
+    // otherwise), since when and for which mode its heartbeats say it has left it, and whether
+    // it said it holds for the ground-link failsafe.
+    let mut seen_in_mode = false;
+    let mut left: Option<(Instant, u32)> = None;
+    let mut paused = false;
     loop {
+        if let Some((since, m)) = left {
+            if since.elapsed() >= LEFT_MODE_GRACE {
+                let now_in =
+                    Mode::from_custom(m).map_or_else(|| format!("mode {m}"), |m| m.name().into());
+                return fail(
+                    7,
+                    format!(
+                        "the robot left {} for {now_in} before it was done \
+                         (another station's command, or a switch on the robot)",
+                        mode.name()
+                    ),
+                );
+            }
+        }
         let soon = (Instant::now() + Duration::from_secs(1)).min(deadline);
+        let soon = left.map_or(soon, |(since, _)| soon.min(since + LEFT_MODE_GRACE));
         let Some(m) = st.next(soon).await? else {
             if Instant::now() >= deadline {
                 return fail(6, format!("timeout: {timeout} s passed"));
@@ -302,6 +336,16 @@ async fn follow(
             continue;
         };
         last_heard = Instant::now();
+        if let MavMessage::HEARTBEAT(h) = &m {
+            if h.custom_mode == mode.custom_mode() {
+                seen_in_mode = true;
+                left = None;
+                paused = false;
+            } else if seen_in_mode && !paused {
+                let since = left.map_or_else(Instant::now, |(t, _)| t);
+                left = Some((since, h.custom_mode));
+            }
+        }
         if let MavMessage::LOCAL_POSITION_NED(p) = &m {
             pos = Some(ned_to_enu(p.x as f64, p.y as f64));
         }
@@ -310,6 +354,11 @@ async fn follow(
             eprintln!("robot: {t}");
             if t.starts_with("trapped") {
                 return fail(3, t.clone());
+            }
+            if t.starts_with(GROUND_LOSS_TEXT) {
+                eprintln!("the robot holds until it hears this station again");
+                paused = true;
+                left = None;
             }
         }
         if done(&m, text.as_deref()) {
@@ -622,7 +671,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             if no_wait {
                 return Ok(());
             }
-            follow(&mut st, timeout, Some((x, y)), |_, text| {
+            follow(&mut st, timeout, Some((x, y)), Mode::Guided, |_, text| {
                 text.is_some_and(|t| t.starts_with("goal reached"))
             })
             .await?;
@@ -641,17 +690,18 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 return Ok(());
             }
             let last = items.len() as u16 - 1;
-            follow(&mut st, timeout, None, |m, _| match m {
+            follow(&mut st, timeout, None, Mode::Auto, |m, text| match m {
                 MavMessage::MISSION_ITEM_REACHED(r) => {
                     eprintln!("reached waypoint {}", r.seq);
                     r.seq == last
                 }
-                // The robot's MISSION_CURRENT, once a second, says so too: the last
-                // MISSION_ITEM_REACHED may be lost on the way.
+                // The robot's MISSION_CURRENT, once a second, says so too, and so does its
+                // text: the last MISSION_ITEM_REACHED may be lost on the way (and the robot
+                // then holds, which is no failure).
                 MavMessage::MISSION_CURRENT(c) => {
                     c.mission_state == MissionState::MISSION_STATE_COMPLETE && c.total == last + 1
                 }
-                _ => false,
+                _ => text == Some("mission complete"),
             })
             .await?;
             println!("mission complete");

@@ -690,3 +690,167 @@ fn a_parameter_list_with_one_missing_ends_though_others_repeat() {
     assert_eq!(code, Some(4), "{err}");
     assert!(err.contains("1 of 2 parameters did not come"), "{err}");
 }
+
+/// Sends `s` as the robot's STATUSTEXT, in chunks as the robot sends a long one.
+fn say(f: &mut Fake, s: &str) {
+    for m in robot::vehicle::status_texts(MavSeverity::MAV_SEVERITY_INFO, s, 1) {
+        f.send(&m);
+    }
+}
+
+/// A robot that accepts every command, switches to the mode it is told, takes a goal, and
+/// then runs `script` at each of its heartbeats from the goal on (numbered from 0).
+fn guided(mut script: impl FnMut(&mut Fake, u32) + Send + 'static) -> Behaviour {
+    let mut beats: Option<u32> = None;
+    Box::new(move |f, m| match m {
+        Some(MavMessage::COMMAND_LONG(c)) => {
+            if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                f.mode = c.param2 as u32;
+            }
+            f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+        }
+        Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) => {
+            f.send(&MavMessage::POSITION_TARGET_LOCAL_NED(
+                POSITION_TARGET_LOCAL_NED_DATA {
+                    x: t.x,
+                    y: t.y,
+                    type_mask: t.type_mask,
+                    ..Default::default()
+                },
+            ));
+            beats.get_or_insert(0);
+        }
+        None => {
+            if let Some(n) = beats.as_mut() {
+                script(f, *n);
+                *n += 1;
+            }
+        }
+        _ => {}
+    })
+}
+
+#[test]
+fn a_robot_switched_out_of_guided_ends_goto_with_7() {
+    // Another station's stop: the robot holds, and says nothing more.
+    let started = Instant::now();
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| {
+            if n == 2 {
+                f.mode = 4;
+                let hb = f.heartbeat();
+                f.send(&hb);
+            }
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(err.contains("the robot left GUIDED for HOLD"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
+#[test]
+fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
+    // The robot lost this station's heartbeats for a while: it holds, says so, and takes up
+    // the goal again beyond the grace for a mode left for good.
+    let (code, out, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| match n {
+            1 => {
+                f.mode = 4;
+                say(f, "failsafe: ground link lost, holding (GUIDED paused)");
+            }
+            10 => {
+                f.mode = 15;
+                say(f, "ground link back: GUIDED resumed");
+            }
+            12 => say(f, "goal reached"),
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "reached 1 2");
+    assert!(err.contains("holds until it hears this station"), "{err}");
+}
+
+/// A robot that takes an `n`-waypoint mission, starts it in AUTO, and then runs `script` at
+/// each of its heartbeats from the start on (numbered from 0).
+fn auto(n: u16, mut script: impl FnMut(&mut Fake, u32) + Send + 'static) -> Behaviour {
+    let mut beats: Option<u32> = None;
+    Box::new(move |f, m| match m {
+        Some(MavMessage::MISSION_COUNT(_)) => f.send(&request(0)),
+        Some(MavMessage::MISSION_ITEM_INT(i)) if i.seq + 1 < n => f.send(&request(i.seq + 1)),
+        Some(MavMessage::MISSION_ITEM_INT(_)) => {
+            f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+        }
+        Some(MavMessage::COMMAND_LONG(c)) => {
+            if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                f.mode = c.param2 as u32;
+            }
+            f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            if f.mode == 10 {
+                beats.get_or_insert(0);
+            }
+        }
+        None => {
+            if let Some(k) = beats.as_mut() {
+                script(f, *k);
+                *k += 1;
+            }
+        }
+        _ => {}
+    })
+}
+
+fn mission_current(seq: u16, total: u16, state: MissionState) -> MavMessage {
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq,
+        total,
+        mission_state: state,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn a_mission_that_ends_in_hold_with_its_last_reached_lost_completes() {
+    // As the robot does at a mission's end: it holds; its MISSION_CURRENT says complete a
+    // heartbeat later. The last MISSION_ITEM_REACHED and the text are lost.
+    let file = mission_file("hold", 2);
+    let (code, out, err) = against(
+        &["mission", file.to_str().unwrap(), "--timeout", "20"],
+        true,
+        auto(2, |f, k| match k {
+            1 => f.send(&MavMessage::MISSION_ITEM_REACHED(
+                MISSION_ITEM_REACHED_DATA { seq: 0 },
+            )),
+            2 => f.mode = 4,
+            k if k > 3 => f.send(&mission_current(1, 2, MissionState::MISSION_STATE_COMPLETE)),
+            _ => {}
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
+}
+
+#[test]
+fn a_mission_whose_robot_is_switched_out_of_auto_ends_with_7() {
+    let file = mission_file("paused", 3);
+    let (code, _, err) = against(
+        &["mission", file.to_str().unwrap(), "--timeout", "30"],
+        true,
+        auto(3, |f, k| {
+            if k == 2 {
+                f.mode = 4;
+            }
+            if k >= 2 {
+                f.send(&mission_current(1, 3, MissionState::MISSION_STATE_PAUSED));
+            }
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(7), "{err}");
+    assert!(err.contains("the robot left AUTO for HOLD"), "{err}");
+}

@@ -207,7 +207,7 @@ pub struct Vehicle {
 /// STATUSTEXT messages that carry `s`: one when it fits the 50 bytes, else chunks of 50 under
 /// the non-zero `id`, numbered by `chunk_seq`, the last one ended by a NUL (MAVLink 2), which
 /// ground stations join again.
-fn texts(severity: MavSeverity, s: &str, id: u16) -> Vec<MavMessage> {
+pub fn status_texts(severity: MavSeverity, s: &str, id: u16) -> Vec<MavMessage> {
     let b = s.as_bytes();
     let chunk = |part: &[u8], id: u16, seq: u8| {
         let mut t = [0u8; 50];
@@ -423,7 +423,7 @@ impl Vehicle {
         if s.len() > 50 {
             self.text_id = self.text_id % u16::MAX + 1;
         }
-        for m in texts(severity, s, self.text_id) {
+        for m in status_texts(severity, s, self.text_id) {
             self.send(Dest::Ground, m);
         }
     }
@@ -1662,17 +1662,23 @@ mod tests {
     #[test]
     fn long_texts_go_in_chunks_that_end_with_a_nul() {
         let sev = MavSeverity::MAV_SEVERITY_INFO;
-        assert_eq!(parts(&texts(sev, "short", 7)), vec![(0, 0, "short".into())]);
+        assert_eq!(
+            parts(&status_texts(sev, "short", 7)),
+            vec![(0, 0, "short".into())]
+        );
         let fifty = "x".repeat(50);
-        assert_eq!(parts(&texts(sev, &fifty, 7)), vec![(0, 0, fifty.clone())]);
+        assert_eq!(
+            parts(&status_texts(sev, &fifty, 7)),
+            vec![(0, 0, fifty.clone())]
+        );
         let long = format!("{fifty}tail");
         assert_eq!(
-            parts(&texts(sev, &long, 7)),
+            parts(&status_texts(sev, &long, 7)),
             vec![(7, 0, fifty.clone()), (7, 1, "tail".into())]
         );
         // A text that fills its last chunk: an empty chunk carries the NUL.
         let hundred = "y".repeat(100);
-        let p = parts(&texts(sev, &hundred, 9));
+        let p = parts(&status_texts(sev, &hundred, 9));
         assert_eq!(p.len(), 3);
         assert_eq!(p[2], (9, 2, String::new()));
     }
