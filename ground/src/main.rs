@@ -74,12 +74,25 @@ enum Cmd {
         /// The parameter's id, as the list prints it.
         name: Option<String>,
         /// The value to set.
-        #[arg(allow_negative_numbers = true)]
+        #[arg(allow_negative_numbers = true, value_parser = param_value)]
         value: Option<f32>,
     },
 }
 
 struct Failure(u8, String);
+
+/// A parameter's new value: a finite number within MAVLink's f32 (a parameter's type), checked
+/// before connecting. NaN, an infinity or 1e39 (an f32 infinity) would reach the robot, which
+/// refuses it, as the robot's refusal (status 5) rather than as bad input.
+fn param_value(s: &str) -> std::result::Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(format!(
+            "{s} must be a finite number, within ±3.4e38 (MAVLink's f32)"
+        )),
+        Err(e) => Err(format!("{s} is not a number: {e}")),
+    }
+}
 
 /// The ground station's system and component ids (a GCS's, as QGroundControl's).
 const GCS_SYSTEM: u8 = 255;

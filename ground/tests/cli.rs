@@ -246,3 +246,13 @@ fn watch_prints_the_robots_telemetry_as_json_lines() {
         (Some(0), Some("no_mission"))
     );
 }
+
+#[test]
+fn a_parameter_value_that_is_no_finite_f32_is_refused_before_connecting() {
+    for v in ["nan", "inf", "1e39", "-1e39", "many"] {
+        let o = unconnected(&["param", "CONTROL_RATE", v]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{v}: {err}");
+        assert!(err.contains(v) && err.contains("VALUE"), "{v}: {err}");
+    }
+}
