@@ -542,6 +542,9 @@ async fn upload(
     st: &mut Station,
     items: &[MISSION_ITEM_INT_DATA],
 ) -> std::result::Result<(), Failure> {
+    // Items sent at least once, over all attempts: an acceptance before the last one went out
+    // would leave the robot with part of the mission.
+    let mut ever_sent = vec![false; items.len()];
     for attempt in 0..3 {
         let mut sent = vec![0u32; items.len()];
         if attempt > 0 {
@@ -560,6 +563,17 @@ async fn upload(
                 MavMessage::MISSION_REQUEST(r) => r.seq,
                 MavMessage::MISSION_ACK(a) => {
                     if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED {
+                        let k = ever_sent.iter().filter(|&&s| s).count();
+                        if k < items.len() {
+                            return fail(
+                                5,
+                                format!(
+                                    "the robot accepted the mission when {k} of its {} items \
+                                     had been sent: it holds part of it at most",
+                                    items.len()
+                                ),
+                            );
+                        }
                         eprintln!("mission of {} waypoints uploaded", items.len());
                         return Ok(());
                     }
@@ -584,6 +598,7 @@ async fn upload(
                 );
             }
             *times += 1;
+            ever_sent[seq as usize] = true;
             st.send(&MavMessage::MISSION_ITEM_INT(item.clone())).await;
             deadline = Instant::now() + Duration::from_secs(3);
         }

@@ -354,6 +354,23 @@ fn mission_upload_misbehaviours() {
     );
     assert_eq!(code, Some(5), "{err}");
     assert!(err.contains("MAV_MISSION_NO_SPACE"), "{err}");
+    // Accepted after the first of the two items: the robot holds part of the mission.
+    let (code, _, err) = against(
+        &["mission", f, "--no-wait"],
+        true,
+        Box::new(|f, m| match m {
+            Some(MavMessage::MISSION_COUNT(_)) => f.send(&request(0)),
+            Some(MavMessage::MISSION_ITEM_INT(_)) => {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+            }
+            Some(MavMessage::COMMAND_LONG(c)) => {
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED))
+            }
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("when 1 of its 2 items had been sent"), "{err}");
     // Same item asked again and again.
     let start = Instant::now();
     let (code, _, err) = against(
