@@ -873,46 +873,115 @@ fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
 }
 
 /// Prints one message; a STATUSTEXT once its text is whole (`text`), not chunk by chunk.
-fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
-    use serde_json::json;
-    let v = match m {
-        MavMessage::HEARTBEAT(h) => json!({
-            "type": "HEARTBEAT",
-            "mode": Mode::from_custom(h.custom_mode).map_or("?", |m| m.name()),
-            "armed": h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
-        }),
+/// A telemetry field's value, printed as JSON (a NaN or an infinity as null) or plain.
+enum Field {
+    Num(f64),
+    Int(i64),
+    Bool(bool),
+    Str(String),
+}
+
+impl Field {
+    fn json(&self) -> serde_json::Value {
+        match self {
+            Field::Num(v) => serde_json::json!(v),
+            Field::Int(v) => serde_json::json!(v),
+            Field::Bool(v) => serde_json::json!(v),
+            Field::Str(v) => serde_json::json!(v),
+        }
+    }
+    fn plain(&self) -> String {
+        match self {
+            // Millimetres and milliradians: what an operator reads.
+            Field::Num(v) => format!("{v:.3}"),
+            Field::Int(v) => v.to_string(),
+            Field::Bool(v) => v.to_string(),
+            Field::Str(v) => v.clone(),
+        }
+    }
+}
+
+/// The fields `watch` shows of a message from the robot, in the order it prints them; `None`
+/// for a STATUSTEXT that is one chunk of a text still incomplete.
+fn telemetry(m: &MavMessage, text: Option<String>) -> Option<Vec<(&'static str, Field)>> {
+    use Field::*;
+    Some(match m {
+        MavMessage::HEARTBEAT(h) => vec![
+            (
+                "mode",
+                Str(Mode::from_custom(h.custom_mode)
+                    .map_or("?", |m| m.name())
+                    .into()),
+            ),
+            (
+                "armed",
+                Bool(
+                    h.base_mode
+                        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                ),
+            ),
+        ],
         MavMessage::LOCAL_POSITION_NED(p) => {
             let (x, y) = ned_to_enu(p.x as f64, p.y as f64);
             let (vx, vy) = ned_to_enu(p.vx as f64, p.vy as f64);
-            json!({"type": "LOCAL_POSITION_NED", "x": x, "y": y, "vx": vx, "vy": vy})
+            vec![
+                ("x", Num(x)),
+                ("y", Num(y)),
+                ("vx", Num(vx)),
+                ("vy", Num(vy)),
+            ]
         }
-        MavMessage::ATTITUDE(a) => json!({"type": "ATTITUDE", "theta": yaw_to_theta(a.yaw as f64)}),
-        MavMessage::NAV_CONTROLLER_OUTPUT(n) => json!({
-            "type": "NAV_CONTROLLER_OUTPUT", "wp_dist": n.wp_dist,
-            "nav_bearing": n.nav_bearing, "target_bearing": n.target_bearing,
-        }),
-        MavMessage::STATUSTEXT(_) => match text {
-            Some(t) => json!({"type": "STATUSTEXT", "text": t}),
-            None => return,
-        },
-        MavMessage::MISSION_CURRENT(c) => json!({
-            "type": "MISSION_CURRENT", "seq": c.seq, "total": c.total,
-            "state": format!("{:?}", c.mission_state).trim_start_matches("MISSION_STATE_").to_lowercase(),
-        }),
-        MavMessage::MISSION_ITEM_REACHED(r) => {
-            json!({"type": "MISSION_ITEM_REACHED", "seq": r.seq})
-        }
-        MavMessage::SYS_STATUS(s) => json!({
-            "type": "SYS_STATUS", "errors_comm": s.errors_comm,
-            "board_failsafes": s.errors_count1, "ground_failsafes": s.errors_count2,
-            "unknown_sonar_ids": s.errors_count3, "odometry_refused": s.errors_count4,
-        }),
-        other => json!({"type": other.message_name()}),
+        MavMessage::ATTITUDE(a) => vec![("theta", Num(yaw_to_theta(a.yaw as f64)))],
+        MavMessage::NAV_CONTROLLER_OUTPUT(n) => vec![
+            ("wp_dist", Int(n.wp_dist.into())),
+            ("nav_bearing", Int(n.nav_bearing.into())),
+            ("target_bearing", Int(n.target_bearing.into())),
+        ],
+        MavMessage::STATUSTEXT(_) => vec![("text", Str(text?))],
+        MavMessage::MISSION_CURRENT(c) => vec![
+            ("seq", Int(c.seq.into())),
+            ("total", Int(c.total.into())),
+            (
+                "state",
+                Str(format!("{:?}", c.mission_state)
+                    .trim_start_matches("MISSION_STATE_")
+                    .to_lowercase()),
+            ),
+        ],
+        MavMessage::MISSION_ITEM_REACHED(r) => vec![("seq", Int(r.seq.into()))],
+        MavMessage::SYS_STATUS(s) => vec![
+            ("errors_comm", Int(s.errors_comm.into())),
+            ("board_failsafes", Int(s.errors_count1.into())),
+            ("ground_failsafes", Int(s.errors_count2.into())),
+            ("unknown_sonar_ids", Int(s.errors_count3.into())),
+            ("odometry_refused", Int(s.errors_count4.into())),
+        ],
+        _ => vec![],
+    })
+}
+
+/// Prints one message from the robot: a JSON object with its `type` (`json`), or a line of
+/// the type and `name=value` pairs, a text as the robot wrote it.
+fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
+    let Some(fields) = telemetry(m, text) else {
+        return;
     };
+    let kind = m.message_name();
     if json {
-        println!("{v}");
+        let mut o = serde_json::Map::new();
+        o.insert("type".into(), kind.into());
+        for (k, v) in &fields {
+            o.insert((*k).into(), v.json());
+        }
+        println!("{}", serde_json::Value::Object(o));
+    } else if let [("text", t)] = fields.as_slice() {
+        println!("{kind} {}", t.plain());
     } else {
-        println!("{}", v.to_string().replace(['{', '}', '"'], ""));
+        let mut line = kind.to_string();
+        for (k, v) in &fields {
+            line += &format!(" {k}={}", v.plain());
+        }
+        println!("{line}");
     }
 }
 

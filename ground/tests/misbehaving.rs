@@ -408,15 +408,19 @@ fn mission_upload_misbehaviours() {
     let _ = std::fs::remove_file(&file);
 }
 
-/// `ground watch --json` against a fake robot behaving as `behave`: the JSON lines printed
-/// until every type in `wanted` came (at most 20 s).
-fn watch_json(behave: Behaviour, wanted: &[&str]) -> Vec<serde_json::Value> {
+/// `ground watch` (with `--json` when `json`) against a fake robot behaving as `behave`: the
+/// lines printed until `enough` says so (at most 20 s).
+fn watch(behave: Behaviour, json: bool, enough: impl Fn(&[String]) -> bool) -> Vec<String> {
     use std::io::BufRead;
     let (fake, port) = Fake::bind();
     let (stop, h) = start(fake, true, behave);
     let link = format!("udpout:127.0.0.1:{port}");
+    let mut args = vec!["--link", &link, "--connect-timeout", "3", "watch"];
+    if json {
+        args.push("--json");
+    }
     let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
-        .args(["--link", &link, "--connect-timeout", "3", "watch", "--json"])
+        .args(&args)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -433,10 +437,8 @@ fn watch_json(behave: Behaviour, wanted: &[&str]) -> Vec<serde_json::Value> {
     let mut lines = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(20);
     while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
-        let v: serde_json::Value =
-            serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"));
-        lines.push(v);
-        if wanted.iter().all(|w| lines.iter().any(|v| v["type"] == *w)) {
+        lines.push(line);
+        if enough(&lines) {
             break;
         }
     }
@@ -445,6 +447,58 @@ fn watch_json(behave: Behaviour, wanted: &[&str]) -> Vec<serde_json::Value> {
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
     lines
+}
+
+/// `ground watch --json` against a fake robot behaving as `behave`: the JSON lines printed
+/// until every type in `wanted` came (at most 20 s).
+fn watch_json(behave: Behaviour, wanted: &[&str]) -> Vec<serde_json::Value> {
+    let parse = |line: &String| -> serde_json::Value {
+        serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
+    };
+    let lines = watch(behave, true, |lines| {
+        let values: Vec<_> = lines.iter().map(parse).collect();
+        wanted
+            .iter()
+            .all(|w| values.iter().any(|v| v["type"] == *w))
+    });
+    lines.iter().map(parse).collect()
+}
+
+#[test]
+fn plain_watch_shows_texts_as_written_and_fields_by_name() {
+    let lines = watch(
+        Box::new(|f, m| {
+            if m.is_none() {
+                say(f, r#"param "RATE" {kept}: 5 < 10"#);
+                f.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    x: 2.0,
+                    y: 1.0,
+                    vx: f32::NAN,
+                    ..Default::default()
+                }));
+            }
+        }),
+        false,
+        |lines| {
+            ["STATUSTEXT", "LOCAL_POSITION_NED", "HEARTBEAT"]
+                .iter()
+                .all(|t| lines.iter().any(|l| l.starts_with(t)))
+        },
+    );
+    let of = |t: &str| lines.iter().find(|l| l.starts_with(t)).cloned();
+    assert_eq!(
+        of("STATUSTEXT").as_deref(),
+        Some(r#"STATUSTEXT param "RATE" {kept}: 5 < 10"#)
+    );
+    // North 2 m, east 1 m is x 1, y 2 in the world frame; a NaN speed shows as NaN.
+    assert_eq!(
+        of("LOCAL_POSITION_NED").as_deref(),
+        Some("LOCAL_POSITION_NED x=1.000 y=2.000 vx=0.000 vy=NaN")
+    );
+    assert_eq!(
+        of("HEARTBEAT").as_deref(),
+        Some("HEARTBEAT mode=HOLD armed=false")
+    );
 }
 
 #[test]
