@@ -166,6 +166,15 @@ impl Station {
         }
     }
 
+    /// [`Station::text_of`], shown on stderr as the robot's: every command passes the texts
+    /// that come during it to the joiner and the operator, so that one arriving while the
+    /// station waits for an answer is neither lost nor cut in two.
+    fn shown_text(&mut self, m: &MavMessage) -> Option<String> {
+        let t = self.text_of(m)?;
+        eprintln!("robot: {t}");
+        Some(t)
+    }
+
     /// The next message from the robot, or `None` at `deadline`; keeps the heartbeat going. A
     /// stream link (tcpout, serial) that closes or fails ends the command (status 4).
     async fn next(
@@ -255,6 +264,7 @@ impl Station {
             self.send(&robot::gcs::command(cmd, p1, p2)).await;
             let deadline = Instant::now() + Duration::from_secs(1);
             while let Some(m) = self.next(deadline).await? {
+                self.shown_text(&m);
                 if let MavMessage::COMMAND_ACK(a) = m {
                     if a.command != cmd {
                         continue;
@@ -265,7 +275,9 @@ impl Station {
                         MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
                             refused = Some(a.result);
                             // Wait out the second (heartbeats go on), then try again.
-                            while self.next(deadline).await?.is_some() {}
+                            while let Some(m) = self.next(deadline).await? {
+                                self.shown_text(&m);
+                            }
                             break;
                         }
                         r => return fail(5, format!("the robot refused {cmd:?}: {r:?}")),
@@ -289,7 +301,6 @@ impl Station {
     }
 }
 
-/// Follows the robot until `done` says so; reports progress on stderr once a second.
 /// How long [`follow`] waits, once the robot has left the command's mode, for the news that
 /// explains it (a trap, the mission's end, which a MISSION_CURRENT repeats within a second) or
 /// for the mode to come back, before it gives up on the command.
@@ -299,8 +310,8 @@ const LEFT_MODE_GRACE: Duration = Duration::from_secs(3);
 /// when it hears a ground station again, so the command is paused, not over.
 const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
 
-/// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) until `done`
-/// says the command is over. Fails with 3 on a trap, 6 at the timeout, and 7 when the robot
+/// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) on stderr,
+/// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the timeout, and 7 when the robot
 /// leaves `mode` for good (another station's command, a mode switch on the robot).
 async fn follow(
     st: &mut Station,
@@ -362,9 +373,8 @@ async fn follow(
         if let MavMessage::LOCAL_POSITION_NED(p) = &m {
             pos = Some(ned_to_enu(p.x as f64, p.y as f64));
         }
-        let text = st.text_of(&m);
+        let text = st.shown_text(&m);
         if let Some(t) = &text {
-            eprintln!("robot: {t}");
             if t.starts_with("trapped") {
                 return fail(3, t.clone());
             }
@@ -558,6 +568,7 @@ async fn upload(
         .await;
         let mut deadline = Instant::now() + Duration::from_secs(3);
         while let Some(m) = st.next(deadline).await? {
+            st.shown_text(&m);
             let seq = match &m {
                 MavMessage::MISSION_REQUEST_INT(r) => r.seq,
                 MavMessage::MISSION_REQUEST(r) => r.seq,
@@ -682,7 +693,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                         break;
                     }
                     // The robot says why it ignores a target (not in GUIDED, ...).
-                    if let Some(t) = st.text_of(&m) {
+                    if let Some(t) = st.shown_text(&m) {
                         if t.starts_with("target ignored") {
                             return fail(5, format!("the robot refused the goal: {t}"));
                         }
@@ -779,6 +790,7 @@ async fn param_list(st: &mut Station) -> std::result::Result<Vec<(String, f32)>,
         // Until a second passes with no new value.
         let mut deadline = Instant::now() + Duration::from_secs(1);
         while let Some(m) = st.next(deadline).await? {
+            st.shown_text(&m);
             if let MavMessage::PARAM_VALUE(p) = m {
                 let n = p.param_count as usize;
                 if got.len() != n {
@@ -824,7 +836,7 @@ async fn param_one(
         st.send(&request).await;
         let deadline = Instant::now() + Duration::from_secs(1);
         while let Some(m) = st.next(deadline).await? {
-            if let Some(t) = st.text_of(&m) {
+            if let Some(t) = st.shown_text(&m) {
                 if t.starts_with(name) {
                     reason = Some(t);
                 }

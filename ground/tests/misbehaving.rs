@@ -925,3 +925,20 @@ fn a_mission_whose_robot_is_switched_out_of_auto_ends_with_7() {
     assert_eq!(code, Some(7), "{err}");
     assert!(err.contains("the robot left AUTO for HOLD"), "{err}");
 }
+
+#[test]
+fn a_long_text_during_a_command_is_shown_whole() {
+    let long = "mode change to HOLD requested by a station; wheels stop, the goal is kept";
+    let (code, _, err) = against(
+        &["stop"],
+        true,
+        Box::new(move |f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                say(f, long);
+                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains(&format!("robot: {long}\n")), "{err}");
+}
