@@ -363,9 +363,6 @@ fn mission_upload_misbehaviours() {
             Some(MavMessage::MISSION_ITEM_INT(_)) => {
                 f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
             }
-            Some(MavMessage::COMMAND_LONG(c)) => {
-                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED))
-            }
             _ => {}
         }),
     );
@@ -686,54 +683,6 @@ fn replies_to_another_ground_station_are_not_taken() {
     assert_eq!(code, Some(0), "{err}");
 }
 
-#[test]
-fn a_mission_whose_last_item_reached_is_lost_still_completes() {
-    let file = mission_file("lost", 2);
-    let complete = Arc::new(AtomicBool::new(false));
-    let done = complete.clone();
-    let (code, out, err) = against(
-        &["mission", file.to_str().unwrap(), "--timeout", "8"],
-        true,
-        Box::new(move |f, m| match m {
-            Some(MavMessage::MISSION_COUNT(_)) => f.send(&request(0)),
-            Some(MavMessage::MISSION_ITEM_INT(i)) if i.seq == 0 => f.send(&request(1)),
-            Some(MavMessage::MISSION_ITEM_INT(_)) => {
-                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
-            }
-            Some(MavMessage::COMMAND_LONG(c)) => {
-                if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
-                    f.mode = c.param2 as u32;
-                }
-                f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
-                if f.mode == 10 {
-                    // AUTO: waypoint 0 reached; waypoint 1's MISSION_ITEM_REACHED is lost.
-                    f.send(&MavMessage::MISSION_ITEM_REACHED(
-                        MISSION_ITEM_REACHED_DATA { seq: 0 },
-                    ));
-                    done.store(true, Ordering::Relaxed);
-                }
-            }
-            None => {
-                let state = if done.load(Ordering::Relaxed) {
-                    MissionState::MISSION_STATE_COMPLETE
-                } else {
-                    MissionState::MISSION_STATE_NOT_STARTED
-                };
-                f.send(&MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-                    seq: 1,
-                    total: 2,
-                    mission_state: state,
-                    ..Default::default()
-                }));
-            }
-            _ => {}
-        }),
-    );
-    let _ = std::fs::remove_file(&file);
-    assert_eq!(code, Some(0), "{err}");
-    assert_eq!(out.trim(), "mission complete");
-}
-
 fn param_value(id: &str, index: u16, count: u16, value: f32) -> MavMessage {
     let mut param_id = [0u8; 16];
     param_id[..id.len()].copy_from_slice(id.as_bytes());
@@ -882,6 +831,28 @@ fn mission_current(seq: u16, total: u16, state: MissionState) -> MavMessage {
         mission_state: state,
         ..Default::default()
     })
+}
+
+#[test]
+fn a_mission_whose_last_item_reached_is_lost_still_completes() {
+    // The robot stays in AUTO; its MISSION_CURRENT says complete.
+    let file = mission_file("lost", 2);
+    let (code, out, err) = against(
+        &["mission", file.to_str().unwrap(), "--timeout", "8"],
+        true,
+        auto(2, |f, k| {
+            if k == 0 {
+                // Waypoint 0 reached; waypoint 1's MISSION_ITEM_REACHED is lost.
+                f.send(&MavMessage::MISSION_ITEM_REACHED(
+                    MISSION_ITEM_REACHED_DATA { seq: 0 },
+                ));
+            }
+            f.send(&mission_current(1, 2, MissionState::MISSION_STATE_COMPLETE));
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
 }
 
 #[test]
