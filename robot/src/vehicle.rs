@@ -1366,6 +1366,10 @@ impl Vehicle {
                 MavSeverity::MAV_SEVERITY_INFO,
                 &format!("goal {x:.2} {y:.2}"),
             );
+        } else if self.announced {
+            // The goal it reached, sent again: a ground station whose "goal reached" was lost
+            // on the way asks again, and hears it again.
+            self.say(MavSeverity::MAV_SEVERITY_INFO, "goal reached");
         }
         self.send(
             Dest::Ground,

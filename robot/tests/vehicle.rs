@@ -170,6 +170,12 @@ fn guided_goal_in_the_paper_world_is_reached() {
     assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
     // No wheel command left the control range.
     assert!(commands_in_range(&lb));
+    // The same goal sent again (its "goal reached" lost, say) is answered with the text again.
+    let reached = |lb: &Loopback| texts(lb).iter().filter(|t| *t == "goal reached").count();
+    assert_eq!(reached(&lb), 1);
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
+    lb.run_until(lb.now + 0.5, |_| false);
+    assert_eq!(reached(&lb), 2, "texts: {:?}", texts(&lb));
 }
 
 #[test]
