@@ -306,6 +306,13 @@ impl Station {
 /// for the mode to come back, before it gives up on the command.
 const LEFT_MODE_GRACE: Duration = Duration::from_secs(3);
 
+/// How near the goal the robot's reported position must be for `goto` to send the goal again
+/// (see [`follow`]), in metres: beyond any goal tolerance a robot would use.
+const NEAR_GOAL_M: f64 = 1.0;
+
+/// How often `goto` sends the goal again while the robot is near it.
+const RESEND_NEAR_GOAL: Duration = Duration::from_secs(5);
+
 /// The start of the robot's text when the ground-link failsafe holds it: it resumes the mode
 /// when it hears a ground station again, so the command is paused, not over.
 const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
@@ -313,13 +320,20 @@ const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
 /// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) on stderr,
 /// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the timeout, and 7 when the robot
 /// leaves `mode` for good (another station's command, a mode switch on the robot).
+///
+/// With a `goal` and its `target` message, the target is sent again every
+/// [`RESEND_NEAR_GOAL`] while the robot reports itself within [`NEAR_GOAL_M`] of the goal: a
+/// robot that reached it says "goal reached" again, so a lost text costs seconds, not the
+/// timeout.
 async fn follow(
     st: &mut Station,
     timeout: f64,
-    goal: Option<(f64, f64)>,
+    goal: Option<((f64, f64), &MavMessage)>,
     mode: Mode,
     mut done: impl FnMut(&MavMessage, Option<&str>) -> bool,
 ) -> std::result::Result<(), Failure> {
+    let (goal, target) = (goal.map(|g| g.0), goal.map(|g| g.1));
+    let mut last_sent = Instant::now();
     let deadline = Instant::now() + robot::args::duration(timeout);
     let mut last_print = Instant::now();
     let mut last_heard = Instant::now();
@@ -371,7 +385,16 @@ async fn follow(
             }
         }
         if let MavMessage::LOCAL_POSITION_NED(p) = &m {
-            pos = Some(ned_to_enu(p.x as f64, p.y as f64));
+            let (x, y) = ned_to_enu(p.x as f64, p.y as f64);
+            pos = Some((x, y));
+            if let (Some((gx, gy)), Some(t)) = (goal, target) {
+                if models::fmath::hypot(gx - x, gy - y) <= NEAR_GOAL_M
+                    && last_sent.elapsed() >= RESEND_NEAR_GOAL
+                {
+                    st.send(t).await;
+                    last_sent = Instant::now();
+                }
+            }
         }
         let text = st.shown_text(&m);
         if let Some(t) = &text {
@@ -710,9 +733,13 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             if no_wait {
                 return Ok(());
             }
-            follow(&mut st, timeout, Some((x, y)), Mode::Guided, |_, text| {
-                text.is_some_and(|t| t.starts_with("goal reached"))
-            })
+            follow(
+                &mut st,
+                timeout,
+                Some(((x, y), &target)),
+                Mode::Guided,
+                |_, text| text.is_some_and(|t| t.starts_with("goal reached")),
+            )
             .await?;
             println!("reached {x} {y}");
             Ok(())

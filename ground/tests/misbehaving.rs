@@ -795,6 +795,38 @@ fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
     assert!(err.contains("holds until it hears this station"), "{err}");
 }
 
+#[test]
+fn a_lost_goal_reached_is_asked_again_near_the_goal() {
+    // The robot stands at the goal (east 1, north 2); its first "goal reached" was lost, and
+    // it says so again when the goal comes again, as the robot does.
+    let targets = Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let seen = targets.clone();
+    let mut script = guided(move |f, _| {
+        f.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            x: 2.0,
+            y: 1.0,
+            ..Default::default()
+        }));
+    });
+    let started = Instant::now();
+    let (code, out, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        Box::new(move |f, m| {
+            if let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) = m {
+                if seen.fetch_add(1, Ordering::Relaxed) > 0 {
+                    say(f, "goal reached");
+                }
+            }
+            script(f, m);
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "reached 1 2");
+    assert_eq!(targets.load(Ordering::Relaxed), 2, "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
 /// A robot that takes an `n`-waypoint mission, starts it in AUTO, and then runs `script` at
 /// each of its heartbeats from the start on (numbered from 0).
 fn auto(n: u16, mut script: impl FnMut(&mut Fake, u32) + Send + 'static) -> Behaviour {
