@@ -318,8 +318,9 @@ const RESEND_NEAR_GOAL: Duration = Duration::from_secs(5);
 const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
 
 /// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) on stderr,
-/// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the timeout, and 7 when the robot
-/// leaves `mode` for good (another station's command, a mode switch on the robot).
+/// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the
+/// timeout, and 7 when the robot leaves `mode` for good (another station's command, a mode
+/// switch on the robot).
 ///
 /// With a `goal` and its `target` message, the target is sent again every
 /// [`RESEND_NEAR_GOAL`] while the robot reports itself within [`NEAR_GOAL_M`] of the goal: a
