@@ -718,17 +718,20 @@ fn say(f: &mut Fake, s: &str) {
     }
 }
 
+/// Accepts command `c`, switching to the mode a DO_SET_MODE names.
+fn obey(f: &mut Fake, c: &COMMAND_LONG_DATA) {
+    if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+        f.mode = c.param2 as u32;
+    }
+    f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+}
+
 /// A robot that accepts every command, switches to the mode it is told, takes a goal, and
 /// then runs `script` at each of its heartbeats from the goal on (numbered from 0).
 fn guided(mut script: impl FnMut(&mut Fake, u32) + Send + 'static) -> Behaviour {
     let mut beats: Option<u32> = None;
     Box::new(move |f, m| match m {
-        Some(MavMessage::COMMAND_LONG(c)) => {
-            if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
-                f.mode = c.param2 as u32;
-            }
-            f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
-        }
+        Some(MavMessage::COMMAND_LONG(c)) => obey(f, c),
         Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) => {
             f.send(&MavMessage::POSITION_TARGET_LOCAL_NED(
                 POSITION_TARGET_LOCAL_NED_DATA {
@@ -838,10 +841,7 @@ fn auto(n: u16, mut script: impl FnMut(&mut Fake, u32) + Send + 'static) -> Beha
             f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
         }
         Some(MavMessage::COMMAND_LONG(c)) => {
-            if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
-                f.mode = c.param2 as u32;
-            }
-            f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
+            obey(f, c);
             if f.mode == 10 {
                 beats.get_or_insert(0);
             }
