@@ -322,6 +322,8 @@ const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
 /// timeout, and 7 when the robot leaves `mode` for good (another station's command, a mode
 /// switch on the robot).
 ///
+/// A goal that another station gives the robot meanwhile ends `goto` with 7 too.
+///
 /// With a `goal` and its `target` message, the target is sent again every
 /// [`RESEND_NEAR_GOAL`] while the robot reports itself within [`NEAR_GOAL_M`] of the goal: a
 /// robot that reached it says "goal reached" again, so a lost text costs seconds, not the
@@ -395,6 +397,21 @@ async fn follow(
                     st.send(t).await;
                     last_sent = Instant::now();
                 }
+            }
+        }
+        // The robot echoes every target it takes: one that is not ours came from another
+        // station, and the goal followed here is no longer the robot's.
+        if let (
+            MavMessage::POSITION_TARGET_LOCAL_NED(p),
+            Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(ours)),
+        ) = (&m, target)
+        {
+            if (p.x, p.y) != (ours.x, ours.y) {
+                let (x, y) = ned_to_enu(p.x as f64, p.y as f64);
+                return fail(
+                    7,
+                    format!("another station sent the robot to {x:.2} {y:.2}"),
+                );
             }
         }
         let text = st.shown_text(&m);

@@ -774,6 +774,33 @@ fn a_robot_switched_out_of_guided_ends_goto_with_7() {
 }
 
 #[test]
+fn a_goal_from_another_station_ends_goto_with_7() {
+    // The robot takes another station's goal (east 3, north 4) and echoes it, as it echoes
+    // every target it takes.
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| {
+            if n == 2 {
+                f.send(&MavMessage::POSITION_TARGET_LOCAL_NED(
+                    POSITION_TARGET_LOCAL_NED_DATA {
+                        x: 4.0,
+                        y: 3.0,
+                        type_mask: PositionTargetTypemask::from_bits_truncate(3576),
+                        ..Default::default()
+                    },
+                ));
+            }
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(
+        err.contains("another station sent the robot to 3.00 4.00"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
     // The robot lost this station's heartbeats for a while: it holds, says so, and takes up
     // the goal again beyond the grace for a mode left for good.
