@@ -183,14 +183,16 @@ impl Station {
     ) -> std::result::Result<Option<MavMessage>, Failure> {
         loop {
             while let Some(f) = self.dec.next_frame() {
+                // Only the robot's frames matter, and only they count in the key hint: other
+                // systems on the link (another vehicle, a station) need not sign for us.
+                if f.sys() != SYSTEM_ID || f.comp() != ROBOT_COMPONENT {
+                    continue;
+                }
                 if let Some(v) = &mut self.verifier {
                     if v.check(&f).is_err() {
                         self.refused += 1;
                         continue;
                     }
-                }
-                if f.sys() != SYSTEM_ID || f.comp() != ROBOT_COMPONENT {
-                    continue;
                 }
                 if let Ok(m) = f.message() {
                     if not_for_us(&m) {
@@ -239,7 +241,7 @@ impl Station {
             if self.next(deadline).await?.is_none() {
                 let extra = if self.refused > 0 {
                     format!(
-                        " ({} frames failed the signature check: is the key right?)",
+                        " ({} of its frames failed the signature check: is the key right?)",
                         self.refused
                     )
                 } else {

@@ -972,3 +972,36 @@ fn a_long_text_during_a_command_is_shown_whole() {
     assert_eq!(code, Some(0), "{err}");
     assert!(err.contains(&format!("robot: {long}\n")), "{err}");
 }
+
+#[test]
+fn only_the_robots_unsigned_frames_count_in_the_key_hint() {
+    let key = std::env::temp_dir().join(format!("agvnav-misbehaving-{}-key", std::process::id()));
+    std::fs::write(&key, "a passphrase for the test\n").unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let k = key.to_str().unwrap();
+    // Another vehicle's unsigned heartbeats, and no robot: no hint about the key.
+    let (code, _, err) = against(
+        &["--signing-key", k, "stop"],
+        false,
+        Box::new(|f, m| {
+            if m.is_none() {
+                let hb = f.heartbeat();
+                f.send_as(2, 1, &hb);
+            }
+        }),
+    );
+    assert_eq!(code, Some(4), "{err}");
+    assert!(!err.contains("signature check"), "{err}");
+    // The robot's own unsigned heartbeats: the hint.
+    let (code, _, err) = against(&["--signing-key", k, "stop"], true, Box::new(|_, _| {}));
+    let _ = std::fs::remove_file(&key);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("of its frames failed the signature check"),
+        "{err}"
+    );
+}
