@@ -931,7 +931,6 @@ fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
         .with_context(|| format!("signing key file {} is empty", p.display()))
 }
 
-/// Prints one message; a STATUSTEXT once its text is whole (`text`), not chunk by chunk.
 /// A telemetry field's value, printed as JSON (a NaN or an infinity as null) or plain.
 enum Field {
     Num(f64),
@@ -1020,7 +1019,8 @@ fn telemetry(m: &MavMessage, text: Option<String>) -> Option<Vec<(&'static str, 
 }
 
 /// Prints one message from the robot: a JSON object with its `type` (`json`), or a line of
-/// the type and `name=value` pairs, a text as the robot wrote it.
+/// the type and `name=value` pairs, a text as the robot wrote it; a STATUSTEXT once its text is
+/// whole (`text`), not chunk by chunk.
 fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
     let Some(fields) = telemetry(m, text) else {
         return;
@@ -1033,7 +1033,7 @@ fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
             o.insert((*k).into(), v.json());
         }
         println!("{}", serde_json::Value::Object(o));
-    } else if let [("text", t)] = fields.as_slice() {
+    } else if let (MavMessage::STATUSTEXT(_), [(_, t)]) = (m, fields.as_slice()) {
         println!("{kind} {}", t.plain());
     } else {
         let mut line = kind.to_string();
