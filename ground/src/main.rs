@@ -40,8 +40,10 @@ enum Cmd {
     /// Switch to GUIDED, arm and drive to X Y (world frame, metres).
     Goto {
         /// Goal x (east), m.
+        #[arg(allow_negative_numbers = true)]
         x: f64,
         /// Goal y (north), m.
+        #[arg(allow_negative_numbers = true)]
         y: f64,
         /// Exit once the robot accepted the goal.
         #[arg(long)]

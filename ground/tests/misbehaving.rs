@@ -801,6 +801,32 @@ fn a_goal_from_another_station_ends_goto_with_7() {
 }
 
 #[test]
+fn a_goal_west_and_south_of_the_origin_is_sent_as_typed() {
+    // `goto -3 -2.5`: negative coordinates are numbers, not flags (they used to be refused
+    // as "unexpected argument '-3'"). The target goes out in NED: north -2.5, east -3.
+    let sent = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = sent.clone();
+    let mut script = guided(|f, n| {
+        if n == 1 {
+            say(f, "goal reached");
+        }
+    });
+    let (code, out, err) = against(
+        &["goto", "-3", "-2.5", "--timeout", "30"],
+        true,
+        Box::new(move |f, m| {
+            if let Some(MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) = m {
+                seen.lock().unwrap().push((t.x, t.y));
+            }
+            script(f, m);
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "reached -3 -2.5");
+    assert_eq!(sent.lock().unwrap().first(), Some(&(-2.5, -3.0)), "{err}");
+}
+
+#[test]
 fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
     // The robot lost this station's heartbeats for a while: it holds, says so, and takes up
     // the goal again beyond the grace for a mode left for good.
