@@ -15,6 +15,7 @@ use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
 use robot::conn::{Conn, Link};
 use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
 use robot::vehicle::{Mode, ROBOT_COMPONENT, SYSTEM_ID};
+use robot::{errln, outln};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant, SystemTime};
@@ -173,7 +174,7 @@ impl Station {
     /// station waits for an answer is neither lost nor cut in two.
     fn shown_text(&mut self, m: &MavMessage) -> Option<String> {
         let t = self.text_of(m)?;
-        eprintln!("robot: {t}");
+        errln!("robot: {t}");
         Some(t)
     }
 
@@ -373,7 +374,7 @@ async fn follow(
                 return fail(6, format!("timeout: {timeout} s passed"));
             }
             if last_heard.elapsed() > Duration::from_secs(5) {
-                eprintln!(
+                errln!(
                     "no word from the robot for {:.0} s",
                     last_heard.elapsed().as_secs_f64()
                 );
@@ -424,7 +425,7 @@ async fn follow(
                 return fail(3, t.clone());
             }
             if t.starts_with(GROUND_LOSS_TEXT) {
-                eprintln!("the robot holds until it hears this station again");
+                errln!("the robot holds until it hears this station again");
                 paused = true;
                 left = None;
             }
@@ -439,11 +440,11 @@ async fn follow(
                 .and_then(Mode::from_custom)
                 .map_or("?", |m| m.name());
             match (pos, goal) {
-                (Some((x, y)), Some((gx, gy))) => eprintln!(
+                (Some((x, y)), Some((gx, gy))) => errln!(
                     "at {x:.2} {y:.2}, {:.2} m to go, {mode}",
                     models::fmath::hypot(gx - x, gy - y)
                 ),
-                (Some((x, y)), None) => eprintln!("at {x:.2} {y:.2}, {mode}"),
+                (Some((x, y)), None) => errln!("at {x:.2} {y:.2}, {mode}"),
                 _ => {}
             }
         }
@@ -603,7 +604,7 @@ async fn upload(
     for attempt in 0..3 {
         let mut sent = vec![0u32; items.len()];
         if attempt > 0 {
-            eprintln!("no answer to the mission upload; trying again");
+            errln!("no answer to the mission upload; trying again");
         }
         let count = items.len() as u16;
         st.send(&robot::gcs::mission_count(
@@ -630,7 +631,7 @@ async fn upload(
                                 ),
                             );
                         }
-                        eprintln!("mission of {} waypoints uploaded", items.len());
+                        errln!("mission of {} waypoints uploaded", items.len());
                         return Ok(());
                     }
                     return fail(5, format!("the robot refused the mission: {:?}", a.mavtype));
@@ -751,7 +752,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             if !accepted {
                 return fail(4, "the robot did not confirm the goal (3 tries)");
             }
-            eprintln!("goal {x} {y} accepted");
+            errln!("goal {x} {y} accepted");
             if no_wait {
                 return Ok(());
             }
@@ -763,7 +764,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 |_, text| text.is_some_and(|t| t.starts_with("goal reached")),
             )
             .await?;
-            println!("reached {x} {y}");
+            outln!("reached {x} {y}");
             Ok(())
         }
         Cmd::Mission {
@@ -780,7 +781,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             let last = items.len() as u16 - 1;
             follow(&mut st, timeout, None, Mode::Auto, |m, text| match m {
                 MavMessage::MISSION_ITEM_REACHED(r) => {
-                    eprintln!("reached waypoint {}", r.seq);
+                    errln!("reached waypoint {}", r.seq);
                     r.seq == last
                 }
                 // The robot's MISSION_CURRENT, once a second, says so too, and so does its
@@ -792,17 +793,17 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 _ => text == Some("mission complete"),
             })
             .await?;
-            println!("mission complete");
+            outln!("mission complete");
             Ok(())
         }
         Cmd::Stop => {
             st.set_mode(Mode::Hold).await?;
-            println!("holding");
+            outln!("holding");
             Ok(())
         }
         Cmd::Param { name: None, .. } => {
             for (id, value) in param_list(&mut st).await? {
-                println!("{id:<16} {value}");
+                outln!("{id:<16} {value}");
             }
             Ok(())
         }
@@ -811,7 +812,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             value,
         } => {
             let (id, v) = param_one(&mut st, &name, value).await?;
-            println!("{id:<16} {v}");
+            outln!("{id:<16} {v}");
             Ok(())
         }
         Cmd::Watch { json } => loop {
@@ -923,7 +924,7 @@ fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
     {
         use std::os::unix::fs::PermissionsExt;
         if std::fs::metadata(p).is_ok_and(|m| m.permissions().mode() & 0o077 != 0) {
-            eprintln!(
+            errln!(
                 "warning: signing key file {} is readable by others (chmod 600 it)",
                 p.display()
             );
@@ -1034,15 +1035,15 @@ fn print_telemetry(m: &MavMessage, text: Option<String>, json: bool) {
         for (k, v) in &fields {
             o.insert((*k).into(), v.json());
         }
-        println!("{}", serde_json::Value::Object(o));
+        outln!("{}", serde_json::Value::Object(o));
     } else if let (MavMessage::STATUSTEXT(_), [(_, t)]) = (m, fields.as_slice()) {
-        println!("{kind} {}", t.plain());
+        outln!("{kind} {}", t.plain());
     } else {
         let mut line = kind.to_string();
         for (k, v) in &fields {
             line += &format!(" {k}={}", v.plain());
         }
-        println!("{line}");
+        outln!("{line}");
     }
 }
 
@@ -1056,14 +1057,14 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
+            errln!("error: cannot start the async runtime: {e}");
             return ExitCode::from(2);
         }
     };
     match rt.block_on(run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure(code, msg)) => {
-            eprintln!("error: {msg}");
+            errln!("error: {msg}");
             ExitCode::from(code)
         }
     }

@@ -405,6 +405,76 @@ fn mission_upload_misbehaviours() {
     let _ = std::fs::remove_file(&file);
 }
 
+/// Runs `ground ARGS` against a fake robot behaving as `behave`, and closes its standard
+/// output (`stdout`) or standard error once the first line came there: its status, and what
+/// the other stream said.
+fn against_closing(args: &[&str], stdout: bool, behave: Behaviour) -> (Option<i32>, String) {
+    use std::io::{BufRead, Read};
+    let (fake, port) = Fake::bind();
+    let (stop, h) = start(fake, true, behave);
+    let link = format!("udpout:127.0.0.1:{port}");
+    let mut all = vec!["--link", &link, "--connect-timeout", "3"];
+    all.extend_from_slice(args);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ground"))
+        .args(&all)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ground runs");
+    let (out, err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+    let (closed, mut other): (Box<dyn Read + Send>, Box<dyn Read + Send>) = if stdout {
+        (Box::new(out), Box::new(err))
+    } else {
+        (Box::new(err), Box::new(out))
+    };
+    let said = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = other.read_to_string(&mut text);
+        text
+    });
+    let mut first = String::new();
+    std::io::BufReader::new(closed)
+        .read_line(&mut first)
+        .unwrap();
+    assert!(!first.is_empty(), "no line came before the end");
+    // The reader is gone (the line reader dropped it): the rest meets a closed pipe.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while child.try_wait().expect("ground runs").is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let status = child.wait().expect("ground's status");
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    (status.code(), said.join().unwrap())
+}
+
+#[test]
+fn watch_whose_reader_goes_away_ends_quietly() {
+    // `ground watch | head -1`: it used to panic on the closed pipe, with a backtrace.
+    let (code, err) = against_closing(&["watch"], true, Box::new(|_, _| {}));
+    assert_eq!(code, Some(141), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn goto_whose_stderr_goes_away_still_drives_to_the_goal() {
+    // The progress lines go to standard error; with nobody reading it (a terminal gone, a
+    // pipe closed) they are dropped and the goal is still followed to its end. It used to
+    // panic at the next progress line.
+    let (code, out) = against_closing(
+        &["goto", "1", "2", "--timeout", "30"],
+        false,
+        guided(|f, n| {
+            if n == 4 {
+                say(f, "goal reached");
+            }
+        }),
+    );
+    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(out.trim(), "reached 1 2");
+}
+
 /// `ground watch` (with `--json` when `json`) against a fake robot behaving as `behave`: the
 /// lines printed until `enough` says so (at most 20 s).
 fn watch(behave: Behaviour, json: bool, enough: impl Fn(&[String]) -> bool) -> Vec<String> {

@@ -3,6 +3,9 @@
 //! ground link.
 #![deny(missing_docs)]
 
+#[macro_use]
+pub mod console;
+
 pub mod args;
 pub mod board;
 pub mod codec;

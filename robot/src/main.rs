@@ -1,26 +1,8 @@
 //! `robot`: plan on a known map, simulate the AGV in a world, run the benchmark suites, print the
 //! configuration.
 
-/// Prints a line to standard output, like `println!`, but a closed pipe (`robot plan … | head`)
-/// ends the program quietly with status 141 (as a shell reports SIGPIPE) instead of a panic.
-macro_rules! outln {
-    ($($arg:tt)*) => {
-        $crate::out_line(format_args!($($arg)*))
-    };
-}
-
-/// The function behind [`outln!`].
-pub fn out_line(args: std::fmt::Arguments<'_>) {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    if out
-        .write_fmt(args)
-        .and_then(|_| out.write_all(b"\n"))
-        .is_err()
-    {
-        std::process::exit(141);
-    }
-}
+#[macro_use]
+extern crate robot;
 
 mod bench;
 mod maps;
@@ -117,7 +99,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            errln!("error: {e:#}");
             ExitCode::from(2)
         }
     }

@@ -67,7 +67,7 @@ pub fn load_key(path: &Path) -> Result<SigningKey> {
         use std::os::unix::fs::PermissionsExt;
         if let Ok(m) = std::fs::metadata(path) {
             if m.permissions().mode() & 0o077 != 0 {
-                eprintln!(
+                errln!(
                     "warning: signing key file {} is readable by others (chmod 600 it)",
                     path.display()
                 );
@@ -103,9 +103,12 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         tlog: args.tlog.clone(),
         duration: args.duration,
     }))?;
-    eprintln!(
+    errln!(
         "robot: {} control steps, {} bad frames, {} refused ground frames, board reopened {} times",
-        s.steps, s.bad_frames, s.refused, s.reopens
+        s.steps,
+        s.bad_frames,
+        s.refused,
+        s.reopens
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -133,13 +136,11 @@ pub fn board(args: &BoardArgs) -> Result<ExitCode> {
     let rt = runtime()?;
     let end = rt.block_on(async {
         let pty = robot::pty::PtyMaster::open().context("cannot open a pseudo-terminal")?;
-        println!("{}", pty.path());
-        use std::io::Write;
-        std::io::stdout().flush().ok();
+        outln!("{}", pty.path());
         run_board(b, pty, args.duration).await
     })?;
     let p = end.plant().true_pose();
-    eprintln!(
+    errln!(
         "board: {} cycles, true pose {:.3} {:.3} {:.3}, collided {}",
         end.cycles(),
         p.x,
@@ -253,7 +254,7 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
             board_frames_dropped: summary.board_frames_dropped,
             ground_reopens: summary.ground_reopens,
         };
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?);
     } else {
         let verdict = match goal {
             None if !outcome.collided => "no goal came from the ground".to_string(),
@@ -264,12 +265,16 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
                 crate::sim::verdict(&outcome)
             ),
         };
-        println!(
+        outln!(
             "world {} (robot runtime and virtual board, goals from the ground): {verdict}; \
              stopped after {:.2} s ({} control steps) at ({:.2}, {:.2})",
-            outcome.world, outcome.time_s, outcome.steps, p.x, p.y
+            outcome.world,
+            outcome.time_s,
+            outcome.steps,
+            p.x,
+            p.y
         );
-        println!("{}", crate::sim::measures(&outcome));
+        outln!("{}", crate::sim::measures(&outcome));
     }
     // As `robot sim`: 0 when the goal (here the ground's last) was reached.
     Ok(if outcome.reached {

@@ -195,7 +195,7 @@ fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
         );
     }
     if bad > 0 {
-        eprintln!(
+        errln!(
             "{bad} of {} scenarios differ from the expected length (by more than 1e-6 relative and half a unit of its last printed decimal)",
             rows.len()
         );

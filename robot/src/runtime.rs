@@ -94,7 +94,7 @@ impl Tlog {
                 .and_then(|_| w.write_all(bytes))
                 .is_err()
             {
-                eprintln!("robot: cannot write the tlog any more; logging stops");
+                errln!("robot: cannot write the tlog any more; logging stops");
                 self.0 = None;
             }
         }
@@ -167,12 +167,12 @@ impl Out {
                         Ok(Ok(())) => {
                             if self.board_stalled {
                                 self.board_stalled = false;
-                                eprintln!("robot: the board takes frames again");
+                                errln!("robot: the board takes frames again");
                             }
                         }
                         Ok(Err(_)) => {
                             self.board = None;
-                            eprintln!("robot: board port lost; reopening");
+                            errln!("robot: board port lost; reopening");
                         }
                         Err(_) => {
                             // The board does not read its line: the frame is lost (its parser
@@ -180,7 +180,7 @@ impl Out {
                             self.board_dropped += 1;
                             if !self.board_stalled {
                                 self.board_stalled = true;
-                                eprintln!("robot: the board does not take frames; dropping them");
+                                errln!("robot: the board does not take frames; dropping them");
                             }
                         }
                     }
@@ -219,7 +219,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                     Conn::Serial(path, _) => path.as_str(),
                     _ => "",
                 };
-                eprintln!("robot: cannot open the board port {path}: {e}; retrying every 0.5 s");
+                errln!("robot: cannot open the board port {path}: {e}; retrying every 0.5 s");
                 None
             }
         },
@@ -288,9 +288,9 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 // End of stream or an error: the port went away.
                 out.board = None;
                 if board_conn.is_none() {
-                    eprintln!("robot: the board stream closed");
+                    errln!("robot: the board stream closed");
                 } else {
-                    eprintln!("robot: board port lost; reopening");
+                    errln!("robot: board port lost; reopening");
                 }
             }
             Event::Reopen => {
@@ -299,7 +299,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                         out.board = Some(b);
                         summary.reopens += 1;
                         board_dec = Decoder::new();
-                        eprintln!("robot: board port open");
+                        errln!("robot: board port open");
                     }
                 }
                 if out.ground.is_none() {
@@ -308,13 +308,13 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                         out.ground = Some(g);
                         summary.ground_reopens += 1;
                         ground_dec = Decoder::new();
-                        eprintln!("robot: ground link open again");
+                        errln!("robot: ground link open again");
                     }
                 }
             }
             Event::Ground(Ok(0)) if ground_is_stream => {
                 out.ground = None;
-                eprintln!("robot: the ground link closed; reopening every 0.5 s");
+                errln!("robot: the ground link closed; reopening every 0.5 s");
             }
             Event::Ground(Ok(n)) => {
                 ground_dec.push(&gbuf[..n]);
@@ -356,7 +356,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 // UDP reports a peer's closed port as an error on the next receive; carry on.
                 if ground_is_stream {
                     out.ground = None;
-                    eprintln!("robot: ground link: {e}; reopening every 0.5 s");
+                    errln!("robot: ground link: {e}; reopening every 0.5 s");
                 }
             }
             Event::Timeout => {

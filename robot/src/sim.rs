@@ -318,7 +318,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             outln!("figures: {}", dir.display());
         }
         if let (None, Some(k)) = (&window_capture, args.plot_step) {
-            eprintln!(
+            errln!(
                 "robot: --plot-step {k} is past the run's {} steps: no window_potential figure",
                 outcome.steps
             );

@@ -596,6 +596,36 @@ fn closed_output_pipe_is_no_crash() {
 }
 
 #[test]
+fn closed_standard_error_does_not_stop_the_robot() {
+    // A robot started from a session that then closed: its diagnostics meet a closed pipe.
+    // They are dropped, and it runs on to the end of its duration (it used to panic at the
+    // next line, here its final summary).
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_robot"))
+        .args([
+            "run",
+            "--board",
+            "serial:/nonexistent/tty:115200",
+            "--ground",
+            "udpout:127.0.0.1:9",
+            "--duration",
+            "1",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stderr.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.contains("cannot open the board port"), "{first}");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+}
+
+#[test]
 fn bench_runs_a_small_suite_and_writes_csv() {
     let dir = scratch("bench");
     let out = dir.join("runs.csv");
