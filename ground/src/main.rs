@@ -329,6 +329,10 @@ const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
 ///
 /// A goal that another station gives the robot meanwhile ends `goto` with 7 too.
 ///
+/// For a mission, `waypoints` are its items' positions (east, north; `None` for a global one),
+/// and the progress line names the waypoint that the robot's MISSION_CURRENT says it drives to,
+/// with the distance to it.
+///
 /// With a `goal` and its `target` message, the target is sent again every
 /// [`RESEND_NEAR_GOAL`] while the robot reports itself within [`NEAR_GOAL_M`] of the goal: a
 /// robot that reached it says "goal reached" again, so a lost text costs seconds, not the
@@ -337,6 +341,7 @@ async fn follow(
     st: &mut Station,
     timeout: f64,
     goal: Option<((f64, f64), &MavMessage)>,
+    waypoints: &[Option<(f64, f64)>],
     mode: Mode,
     mut done: impl FnMut(&MavMessage, Option<&str>) -> bool,
 ) -> std::result::Result<(), Failure> {
@@ -346,6 +351,7 @@ async fn follow(
     let mut last_print = Instant::now();
     let mut last_heard = Instant::now();
     let mut pos = None;
+    let mut current: Option<u16> = None;
     // Whether a heartbeat showed the robot in `mode` (one sent before the switch may still say
     // otherwise), since when and for which mode its heartbeats say it has left it, and whether
     // it said it holds for the ground-link failsafe.
@@ -391,6 +397,9 @@ async fn follow(
                 let since = left.map_or_else(Instant::now, |(t, _)| t);
                 left = Some((since, h.custom_mode));
             }
+        }
+        if let MavMessage::MISSION_CURRENT(c) = &m {
+            current = Some(c.seq);
         }
         if let MavMessage::LOCAL_POSITION_NED(p) = &m {
             let (x, y) = ned_to_enu(p.x as f64, p.y as f64);
@@ -439,12 +448,20 @@ async fn follow(
                 .mode
                 .and_then(Mode::from_custom)
                 .map_or("?", |m| m.name());
-            match (pos, goal) {
-                (Some((x, y)), Some((gx, gy))) => errln!(
+            let next = current.and_then(|k| Some((k, *waypoints.get(usize::from(k))?)));
+            match (pos, goal, next) {
+                (Some((x, y)), Some((gx, gy)), _) => errln!(
                     "at {x:.2} {y:.2}, {:.2} m to go, {mode}",
                     models::fmath::hypot(gx - x, gy - y)
                 ),
-                (Some((x, y)), None) => errln!("at {x:.2} {y:.2}, {mode}"),
+                (Some((x, y)), None, Some((k, Some((wx, wy))))) => errln!(
+                    "at {x:.2} {y:.2}, {:.2} m to waypoint {k} ({wx:.2} {wy:.2}), {mode}",
+                    models::fmath::hypot(wx - x, wy - y)
+                ),
+                (Some((x, y)), None, Some((k, None))) => {
+                    errln!("at {x:.2} {y:.2}, to waypoint {k}, {mode}")
+                }
+                (Some((x, y)), None, None) => errln!("at {x:.2} {y:.2}, {mode}"),
                 _ => {}
             }
         }
@@ -760,6 +777,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 &mut st,
                 timeout,
                 Some(((x, y), &target)),
+                &[],
                 Mode::Guided,
                 |_, text| text.is_some_and(|t| t.starts_with("goal reached")),
             )
@@ -779,19 +797,35 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 return Ok(());
             }
             let last = items.len() as u16 - 1;
-            follow(&mut st, timeout, None, Mode::Auto, |m, text| match m {
-                MavMessage::MISSION_ITEM_REACHED(r) => {
-                    errln!("reached waypoint {}", r.seq);
-                    r.seq == last
-                }
-                // The robot's MISSION_CURRENT, once a second, says so too, and so does its
-                // text: the last MISSION_ITEM_REACHED may be lost on the way (and the robot
-                // then holds, which is no failure).
-                MavMessage::MISSION_CURRENT(c) => {
-                    c.mission_state == MissionState::MISSION_STATE_COMPLETE && c.total == last + 1
-                }
-                _ => text == Some("mission complete"),
-            })
+            // Where the local waypoints are (east, north), for the progress line.
+            let places: Vec<_> = items
+                .iter()
+                .map(|i| {
+                    (i.frame == MavFrame::MAV_FRAME_LOCAL_NED)
+                        .then(|| ned_to_enu(f64::from(i.x) / 1e4, f64::from(i.y) / 1e4))
+                })
+                .collect();
+            follow(
+                &mut st,
+                timeout,
+                None,
+                &places,
+                Mode::Auto,
+                |m, text| match m {
+                    MavMessage::MISSION_ITEM_REACHED(r) => {
+                        errln!("reached waypoint {}", r.seq);
+                        r.seq == last
+                    }
+                    // The robot's MISSION_CURRENT, once a second, says so too, and so does its
+                    // text: the last MISSION_ITEM_REACHED may be lost on the way (and the robot
+                    // then holds, which is no failure).
+                    MavMessage::MISSION_CURRENT(c) => {
+                        c.mission_state == MissionState::MISSION_STATE_COMPLETE
+                            && c.total == last + 1
+                    }
+                    _ => text == Some("mission complete"),
+                },
+            )
             .await?;
             outln!("mission complete");
             Ok(())

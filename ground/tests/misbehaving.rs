@@ -1011,6 +1011,36 @@ fn a_mission_whose_last_item_reached_is_lost_still_completes() {
 }
 
 #[test]
+fn a_mission_shows_the_waypoint_it_drives_to_and_the_distance() {
+    // Waypoints (0, 1) and (1, 1); the robot, at (0.5, 1), drives to the second.
+    let file = mission_file("progress", 2);
+    let (code, out, err) = against(
+        &["mission", file.to_str().unwrap(), "--timeout", "20"],
+        true,
+        auto(2, |f, k| {
+            f.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                x: 1.0,
+                y: 0.5,
+                ..Default::default()
+            }));
+            let state = if k < 6 {
+                MissionState::MISSION_STATE_ACTIVE
+            } else {
+                MissionState::MISSION_STATE_COMPLETE
+            };
+            f.send(&mission_current(1, 2, state));
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
+    assert!(
+        err.contains("at 0.50 1.00, 0.50 m to waypoint 1 (1.00 1.00), AUTO"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_mission_that_ends_in_hold_with_its_last_reached_lost_completes() {
     // As the robot does at a mission's end: it holds; its MISSION_CURRENT says complete a
     // heartbeat later. The last MISSION_ITEM_REACHED and the text are lost.
