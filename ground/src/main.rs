@@ -97,6 +97,16 @@ fn param_value(s: &str) -> std::result::Result<f32, String> {
     }
 }
 
+/// Whether a tcpout connection failed because nothing answers there (refused, reset, timed
+/// out), not because of this machine's set-up.
+fn robot_absent(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(
+        e.kind(),
+        ConnectionRefused | ConnectionReset | ConnectionAborted | TimedOut
+    )
+}
+
 /// The ground station's system and component ids (a GCS's, as QGroundControl's).
 const GCS_SYSTEM: u8 = 255;
 const GCS_COMPONENT: u8 = 190;
@@ -712,9 +722,29 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         _ => None,
     };
     let conn: Conn = cli.link.parse().or_else(|e: String| fail(2, e))?;
-    let link = Link::open(&conn)
-        .await
-        .or_else(|e| fail(2, format!("cannot open {}: {e}", cli.link)))?;
+    // A tcpout link is the robot's own listening socket: a refusal or no answer within the
+    // connect timeout is the robot not answering (4), like a missing heartbeat.
+    let opened = tokio::time::timeout(
+        robot::args::duration(cli.connect_timeout),
+        Link::open(&conn),
+    )
+    .await;
+    let link = match opened {
+        Ok(Ok(link)) => link,
+        Ok(Err(e)) if matches!(conn, Conn::TcpOut(_)) && robot_absent(&e) => {
+            return fail(4, format!("the robot does not answer on {}: {e}", cli.link));
+        }
+        Ok(Err(e)) => return fail(2, format!("cannot open {}: {e}", cli.link)),
+        Err(_) => {
+            return fail(
+                4,
+                format!(
+                    "the robot does not answer on {} within {} s",
+                    cli.link, cli.connect_timeout
+                ),
+            )
+        }
+    };
     let mut enc = Encoder::new(GCS_SYSTEM, GCS_COMPONENT);
     let mut verifier = None;
     if let Some(p) = &cli.signing_key {

@@ -1,5 +1,6 @@
 //! The `ground` binary as an operator types it: bad numbers are refused at once, with exit
-//! status 2 and a message that names the argument, before any link is opened.
+//! status 2 and a message that names the argument, before any link is opened; a robot that
+//! is not there is status 4.
 
 use std::process::{Command, Output};
 
@@ -255,4 +256,22 @@ fn a_parameter_value_that_is_no_finite_f32_is_refused_before_connecting() {
         assert_eq!(o.status.code(), Some(2), "{v}: {err}");
         assert!(err.contains(v) && err.contains("VALUE"), "{v}: {err}");
     }
+}
+
+#[test]
+fn a_tcp_robot_that_refuses_the_connection_does_not_answer() {
+    // Nothing listens on the port any more: the robot is not there (4), not bad input (2).
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let link = format!("tcpout:127.0.0.1:{port}");
+    let o = ground(&["--link", &link, "stop"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains(&format!("the robot does not answer on {link}")),
+        "{err}"
+    );
 }
