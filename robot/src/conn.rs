@@ -23,6 +23,19 @@ pub enum Conn {
     TcpOut(SocketAddr),
 }
 
+impl std::fmt::Display for Conn {
+    /// The connection string, as parsed (a host name as the address it resolved to).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Conn::Serial(path, baud) => write!(f, "serial:{path}:{baud}"),
+            Conn::UdpIn(a) => write!(f, "udpin:{a}"),
+            Conn::UdpOut(a) => write!(f, "udpout:{a}"),
+            Conn::TcpIn(a) => write!(f, "tcpin:{a}"),
+            Conn::TcpOut(a) => write!(f, "tcpout:{a}"),
+        }
+    }
+}
+
 impl std::str::FromStr for Conn {
     type Err = String;
     fn from_str(s: &str) -> Result<Conn, String> {

@@ -72,6 +72,7 @@ pub struct RunSummary {
 enum Event {
     Board(std::io::Result<usize>),
     Ground(std::io::Result<usize>),
+    GroundOpened(std::io::Result<Link>),
     Timeout,
     Reopen,
     Stop,
@@ -113,9 +114,23 @@ async fn open_board(conn: &Conn) -> std::io::Result<Box<dyn BoardIo>> {
     }
 }
 
-/// How long reopening a closed link may take before the next try (a tcpout connect to a host
-/// that does not answer would otherwise hold the event loop for minutes).
-const REOPEN_TIMEOUT: Duration = Duration::from_millis(200);
+/// A ground link being opened: a future of its own, polled beside the links, so that a
+/// connect that takes seconds (a far ground station) or minutes (a host that does not answer)
+/// never holds the board link.
+type Opening = std::pin::Pin<Box<dyn std::future::Future<Output = std::io::Result<Link>> + Send>>;
+
+fn open_ground(conn: &Conn) -> Opening {
+    let conn = conn.clone();
+    Box::pin(async move { Link::open(&conn).await })
+}
+
+/// The ground link's opening, when one is under way.
+async fn opened(opening: &mut Option<Opening>) -> std::io::Result<Link> {
+    match opening {
+        Some(f) => f.await,
+        None => std::future::pending().await,
+    }
+}
 
 async fn read_board(
     board: &mut Option<Box<dyn BoardIo>>,
@@ -224,12 +239,24 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             }
         },
     };
-    let ground = Link::open(&opts.ground)
-        .await
-        .with_context(|| format!("cannot open the ground link {:?}", opts.ground))?;
-    // A stream that closes (tcpout, a serial radio) is opened again every 0.5 s; meanwhile no
-    // ground heartbeat comes, and the ground-loss failsafe acts as configured.
-    let ground_is_stream = matches!(ground, Link::TcpOut(_) | Link::Serial(_));
+    // A stream (tcpout, a serial radio) is opened beside the event loop, at the start and
+    // again every 0.5 s after it closed or failed to open: a ground station or a radio that is
+    // not there yet (the robot booted first) is waited for while the robot holds. Meanwhile no
+    // ground heartbeat comes, and the ground-loss failsafe acts as configured. A socket that
+    // cannot be bound (udpin, udpout, tcpin) is a set-up error.
+    let ground_is_stream = matches!(opts.ground, Conn::TcpOut(_) | Conn::Serial(..));
+    let (ground, mut opening) = if ground_is_stream {
+        (None, Some(open_ground(&opts.ground)))
+    } else {
+        let g = Link::open(&opts.ground)
+            .await
+            .with_context(|| format!("cannot open the ground link {}", opts.ground))?;
+        (Some(g), None)
+    };
+    // Whether the stream was ever open (its later openings are counted as reopens), and
+    // whether the robot said it is reopening it (once, until it opens).
+    let mut ground_was_open = !ground_is_stream;
+    let mut open_failure_said = false;
     let tlog = Tlog(match &opts.tlog {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p)
@@ -245,7 +272,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     }
     let mut out = Out {
         board,
-        ground: Some(ground),
+        ground,
         board_enc: Encoder::new(SYSTEM_ID, ROBOT_COMPONENT),
         ground_enc,
         tlog,
@@ -264,10 +291,12 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     loop {
         let wake = t0 + crate::args::duration(vehicle.poll_timeout().max(now() + 2e-4));
         let wake = end.map_or(wake, |e| wake.min(e));
-        let closed = (out.board.is_none() && board_conn.is_some()) || out.ground.is_none();
+        let closed = (out.board.is_none() && board_conn.is_some())
+            || (out.ground.is_none() && opening.is_none());
         let event = tokio::select! {
             r = read_board(&mut out.board, &mut bbuf) => Event::Board(r),
             r = recv_ground(&mut out.ground, &mut gbuf) => Event::Ground(r),
+            r = opened(&mut opening), if opening.is_some() => Event::GroundOpened(r),
             _ = tokio::time::sleep_until(wake.into()) => Event::Timeout,
             _ = reopen.tick(), if closed => Event::Reopen,
             _ = &mut ctrl_c => Event::Stop,
@@ -302,18 +331,38 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                         errln!("robot: board port open");
                     }
                 }
-                if out.ground.is_none() {
-                    let open = tokio::time::timeout(REOPEN_TIMEOUT, Link::open(&opts.ground));
-                    if let Ok(Ok(g)) = open.await {
+                if out.ground.is_none() && opening.is_none() {
+                    opening = Some(open_ground(&opts.ground));
+                }
+            }
+            Event::GroundOpened(r) => {
+                opening = None;
+                match r {
+                    Ok(g) => {
                         out.ground = Some(g);
-                        summary.ground_reopens += 1;
                         ground_dec = Decoder::new();
-                        errln!("robot: ground link open again");
+                        if ground_was_open {
+                            summary.ground_reopens += 1;
+                            errln!("robot: ground link open again");
+                        } else if open_failure_said {
+                            errln!("robot: ground link open");
+                        }
+                        ground_was_open = true;
+                        open_failure_said = false;
                     }
+                    Err(e) if !open_failure_said => {
+                        open_failure_said = true;
+                        errln!(
+                            "robot: cannot open the ground link {}: {e}; retrying every 0.5 s",
+                            opts.ground
+                        );
+                    }
+                    Err(_) => {}
                 }
             }
             Event::Ground(Ok(0)) if ground_is_stream => {
                 out.ground = None;
+                open_failure_said = true;
                 errln!("robot: the ground link closed; reopening every 0.5 s");
             }
             Event::Ground(Ok(n)) => {
@@ -356,6 +405,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 // UDP reports a peer's closed port as an error on the next receive; carry on.
                 if ground_is_stream {
                     out.ground = None;
+                    open_failure_said = true;
                     errln!("robot: ground link: {e}; reopening every 0.5 s");
                 }
             }

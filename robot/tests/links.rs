@@ -1,6 +1,6 @@
 //! The robot runtime (`robot::runtime::run`, the driver of `robot run`) against links that
 //! misbehave: a board that stops reading its line, a tcpout ground station that goes away and
-//! comes back, and stray datagrams on a udpin ground port, or a frame cut short in one. The
+//! comes back or is not there yet when the robot starts, and stray datagrams on a udpin ground port, or a frame cut short in one. The
 //! robot must go on serving the other link, reconnect, and keep its replies for the ground
 //! station that speaks MAVLink.
 
@@ -174,6 +174,41 @@ fn a_tcpout_ground_that_goes_away_is_reconnected_and_the_robot_carries_on() {
             .expect("join")
             .expect("the run ends well, not with the closed link");
         assert_eq!(summary.ground_reopens, 1, "{summary:?}");
+    });
+}
+
+#[test]
+fn a_robot_started_before_its_tcpout_ground_station_connects_when_it_comes() {
+    runtime().block_on(async {
+        // The ground station's port, with nobody listening on it yet.
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .expect("bind")
+            .local_addr()
+            .expect("addr")
+            .port();
+        let robot = tokio::spawn(run(options(
+            virtual_board(),
+            &format!("tcpout:127.0.0.1:{port}"),
+            4.0,
+        )));
+        // The robot keeps trying (it used to end at once, with the refusal as its error),
+        // and serves its board meanwhile.
+        tokio::time::sleep(Duration::from_millis(1200)).await;
+        assert!(!robot.is_finished(), "the robot gave up on its ground link");
+        let listener = TcpListener::bind(("127.0.0.1", port)).await.expect("bind");
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(2), listener.accept())
+            .await
+            .expect("the robot connects")
+            .expect("accept");
+        assert!(tcp_heartbeat(&mut s, 1.5).await, "no heartbeat");
+        let summary = tokio::time::timeout(Duration::from_secs(5), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("the run ends well");
+        // The first opening is no reopen; the board ran all along.
+        assert_eq!(summary.ground_reopens, 0, "{summary:?}");
+        assert!(summary.steps > 0, "{summary:?}");
     });
 }
 
