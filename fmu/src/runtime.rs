@@ -136,8 +136,65 @@ pub fn nav_config(base: &Config, r: &NavRefs, v: &Values) -> Result<Config, Stri
     };
     cfg.window.width = size(r.window[0], "window_width")?;
     cfg.window.height = size(r.window[1], "window_height")?;
-    cfg.validate().map_err(|e| e.to_string())?;
+    cfg.validate()
+        .map_err(|e| with_parameter_names(&e.to_string()))?;
     Ok(cfg)
+}
+
+/// The configuration keys that the navigator FMU's parameters set, and those parameters.
+const PARAMETER_KEYS: [(&str, &str); 10] = [
+    ("sonar.fov", "sonar_fov"),
+    ("sonar.min_range", "sonar_min_range"),
+    ("sonar.max_range", "sonar_max_range"),
+    ("robot.wheel_base", "wheel_base"),
+    ("robot.max_wheel_speed", "max_wheel_speed"),
+    ("robot.radius", "robot_radius"),
+    ("grid.cell_size", "cell_size"),
+    ("goal.tolerance", "goal_tolerance"),
+    ("window.width", "window_width"),
+    ("window.height", "window_height"),
+];
+
+/// A configuration error with the FMU parameters it is about: the configuration names its
+/// keys (`sonar.mounts[2].x`, counted from 0), an importer sets variables (`sonar_x[3]`).
+fn with_parameter_names(msg: &str) -> String {
+    let mut names: Vec<String> = PARAMETER_KEYS
+        .iter()
+        .filter(|(key, _)| msg.contains(key))
+        .map(|(_, name)| name.to_string())
+        .collect();
+    let mut rest = msg;
+    while let Some(at) = rest.find("sonar.mounts[") {
+        rest = &rest[at + "sonar.mounts[".len()..];
+        let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+        let (Ok(k), Some(after)) = (
+            rest[..digits].parse::<usize>(),
+            rest[digits..].strip_prefix(']'),
+        ) else {
+            continue;
+        };
+        let i = k + 1;
+        let fields: &[&str] = match ["angle", "x", "y"].iter().find(|f| {
+            after
+                .strip_prefix('.')
+                .and_then(|a| a.strip_prefix(**f))
+                .is_some_and(|a| !a.starts_with(|c: char| c.is_alphanumeric() || c == '_'))
+        }) {
+            Some(f) => std::slice::from_ref(f),
+            None => &["x", "y"],
+        };
+        names.extend(fields.iter().map(|f| format!("sonar_{f}[{i}]")));
+    }
+    if names.is_empty() {
+        msg.to_string()
+    } else {
+        let noun = if names.len() > 1 {
+            "parameters"
+        } else {
+            "parameter"
+        };
+        format!("{msg} (the {noun} {})", names.join(", "))
+    }
 }
 
 /// The navigator, what it has already reported and when it steps.
@@ -730,6 +787,33 @@ mod tests {
         ] {
             assert!(bad.check().is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn configuration_errors_name_the_fmu_parameters() {
+        let spec = crate::spec::ModelSpec::navigator(&Config::default());
+        let Refs::Nav(r) = &spec.refs else {
+            panic!("a navigator")
+        };
+        let bad = |vr: u32, value: f64| {
+            let mut v = Values::start(&spec);
+            v.real[vr as usize] = value;
+            nav_config(&Config::default(), r, &v).unwrap_err()
+        };
+        let e = bad(r.mounts[2][1], f64::INFINITY);
+        assert!(e.contains("sonar.mounts[2].x is not finite"), "{e}");
+        assert!(e.ends_with("(the parameter sonar_x[3])"), "{e}");
+        let e = bad(r.mounts[10][0], f64::NAN);
+        assert!(e.ends_with("(the parameter sonar_angle[11])"), "{e}");
+        let e = bad(r.mounts[0][2], 50.0);
+        assert!(
+            e.ends_with("(the parameters sonar_x[1], sonar_y[1])"),
+            "{e}"
+        );
+        let e = bad(r.beam[2], 0.0);
+        assert!(e.ends_with("(the parameter sonar_max_range)"), "{e}");
+        let e = bad(r.geometry[2], 1e9);
+        assert!(e.ends_with("(the parameter robot_radius)"), "{e}");
     }
 
     #[test]
