@@ -120,25 +120,45 @@ fn start(
     (stop, h)
 }
 
-/// Runs `ground ARGS` against a fake robot behaving as `behave`: its status, stdout, stderr.
-fn against(args: &[&str], heartbeat: bool, behave: Behaviour) -> (Option<i32>, String, String) {
+/// `ground ARGS`, its outputs piped, against a fake robot behaving as `behave` (running until
+/// the returned flag is set).
+fn spawn_against(
+    args: &[&str],
+    heartbeat: bool,
+    behave: Behaviour,
+) -> (
+    std::process::Child,
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<()>,
+) {
     let (fake, port) = Fake::bind();
     let (stop, h) = start(fake, heartbeat, behave);
     let link = format!("udpout:127.0.0.1:{port}");
     let mut all = vec!["--link", &link, "--connect-timeout", "3"];
     all.extend_from_slice(args);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ground"))
+    let child = Command::new(env!("CARGO_BIN_EXE_ground"))
         .args(&all)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("ground runs");
-    // A ground that hangs is killed after a minute (its status is then None).
+    (child, stop, h)
+}
+
+/// Waits for `child` to end, killing it after a minute (a ground that hangs: its status is
+/// then None).
+fn end_within_a_minute(child: &mut std::process::Child) {
     let deadline = Instant::now() + Duration::from_secs(60);
     while child.try_wait().expect("ground runs").is_none() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(20));
     }
     let _ = child.kill();
+}
+
+/// Runs `ground ARGS` against a fake robot behaving as `behave`: its status, stdout, stderr.
+fn against(args: &[&str], heartbeat: bool, behave: Behaviour) -> (Option<i32>, String, String) {
+    let (mut child, stop, h) = spawn_against(args, heartbeat, behave);
+    end_within_a_minute(&mut child);
     let o = child.wait_with_output().expect("ground's output");
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
@@ -410,17 +430,7 @@ fn mission_upload_misbehaviours() {
 /// the other stream said.
 fn against_closing(args: &[&str], stdout: bool, behave: Behaviour) -> (Option<i32>, String) {
     use std::io::{BufRead, Read};
-    let (fake, port) = Fake::bind();
-    let (stop, h) = start(fake, true, behave);
-    let link = format!("udpout:127.0.0.1:{port}");
-    let mut all = vec!["--link", &link, "--connect-timeout", "3"];
-    all.extend_from_slice(args);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ground"))
-        .args(&all)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("ground runs");
+    let (mut child, stop, h) = spawn_against(args, true, behave);
     let (out, err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
     let (closed, mut other): (Box<dyn Read + Send>, Box<dyn Read + Send>) = if stdout {
         (Box::new(out), Box::new(err))
@@ -438,11 +448,7 @@ fn against_closing(args: &[&str], stdout: bool, behave: Behaviour) -> (Option<i3
         .unwrap();
     assert!(!first.is_empty(), "no line came before the end");
     // The reader is gone (the line reader dropped it): the rest meets a closed pipe.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while child.try_wait().expect("ground runs").is_none() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
+    end_within_a_minute(&mut child);
     let status = child.wait().expect("ground's status");
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
