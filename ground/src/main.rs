@@ -328,6 +328,10 @@ const NEAR_GOAL_M: f64 = 1.0;
 /// How often `goto` sends the goal again while the robot is near it.
 const RESEND_NEAR_GOAL: Duration = Duration::from_secs(5);
 
+/// How long the robot may say nothing before `goto`, `mission` and `watch` say so: its
+/// heartbeat comes every second.
+const SILENCE: Duration = Duration::from_secs(5);
+
 /// The start of the robot's text when the ground-link failsafe holds it: it resumes the mode
 /// when it hears a ground station again, so the command is paused, not over.
 const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
@@ -389,7 +393,7 @@ async fn follow(
             if Instant::now() >= deadline {
                 return fail(6, format!("timeout: {timeout} s passed"));
             }
-            if last_heard.elapsed() > Duration::from_secs(5) {
+            if last_heard.elapsed() > SILENCE {
                 errln!(
                     "no word from the robot for {:.0} s",
                     last_heard.elapsed().as_secs_f64()
@@ -879,13 +883,32 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             outln!("{id:<16} {v}");
             Ok(())
         }
-        Cmd::Watch { json } => loop {
-            let deadline = Instant::now() + Duration::from_secs(3600);
-            if let Some(m) = st.next(deadline).await? {
-                let text = st.text_of(&m);
-                print_telemetry(&m, text, json);
+        Cmd::Watch { json } => {
+            // A robot that falls silent is said once on stderr, and again when it is heard.
+            let mut last_heard = Instant::now();
+            let mut silent = false;
+            loop {
+                match st.next(Instant::now() + Duration::from_secs(1)).await? {
+                    Some(m) => {
+                        if silent {
+                            errln!("the robot is heard again");
+                            silent = false;
+                        }
+                        last_heard = Instant::now();
+                        let text = st.text_of(&m);
+                        print_telemetry(&m, text, json);
+                    }
+                    None if !silent && last_heard.elapsed() >= SILENCE => {
+                        silent = true;
+                        errln!(
+                            "no word from the robot for {} s",
+                            last_heard.elapsed().as_secs()
+                        );
+                    }
+                    None => {}
+                }
             }
-        },
+        }
     }
 }
 

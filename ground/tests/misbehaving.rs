@@ -19,6 +19,10 @@ struct Fake {
     peer: Option<SocketAddr>,
     /// Custom mode its heartbeat reports.
     mode: u32,
+    /// Sends nothing while set (a robot out of radio range).
+    mute: bool,
+    /// Heartbeats due so far, for a behaviour to count.
+    beats: u32,
 }
 
 impl Fake {
@@ -33,6 +37,8 @@ impl Fake {
             encs: Vec::new(),
             peer: None,
             mode: 4,
+            mute: false,
+            beats: 0,
         };
         (fake, port)
     }
@@ -56,6 +62,9 @@ impl Fake {
     }
 
     fn raw(&mut self, bytes: &[u8]) {
+        if self.mute {
+            return;
+        }
         if let Some(p) = self.peer {
             let _ = self.sock.send_to(bytes, p);
         }
@@ -461,6 +470,56 @@ fn watch_whose_reader_goes_away_ends_quietly() {
     let (code, err) = against_closing(&["watch"], true, Box::new(|_, _| {}));
     assert_eq!(code, Some(141), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn watch_says_when_the_robot_falls_silent_and_when_it_is_heard_again() {
+    use std::io::BufRead;
+    // Heard for a second, silent for 6.5 s, then heard again.
+    let (mut child, stop, h) = spawn_against(
+        &["watch"],
+        true,
+        Box::new(|f, m| {
+            if m.is_none() {
+                let beat = f.beats;
+                f.beats += 1;
+                f.mute = (2..15).contains(&beat);
+            }
+        }),
+    );
+    let err = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut said = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        said.push(line);
+        if said.iter().any(|l| l.contains("heard again")) {
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    let silent: Vec<_> = said
+        .iter()
+        .filter(|l| l.contains("no word from the robot"))
+        .collect();
+    assert_eq!(silent.len(), 1, "{said:?}");
+    // Said at the first second's check past 5 s of silence.
+    let secs = silent[0].strip_prefix("no word from the robot for ");
+    assert!(matches!(secs, Some("5 s" | "6 s")), "{said:?}");
+    assert!(
+        said.iter().any(|l| l == "the robot is heard again"),
+        "{said:?}"
+    );
 }
 
 #[test]
