@@ -254,9 +254,10 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
         (Some(g), None)
     };
     // Whether the stream was ever open (its later openings are counted as reopens), and
-    // whether the robot said it is reopening it (once, until it opens).
+    // whether the robot said that it is opening it again (once: when it closed, or at the
+    // first failure to open).
     let mut ground_was_open = !ground_is_stream;
-    let mut open_failure_said = false;
+    let mut reopening_said = false;
     let tlog = Tlog(match &opts.tlog {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p)
@@ -344,14 +345,14 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                         if ground_was_open {
                             summary.ground_reopens += 1;
                             errln!("robot: ground link open again");
-                        } else if open_failure_said {
+                        } else if reopening_said {
                             errln!("robot: ground link open");
                         }
                         ground_was_open = true;
-                        open_failure_said = false;
+                        reopening_said = false;
                     }
-                    Err(e) if !open_failure_said => {
-                        open_failure_said = true;
+                    Err(e) if !reopening_said => {
+                        reopening_said = true;
                         errln!(
                             "robot: cannot open the ground link {}: {e}; retrying every 0.5 s",
                             opts.ground
@@ -362,7 +363,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             }
             Event::Ground(Ok(0)) if ground_is_stream => {
                 out.ground = None;
-                open_failure_said = true;
+                reopening_said = true;
                 errln!("robot: the ground link closed; reopening every 0.5 s");
             }
             Event::Ground(Ok(n)) => {
@@ -405,7 +406,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 // UDP reports a peer's closed port as an error on the next receive; carry on.
                 if ground_is_stream {
                     out.ground = None;
-                    open_failure_said = true;
+                    reopening_said = true;
                     errln!("robot: ground link: {e}; reopening every 0.5 s");
                 }
             }
