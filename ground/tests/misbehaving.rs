@@ -21,8 +21,6 @@ struct Fake {
     mode: u32,
     /// Sends nothing while set (a robot out of radio range).
     mute: bool,
-    /// Heartbeats due so far, for a behaviour to count.
-    beats: u32,
 }
 
 impl Fake {
@@ -38,7 +36,6 @@ impl Fake {
             peer: None,
             mode: 4,
             mute: false,
-            beats: 0,
         };
         (fake, port)
     }
@@ -474,36 +471,21 @@ fn watch_whose_reader_goes_away_ends_quietly() {
 
 #[test]
 fn watch_says_when_the_robot_falls_silent_and_when_it_is_heard_again() {
-    use std::io::BufRead;
     // Heard for a second, silent for 6.5 s, then heard again.
+    let mut beat = 0;
     let (mut child, stop, h) = spawn_against(
         &["watch"],
         true,
-        Box::new(|f, m| {
+        Box::new(move |f, m| {
             if m.is_none() {
-                let beat = f.beats;
-                f.beats += 1;
                 f.mute = (2..15).contains(&beat);
+                beat += 1;
             }
         }),
     );
-    let err = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
+    let said = lines_until(child.stderr.take().unwrap(), |said| {
+        said.iter().any(|l| l.contains("heard again"))
     });
-    let mut said = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
-        said.push(line);
-        if said.iter().any(|l| l.contains("heard again")) {
-            break;
-        }
-    }
     let _ = child.kill();
     let _ = child.wait();
     stop.store(true, Ordering::Relaxed);
@@ -543,24 +525,29 @@ fn goto_whose_stderr_goes_away_still_drives_to_the_goal() {
 /// `ground watch` (with `--json` when `json`) against a fake robot behaving as `behave`: the
 /// lines printed until `enough` says so (at most 20 s).
 fn watch(behave: Behaviour, json: bool, enough: impl Fn(&[String]) -> bool) -> Vec<String> {
-    use std::io::BufRead;
-    let (fake, port) = Fake::bind();
-    let (stop, h) = start(fake, true, behave);
-    let link = format!("udpout:127.0.0.1:{port}");
-    let mut args = vec!["--link", &link, "--connect-timeout", "3", "watch"];
+    let mut args = vec!["watch"];
     if json {
         args.push("--json");
     }
-    let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
-        .args(&args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("ground watch runs");
-    let out = watch.stdout.take().unwrap();
+    let (mut child, stop, h) = spawn_against(&args, true, behave);
+    let lines = lines_until(child.stdout.take().unwrap(), enough);
+    let _ = child.kill();
+    let _ = child.wait();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    lines
+}
+
+/// The lines `ground` writes to `stream` (its stdout or stderr), until `enough` says so (at
+/// most 20 s).
+fn lines_until(
+    stream: impl std::io::Read + Send + 'static,
+    enough: impl Fn(&[String]) -> bool,
+) -> Vec<String> {
+    use std::io::BufRead;
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        for line in std::io::BufReader::new(out).lines() {
+        for line in std::io::BufReader::new(stream).lines() {
             if tx.send(line.expect("a line")).is_err() {
                 break;
             }
@@ -574,10 +561,6 @@ fn watch(behave: Behaviour, json: bool, enough: impl Fn(&[String]) -> bool) -> V
             break;
         }
     }
-    let _ = watch.kill();
-    let _ = watch.wait();
-    stop.store(true, Ordering::Relaxed);
-    h.join().unwrap();
     lines
 }
 

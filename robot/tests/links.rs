@@ -1,8 +1,8 @@
 //! The robot runtime (`robot::runtime::run`, the driver of `robot run`) against links that
 //! misbehave: a board that stops reading its line, a tcpout ground station that goes away and
-//! comes back or is not there yet when the robot starts, and stray datagrams on a udpin ground port, or a frame cut short in one. The
-//! robot must go on serving the other link, reconnect, and keep its replies for the ground
-//! station that speaks MAVLink.
+//! comes back or is not there yet when the robot starts, and stray datagrams on a udpin ground
+//! port, or a frame cut short in one. The robot must go on serving the other link, reconnect,
+//! and keep its replies for the ground station that speaks MAVLink.
 
 use mavlink::dialects::common::*;
 use models::config::Config;
