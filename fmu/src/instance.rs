@@ -4,6 +4,7 @@
 use crate::runtime::{Runtime, RuntimeState, Values};
 use crate::spec::{Causality, ModelSpec, VarType, LOG_CATEGORIES};
 use models::config::Config;
+use models::text::Num;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -441,10 +442,14 @@ impl Instance {
     /// fmi2SetupExperiment.
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<Status, Failure> {
         if !start.is_finite() {
-            return fail(format!("start time {start} is not finite"));
+            return fail(format!("start time {} is not finite", Num(start)));
         }
         if let Some(s) = stop.filter(|s| s.is_nan() || *s < start) {
-            return fail(format!("stop time {s} is before the start time {start}"));
+            return fail(format!(
+                "stop time {} is before the start time {}",
+                Num(s),
+                Num(start)
+            ));
         }
         self.time = start;
         self.stop_time = stop;
@@ -628,26 +633,33 @@ impl Instance {
     pub fn do_step(&mut self, current: f64, h: f64) -> Result<Status, Failure> {
         if !(h > 0.0 && h.is_finite()) {
             return fail(format!(
-                "communication step size must be > 0 and finite but was {h}"
+                "communication step size must be > 0 and finite but was {}",
+                Num(h)
             ));
         }
         if !(current + h).is_finite() {
             return fail(format!(
-                "a step of {h} s from {current} s would end at {} s, not a time",
-                current + h
+                "a step of {} s from {} s would end at {} s, not a time",
+                Num(h),
+                Num(current),
+                Num(current + h)
             ));
         }
         let eps = crate::runtime::time_tolerance(self.time);
         if current.is_nan() || (current - self.time).abs() > eps {
             return fail(format!(
-                "expected currentCommunicationPoint = {} but was {current}",
-                self.time
+                "expected currentCommunicationPoint = {} but was {}",
+                Num(self.time),
+                Num(current)
             ));
         }
         if let Some(stop) = self.stop_time {
             if current + h > stop + eps {
                 return fail(format!(
-                    "at communication point {current} a step size of {h} was requested but the stop time is {stop}"
+                    "at communication point {} a step size of {} was requested but the stop time is {}",
+                    Num(current),
+                    Num(h),
+                    Num(stop)
                 ));
             }
         }

@@ -8,6 +8,7 @@ use models::navigator::{NavInputs, NavOutputs, NavSnapshot, NavState, Navigator,
 use models::odometry::Odometry;
 use models::plant::world::{World, BUILTIN_WORLDS};
 use models::plant::{Plant, PlantConfig};
+use models::text::Num;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -245,7 +246,8 @@ impl Clock {
         } else {
             Err(format!(
                 "control_period must be 0 (a control step per doStep) or within \
-                 [{MIN_CONTROL_PERIOD}, {MAX_CONTROL_PERIOD}] s (got {period})"
+                 [{MIN_CONTROL_PERIOD}, {MAX_CONTROL_PERIOD}] s (got {})",
+                Num(period)
             ))
         }
     }
@@ -254,7 +256,7 @@ impl Clock {
     fn check(&self) -> Result<(), String> {
         Clock::new(self.period)?;
         match self.origin {
-            Some(t) if !t.is_finite() => Err(format!("control clock origin {t}")),
+            Some(t) if !t.is_finite() => Err(format!("control clock origin {}", Num(t))),
             None if self.ticks != 0 => Err("control clock ticks with no origin".into()),
             _ => Ok(()),
         }
@@ -555,7 +557,9 @@ impl NavRuntime {
         let no_goal = finite_goal((gx, gy)).is_none();
         if no_goal && !self.flags.goal_warned {
             warnings.push(format!(
-                "goal ({gx}, {gy}) is not finite: no goal, the wheels are stopped"
+                "goal ({}, {}) is not finite: no goal, the wheels are stopped",
+                Num(gx),
+                Num(gy)
             ));
         }
         self.flags.goal_warned = no_goal;
@@ -576,7 +580,7 @@ impl NavRuntime {
             v.real[vr as usize] = if value.is_finite() {
                 value
             } else {
-                warnings.push(format!("{name} came out as {value}: set to 0"));
+                warnings.push(format!("{name} came out as {}: set to 0", Num(value)));
                 0.0
             };
         }
@@ -635,7 +639,10 @@ impl NavRuntime {
             let reason = match why {
                 0 if one => "an invalid reading".to_string(),
                 0 => "invalid readings".to_string(),
-                1 => format!("{readings} below sonar_min_range {} m", cfg.sonar.min_range),
+                1 => format!(
+                    "{readings} below sonar_min_range {} m",
+                    Num(cfg.sonar.min_range)
+                ),
                 _ => format!(
                     "{readings} whose {cones} beyond what the map can hold with the cells \
                      mapped so far ({} cells a side, grid.max_side_cells)",
@@ -643,7 +650,7 @@ impl NavRuntime {
                 ),
             };
             let names: Vec<String> = list.iter().map(|(k, _)| format!("sonar[{k}]")).collect();
-            let ranges: Vec<String> = list.iter().map(|(_, r)| r.to_string()).collect();
+            let ranges: Vec<String> = list.iter().map(|(_, r)| Num(*r).to_string()).collect();
             warnings.push(format!(
                 "{} gave {reason} ({}): ignored",
                 names.join(", "),
@@ -653,14 +660,21 @@ impl NavRuntime {
         let (x, y, theta) = (pose.x, pose.y, pose.theta);
         if out.invalid_pose && !self.flags.pose_warned {
             warnings.push(format!(
-                "pose ({x}, {y}, {theta}) is not finite: the wheels are stopped"
+                "pose ({}, {}, {}) is not finite: the wheels are stopped",
+                Num(x),
+                Num(y),
+                Num(theta)
             ));
         }
         self.flags.pose_warned = out.invalid_pose;
         let out_of_reach = out.state == NavState::Trapped(TrapReason::OutOfReach);
         if out_of_reach && !self.flags.reach_warned {
             warnings.push(format!(
-                "goal ({gx}, {gy}) is out of reach from ({x}, {y}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
+                "goal ({}, {}) is out of reach from ({}, {}): with the map they would span more than {} cells (grid.max_side_cells); trapped, the wheels are stopped",
+                Num(gx),
+                Num(gy),
+                Num(x),
+                Num(y),
                 self.nav.config().grid.max_side_cells
             ));
         }

@@ -229,8 +229,8 @@ fn bad_periods_are_refused_by_name() {
         assert_eq!(exit, Status::Error, "{bad}");
         let log = rec.0.borrow();
         assert!(
-            log.iter()
-                .any(|m| m.contains("control_period") && m.contains(&format!("{bad}"))),
+            log.iter().any(|m| m.contains("control_period")
+                && m.contains(&format!("(got {})", models::text::Num(bad)))),
             "{bad}: {log:?}"
         );
     }

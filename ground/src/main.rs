@@ -11,6 +11,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use mavlink::dialects::common::*;
+use models::text::Num;
 use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
 use robot::conn::{Conn, Link};
 use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
@@ -486,7 +487,7 @@ async fn follow(
 /// refused beyond ±`max` so that it neither saturates nor wraps.
 fn scaled(v: f64, scale: f64, what: &str, max: f64) -> Result<i32> {
     if v.is_nan() || v.abs() > max {
-        bail!("{what} {v} must be within ±{max}");
+        bail!("{what} {} must be within ±{max}", Num(v));
     }
     Ok((v * scale).round() as i32)
 }
@@ -709,7 +710,11 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         if !((x as f32).is_finite() && (y as f32).is_finite()) {
             return fail(
                 2,
-                format!("the goal ({x}, {y}) must be finite, within ±3.4e38 m (MAVLink's f32)"),
+                format!(
+                    "the goal ({}, {}) must be finite, within ±3.4e38 m (MAVLink's f32)",
+                    Num(x),
+                    Num(y)
+                ),
             );
         }
     }

@@ -50,8 +50,14 @@ fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
     let o = unconnected(&["goto", "1e39", "2"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("1e39") || err.contains("1000000000000000000000000000000000000000"));
+    // As typed, not written out to 40 digits.
+    assert!(err.contains("the goal (1e39, 2)"), "{err}");
     assert!(err.contains("f32"), "{err}");
+    let o = unconnected(&["goto", "0.5", "-1e300"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the goal (0.5, -1e300)"), "{err}");
+    assert!(err.len() < 200, "{err}");
 }
 
 #[test]
@@ -60,10 +66,7 @@ fn a_bad_mission_file_is_refused_before_connecting_with_its_line() {
     std::fs::create_dir_all(&dir).unwrap();
     let cases = [
         ("1 2\nnan 1\n", "line 2: field 1 is not a number"),
-        (
-            "1e30 2\n",
-            "line 1: x (east, m) 1000000000000000000000000000000 must be within",
-        ),
+        ("1e30 2\n", "line 1: x (east, m) 1e30 must be within"),
         (
             "QGC WPL 110\n0\t1\t3\t16\t0\t0\t0\t0\t1000\t20\t0\t1\n",
             "line 2: latitude 1000 must be within ±90",

@@ -8,6 +8,7 @@ use crate::fuzzy::FuzzyParams;
 use crate::heading::HeadingParams;
 use crate::occupancy::OccupancyParams;
 pub use crate::plant::sonar::{SonarLayout as SonarParams, SonarMount};
+use crate::text::Num;
 pub use crate::vff::VffParams;
 use crate::window::WindowParams;
 use serde::{Deserialize, Serialize};
@@ -215,7 +216,8 @@ fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
         Ok(())
     } else {
         Err(ConfigError::Invalid(format!(
-            "{name} must be positive (got {v})"
+            "{name} must be positive (got {})",
+            Num(v)
         )))
     }
 }
@@ -246,28 +248,29 @@ impl Config {
         ] {
             if v > MAX_ROBOT_SIZE {
                 return Err(inv(format!(
-                    "{key} must be at most {MAX_ROBOT_SIZE} m (got {v})"
+                    "{key} must be at most {MAX_ROBOT_SIZE} m (got {})",
+                    Num(v)
                 )));
             }
         }
         if self.robot.max_wheel_speed > MAX_WHEEL_SPEED {
             return Err(inv(format!(
                 "robot.max_wheel_speed must be at most {MAX_WHEEL_SPEED} m/s (got {})",
-                self.robot.max_wheel_speed
+                Num(self.robot.max_wheel_speed)
             )));
         }
         // The sonar map takes beams narrower than a half-plane only (OccupancyGrid::integrate).
         if !(self.sonar.fov > 0.0 && self.sonar.fov < std::f64::consts::PI) {
             return Err(inv(format!(
                 "sonar.fov must be in (0, π) rad (got {})",
-                self.sonar.fov
+                Num(self.sonar.fov)
             )));
         }
         positive("sonar.max_range", self.sonar.max_range)?;
         if self.sonar.max_range > MAX_SONAR_RANGE {
             return Err(inv(format!(
                 "sonar.max_range must be at most {MAX_SONAR_RANGE} m (got {})",
-                self.sonar.max_range
+                Num(self.sonar.max_range)
             )));
         }
         if self.sonar.mounts.is_empty() {
@@ -282,7 +285,7 @@ impl Config {
         {
             return Err(inv(format!(
                 "sonar.min_range must be in [0, sonar.max_range) (got {})",
-                self.sonar.min_range
+                Num(self.sonar.min_range)
             )));
         }
         if self.sonar.mounts.len() > 64 {
@@ -295,7 +298,8 @@ impl Config {
             for (key, v) in [("angle", m.angle), ("x", m.x), ("y", m.y)] {
                 if !v.is_finite() {
                     return Err(inv(format!(
-                        "sonar.mounts[{i}].{key} is not finite (got {v})"
+                        "sonar.mounts[{i}].{key} is not finite (got {})",
+                        Num(v)
                     )));
                 }
             }
@@ -304,7 +308,8 @@ impl Config {
             if m.x * m.x + m.y * m.y > MAX_MOUNT_OFFSET * MAX_MOUNT_OFFSET {
                 return Err(inv(format!(
                     "sonar.mounts[{i}] at ({}, {}) m lies more than {MAX_MOUNT_OFFSET} m from the robot's centre",
-                    m.x, m.y
+                    Num(m.x),
+                    Num(m.y)
                 )));
             }
         }
@@ -326,20 +331,20 @@ impl Config {
         if !(sa.stop_distance.is_finite() && sa.stop_distance >= 0.0) {
             return Err(inv(format!(
                 "safety.stop_distance must be non-negative (got {})",
-                sa.stop_distance
+                Num(sa.stop_distance)
             )));
         }
         if !(sa.slow_distance.is_finite() && sa.slow_distance > sa.stop_distance) {
             return Err(inv(format!(
                 "safety.slow_distance must be greater than safety.stop_distance (got {})",
-                sa.slow_distance
+                Num(sa.slow_distance)
             )));
         }
         positive("safety.front_half_angle", sa.front_half_angle)?;
         if !(sa.held_turn.is_finite() && (0.0..=1.0).contains(&sa.held_turn)) {
             return Err(inv(format!(
                 "safety.held_turn must be in [0, 1] (got {})",
-                sa.held_turn
+                Num(sa.held_turn)
             )));
         }
         if !(sa.creep_speed.is_finite()
@@ -348,7 +353,7 @@ impl Config {
         {
             return Err(inv(format!(
                 "safety.creep_speed must be in [0, robot.max_wheel_speed] (got {})",
-                sa.creep_speed
+                Num(sa.creep_speed)
             )));
         }
         self.grid.validate().map_err(|e| inv(e.to_string()))?;

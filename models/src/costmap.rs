@@ -17,13 +17,14 @@
 //! membership query per cell of the window grown by `R`, plus one stamp per obstacle found.
 
 use crate::grid::KnownMap;
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// A bad cost-map parameter: which key, its value and what was expected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CostError {
     /// A parameter is out of its range.
-    #[error("invalid cost parameter {key} = {value}: {expected}")]
+    #[error("invalid cost parameter {key} = {}: {expected}", Num(*.value))]
     Param {
         /// The parameter's key.
         key: &'static str,
@@ -34,7 +35,10 @@ pub enum CostError {
     },
     /// The bell or the inflation reaches too many cells for the stamp kernel.
     #[error(
-        "{key} = {value} m spans {cells} cells at cell size {cell_size} m, at most {max} allowed"
+        "{key} = {} m spans {} cells at cell size {} m, at most {max} allowed",
+        Num(*.value),
+        Num(*.cells),
+        Num(*.cell_size)
     )]
     KernelTooLarge {
         /// The parameter that sets the reach.

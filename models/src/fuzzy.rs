@@ -33,6 +33,7 @@
 //! Centroid defuzzification never reaches the universe ends: the extreme outputs are the
 //! centroids of the end terms, 5/6 of the way from the midpoint to the end.
 
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// Most terms a variable may have (keeps evaluation on the stack).
@@ -48,7 +49,11 @@ pub const DEFAULT_V_MAX: f64 = 0.5;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FuzzyError {
     /// The universe of a variable is empty or not finite.
-    #[error("variable {variable}: universe [{min}, {max}] is invalid, min must be below max and both finite")]
+    #[error(
+        "variable {variable}: universe [{}, {}] is invalid, min must be below max and both finite",
+        Num(*.min),
+        Num(*.max)
+    )]
     Universe {
         /// `phi`, `prev` or `output`.
         variable: &'static str,

@@ -16,6 +16,7 @@
 
 use crate::geom::{wrap_angle, Pose, PoseFrame};
 use crate::grid::CellRect;
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -47,7 +48,7 @@ impl HeadingParams {
         if !(self.lookahead.is_finite() && self.lookahead > 0.0) {
             return Err(format!(
                 "heading.lookahead must be positive (got {})",
-                self.lookahead
+                Num(self.lookahead)
             ));
         }
         if !(3..=3601).contains(&self.n_samples) {
@@ -59,7 +60,7 @@ impl HeadingParams {
         if !(self.tie_tolerance.is_finite() && self.tie_tolerance >= 0.0) {
             return Err(format!(
                 "heading.tie_tolerance must be non-negative (got {})",
-                self.tie_tolerance
+                Num(self.tie_tolerance)
             ));
         }
         Ok(())

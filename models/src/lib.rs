@@ -20,5 +20,6 @@ pub mod odometry;
 pub mod plant;
 pub mod rng;
 pub mod sim;
+pub mod text;
 pub mod vff;
 pub mod window;

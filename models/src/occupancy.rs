@@ -54,6 +54,7 @@
 //! [`log_odds_max`]: OccupancyParams::log_odds_max
 
 use crate::costmap::CellRect;
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// The share of the arc's cells that its hit evidence is spread over: the mean of the angular
@@ -69,7 +70,7 @@ pub const GROW_CHUNK: i64 = 16;
 
 /// A bad occupancy parameter: which key, its value and what was expected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid occupancy parameter {key} = {value}: {expected}")]
+#[error("invalid occupancy parameter {key} = {}: {expected}", Num(*.value))]
 pub struct OccupancyError {
     /// The parameter's key.
     pub key: &'static str,
@@ -83,13 +84,13 @@ pub struct OccupancyError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InvalidReading {
     /// The range is NaN, infinite or negative.
-    #[error("sonar range {range} is not a distance")]
+    #[error("sonar range {} is not a distance", Num(*.range))]
     Range {
         /// The range in metres.
         range: f64,
     },
     /// The range is below the sensor's minimum range.
-    #[error("sonar range {range} m is below the minimum range {min_range} m")]
+    #[error("sonar range {} m is below the minimum range {} m", Num(*.range), Num(*.min_range))]
     BelowMinRange {
         /// The range in metres.
         range: f64,
@@ -97,7 +98,7 @@ pub enum InvalidReading {
         min_range: f64,
     },
     /// A geometric field of the reading is out of range.
-    #[error("sonar reading field {field} = {value}: {expected}")]
+    #[error("sonar reading field {field} = {}: {expected}", Num(*.value))]
     Geometry {
         /// The field's name.
         field: &'static str,
@@ -107,7 +108,11 @@ pub enum InvalidReading {
         expected: &'static str,
     },
     /// The cone would make the grid larger than `max_side_cells`.
-    #[error("sonar cone reaches cells {lo}..={hi}, beyond the grid limit of {max} cells a side")]
+    #[error(
+        "sonar cone reaches cells {}..={}, beyond the grid limit of {max} cells a side",
+        Num(*.lo),
+        Num(*.hi)
+    )]
     TooFar {
         /// Lowest cell coordinate needed (column or row).
         lo: f64,

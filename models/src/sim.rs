@@ -11,6 +11,7 @@ use crate::navigator::{NavInputs, NavOutputs, NavState, Navigator, TrapReason};
 use crate::odometry::Odometry;
 use crate::plant::world::World;
 use crate::plant::{Plant, PlantConfig};
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of a simulated run.
@@ -45,7 +46,15 @@ pub enum SimError {
     #[error("simulation: {0}")]
     Params(String),
     /// The goal lies outside the world's map.
-    #[error("goal ({x}, {y}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])")]
+    #[error(
+        "goal ({}, {}) is outside the map (x in [{}, {}], y in [{}, {}])",
+        Num(*.x),
+        Num(*.y),
+        Num(*.x0),
+        Num(*.x1),
+        Num(*.y0),
+        Num(*.y1)
+    )]
     GoalOutside {
         /// Goal x.
         x: f64,
@@ -241,7 +250,8 @@ pub fn run_time_limit(world: &World, time_limit_s: Option<f64>) -> Result<f64, S
     let limit = time_limit_s.unwrap_or(world.time_limit_s);
     if !(limit.is_finite() && limit > 0.0) {
         return Err(SimError::Params(format!(
-            "time limit must be positive (got {limit})"
+            "time limit must be positive (got {})",
+            Num(limit)
         )));
     }
     let (x0, y0, x1, y1) = world.map.extent();
@@ -273,7 +283,7 @@ pub fn run(
     if !(params.control_rate_hz.is_finite() && params.control_rate_hz > 0.0) {
         return Err(SimError::Params(format!(
             "control_rate_hz must be positive (got {})",
-            params.control_rate_hz
+            Num(params.control_rate_hz)
         )));
     }
     let limit = run_time_limit(world, params.time_limit_s)?;

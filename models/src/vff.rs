@@ -49,6 +49,7 @@
 
 use crate::geom::{wrap_angle, Pose};
 use crate::navigator::{first_invalid, mix, NavOutputs, NavState, TrapReason};
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the VFF baseline (`[vff]` in the configuration).
@@ -108,7 +109,7 @@ impl VffParams {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("vff.{key} must be positive (got {v})"))
+                Err(format!("vff.{key} must be positive (got {})", Num(v)))
             }
         };
         positive("cell_size", self.cell_size)?;
@@ -129,14 +130,14 @@ impl VffParams {
         if !(self.distance_exponent.is_finite() && self.distance_exponent >= 0.0) {
             return Err(format!(
                 "vff.distance_exponent must be non-negative (got {})",
-                self.distance_exponent
+                Num(self.distance_exponent)
             ));
         }
         positive("steering_gain", self.steering_gain)?;
         if !(self.filter_time_constant.is_finite() && self.filter_time_constant >= 0.0) {
             return Err(format!(
                 "vff.filter_time_constant must be non-negative (got {})",
-                self.filter_time_constant
+                Num(self.filter_time_constant)
             ));
         }
         positive("slow_force", self.slow_force)?;

@@ -20,6 +20,7 @@
 
 use crate::geom::wrap_angle;
 use crate::grid::{cell_center, CellRect};
+use crate::text::Num;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
@@ -95,7 +96,7 @@ impl WindowParams {
         {
             return Err(format!(
                 "window.facing_hysteresis must be in [0, pi/4) (got {})",
-                self.facing_hysteresis
+                Num(self.facing_hysteresis)
             ));
         }
         Ok(())

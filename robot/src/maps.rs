@@ -4,6 +4,7 @@ use anyhow::{bail, Context, Result};
 use models::grid::KnownMap;
 use models::mapfile::{known_map_from_pgm, parse_map_yaml, parse_movingai_map};
 use models::plant::world::World;
+use models::text::Num;
 use std::path::Path;
 
 pub use robot::files::{read_file, read_text, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
@@ -19,7 +20,7 @@ pub fn cell_size_for(spec: &str, given: Option<f64>) -> Result<f64> {
         return Ok(DEFAULT_CELL_SIZE);
     };
     if !(s.is_finite() && s > 0.0) {
-        bail!("--cell-size must be positive (got {s})");
+        bail!("--cell-size must be positive (got {})", Num(s));
     }
     let movingai = Path::new(spec)
         .extension()
@@ -139,7 +140,7 @@ fn apply_barn_meta(world: &mut World, meta: &Path) -> Result<()> {
         bail!(
             "{}: time_limit_s must be at most {max} s, as --time-limit (got {})",
             meta.display(),
-            m.time_limit_s
+            Num(m.time_limit_s)
         );
     }
     world.start = models::geom::Pose::new(m.start_world[0], m.start_world[1], m.start_world[2]);

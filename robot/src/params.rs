@@ -1,6 +1,7 @@
 //! The runtime's settings: the `[runtime]` table of the configuration file (rates, timeouts,
 //! failsafe action, mission limits, start pose, geodetic origin), every key with a default.
 
+use models::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// What the robot does when the ground station's heartbeat stops in GUIDED or AUTO.
@@ -93,7 +94,8 @@ impl RuntimeParams {
         ] {
             if !crate::args::within(v, max) {
                 return Err(format!(
-                    "runtime.{name} must be in (0, {max}] {unit} (got {v})"
+                    "runtime.{name} must be in (0, {max}] {unit} (got {})",
+                    Num(v)
                 ));
             }
         }

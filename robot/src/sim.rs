@@ -9,6 +9,7 @@ use models::costmap::CostKernel;
 use models::geom::Pose;
 use models::plant::PlantConfig;
 use models::sim::{SimParams, StepRecord};
+use models::text::Num;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -114,7 +115,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let cell_size = crate::maps::cell_size_for(&args.world, args.cell_size)?;
     if let Some(t) = args.time_limit {
         if !robot::args::within(t, MAX_TIME_LIMIT_S) {
-            bail!("--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {t})");
+            bail!(
+                "--time-limit must be in (0, {MAX_TIME_LIMIT_S}] s (got {})",
+                Num(t)
+            );
         }
     }
     // A map file (MovingAI or map_server) holds no start or goal, unlike the built-in worlds

@@ -75,6 +75,32 @@ fn config_errors_name_file_and_key() {
 }
 
 #[test]
+fn config_errors_show_huge_and_tiny_values_as_typed() {
+    // A value written out in full would run to hundreds of digits: it reads back as typed.
+    let dir = scratch("cfg-numbers");
+    for (toml, shown) in [
+        ("[sonar]\nmax_range = 1e308\n", "(got 1e308)"),
+        ("[sonar]\nfov = -2.5e300\n", "(got -2.5e300)"),
+        (
+            "[grid]\ncell_size = 1e-300\n",
+            "8e299 cells at cell size 1e-300 m",
+        ),
+        ("[sonar]\nmax_range = 60\n", "(got 60)"),
+    ] {
+        let f = dir.join("numbers.toml");
+        std::fs::write(&f, toml).unwrap();
+        let o = robot(&["sim", "--config", f.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{toml}");
+        let (_, err) = text(&o);
+        assert!(err.contains(shown), "{toml}: {err}");
+        assert!(err.len() < 300, "{toml}: {err}");
+    }
+    let o = robot(&["sim", "--time-limit", "1e300"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("(got 1e300)"), "{}", text(&o).1);
+}
+
+#[test]
 fn plan_movingai_scenarios_match() {
     let o = robot(&[
         "plan",

@@ -119,8 +119,8 @@ def test_nan_and_inf_inputs_keep_outputs_finite_and_are_reported_once(nav):
     assert any("goal" in m and "not finite" in m for m in nav.warnings())
 
 
-@pytest.mark.parametrize("goal_x", [1e9, 1e308, -3.0e38])
-def test_a_goal_beyond_the_maps_limit_traps_with_a_warning_instead_of_exhausting_memory(nav, goal_x):
+@pytest.mark.parametrize("goal_x, shown", [(1e9, "1000000000"), (1e308, "1e308"), (-3.0e38, "-3e38")])
+def test_a_goal_beyond_the_maps_limit_traps_with_a_warning_instead_of_exhausting_memory(nav, goal_x, shown):
     nav.init()
     vrs = nav.vr(*NAV_INPUTS)
     row = [1.0, 1.0, 0.0, goal_x, 1.0] + [3.0] * 16
@@ -131,6 +131,8 @@ def test_a_goal_beyond_the_maps_limit_traps_with_a_warning_instead_of_exhausting
     assert nav.get("wheel_speed_left") == 0.0 and nav.get("wheel_speed_right") == 0.0
     warned = [m for m in nav.warnings() if "out of reach" in m]
     assert len(warned) == 1 and "grid.max_side_cells" in warned[0], nav.warnings()
+    # The goal reads as it was set (1e308 used to come back as 309 digits).
+    assert f"goal ({shown}, 1) is out of reach from (1, 1)" in warned[0], warned
     # A goal within reach is taken up again.
     row[3] = 3.0
     nav.fmu.setReal(vrs, row)

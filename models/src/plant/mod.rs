@@ -22,6 +22,7 @@ use thiserror::Error;
 use crate::geom::Pose;
 use crate::grid::KnownMap;
 use crate::rng::Rng;
+use crate::text::Num;
 use encoders::{EncoderNoise, Encoders};
 use kinematics::{integrate, KinematicsParams, Motion, WheelSpeeds};
 use sonar::{SonarLayout, SonarNoise};
@@ -31,7 +32,7 @@ use world::{disc_collides, World};
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum PlantError {
     /// A configuration field has a bad value.
-    #[error("invalid {field} = {value}: {reason}")]
+    #[error("invalid {field} = {}: {reason}", Num(*.value))]
     InvalidParam {
         /// Dotted path of the field, e.g. `kinematics.wheel_base`.
         field: &'static str,
@@ -41,7 +42,7 @@ pub enum PlantError {
         reason: &'static str,
     },
     /// An input to [`Plant::step`] or [`Plant::new`] is not usable.
-    #[error("invalid {what} = {value}: {reason}")]
+    #[error("invalid {what} = {}: {reason}", Num(*.value))]
     InvalidInput {
         /// Which input, e.g. `dt`.
         what: &'static str,
@@ -52,8 +53,11 @@ pub enum PlantError {
     },
     /// The start pose overlaps an obstacle or lies outside the map.
     #[error(
-        "start pose ({x}, {y}) collides with an obstacle or the map edge, for a robot of \
-         radius {radius} m"
+        "start pose ({}, {}) collides with an obstacle or the map edge, for a robot of \
+         radius {} m",
+        Num(*.x),
+        Num(*.y),
+        Num(*.radius)
     )]
     StartCollides {
         /// Start x, m.
