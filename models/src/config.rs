@@ -241,7 +241,7 @@ impl Config {
         positive("robot.wheel_base", self.robot.wheel_base)?;
         positive("robot.radius", self.robot.radius)?;
         positive("robot.max_wheel_speed", self.robot.max_wheel_speed)?;
-        use crate::plant::{MAX_ROBOT_SIZE, MAX_SONAR_RANGE, MAX_WHEEL_SPEED};
+        use crate::plant::{MAX_ROBOT_SIZE, MAX_SONAR_RANGE, MAX_WHEEL_SPEED, MIN_ROBOT_SIZE};
         for (key, v) in [
             ("robot.wheel_base", self.robot.wheel_base),
             ("robot.radius", self.robot.radius),
@@ -249,6 +249,12 @@ impl Config {
             if v > MAX_ROBOT_SIZE {
                 return Err(inv(format!(
                     "{key} must be at most {MAX_ROBOT_SIZE} m (got {})",
+                    Num(v)
+                )));
+            }
+            if v < MIN_ROBOT_SIZE {
+                return Err(inv(format!(
+                    "{key} must be at least {MIN_ROBOT_SIZE} m (got {})",
                     Num(v)
                 )));
             }

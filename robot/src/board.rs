@@ -180,7 +180,9 @@ impl VirtualBoard {
         if self.command.is_some() && (l, r) == (0.0, 0.0) && self.plant.wheel_speeds().left != 0.0 {
             self.watchdog_stops += 1;
         }
-        // The plant refuses only non-finite commands, which `handle_message` never stores.
+        // The plant refuses only non-finite commands, which `handle_message` never stores, and
+        // steps too long to check for collisions, which the configuration's bounds on the
+        // robot's size and speed and on the rate rule out.
         let _ = self.plant.step(l, r, self.period);
         self.cycles += 1;
         if let Some(m) = self.meter.as_mut() {

@@ -85,6 +85,12 @@ fn config_errors_show_huge_and_tiny_values_as_typed() {
             "[grid]\ncell_size = 1e-300\n",
             "8e299 cells at cell size 1e-300 m",
         ),
+        // A robot too small for the simulated plant to check for collisions is refused (it
+        // used to stand still until trapped, with no word of why).
+        (
+            "[robot]\nradius = 1e-9\n",
+            "robot.radius must be at least 0.01 m (got 1e-9)",
+        ),
         ("[sonar]\nmax_range = 60\n", "(got 60)"),
     ] {
         let f = dir.join("numbers.toml");

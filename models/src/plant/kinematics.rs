@@ -61,6 +61,9 @@ impl KinematicsParams {
             if v > super::MAX_ROBOT_SIZE {
                 return Err(PlantError::param(field, v, "must be at most 10 m"));
             }
+            if v < super::MIN_ROBOT_SIZE {
+                return Err(PlantError::param(field, v, "must be at least 0.01 m"));
+            }
         }
         if self.max_wheel_accel.is_nan() || self.max_wheel_accel <= 0.0 {
             return Err(PlantError::param(
@@ -478,5 +481,44 @@ mod tests {
             .to_string()
             .contains("max_wheel_accel"));
         assert!(instant().validate().is_ok());
+    }
+
+    #[test]
+    fn sizes_outside_an_agv_s_are_refused_with_their_bound() {
+        // Below 1 cm the plant's collision checks (a quarter radius apart) made every step too
+        // long: a robot of radius 1e-9 m never moved. The bounds in the texts are the constants.
+        assert_eq!(super::super::MIN_ROBOT_SIZE, 0.01);
+        assert_eq!(super::super::MAX_ROBOT_SIZE, 10.0);
+        for (radius, wheel_base, says) in [
+            (
+                1e-9,
+                0.4,
+                "kinematics.robot_radius = 1e-9: must be at least 0.01 m",
+            ),
+            (
+                0.2,
+                0.005,
+                "kinematics.wheel_base = 0.005: must be at least 0.01 m",
+            ),
+            (
+                11.0,
+                0.4,
+                "kinematics.robot_radius = 11: must be at most 10 m",
+            ),
+        ] {
+            let bad = KinematicsParams {
+                robot_radius: radius,
+                wheel_base,
+                ..KinematicsParams::default()
+            };
+            let e = bad.validate().unwrap_err().to_string();
+            assert!(e.contains(says), "{e}");
+        }
+        let smallest = KinematicsParams {
+            robot_radius: 0.01,
+            wheel_base: 0.01,
+            ..KinematicsParams::default()
+        };
+        assert!(smallest.validate().is_ok());
     }
 }

@@ -170,6 +170,11 @@ pub const MAX_SONAR_RANGE: f64 = 50.0;
 /// The largest wheel base and robot radius a configuration may give, m: far above any AGV (a
 /// wheel base of 1e300 m made a robot that could not turn, and drove on until trapped).
 pub const MAX_ROBOT_SIZE: f64 = 10.0;
+/// The smallest wheel base and robot radius a configuration may give, m: far below any AGV,
+/// and large enough that the plant's collision checks (one every quarter radius of travel) stay
+/// few a step. A radius of 1e-9 m made every step of the plant too long to check: the
+/// simulated robot never moved.
+pub const MIN_ROBOT_SIZE: f64 = 0.01;
 
 /// The most collision checks one [`Plant::step`] takes (about a second of computing): a longer
 /// step is refused before it moves the plant.
