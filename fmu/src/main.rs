@@ -37,6 +37,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use zip::write::SimpleFileOptions;
 
+/// A line of the packager's report on standard output. The FMUs are the result; a report line
+/// that cannot be written (its reader went away) is dropped rather than panicking mid-package
+/// as `println!` did, which left the output folder half written.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
@@ -418,7 +427,7 @@ fn main() -> Result<()> {
     while let Some(a) = args.next() {
         match a.as_str() {
             "--help" | "-h" => {
-                println!(
+                say!(
                     "{usage}\n\nBuilds the FMU library (cargo build --profile NAME, release by \
                      default) for each platform and writes agvnav.fmu, agvplant.fmu, \
                      agvpass.fmu and agv_closed_loop.ssp to DIR (default target/fmu)."
@@ -462,7 +471,7 @@ fn main() -> Result<()> {
                 bail!("{} binaries cannot be built here: {why}", p.name())
             }
             Some(why) => {
-                println!("{} binaries left out: {why}", p.name());
+                say!("{} binaries left out: {why}", p.name());
                 Ok(false)
             }
         }
@@ -499,7 +508,7 @@ fn main() -> Result<()> {
                 }
                 None => {
                     build_lib(&root, cargo(), "build", &profile, None)?;
-                    println!(
+                    say!(
                         "linux64 binaries linked against this machine's glibc, and need one as \
                          new: no cargo-zigbuild for a glibc {GLIBC_BASELINE} baseline \
                          (scripts/cross-tools)"
@@ -534,7 +543,7 @@ fn main() -> Result<()> {
     }
     if darwin {
         if build {
-            println!(
+            say!(
                 "darwin64: rustc's warnings that xcrun finds no macOS SDK do not matter here: \
                  zig links against its own copy of macOS's system library"
             );
@@ -560,7 +569,7 @@ fn main() -> Result<()> {
     for spec in [&nav, &plant, &pass] {
         let path = out.join(format!("{}.fmu", spec.model_identifier));
         write_fmu(spec, &libs, &root, &path)?;
-        println!("wrote {} ({})", path.display(), names.join(", "));
+        say!("wrote {} ({})", path.display(), names.join(", "));
     }
     let ssp = out.join("agv_closed_loop.ssp");
     let mut files = vec![(
@@ -572,6 +581,6 @@ fn main() -> Result<()> {
         files.push((format!("resources/{name}"), std::fs::read(out.join(&name))?));
     }
     zip_files(&ssp, &files)?;
-    println!("wrote {}", ssp.display());
+    say!("wrote {}", ssp.display());
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! The reference harness's command line: a DURATION_S that is not a number of seconds up to a
 //! day is refused before the run (1e300 filled memory, NaN and negative ones ran), and so is an
-//! input table that is no regular file.
+//! input table that is no regular file; a reader that goes away ends it quietly.
 
 use std::process::Command;
 
@@ -55,4 +55,23 @@ fn an_input_table_that_is_no_regular_file_is_refused() {
             assert!(o.stdout.is_empty(), "{mode}");
         }
     }
+}
+
+#[test]
+fn a_reader_that_goes_away_ends_the_replay_quietly() {
+    use std::process::Stdio;
+    let exe = env!("CARGO_BIN_EXE_nav-replay");
+    let inputs = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/agvnav_in.csv");
+    let mut child = Command::new(exe)
+        .args(["replay", inputs])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run nav-replay");
+    // The reader is gone before the replay (500 navigator steps) has written anything.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("nav-replay ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(o.status.code(), Some(141), "{err}");
 }

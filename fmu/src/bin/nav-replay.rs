@@ -169,6 +169,21 @@ fn main() -> Result<()> {
         Some("plant") => plant(num(args.get(1), 0.3)?, num(args.get(2), 0.25)?, duration(args.get(3), 5.0)?)?,
         _ => bail!("usage: nav-replay record [WORLD [DURATION_S]] | replay INPUT.csv | plant [LEFT RIGHT [DURATION_S]] | time INPUT.csv [REPEATS]"),
     };
-    print!("{text}");
-    Ok(())
+    write_out(&text)
+}
+
+/// The exit status of a program whose standard output was closed, as a shell reports SIGPIPE.
+const CLOSED_OUTPUT_STATUS: i32 = 141;
+
+/// `text` on standard output. A reader that went away (`nav-replay replay … | head`) ends the
+/// program quietly with status 141; `print!` panicked there.
+fn write_out(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+            std::process::exit(CLOSED_OUTPUT_STATUS)
+        }
+        r => r.context("cannot write the standard output"),
+    }
 }
