@@ -1,6 +1,7 @@
 //! Dijkstra potential speed: one potential over the 2000 × 2000 Nav2 map, and VA + VB on
 //! 256 × 256 windows (uniform and bell-shaped costs), each with every queue side by side, and
-//! as the navigator computes large windows (VA and VB on two threads).
+//! as the navigator computes large windows (VA and VB on two threads); and the whole-map
+//! reachability check (`reaches_free`) over the Nav2 map, its two fills side by side.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -152,5 +153,54 @@ fn va_vb_256(c: &mut Criterion) {
     va_vb_group(c, "va_plus_vb_256x256_bells", &window_256(true));
 }
 
-criterion_group!(benches, potential_2000, va_vb_256);
+/// The enclosed-goal check's question over the 2000 × 2000 Nav2 map, from near the centre: to a
+/// far corner that is reached, and to a cell walled in (the fill covers all it can reach).
+fn reaches_free_2000(c: &mut Criterion) {
+    let grid = nav2_grid();
+    let (w, h) = (grid.width(), grid.height());
+    let free: Vec<u8> = (0..grid.n_cells())
+        .map(|i| u8::from(grid.is_traversable(i)))
+        .collect();
+    let source = free_near(&grid, 1000, 1000);
+    let far = (0..grid.n_cells())
+        .rev()
+        .find(|&i| {
+            free[i] != 0
+                && Dijkstra::new()
+                    .reaches_free(w, h, &free, source, i)
+                    .unwrap()
+        })
+        .expect("a reached cell near the far corner");
+    // A free cell of the map with its own four orthogonal neighbours blocked.
+    let mut walled = free.clone();
+    let cell = free_near(&grid, 500, 500);
+    for n in [cell - 1, cell + 1, cell - w, cell + w] {
+        walled[n] = 0;
+    }
+    let mut group = c.benchmark_group("reaches_free_2000x2000");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(6));
+    group.warm_up_time(Duration::from_secs(1));
+    group.throughput(Throughput::Elements(grid.n_cells() as u64));
+    let mut solver = Dijkstra::new();
+    for (case, map, target) in [("far_corner", &free, far), ("walled_in", &walled, cell)] {
+        group.bench_function(BenchmarkId::new("rows_of_bits", case), |bench| {
+            bench.iter(|| {
+                solver
+                    .reaches_free(w, h, map, black_box(source), target)
+                    .unwrap()
+            })
+        });
+        group.bench_function(BenchmarkId::new("move_bytes", case), |bench| {
+            bench.iter(|| {
+                solver
+                    .reaches_free_by_moves(w, h, map, black_box(source), target)
+                    .unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, potential_2000, va_vb_256, reaches_free_2000);
 criterion_main!(benches);

@@ -324,6 +324,55 @@ fn lay_out_moves(free: &[u8], width: usize, height: usize, moves: &mut Vec<u8>) 
 /// Depth-first flood fill over the move bytes of a padded grid (row length `pw`) from padded
 /// cell `src`, when `src_free`, marking `seen`; true when padded cell `stop` was reached (the
 /// fill stops there).
+/// The word of 64 cells: bit k set when cell k is not 0.
+///
+/// PERF: eight cells at a time. Adding 0x7f to each byte's low seven bits sets its high bit
+/// when any of them is set (no carry leaves the byte), and or-ing the byte in adds its own high
+/// bit; one multiply then gathers the eight high bits (moved to each byte's bit 0) into the
+/// top byte, cell k at bit k. A compare and shift per cell took about a third of the fill.
+#[inline]
+fn open_bits(cells: &[u8; 64]) -> u64 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut word = 0u64;
+    for (k, eight) in cells.chunks_exact(8).enumerate() {
+        let x = u64::from_le_bytes(eight.try_into().expect("8 cells"));
+        let nonzero = (((x & LOW7) + LOW7) | x) & HIGH;
+        word |= ((nonzero >> 7).wrapping_mul(GATHER) >> 56) << (8 * k);
+    }
+    word
+}
+
+/// Closes `reached` (a row of bits, 64 cells a word, cell k of word w at bit k) along the free
+/// runs of `open`: every open cell joined to a reached one by open cells of the row is reached.
+/// `reached` must lie within `open`.
+fn fill_along(open: &[u64], reached: &mut [u64]) {
+    debug_assert_eq!(open.len(), reached.len());
+    // Toward higher cells: adding the reached cells to the open ones carries through each run
+    // from its lowest reached cell to its end; the bits that flip (and the reached ones) are
+    // the run's cells from there on. The carry out of a word enters the next one at bit 0.
+    let mut carry = false;
+    for (r, &o) in reached.iter_mut().zip(open) {
+        let (sum, c1) = o.overflowing_add(*r);
+        let (sum, c2) = sum.overflowing_add(u64::from(carry));
+        // A carry into a closed bit 0 stops there: it is no cell of a run. A carry leaves the
+        // word only through an open bit 63 that the fill reached.
+        *r = o & ((sum ^ o) | *r);
+        carry = c1 | c2;
+    }
+    // Toward lower cells: the same on the bit-reversed words, from the last word down.
+    let mut carry = false;
+    for (r, &o) in reached.iter_mut().zip(open).rev() {
+        let (ro, rr) = (o.reverse_bits(), r.reverse_bits());
+        let (sum, c1) = ro.overflowing_add(rr);
+        let (sum, c2) = sum.overflowing_add(u64::from(carry));
+        let filled = ro & ((sum ^ ro) | rr);
+        carry = c1 | c2;
+        *r = filled.reverse_bits();
+    }
+}
+
 fn flood_moves(
     moves: &[u8],
     src_free: bool,
@@ -530,9 +579,11 @@ pub struct Dijkstra {
     /// Flood-fill buffers of [`Dijkstra::reachable`]: padded marks and the cell stack.
     seen: Vec<bool>,
     stack: Vec<u32>,
-    /// The padded traversability and move bytes of [`Dijkstra::reaches_free`].
+    /// The padded traversability and move bytes of [`Dijkstra::reaches_free_by_moves`].
     pad: Vec<u8>,
     pad_moves: Vec<u8>,
+    /// The rows of bits of [`Dijkstra::reaches_free`]: the open cells, then the reached ones.
+    row_bits: Vec<u64>,
 }
 
 impl Default for Dijkstra {
@@ -573,6 +624,7 @@ impl Dijkstra {
             stack: Vec::new(),
             pad: Vec::new(),
             pad_moves: Vec::new(),
+            row_bits: Vec::new(),
         }
     }
 
@@ -653,7 +705,99 @@ impl Dijkstra {
     /// [`Dijkstra::reaches`] on the `width × height` grid whose traversable cells are those
     /// where `free` (row-major) is not 0, with the same moves and corner rule, without building
     /// a [`CostGrid`]: for a check of reachability alone, as on the whole known map.
+    ///
+    /// PERF: a fill over rows of bits, 64 cells a word. A diagonal move is legal only when both
+    /// cells beside it are traversable (the corner rule), so it can always be made as two
+    /// orthogonal moves: the cells reached are those of a fill over the four orthogonal moves.
+    /// Each row holds the cells reached in it, closed along the row's free runs; a row that
+    /// gained cells passes them to the rows above and below, until no row gains any. The fill
+    /// by move bytes ([`Dijkstra::reaches_free_by_moves`]) took about 38 instructions a cell.
     pub fn reaches_free(
+        &mut self,
+        width: usize,
+        height: usize,
+        free: &[u8],
+        source: usize,
+        target: usize,
+    ) -> Result<bool, DijkstraError> {
+        check_len(width, height, free.len())?;
+        check_index(source, free.len())?;
+        check_index(target, free.len())?;
+        padded_len(width, height)?;
+        if free[source] == 0 {
+            return Ok(false);
+        }
+        let words = width.div_ceil(64);
+        let bits = &mut self.row_bits;
+        bits.clear();
+        bits.resize(2 * words * height, 0);
+        let (open, reached) = bits.split_at_mut(words * height);
+        for (cells, out) in free.chunks_exact(width).zip(open.chunks_exact_mut(words)) {
+            // PERF: whole words from arrays of 64 cells, eight cells at a time (`open_bits`);
+            // the row's last, partial word through a copy padded with closed cells.
+            let mut chunks = cells.chunks_exact(64);
+            for (word, chunk) in out.iter_mut().zip(&mut chunks) {
+                let chunk: &[u8; 64] = chunk.try_into().expect("64 cells");
+                *word = open_bits(chunk);
+            }
+            let rest = chunks.remainder();
+            if !rest.is_empty() {
+                // The cells past the row's end are closed.
+                let mut last = [0u8; 64];
+                last[..rest.len()].copy_from_slice(rest);
+                out[words - 1] = open_bits(&last);
+            }
+        }
+        let row_of = |i: usize| (i / width, i % width);
+        let (sr, sc) = row_of(source);
+        let (tr, tc) = row_of(target);
+        let has =
+            |r: &[u64], row: usize, col: usize| r[row * words + col / 64] >> (col % 64) & 1 != 0;
+        let rows = &mut self.stack;
+        rows.clear();
+        let queued = &mut self.seen;
+        queued.clear();
+        queued.resize(height, false);
+        reached[sr * words + sc / 64] = 1 << (sc % 64);
+        let span = |row: usize| row * words..(row + 1) * words;
+        fill_along(&open[span(sr)], &mut reached[span(sr)]);
+        rows.push(sr as u32);
+        queued[sr] = true;
+        while let Some(row) = rows.pop() {
+            let row = row as usize;
+            queued[row] = false;
+            if row == tr && has(reached, tr, tc) {
+                return Ok(true);
+            }
+            for next in [row.wrapping_sub(1), row + 1] {
+                if next >= height {
+                    continue;
+                }
+                // The cells of `next` entered from `row`, new to `next`.
+                let mut gained = false;
+                for w in 0..words {
+                    let (from, to) = (row * words + w, next * words + w);
+                    let new = reached[from] & open[to] & !reached[to];
+                    reached[to] |= new;
+                    gained |= new != 0;
+                }
+                if gained {
+                    fill_along(&open[span(next)], &mut reached[span(next)]);
+                    if !queued[next] {
+                        queued[next] = true;
+                        rows.push(next as u32);
+                    }
+                }
+            }
+        }
+        Ok(has(reached, tr, tc))
+    }
+
+    /// [`Dijkstra::reaches_free`] by a fill over the padded grid's move bytes, as
+    /// [`Dijkstra::reaches`] fills: the same answers, kept as the reference for the tests and
+    /// as the baseline of the benchmark.
+    #[doc(hidden)]
+    pub fn reaches_free_by_moves(
         &mut self,
         width: usize,
         height: usize,
@@ -1389,6 +1533,100 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_word_of_cells_has_a_bit_for_every_cell_that_is_not_zero() {
+        // Every byte value at every place in the word, beside neighbours of every kind.
+        for v in 0..=255u8 {
+            for k in 0..64 {
+                for fill in [0u8, 1, 0x80, 0xff] {
+                    let mut cells = [fill; 64];
+                    cells[k] = v;
+                    let want = (0..64).fold(0u64, |m, i| m | u64::from(cells[i] != 0) << i);
+                    assert_eq!(super::open_bits(&cells), want, "{v} at {k} among {fill}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_fill_over_rows_of_bits_reaches_what_the_fill_over_moves_reaches() {
+        // Rows of one to four words, their ends and the words' edges included: every pair of
+        // cells gets the same answer from both fills. Serpentine walls make paths that turn
+        // back many times, through gaps at either end of a row and across the words' edges.
+        let mut rng = crate::rng::Rng::new(23);
+        let mut solver = Dijkstra::new();
+        let mut reference = Dijkstra::new();
+        let (mut yes, mut no) = (0, 0);
+        for (case, &(w, h)) in [
+            (1, 1),
+            (1, 9),
+            (9, 1),
+            (63, 5),
+            (64, 6),
+            (65, 7),
+            (127, 4),
+            (128, 9),
+            (129, 3),
+            (200, 11),
+            (70, 40),
+        ]
+        .iter()
+        .enumerate()
+        {
+            for pattern in 0..4 {
+                let free: Vec<u8> = (0..w * h)
+                    .map(|i| {
+                        let (row, col) = (i / w, i % w);
+                        match pattern {
+                            // A serpentine: every other row a wall with one gap, at alternate ends.
+                            0 if row % 2 == 1 => {
+                                let gap = if row % 4 == 1 { w - 1 } else { 0 };
+                                u8::from(col == gap)
+                            }
+                            0 => 1,
+                            1 => u8::from(!rng.chance(0.3)),
+                            2 => u8::from(!rng.chance(0.45)) * 7,
+                            _ => u8::from(!rng.chance(0.6)),
+                        }
+                    })
+                    .collect();
+                let cells = [0, w - 1, w * h / 2, w * (h - 1), w * h - 1];
+                let picks: Vec<usize> =
+                    (0..6).map(|_| rng.below((w * h) as u64) as usize).collect();
+                for &s in cells.iter().chain(&picks) {
+                    for &t in cells.iter().chain(&picks) {
+                        let want = reference.reaches_free_by_moves(w, h, &free, s, t).unwrap();
+                        let got = solver.reaches_free(w, h, &free, s, t).unwrap();
+                        assert_eq!(
+                            got, want,
+                            "case {case} ({w} x {h}), pattern {pattern}, {s} -> {t}"
+                        );
+                        if want {
+                            yes += 1;
+                        } else {
+                            no += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(yes > 100 && no > 100, "{yes} reached, {no} not");
+        // The serpentine's far end is reached only along the whole winding path.
+        let (w, h) = (130, 21);
+        let free: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (row, col) = (i / w, i % w);
+                let gap = if row % 4 == 1 { w - 1 } else { 0 };
+                u8::from(row % 2 == 0 || col == gap)
+            })
+            .collect();
+        assert!(solver.reaches_free(w, h, &free, 0, w * h - 1).unwrap());
+        let mut cut = free.clone();
+        cut[9 * w + w - 1] = 0;
+        assert!(!solver.reaches_free(w, h, &cut, 0, w * h - 1).unwrap());
+        assert!(solver.reaches_free(w, h, &cut, 0, 8 * w + 5).unwrap());
     }
 
     #[test]
