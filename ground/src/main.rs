@@ -774,7 +774,64 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         texts: robot::gcs::TextJoiner::default(),
     };
     st.connect(cli.connect_timeout, &cli.link).await?;
-    match cli.command {
+    // A goto or a mission drives the robot: interrupted (Ctrl-C), the station switches it to
+    // HOLD before it exits, as an operator who stops the command means the robot to stop. Every
+    // other command just ends.
+    let drives = matches!(cli.command, Cmd::Goto { .. } | Cmd::Mission { .. });
+    let done = {
+        let work = perform(&mut st, cli.command, mission);
+        tokio::pin!(work);
+        if drives {
+            tokio::select! {
+                r = &mut work => Some(r),
+                () = interrupt() => None,
+            }
+        } else {
+            Some(work.await)
+        }
+    };
+    match done {
+        Some(r) => r,
+        None => hold_when_interrupted(&mut st).await,
+    }
+}
+
+/// The exit status of a command interrupted by Ctrl-C, as a shell reports SIGINT.
+const INTERRUPTED: u8 = 130;
+
+/// Ready at the first Ctrl-C (SIGINT); never, where no handler can be set up for it.
+async fn interrupt() {
+    if tokio::signal::ctrl_c().await.is_err() {
+        std::future::pending::<()>().await;
+    }
+}
+
+/// After a Ctrl-C during a goto or a mission: HOLD (with the usual tries), then status 130. A
+/// second Ctrl-C ends at once.
+async fn hold_when_interrupted(st: &mut Station) -> std::result::Result<(), Failure> {
+    errln!("interrupted: switching the robot to HOLD (Ctrl-C again to leave it as it is)");
+    tokio::select! {
+        r = st.set_mode(Mode::Hold) => match r {
+            Ok(()) => fail(INTERRUPTED, "interrupted: the robot holds"),
+            Err(Failure(_, why)) => fail(
+                INTERRUPTED,
+                format!("interrupted, and the robot was not switched to HOLD: {why}"),
+            ),
+        },
+        () = interrupt() => fail(
+            INTERRUPTED,
+            "interrupted again: the robot was left as it is, not known to hold",
+        ),
+    }
+}
+
+/// The command itself, on a station that has heard the robot.
+async fn perform(
+    st: &mut Station,
+    command: Cmd,
+    mission: Option<Vec<MISSION_ITEM_INT_DATA>>,
+) -> std::result::Result<(), Failure> {
+    match command {
         Cmd::Goto {
             x,
             y,
@@ -813,7 +870,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                 return Ok(());
             }
             follow(
-                &mut st,
+                st,
                 timeout,
                 Some(((x, y), &target)),
                 &[],
@@ -828,7 +885,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             no_wait, timeout, ..
         } => {
             let items = mission.unwrap_or_default();
-            upload(&mut st, &items).await?;
+            upload(st, &items).await?;
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
                 .await?;
             st.set_mode(Mode::Auto).await?;
@@ -844,27 +901,19 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
                         .then(|| ned_to_enu(f64::from(i.x) / 1e4, f64::from(i.y) / 1e4))
                 })
                 .collect();
-            follow(
-                &mut st,
-                timeout,
-                None,
-                &places,
-                Mode::Auto,
-                |m, text| match m {
-                    MavMessage::MISSION_ITEM_REACHED(r) => {
-                        errln!("reached waypoint {}", r.seq);
-                        r.seq == last
-                    }
-                    // The robot's MISSION_CURRENT, once a second, says so too, and so does its
-                    // text: the last MISSION_ITEM_REACHED may be lost on the way (and the robot
-                    // then holds, which is no failure).
-                    MavMessage::MISSION_CURRENT(c) => {
-                        c.mission_state == MissionState::MISSION_STATE_COMPLETE
-                            && c.total == last + 1
-                    }
-                    _ => text == Some("mission complete"),
-                },
-            )
+            follow(st, timeout, None, &places, Mode::Auto, |m, text| match m {
+                MavMessage::MISSION_ITEM_REACHED(r) => {
+                    errln!("reached waypoint {}", r.seq);
+                    r.seq == last
+                }
+                // The robot's MISSION_CURRENT, once a second, says so too, and so does its
+                // text: the last MISSION_ITEM_REACHED may be lost on the way (and the robot
+                // then holds, which is no failure).
+                MavMessage::MISSION_CURRENT(c) => {
+                    c.mission_state == MissionState::MISSION_STATE_COMPLETE && c.total == last + 1
+                }
+                _ => text == Some("mission complete"),
+            })
             .await?;
             outln!("mission complete");
             Ok(())
@@ -875,7 +924,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             Ok(())
         }
         Cmd::Param { name: None, .. } => {
-            for (id, value) in param_list(&mut st).await? {
+            for (id, value) in param_list(st).await? {
                 outln!("{id:<16} {value}");
             }
             Ok(())
@@ -884,7 +933,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             name: Some(name),
             value,
         } => {
-            let (id, v) = param_one(&mut st, &name, value).await?;
+            let (id, v) = param_one(st, &name, value).await?;
             outln!("{id:<16} {v}");
             Ok(())
         }
@@ -1155,6 +1204,10 @@ fn main() -> ExitCode {
     };
     match rt.block_on(run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(Failure(INTERRUPTED, msg)) => {
+            errln!("{msg}");
+            ExitCode::from(INTERRUPTED)
+        }
         Err(Failure(code, msg)) => {
             errln!("error: {msg}");
             ExitCode::from(code)

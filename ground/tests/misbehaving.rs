@@ -1179,3 +1179,56 @@ fn only_the_robots_unsigned_frames_count_in_the_key_hint() {
         "{err}"
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_goto_switches_the_robot_to_hold_and_exits_130() {
+    // Ctrl-C during `goto`: the operator means the robot to stop, not to drive on to the goal
+    // until its ground-link failsafe (5 s) decides. It used to end the station and nothing
+    // more.
+    let modes = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = modes.clone();
+    let mut script = guided(|_, _| {});
+    let (mut child, stop, h) = spawn_against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        Box::new(move |f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                    seen.lock().unwrap().push(c.param2 as u32);
+                }
+            }
+            script(f, m);
+        }),
+    );
+    let err = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    // Until the goal is accepted (or ground ends, and its stderr with it).
+    let accepted = rx.iter().find(|l| l == "goal 1 2 accepted");
+    assert!(accepted.is_some(), "the goal was not accepted");
+    std::thread::sleep(Duration::from_millis(300));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    end_within_a_minute(&mut child);
+    let status = child.wait().expect("ground's status");
+    reader.join().unwrap();
+    let said: Vec<String> = rx.try_iter().collect();
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    assert_eq!(status.code(), Some(130), "{said:?}");
+    assert!(
+        said.iter().any(|l| l == "interrupted: the robot holds"),
+        "{said:?}"
+    );
+    // GUIDED (15) to drive, then HOLD (4) on the interrupt.
+    assert_eq!(*modes.lock().unwrap(), [15, 4], "{said:?}");
+}
