@@ -1180,17 +1180,19 @@ fn only_the_robots_unsigned_frames_count_in_the_key_hint() {
     );
 }
 
+/// `ground ARGS` against a fake robot behaving as `behave`, sent SIGINT (Ctrl-C) half a second
+/// after it switched the robot to `drive_mode`: its status, what it said on stderr, and the
+/// modes it asked for.
 #[cfg(unix)]
-#[test]
-fn an_interrupted_goto_switches_the_robot_to_hold_and_exits_130() {
-    // Ctrl-C during `goto`: the operator means the robot to stop, not to drive on to the goal
-    // until its ground-link failsafe (5 s) decides. It used to end the station and nothing
-    // more.
+fn interrupted(
+    args: &[&str],
+    drive_mode: u32,
+    mut behave: Behaviour,
+) -> (Option<i32>, Vec<String>, Vec<u32>) {
     let modes = Arc::new(std::sync::Mutex::new(Vec::new()));
     let seen = modes.clone();
-    let mut script = guided(|_, _| {});
     let (mut child, stop, h) = spawn_against(
-        &["goto", "1", "2", "--timeout", "30"],
+        args,
         true,
         Box::new(move |f, m| {
             if let Some(MavMessage::COMMAND_LONG(c)) = m {
@@ -1198,21 +1200,20 @@ fn an_interrupted_goto_switches_the_robot_to_hold_and_exits_130() {
                     seen.lock().unwrap().push(c.param2 as u32);
                 }
             }
-            script(f, m);
+            behave(f, m);
         }),
     );
     let err = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
     let reader = std::thread::spawn(move || {
         use std::io::BufRead;
-        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
+        let lines = std::io::BufReader::new(err).lines();
+        lines.map_while(Result::ok).collect::<Vec<String>>()
     });
-    // Until the goal is accepted (or ground ends, and its stderr with it).
-    let accepted = rx.iter().find(|l| l == "goal 1 2 accepted");
-    assert!(accepted.is_some(), "the goal was not accepted");
-    std::thread::sleep(Duration::from_millis(300));
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !modes.lock().unwrap().contains(&drive_mode) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
     let kill = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -1220,15 +1221,52 @@ fn an_interrupted_goto_switches_the_robot_to_hold_and_exits_130() {
     assert!(kill.success());
     end_within_a_minute(&mut child);
     let status = child.wait().expect("ground's status");
-    reader.join().unwrap();
-    let said: Vec<String> = rx.try_iter().collect();
+    let said = reader.join().unwrap();
     stop.store(true, Ordering::Relaxed);
     h.join().unwrap();
-    assert_eq!(status.code(), Some(130), "{said:?}");
-    assert!(
-        said.iter().any(|l| l == "interrupted: the robot holds"),
-        "{said:?}"
+    let modes = modes.lock().unwrap().clone();
+    (status.code(), said, modes)
+}
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130() {
+    // Ctrl-C during `goto` or `mission`: the operator means the robot to stop, not to drive on
+    // until its ground-link failsafe (5 s) decides. It used to end the station and nothing
+    // more (killed by the signal: no status).
+    let (code, said, modes) = interrupted(
+        &["goto", "1", "2", "--timeout", "30"],
+        15,
+        guided(|_, _| {}),
+    );
+    assert_eq!(code, Some(130), "{said:?}");
+    assert!(said.iter().any(|l| l == "goal 1 2 accepted"), "{said:?}");
+    assert_eq!(
+        said.last().map(String::as_str),
+        Some("interrupted: the robot holds")
     );
     // GUIDED (15) to drive, then HOLD (4) on the interrupt.
-    assert_eq!(*modes.lock().unwrap(), [15, 4], "{said:?}");
+    assert_eq!(modes, [15, 4], "{said:?}");
+    let file = mission_file("interrupted", 2);
+    let (code, said, modes) = interrupted(
+        &["mission", file.to_str().unwrap(), "--timeout", "30"],
+        10,
+        Box::new(|f, m| match m {
+            Some(MavMessage::MISSION_COUNT(_)) => f.send(&request(0)),
+            Some(MavMessage::MISSION_ITEM_INT(i)) if i.seq == 0 => f.send(&request(1)),
+            Some(MavMessage::MISSION_ITEM_INT(_)) => {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
+            }
+            Some(MavMessage::COMMAND_LONG(c)) => obey(f, c),
+            _ => {}
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(130), "{said:?}");
+    assert_eq!(
+        said.last().map(String::as_str),
+        Some("interrupted: the robot holds")
+    );
+    // AUTO (10) to follow the mission, then HOLD.
+    assert_eq!(modes, [10, 4], "{said:?}");
 }
