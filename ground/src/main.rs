@@ -22,7 +22,15 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant, SystemTime};
 
 #[derive(Parser, Debug)]
-#[command(name = "ground", version, about = "agvnav ground station")]
+#[command(
+    name = "ground",
+    version,
+    about = "agvnav ground station",
+    after_help = "Exit status: 0 done; 2 bad input; 3 the robot is trapped; 4 the robot does not \
+                  answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED or AUTO, or took \
+                  another station's goal; 130 interrupted (Ctrl-C: goto and mission switch the \
+                  robot to HOLD first); 141 the output closed."
+)]
 struct Cli {
     /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
     #[arg(long, default_value = "udpin:0.0.0.0:14550")]
@@ -40,6 +48,9 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Switch to GUIDED, arm and drive to X Y (world frame, metres).
+    ///
+    /// Waits until the robot says it reached the goal. Ctrl-C switches the robot to HOLD, then
+    /// exits with 130.
     Goto {
         /// Goal x (east), m.
         #[arg(allow_negative_numbers = true)]
@@ -55,6 +66,9 @@ enum Cmd {
         timeout: f64,
     },
     /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
+    ///
+    /// Waits until the robot completes the mission. Ctrl-C switches the robot to HOLD, then
+    /// exits with 130.
     Mission {
         /// The waypoint file.
         file: PathBuf,
