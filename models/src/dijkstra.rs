@@ -254,6 +254,19 @@ fn padded_index(width: usize, cell_idx: usize) -> usize {
     (cell_idx / width + 1) * (width + 2) + cell_idx % width + 1
 }
 
+/// That `free` is a `width × height` grid and `cells` are cells of it.
+fn check_free_grid(
+    width: usize,
+    height: usize,
+    free: &[u8],
+    cells: [usize; 2],
+) -> Result<(), DijkstraError> {
+    check_len(width, height, free.len())?;
+    cells
+        .into_iter()
+        .try_for_each(|c| check_index(c, free.len()))
+}
+
 /// That a row-major array of `len` values is a `width × height` grid.
 fn check_len(width: usize, height: usize, len: usize) -> Result<(), DijkstraError> {
     let expected = width.checked_mul(height);
@@ -720,9 +733,7 @@ impl Dijkstra {
         source: usize,
         target: usize,
     ) -> Result<bool, DijkstraError> {
-        check_len(width, height, free.len())?;
-        check_index(source, free.len())?;
-        check_index(target, free.len())?;
+        check_free_grid(width, height, free, [source, target])?;
         padded_len(width, height)?;
         if free[source] == 0 {
             return Ok(false);
@@ -805,9 +816,7 @@ impl Dijkstra {
         source: usize,
         target: usize,
     ) -> Result<bool, DijkstraError> {
-        check_len(width, height, free.len())?;
-        check_index(source, free.len())?;
-        check_index(target, free.len())?;
+        check_free_grid(width, height, free, [source, target])?;
         let pw = width + 2;
         // A ring of blocked cells around the grid, then the same move bytes as a cost grid's,
         // so the fill follows the same moves and corner rule.
