@@ -566,7 +566,7 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         Output,
         Start::Integer(Some(0)),
         None,
-        "sonar readings ignored in the last step (NaN, inf or negative)",
+        "sonar readings ignored in the last step (NaN, inf, negative, below sonar_min_range, or whose cone lies beyond what the map can hold)",
     );
     let mounts = cfg
         .sonar
