@@ -22,7 +22,10 @@ use std::process::ExitCode;
 #[command(
     name = "robot",
     version,
-    about = "agvnav: navigation of a differential-drive AGV in unknown places"
+    about = "agvnav: navigation of a differential-drive AGV in unknown places",
+    after_help = "Exit status: 0 done; 1 the goal was not reached (sim: trapped, collided or out \
+                  of time) or, for plan, no path or a scenario off its expected length; 2 bad \
+                  input or a set-up error (a file, a port); 141 the output closed."
 )]
 struct Cli {
     #[command(subcommand)]
