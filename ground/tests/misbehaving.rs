@@ -1251,15 +1251,7 @@ fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130() {
     let (code, said, modes) = interrupted(
         &["mission", file.to_str().unwrap(), "--timeout", "30"],
         10,
-        Box::new(|f, m| match m {
-            Some(MavMessage::MISSION_COUNT(_)) => f.send(&request(0)),
-            Some(MavMessage::MISSION_ITEM_INT(i)) if i.seq == 0 => f.send(&request(1)),
-            Some(MavMessage::MISSION_ITEM_INT(_)) => {
-                f.send(&mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED))
-            }
-            Some(MavMessage::COMMAND_LONG(c)) => obey(f, c),
-            _ => {}
-        }),
+        auto(2, |_, _| {}),
     );
     let _ = std::fs::remove_file(&file);
     assert_eq!(code, Some(130), "{said:?}");
