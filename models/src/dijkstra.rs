@@ -334,9 +334,6 @@ fn lay_out_moves(free: &[u8], width: usize, height: usize, moves: &mut Vec<u8>) 
     }
 }
 
-/// Depth-first flood fill over the move bytes of a padded grid (row length `pw`) from padded
-/// cell `src`, when `src_free`, marking `seen`; true when padded cell `stop` was reached (the
-/// fill stops there).
 /// The word of 64 cells: bit k set when cell k is not 0.
 ///
 /// PERF: eight cells at a time. Adding 0x7f to each byte's low seven bits sets its high bit
@@ -386,6 +383,9 @@ fn fill_along(open: &[u64], reached: &mut [u64]) {
     }
 }
 
+/// Depth-first flood fill over the move bytes of a padded grid (row length `pw`) from padded
+/// cell `src`, when `src_free`, marking `seen`; true when padded cell `stop` was reached (the
+/// fill stops there).
 fn flood_moves(
     moves: &[u8],
     src_free: bool,
