@@ -78,6 +78,33 @@ enum Event {
     Stop,
 }
 
+/// Ready when the robot is asked to stop: Ctrl-C (SIGINT) or, on Unix, SIGTERM, which a service
+/// manager sends to stop it (`systemctl stop`). Never, for a signal no handler can be set up
+/// for: the robot then runs to its duration rather than stopping at once.
+async fn stop_requested() {
+    let interrupt = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                term.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = interrupt => {}
+        () = terminate => {}
+    }
+}
+
 fn unix_now() -> f64 {
     SystemTime::now()
         .duration_since(SystemTime::UNIX_EPOCH)
@@ -211,7 +238,7 @@ impl Out {
     }
 }
 
-/// Runs the robot until Ctrl-C or `duration`.
+/// Runs the robot until Ctrl-C, SIGTERM or `duration`.
 pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -287,8 +314,8 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let mut gbuf = vec![0u8; 65536];
     let mut reopen = tokio::time::interval(Duration::from_millis(500));
     let end = opts.duration.map(|d| t0 + crate::args::duration(d));
-    let ctrl_c = tokio::signal::ctrl_c();
-    tokio::pin!(ctrl_c);
+    let stop = stop_requested();
+    tokio::pin!(stop);
     loop {
         let wake = t0 + crate::args::duration(vehicle.poll_timeout().max(now() + 2e-4));
         let wake = end.map_or(wake, |e| wake.min(e));
@@ -300,7 +327,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             r = opened(&mut opening), if opening.is_some() => Event::GroundOpened(r),
             _ = tokio::time::sleep_until(wake.into()) => Event::Timeout,
             _ = reopen.tick(), if closed => Event::Reopen,
-            _ = &mut ctrl_c => Event::Stop,
+            () = &mut stop => Event::Stop,
         };
         let t = now();
         match event {
@@ -425,7 +452,8 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
         }
         out.flush(&mut vehicle).await;
     }
-    // Stopped (Ctrl-C or the duration): the wheels are commanded to zero on the way out.
+    // Stopped (Ctrl-C, SIGTERM or the duration): the wheels are commanded to zero on the way
+    // out.
     vehicle.shutdown(now());
     out.flush(&mut vehicle).await;
     out.tlog.flush();

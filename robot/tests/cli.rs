@@ -657,6 +657,50 @@ fn closed_standard_error_does_not_stop_the_robot() {
     assert_eq!(out.status.code(), Some(0));
 }
 
+#[cfg(unix)]
+#[test]
+fn sigterm_stops_the_robot_as_ctrl_c_does() {
+    // `systemctl stop` (or any service manager) sends SIGTERM: the robot stops as on Ctrl-C,
+    // commanding the wheels to zero and printing its summary. SIGTERM used to kill it where it
+    // stood, leaving the wheels to the board's watchdog.
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    for signal in ["-TERM", "-INT"] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_robot"))
+            .args([
+                "run",
+                "--board",
+                "serial:/nonexistent/tty:115200",
+                "--ground",
+                "udpout:127.0.0.1:9",
+                "--duration",
+                "60",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut err = BufReader::new(child.stderr.take().unwrap());
+        let mut first = String::new();
+        err.read_line(&mut first).unwrap();
+        assert!(first.contains("cannot open the board port"), "{first}");
+        // The loop is running (its first line is out): the signal comes now.
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let started = std::time::Instant::now();
+        let kill = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(kill.success());
+        let mut rest = String::new();
+        std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(0), "{signal}: {rest}");
+        assert!(rest.contains("control steps"), "{signal}: {rest}");
+        assert!(started.elapsed().as_secs() < 10, "{signal}: it ran on");
+    }
+}
+
 #[test]
 fn bench_runs_a_small_suite_and_writes_csv() {
     let dir = scratch("bench");
