@@ -28,8 +28,8 @@ use std::time::{Duration, Instant, SystemTime};
     about = "agvnav ground station",
     after_help = "Exit status: 0 done; 2 bad input; 3 the robot is trapped; 4 the robot does not \
                   answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED or AUTO, or took \
-                  another station's goal; 130 interrupted (Ctrl-C: goto and mission switch the \
-                  robot to HOLD first); 141 the output closed."
+                  another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): goto \
+                  and mission switch the robot to HOLD first; 141 the output closed."
 )]
 struct Cli {
     /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
@@ -49,8 +49,8 @@ struct Cli {
 enum Cmd {
     /// Switch to GUIDED, arm and drive to X Y (world frame, metres).
     ///
-    /// Waits until the robot says it reached the goal. Ctrl-C switches the robot to HOLD, then
-    /// exits with 130.
+    /// Waits until the robot says it reached the goal. Ctrl-C (or SIGTERM) switches the robot to
+    /// HOLD, then exits with 130 (143).
     Goto {
         /// Goal x (east), m.
         #[arg(allow_negative_numbers = true)]
@@ -67,8 +67,8 @@ enum Cmd {
     },
     /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
     ///
-    /// Waits until the robot completes the mission. Ctrl-C switches the robot to HOLD, then
-    /// exits with 130.
+    /// Waits until the robot completes the mission. Ctrl-C (or SIGTERM) switches the robot to
+    /// HOLD, then exits with 130 (143).
     Mission {
         /// The waypoint file.
         file: PathBuf,
@@ -788,52 +788,75 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         texts: robot::gcs::TextJoiner::default(),
     };
     st.connect(cli.connect_timeout, &cli.link).await?;
-    // A goto or a mission drives the robot: interrupted (Ctrl-C), the station switches it to
-    // HOLD before it exits, as an operator who stops the command means the robot to stop. Every
-    // other command just ends.
+    // A goto or a mission drives the robot: interrupted (Ctrl-C, or SIGTERM from a `timeout`
+    // around it), the station switches it to HOLD before it exits, as an operator who stops the
+    // command means the robot to stop. Every other command just ends.
     let drives = matches!(cli.command, Cmd::Goto { .. } | Cmd::Mission { .. });
     let done = {
         let work = perform(&mut st, cli.command, mission);
         tokio::pin!(work);
         if drives {
             tokio::select! {
-                r = &mut work => Some(r),
-                () = interrupt() => None,
+                r = &mut work => Ok(r),
+                status = interrupt() => Err(status),
             }
         } else {
-            Some(work.await)
+            Ok(work.await)
         }
     };
     match done {
-        Some(r) => r,
-        None => hold_when_interrupted(&mut st).await,
+        Ok(r) => r,
+        Err(status) => hold_when_interrupted(&mut st, status).await,
     }
 }
 
 /// The exit status of a command interrupted by Ctrl-C, as a shell reports SIGINT.
 const INTERRUPTED: u8 = 130;
 
-/// Ready at the first Ctrl-C (SIGINT); never, where no handler can be set up for it.
-async fn interrupt() {
-    if tokio::signal::ctrl_c().await.is_err() {
-        std::future::pending::<()>().await;
+/// The exit status of a command ended by SIGTERM (a `timeout` around it, a service manager), as a
+/// shell reports it.
+const TERMINATED: u8 = 143;
+
+/// Ready at the first Ctrl-C (SIGINT) or, on Unix, SIGTERM, with the exit status it calls for;
+/// never, for a signal no handler can be set up for.
+async fn interrupt() -> u8 {
+    let int = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                term.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = int => INTERRUPTED,
+        () = term => TERMINATED,
     }
 }
 
-/// After a Ctrl-C during a goto or a mission: HOLD (with the usual tries), then status 130. A
-/// second Ctrl-C ends at once.
-async fn hold_when_interrupted(st: &mut Station) -> std::result::Result<(), Failure> {
+/// After a Ctrl-C or a SIGTERM during a goto or a mission: HOLD (with the usual tries), then
+/// `status` (130 or 143). A second signal ends at once.
+async fn hold_when_interrupted(st: &mut Station, status: u8) -> std::result::Result<(), Failure> {
     errln!("interrupted: switching the robot to HOLD (Ctrl-C again to leave it as it is)");
     tokio::select! {
         r = st.set_mode(Mode::Hold) => match r {
-            Ok(()) => fail(INTERRUPTED, "interrupted: the robot holds"),
+            Ok(()) => fail(status, "interrupted: the robot holds"),
             Err(Failure(_, why)) => fail(
-                INTERRUPTED,
+                status,
                 format!("interrupted, and the robot was not switched to HOLD: {why}"),
             ),
         },
-        () = interrupt() => fail(
-            INTERRUPTED,
+        again = interrupt() => fail(
+            again,
             "interrupted again: the robot was left as it is, not known to hold",
         ),
     }
@@ -1218,9 +1241,9 @@ fn main() -> ExitCode {
     };
     match rt.block_on(run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure(INTERRUPTED, msg)) => {
+        Err(Failure(code @ (INTERRUPTED | TERMINATED), msg)) => {
             errln!("{msg}");
-            ExitCode::from(INTERRUPTED)
+            ExitCode::from(code)
         }
         Err(Failure(code, msg)) => {
             errln!("error: {msg}");

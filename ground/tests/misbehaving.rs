@@ -1180,12 +1180,13 @@ fn only_the_robots_unsigned_frames_count_in_the_key_hint() {
     );
 }
 
-/// `ground ARGS` against a fake robot behaving as `behave`, sent SIGINT (Ctrl-C) half a second
-/// after it switched the robot to `drive_mode`: its status, what it said on stderr, and the
-/// modes it asked for.
+/// `ground ARGS` against a fake robot behaving as `behave`, sent `signal` (`-INT` for Ctrl-C,
+/// `-TERM`) half a second after it switched the robot to `drive_mode`: its status, what it said
+/// on stderr, and the modes it asked for.
 #[cfg(unix)]
 fn interrupted(
     args: &[&str],
+    signal: &str,
     drive_mode: u32,
     mut behave: Behaviour,
 ) -> (Option<i32>, Vec<String>, Vec<u32>) {
@@ -1215,7 +1216,7 @@ fn interrupted(
     }
     std::thread::sleep(Duration::from_millis(500));
     let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([signal, &child.id().to_string()])
         .status()
         .expect("kill runs");
     assert!(kill.success());
@@ -1230,12 +1231,13 @@ fn interrupted(
 
 #[cfg(unix)]
 #[test]
-fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130() {
-    // Ctrl-C during `goto` or `mission`: the operator means the robot to stop, not to drive on
-    // until its ground-link failsafe (5 s) decides. It used to end the station and nothing
-    // more (killed by the signal: no status).
+fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130_or_143() {
+    // Ctrl-C during `goto`, or SIGTERM (a `timeout` around it) during `mission`: the operator
+    // means the robot to stop, not to drive on until its ground-link failsafe (5 s) decides. It
+    // used to end the station and nothing more (killed by the signal: no status).
     let (code, said, modes) = interrupted(
         &["goto", "1", "2", "--timeout", "30"],
+        "-INT",
         15,
         guided(|_, _| {}),
     );
@@ -1250,11 +1252,12 @@ fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130() {
     let file = mission_file("interrupted", 2);
     let (code, said, modes) = interrupted(
         &["mission", file.to_str().unwrap(), "--timeout", "30"],
+        "-TERM",
         10,
         auto(2, |_, _| {}),
     );
     let _ = std::fs::remove_file(&file);
-    assert_eq!(code, Some(130), "{said:?}");
+    assert_eq!(code, Some(143), "{said:?}");
     assert_eq!(
         said.last().map(String::as_str),
         Some("interrupted: the robot holds")
