@@ -15,6 +15,7 @@ use models::text::Num;
 use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
 use robot::conn::{Conn, Link};
 use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
+use robot::signals::{stop_requested, StopSignal};
 use robot::vehicle::{Mode, ROBOT_COMPONENT, SYSTEM_ID};
 use robot::{errln, outln};
 use std::path::PathBuf;
@@ -798,7 +799,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         if drives {
             tokio::select! {
                 r = &mut work => Ok(r),
-                status = interrupt() => Err(status),
+                signal = stop_requested() => Err(signal),
             }
         } else {
             Ok(work.await)
@@ -806,40 +807,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     };
     match done {
         Ok(r) => r,
-        Err(status) => hold_when_interrupted(&mut st, status).await,
-    }
-}
-
-/// The exit status of a command interrupted by Ctrl-C, as a shell reports SIGINT.
-const INTERRUPTED: u8 = 130;
-
-/// The exit status of a command ended by SIGTERM (a `timeout` around it, a service manager), as a
-/// shell reports it.
-const TERMINATED: u8 = 143;
-
-/// Ready at the first Ctrl-C (SIGINT) or, on Unix, SIGTERM, with the exit status it calls for;
-/// never, for a signal no handler can be set up for.
-async fn interrupt() -> u8 {
-    let int = async {
-        if tokio::signal::ctrl_c().await.is_err() {
-            std::future::pending::<()>().await;
-        }
-    };
-    #[cfg(unix)]
-    let term = async {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                term.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = int => INTERRUPTED,
-        () = term => TERMINATED,
+        Err(signal) => hold_when_interrupted(&mut st, signal.exit_status()).await,
     }
 }
 
@@ -855,8 +823,8 @@ async fn hold_when_interrupted(st: &mut Station, status: u8) -> std::result::Res
                 format!("interrupted, and the robot was not switched to HOLD: {why}"),
             ),
         },
-        again = interrupt() => fail(
-            again,
+        again = stop_requested() => fail(
+            again.exit_status(),
             "interrupted again: the robot was left as it is, not known to hold",
         ),
     }
@@ -1241,7 +1209,12 @@ fn main() -> ExitCode {
     };
     match rt.block_on(run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure(code @ (INTERRUPTED | TERMINATED), msg)) => {
+        // Ended by a signal: what happened, not an error.
+        Err(Failure(code, msg))
+            if [StopSignal::Interrupt, StopSignal::Terminate]
+                .iter()
+                .any(|s| s.exit_status() == code) =>
+        {
             errln!("{msg}");
             ExitCode::from(code)
         }

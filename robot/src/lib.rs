@@ -18,5 +18,6 @@ pub mod mavparams;
 pub mod params;
 pub mod pty;
 pub mod runtime;
+pub mod signals;
 pub mod simloop;
 pub mod vehicle;

@@ -78,33 +78,6 @@ enum Event {
     Stop,
 }
 
-/// Ready when the robot is asked to stop: Ctrl-C (SIGINT) or, on Unix, SIGTERM, which a service
-/// manager sends to stop it (`systemctl stop`). Never, for a signal no handler can be set up
-/// for: the robot then runs to its duration rather than stopping at once.
-async fn stop_requested() {
-    let interrupt = async {
-        if tokio::signal::ctrl_c().await.is_err() {
-            std::future::pending::<()>().await;
-        }
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                term.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        () = interrupt => {}
-        () = terminate => {}
-    }
-}
-
 fn unix_now() -> f64 {
     SystemTime::now()
         .duration_since(SystemTime::UNIX_EPOCH)
@@ -314,7 +287,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let mut gbuf = vec![0u8; 65536];
     let mut reopen = tokio::time::interval(Duration::from_millis(500));
     let end = opts.duration.map(|d| t0 + crate::args::duration(d));
-    let stop = stop_requested();
+    let stop = crate::signals::stop_requested();
     tokio::pin!(stop);
     loop {
         let wake = t0 + crate::args::duration(vehicle.poll_timeout().max(now() + 2e-4));
@@ -327,7 +300,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             r = opened(&mut opening), if opening.is_some() => Event::GroundOpened(r),
             _ = tokio::time::sleep_until(wake.into()) => Event::Timeout,
             _ = reopen.tick(), if closed => Event::Reopen,
-            () = &mut stop => Event::Stop,
+            _ = &mut stop => Event::Stop,
         };
         let t = now();
         match event {
