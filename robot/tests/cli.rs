@@ -627,12 +627,16 @@ fn closed_output_pipe_is_no_crash() {
     assert_eq!(out.status.code(), Some(141));
 }
 
-#[test]
-fn closed_standard_error_does_not_stop_the_robot() {
-    // A robot started from a session that then closed: its diagnostics meet a closed pipe.
-    // They are dropped, and it runs on to the end of its duration (it used to panic at the
-    // next line, here its final summary).
-    use std::io::{BufRead, BufReader};
+/// `robot run` for `duration` seconds with no board (a port that does not exist) and a ground
+/// link nobody listens on, its outputs piped: the running robot, and its stderr after the first
+/// line, which says it cannot open the board port (the event loop is running then).
+fn boardless_run(
+    duration: &str,
+) -> (
+    std::process::Child,
+    std::io::BufReader<std::process::ChildStderr>,
+) {
+    use std::io::BufRead;
     use std::process::Stdio;
     let mut child = Command::new(env!("CARGO_BIN_EXE_robot"))
         .args([
@@ -642,17 +646,26 @@ fn closed_standard_error_does_not_stop_the_robot() {
             "--ground",
             "udpout:127.0.0.1:9",
             "--duration",
-            "1",
+            duration,
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
     let mut first = String::new();
-    BufReader::new(child.stderr.take().unwrap())
-        .read_line(&mut first)
-        .unwrap();
+    err.read_line(&mut first).unwrap();
     assert!(first.contains("cannot open the board port"), "{first}");
+    (child, err)
+}
+
+#[test]
+fn closed_standard_error_does_not_stop_the_robot() {
+    // A robot started from a session that then closed: its diagnostics meet a closed pipe.
+    // They are dropped, and it runs on to the end of its duration (it used to panic at the
+    // next line, here its final summary).
+    let (child, err) = boardless_run("1");
+    drop(err);
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(0));
 }
@@ -663,27 +676,8 @@ fn sigterm_stops_the_robot_as_ctrl_c_does() {
     // `systemctl stop` (or any service manager) sends SIGTERM: the robot stops as on Ctrl-C,
     // commanding the wheels to zero and printing its summary. SIGTERM used to kill it where it
     // stood, leaving the wheels to the board's watchdog.
-    use std::io::{BufRead, BufReader};
-    use std::process::Stdio;
     for signal in ["-TERM", "-INT"] {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_robot"))
-            .args([
-                "run",
-                "--board",
-                "serial:/nonexistent/tty:115200",
-                "--ground",
-                "udpout:127.0.0.1:9",
-                "--duration",
-                "60",
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut err = BufReader::new(child.stderr.take().unwrap());
-        let mut first = String::new();
-        err.read_line(&mut first).unwrap();
-        assert!(first.contains("cannot open the board port"), "{first}");
+        let (mut child, mut err) = boardless_run("60");
         // The loop is running (its first line is out): the signal comes now.
         std::thread::sleep(std::time::Duration::from_millis(300));
         let started = std::time::Instant::now();
