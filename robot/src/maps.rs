@@ -51,6 +51,20 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
             let text = read_text(path, "map file", MAX_MAP_BYTES)?;
             let yaml =
                 parse_map_yaml(&text).with_context(|| format!("in map file {}", path.display()))?;
+            let yaw = yaml.origin[2];
+            if yaw != 0.0 {
+                // Rotated map images are rare and are placed unrotated by the usual consumers
+                // of this format; a start or goal read in a rotated frame would land elsewhere,
+                // so say so rather than plan silently on the unrotated map.
+                eprintln!(
+                    "warning: map file {}: origin yaw {} rad is not applied: the map is placed \
+                     unrotated, with its lower-left pixel at ({}, {})",
+                    path.display(),
+                    Num(yaw),
+                    Num(yaml.origin[0]),
+                    Num(yaml.origin[1])
+                );
+            }
             let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
             let bytes = read_file(&image, "map image", MAX_MAP_BYTES)
                 .with_context(|| format!("named by {}", path.display()))?;

@@ -151,6 +151,50 @@ fn plan_on_the_paper_world_writes_figures() {
 }
 
 #[test]
+fn a_rotated_map_yaml_is_placed_unrotated_and_says_so() {
+    let dir = scratch("yaw");
+    // 4 × 3 pixels of 0.5 m, black (occupied) at two corners.
+    std::fs::write(
+        dir.join("room.pgm"),
+        "P2\n4 3\n255\n255 255 0 255\n255 255 255 255\n0 255 255 255\n",
+    )
+    .unwrap();
+    let plan_on = |yaw: &str| {
+        let yaml = dir.join(format!("room-{yaw}.yaml"));
+        std::fs::write(
+            &yaml,
+            format!(
+                "image: room.pgm\nresolution: 0.5\norigin: [-1.0, 2.0, {yaw}]\nnegate: 0\n\
+                 occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+            ),
+        )
+        .unwrap();
+        let o = robot(&[
+            "plan",
+            "--map",
+            yaml.to_str().unwrap(),
+            "--start",
+            "-0.75,2.75",
+            "--goal",
+            "0.75,2.25",
+        ]);
+        assert!(o.status.success(), "yaw {yaw}: {}", text(&o).1);
+        text(&o)
+    };
+    let (flat_out, flat_err) = plan_on("0.0");
+    assert!(!flat_err.contains("warning"), "{flat_err}");
+    let (out, err) = plan_on("0.5");
+    // The same plan as without the yaw, and a warning that names the yaw and the placement.
+    assert_eq!(out, flat_out);
+    assert!(
+        err.contains("room-0.5.yaml")
+            && err.contains("origin yaw 0.5 rad is not applied")
+            && err.contains("lower-left pixel at (-1, 2)"),
+        "{err}"
+    );
+}
+
+#[test]
 fn plan_errors_name_what_was_wrong() {
     let dir = scratch("planbad");
     let bad = dir.join("bad.map");
