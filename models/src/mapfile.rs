@@ -713,20 +713,31 @@ impl<'a> PgmCursor<'a> {
     }
 }
 
-/// A known map from a map_server PGM and its YAML: blocked where occupancy > `occupied_thresh`.
+/// A known map from a map_server PGM and its YAML: blocked where occupancy > `occupied_thresh`
+/// (see [`known_map_from_shades`]).
+pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
+    let pgm = parse_pgm(bytes)?;
+    let (w, h) = (pgm.pixels.width(), pgm.pixels.height());
+    let shades = pgm.pixels.data().iter().map(|&v| f64::from(v));
+    known_map_from_shades(w, h, shades, f64::from(pgm.maxval), yaml)
+}
+
+/// A known map from the shades of a `width` × `height` map image (row-major, row 0 at the
+/// top; for a colour image, the mean of its colour channels, alpha left out) with samples up to
+/// `maxval`, and its YAML: blocked where occupancy > `occupied_thresh`.
 ///
 /// Occupancy p = (maxval − v) / maxval, or v / maxval with `negate` (for 8-bit images this is
 /// map_server's (255 − v) / 255); in `raw` mode p = v / 100. The placement's origin is the YAML
 /// origin (the lower-left corner); its yaw is not applied.
-pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
-    let pgm = parse_pgm(bytes)?;
-    let maxval = pgm.maxval as f64;
-    let blocked: Vec<bool> = pgm
-        .pixels
-        .data()
-        .iter()
-        .map(|&v| {
-            let v = v as f64;
+pub fn known_map_from_shades(
+    width: usize,
+    height: usize,
+    shades: impl Iterator<Item = f64>,
+    maxval: f64,
+    yaml: &MapYaml,
+) -> Result<KnownMap, MapError> {
+    let blocked: Vec<bool> = shades
+        .map(|v| {
             let p = match (yaml.mode, yaml.negate) {
                 (MapMode::Raw, _) => v / 100.0,
                 (_, false) => (maxval - v) / maxval,
@@ -735,9 +746,8 @@ pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapE
             p > yaml.occupied_thresh
         })
         .collect();
-    let (w, h) = (pgm.pixels.width(), pgm.pixels.height());
     Ok(KnownMap {
-        blocked: Grid::from_vec(w, h, blocked).ok_or(MapError::PgmData {
+        blocked: Grid::from_vec(width, height, blocked).ok_or(MapError::PgmData {
             problem: "pixel count does not match the size".to_string(),
         })?,
         placement: Placement {

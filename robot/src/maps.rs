@@ -2,7 +2,9 @@
 
 use anyhow::{bail, Context, Result};
 use models::grid::KnownMap;
-use models::mapfile::{known_map_from_pgm, parse_map_yaml, parse_movingai_map};
+use models::mapfile::{
+    known_map_from_pgm, known_map_from_shades, parse_map_yaml, parse_movingai_map, MapYaml,
+};
 use models::plant::world::World;
 use models::text::Num;
 use std::path::Path;
@@ -68,8 +70,12 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
             let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
             let bytes = read_file(&image, "map image", MAX_MAP_BYTES)
                 .with_context(|| format!("named by {}", path.display()))?;
-            known_map_from_pgm(&bytes, &yaml)
-                .with_context(|| format!("in map image {}", image.display()))
+            let map = if bytes.starts_with(PNG_SIGNATURE) {
+                known_map_from_png(&bytes, &yaml)
+            } else {
+                known_map_from_pgm(&bytes, &yaml).map_err(anyhow::Error::from)
+            };
+            map.with_context(|| format!("in map image {}", image.display()))
         }
         _ if !path.exists() => bail!(
             "map {} is neither a built-in world ({}) nor an existing file",
@@ -81,6 +87,60 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
             path.display()
         ),
     }
+}
+
+/// The first bytes of every PNG file.
+const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+/// The most pixels a PNG map image may hold: 8192 × 8192, far above any map (a PNG compresses
+/// a map so well that the file's size bounds its pixels poorly).
+pub const MAX_PNG_PIXELS: u64 = 1 << 26;
+
+/// A known map from a PNG map image (grey or colour, 8 or 16 bits, with or without alpha) and
+/// its YAML. As for a PGM, a pixel's shade is its grey level; a colour pixel's is the mean of
+/// its red, green and blue, and alpha is left out.
+fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap> {
+    use image::{DynamicImage as D, ImageFormat};
+    let reader = image::io::Reader::with_format(std::io::Cursor::new(bytes), ImageFormat::Png);
+    let (w, h) = reader
+        .into_dimensions()
+        .context("not a readable PNG image")?;
+    if u64::from(w) * u64::from(h) > MAX_PNG_PIXELS {
+        bail!(
+            "a PNG image of {w} × {h} pixels is above the {MAX_PNG_PIXELS} pixels a map may have"
+        );
+    }
+    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png)
+        .context("not a readable PNG image")?;
+    let (w, h) = (w as usize, h as usize);
+    // The mean of the first `colours` of every `channels` samples.
+    fn shades<T: Copy + Into<f64>>(
+        raw: &[T],
+        channels: usize,
+        colours: usize,
+    ) -> impl Iterator<Item = f64> + '_ {
+        raw.chunks_exact(channels).map(move |px| {
+            let sum: f64 = px[..colours].iter().map(|&v| v.into()).sum();
+            sum / colours as f64
+        })
+    }
+    const MAX8: f64 = 255.0;
+    const MAX16: f64 = 65535.0;
+    let map = match &img {
+        D::ImageLuma8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX8, yaml),
+        D::ImageLumaA8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX8, yaml),
+        D::ImageRgb8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX8, yaml),
+        D::ImageRgba8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX8, yaml),
+        D::ImageLuma16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX16, yaml),
+        D::ImageLumaA16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX16, yaml),
+        D::ImageRgb16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX16, yaml),
+        D::ImageRgba16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX16, yaml),
+        other => bail!(
+            "a PNG image of colour type {:?} is not a map image",
+            other.color()
+        ),
+    };
+    Ok(map?)
 }
 
 /// A world by built-in name, or from a file: a BARN arena (`*_arena.txt`), a MovingAI `.map` or a
@@ -171,5 +231,165 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
     match vals {
         Ok(v) if v.iter().all(|x| x.is_finite()) => Ok(v),
         _ => bail!("{what} {s:?} is not a list of numbers like 1.5,2.0"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::{ImageBuffer, Luma, LumaA, Rgb, Rgba};
+
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("agvnav-maps-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// Writes `image` and a YAML naming it into `dir`; returns the YAML's path.
+    fn yaml_for(dir: &Path, image: &str, extra: &str) -> std::path::PathBuf {
+        let yaml = dir.join(format!("{image}.yaml"));
+        std::fs::write(
+            &yaml,
+            format!(
+                "image: {image}\nresolution: 0.05\norigin: [-2.5, 1.0, 0.0]\n\
+                 occupied_thresh: 0.65\nfree_thresh: 0.196\n{extra}"
+            ),
+        )
+        .unwrap();
+        yaml
+    }
+
+    #[test]
+    fn a_png_map_image_gives_the_map_of_the_same_pgm() {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let pgm = models::mapfile::parse_pgm(
+            &std::fs::read(repo.join("tests/data/nav2_bench/100by100_10.pgm")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(pgm.maxval, 255);
+        // A 240 × 160 corner of the Nav2 map, as a PGM and as PNGs of the same shades: grey,
+        // grey with alpha, colour, colour with alpha and 16-bit grey (alpha varies and must be
+        // left out).
+        let (w, h) = (240u32, 160u32);
+        let full_w = pgm.pixels.width() as u32;
+        let v = |x: u32, y: u32| pgm.pixels.data()[(y * full_w + x) as usize] as u8;
+        let dir = scratch("png");
+        let mut p5 = format!("P5\n{w} {h}\n255\n").into_bytes();
+        p5.extend(
+            (0..h)
+                .flat_map(|y| (0..w).map(move |x| (x, y)))
+                .map(|(x, y)| v(x, y)),
+        );
+        std::fs::write(dir.join("corner.pgm"), p5).unwrap();
+        ImageBuffer::from_fn(w, h, |x, y| Luma([v(x, y)]))
+            .save(dir.join("grey.png"))
+            .unwrap();
+        ImageBuffer::from_fn(w, h, |x, y| LumaA([v(x, y), (x * 7 + y) as u8]))
+            .save(dir.join("grey-alpha.png"))
+            .unwrap();
+        ImageBuffer::from_fn(w, h, |x, y| Rgb([v(x, y); 3]))
+            .save(dir.join("colour.png"))
+            .unwrap();
+        ImageBuffer::from_fn(w, h, |x, y| {
+            let g = v(x, y);
+            Rgba([g, g, g, (x + 3 * y) as u8])
+        })
+        .save(dir.join("colour-alpha.png"))
+        .unwrap();
+        ImageBuffer::from_fn(w, h, |x, y| Luma([u16::from(v(x, y)) * 257]))
+            .save(dir.join("grey16.png"))
+            .unwrap();
+        let want = load_map(&yaml_for(&dir, "corner.pgm", "negate: 1\n"), 0.2).unwrap();
+        let cells = want.blocked.data();
+        assert!(cells.iter().any(|&b| b) && cells.iter().any(|&b| !b));
+        let placed = |m: &KnownMap| (m.placement.cell_size, m.placement.origin_x);
+        for name in [
+            "grey.png",
+            "grey-alpha.png",
+            "colour.png",
+            "colour-alpha.png",
+            "grey16.png",
+        ] {
+            let got = load_map(&yaml_for(&dir, name, "negate: 1\n"), 0.2).unwrap();
+            assert!(got.blocked == want.blocked, "{name}");
+            assert_eq!(placed(&got), (0.05, -2.5), "{name}");
+        }
+    }
+
+    #[test]
+    fn a_colour_pixel_s_shade_is_the_mean_of_its_colours() {
+        let dir = scratch("colour");
+        // Pure green: mean 85, occupancy 0.67, blocked at 0.65 (a weighted luminance would
+        // make it light, 150, and free). Pure white: free. With negate, the other way round.
+        ImageBuffer::from_fn(2, 1, |x, _| {
+            if x == 0 {
+                Rgb([0u8, 255, 0])
+            } else {
+                Rgb([255u8, 255, 255])
+            }
+        })
+        .save(dir.join("g.png"))
+        .unwrap();
+        let m = load_map(&yaml_for(&dir, "g.png", "negate: 0\n"), 0.2).unwrap();
+        assert_eq!(m.blocked.data(), &[true, false]);
+        let m = load_map(&yaml_for(&dir, "g.png", "negate: 1\n"), 0.2).unwrap();
+        assert_eq!(m.blocked.data(), &[false, true]);
+    }
+
+    #[test]
+    fn a_broken_or_huge_png_is_refused_with_the_file_named() {
+        let dir = scratch("bad-png");
+        let mut broken = PNG_SIGNATURE.to_vec();
+        broken.extend_from_slice(b"not the chunks of an image");
+        std::fs::write(dir.join("broken.png"), &broken).unwrap();
+        let e = format!(
+            "{:#}",
+            load_map(&yaml_for(&dir, "broken.png", "negate: 0\n"), 0.2).unwrap_err()
+        );
+        assert!(
+            e.contains("broken.png") && e.contains("not a readable PNG image"),
+            "{e}"
+        );
+        // A header of 100 000 × 100 000 pixels: refused before any pixel is decoded.
+        let mut huge = PNG_SIGNATURE.to_vec();
+        let mut ihdr = b"IHDR".to_vec();
+        ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+        ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+        ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+        huge.extend_from_slice(&13u32.to_be_bytes());
+        huge.extend_from_slice(&ihdr);
+        huge.extend_from_slice(&crc32(&ihdr).to_be_bytes());
+        // An empty first data chunk and the end: a header a decoder reads in full.
+        for kind in [b"IDAT", b"IEND"] {
+            huge.extend_from_slice(&0u32.to_be_bytes());
+            huge.extend_from_slice(kind);
+            huge.extend_from_slice(&crc32(kind).to_be_bytes());
+        }
+        std::fs::write(dir.join("huge.png"), &huge).unwrap();
+        let e = format!(
+            "{:#}",
+            load_map(&yaml_for(&dir, "huge.png", "negate: 0\n"), 0.2).unwrap_err()
+        );
+        assert!(
+            e.contains("huge.png") && e.contains("100000 × 100000 pixels"),
+            "{e}"
+        );
+    }
+
+    /// The CRC of a PNG chunk (type and data).
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
     }
 }
