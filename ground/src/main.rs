@@ -88,6 +88,8 @@ enum Cmd {
     },
     /// Switch to HOLD.
     Stop,
+    /// Disarm: the wheels stop, in any mode, until a goto or a mission arms the robot again.
+    Disarm,
     /// List the robot's parameters, show one (NAME), or set one (NAME VALUE).
     Param {
         /// The parameter's id, as the list prints it.
@@ -926,6 +928,12 @@ async fn perform(
         Cmd::Stop => {
             st.set_mode(Mode::Hold).await?;
             outln!("holding");
+            Ok(())
+        }
+        Cmd::Disarm => {
+            st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)
+                .await?;
+            outln!("disarmed");
             Ok(())
         }
         Cmd::Param { name: None, .. } => {

@@ -197,6 +197,62 @@ fn param_lists_shows_and_sets_the_robots_parameters() {
     assert_eq!(code, Some(2), "{err}");
 }
 
+/// The next message of `kind` the robot sends, as `ground watch --json` prints it.
+fn next_message(robot: &SimulatedRobot, kind: &str) -> serde_json::Value {
+    use std::io::BufRead;
+    let link = format!("udpin:127.0.0.1:{}", robot.1);
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
+        .args([
+            "--link",
+            &link,
+            "--connect-timeout",
+            "20",
+            "watch",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("ground watch runs");
+    let out = watch.stdout.take().unwrap();
+    let heartbeat = std::io::BufReader::new(out)
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(&l.expect("a line")).expect("JSON"))
+        .find(|v| v["type"] == kind);
+    let _ = watch.kill();
+    let _ = watch.wait();
+    heartbeat.expect("a message of that kind")
+}
+
+#[test]
+fn disarm_stops_a_robot_that_a_goto_armed() {
+    let robot = SimulatedRobot::start();
+    let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(
+        (&hb["mode"], &hb["armed"]),
+        (&"GUIDED".into(), &true.into()),
+        "{hb}"
+    );
+    let (code, out, err) = robot.ground(&["disarm"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "disarmed");
+    // Still in GUIDED with its goal, but disarmed: it stays where it is.
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(
+        (&hb["mode"], &hb["armed"]),
+        (&"GUIDED".into(), &false.into()),
+        "{hb}"
+    );
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let at = |p: &serde_json::Value| (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    let before = at(&next_message(&robot, "LOCAL_POSITION_NED"));
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let after = at(&next_message(&robot, "LOCAL_POSITION_NED"));
+    assert_eq!(before, after);
+}
+
 #[test]
 fn watch_prints_the_robots_telemetry_as_json_lines() {
     use std::io::BufRead;
