@@ -727,8 +727,11 @@ pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapE
 /// `maxval`, and its YAML: blocked where occupancy > `occupied_thresh`.
 ///
 /// Occupancy p = (maxval − v) / maxval, or v / maxval with `negate` (for 8-bit images this is
-/// map_server's (255 − v) / 255); in `raw` mode p = v / 100. The placement's origin is the YAML
-/// origin (the lower-left corner); its yaw is not applied.
+/// map_server's (255 − v) / 255). In `raw` mode the pixel is the occupancy in percent, as
+/// map_server reads it: r = round(255 · v / maxval) (the sample itself in an 8-bit image),
+/// p = r / 100, and r above 100 is unknown (255 is how such maps mark it), which counts as free
+/// like the unknown shades of the other modes. The placement's origin is the YAML origin (the
+/// lower-left corner); its yaw is not applied.
 pub fn known_map_from_shades(
     width: usize,
     height: usize,
@@ -739,7 +742,13 @@ pub fn known_map_from_shades(
     let blocked: Vec<bool> = shades
         .map(|v| {
             let p = match (yaml.mode, yaml.negate) {
-                (MapMode::Raw, _) => v / 100.0,
+                (MapMode::Raw, _) => {
+                    let percent = (255.0 * v / maxval).round();
+                    if percent > 100.0 {
+                        return false;
+                    }
+                    percent / 100.0
+                }
                 (_, false) => (maxval - v) / maxval,
                 (_, true) => v / maxval,
             };

@@ -214,6 +214,36 @@ fn pgm_p2_p5_and_16_bit() {
 }
 
 #[test]
+fn raw_mode_reads_percent_and_takes_values_above_100_as_unknown() {
+    let raw = parse_map_yaml(&format!("{YAML}mode: raw\n")).unwrap();
+    // Percent 0, 50, 65, 66, 100 and the unknowns 101 and 255; blocked above 65 %. Negate has
+    // no say in raw mode.
+    let mut p5 = b"P5 7 1 255\n".to_vec();
+    p5.extend([0, 50, 65, 66, 100, 101, 255]);
+    let want = [false, false, false, true, true, false, false];
+    assert_eq!(known_map_from_pgm(&p5, &raw).unwrap().blocked.data(), &want);
+    let negated = parse_map_yaml(&format!(
+        "{}mode: raw\n",
+        YAML.replace("negate: 0", "negate: 1")
+    ))
+    .unwrap();
+    assert_eq!(
+        known_map_from_pgm(&p5, &negated).unwrap().blocked.data(),
+        &want
+    );
+    // A 16-bit image: the percent of 255 · v / 65535, rounded (25 700 is 100.0004 %, 26 000 is
+    // 101.2 %).
+    let mut p16 = b"P5 3 1 65535\n".to_vec();
+    for v in [17_000u16, 25_700, 26_000] {
+        p16.extend(v.to_be_bytes());
+    }
+    assert_eq!(
+        known_map_from_pgm(&p16, &raw).unwrap().blocked.data(),
+        &[true, true, false]
+    );
+}
+
+#[test]
 fn pgm_errors() {
     let cases: [(&[u8], &str); 6] = [
         (b"P6 1 1 255\n\0", "pgm line 1: bad magic: P6"),
