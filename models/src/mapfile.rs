@@ -116,6 +116,12 @@ pub enum MapError {
         /// What is wrong, with sample index or line.
         problem: String,
     },
+    /// A PNG map image cannot be read, or is too large.
+    #[error("png image: {problem}")]
+    Png {
+        /// What is wrong.
+        problem: String,
+    },
 }
 
 /// A MovingAI `.map` into a known map with the given cell size and origin (0, 0).
@@ -710,6 +716,78 @@ impl<'a> PgmCursor<'a> {
                     .map(|t| format!("`{}`", String::from_utf8_lossy(t)))
                     .unwrap_or_else(|| "end of file".to_string()),
             })
+    }
+}
+
+/// The first bytes of every PNG file.
+pub const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+/// The most pixels a PNG map image may hold: 8192 × 8192, far above any map (a PNG compresses
+/// a map so well that the file's size bounds its pixels poorly).
+pub const MAX_PNG_PIXELS: u64 = 1 << 26;
+
+/// A known map from a map image and its YAML: a PNG when the bytes start as one (with the `png`
+/// feature), a PGM otherwise.
+pub fn known_map_from_image(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
+    if bytes.starts_with(PNG_SIGNATURE) {
+        known_map_from_png(bytes, yaml)
+    } else {
+        known_map_from_pgm(bytes, yaml)
+    }
+}
+
+#[cfg(not(feature = "png"))]
+fn known_map_from_png(_: &[u8], _: &MapYaml) -> Result<KnownMap, MapError> {
+    Err(MapError::Png {
+        problem: "this build reads PGM map images only".to_string(),
+    })
+}
+
+/// A known map from a PNG map image (grey or colour, 8 or 16 bits, with or without alpha) and
+/// its YAML. As for a PGM, a pixel's shade is its grey level; a colour pixel's is the mean of
+/// its red, green and blue, as map_server takes it, and alpha is left out.
+#[cfg(feature = "png")]
+fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
+    use image::{DynamicImage as D, ImageFormat};
+    let unreadable = |e: image::ImageError| MapError::Png {
+        problem: format!("not a readable PNG image: {e}"),
+    };
+    let reader = image::io::Reader::with_format(std::io::Cursor::new(bytes), ImageFormat::Png);
+    let (w, h) = reader.into_dimensions().map_err(unreadable)?;
+    if u64::from(w) * u64::from(h) > MAX_PNG_PIXELS {
+        return Err(MapError::Png {
+            problem: format!(
+                "{w} × {h} pixels is above the {MAX_PNG_PIXELS} pixels a map may have"
+            ),
+        });
+    }
+    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png).map_err(unreadable)?;
+    let (w, h) = (w as usize, h as usize);
+    // The mean of the first `colours` of every `channels` samples.
+    fn shades<T: Copy + Into<f64>>(
+        raw: &[T],
+        channels: usize,
+        colours: usize,
+    ) -> impl Iterator<Item = f64> + '_ {
+        raw.chunks_exact(channels).map(move |px| {
+            let sum: f64 = px[..colours].iter().map(|&v| v.into()).sum();
+            sum / colours as f64
+        })
+    }
+    const MAX8: f64 = 255.0;
+    const MAX16: f64 = 65535.0;
+    match &img {
+        D::ImageLuma8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX8, yaml),
+        D::ImageLumaA8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX8, yaml),
+        D::ImageRgb8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX8, yaml),
+        D::ImageRgba8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX8, yaml),
+        D::ImageLuma16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX16, yaml),
+        D::ImageLumaA16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX16, yaml),
+        D::ImageRgb16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX16, yaml),
+        D::ImageRgba16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX16, yaml),
+        other => Err(MapError::Png {
+            problem: format!("colour type {:?} is not a map image's", other.color()),
+        }),
     }
 }
 

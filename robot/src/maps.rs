@@ -2,9 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use models::grid::KnownMap;
-use models::mapfile::{
-    known_map_from_pgm, known_map_from_shades, parse_map_yaml, parse_movingai_map, MapYaml,
-};
+use models::mapfile::{known_map_from_image, parse_map_yaml, parse_movingai_map};
 use models::plant::world::World;
 use models::text::Num;
 use std::path::Path;
@@ -70,12 +68,8 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
             let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
             let bytes = read_file(&image, "map image", MAX_MAP_BYTES)
                 .with_context(|| format!("named by {}", path.display()))?;
-            let map = if bytes.starts_with(PNG_SIGNATURE) {
-                known_map_from_png(&bytes, &yaml)
-            } else {
-                known_map_from_pgm(&bytes, &yaml).map_err(anyhow::Error::from)
-            };
-            map.with_context(|| format!("in map image {}", image.display()))
+            known_map_from_image(&bytes, &yaml)
+                .with_context(|| format!("in map image {}", image.display()))
         }
         _ if !path.exists() => bail!(
             "map {} is neither a built-in world ({}) nor an existing file",
@@ -87,60 +81,6 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
             path.display()
         ),
     }
-}
-
-/// The first bytes of every PNG file.
-const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
-
-/// The most pixels a PNG map image may hold: 8192 × 8192, far above any map (a PNG compresses
-/// a map so well that the file's size bounds its pixels poorly).
-pub const MAX_PNG_PIXELS: u64 = 1 << 26;
-
-/// A known map from a PNG map image (grey or colour, 8 or 16 bits, with or without alpha) and
-/// its YAML. As for a PGM, a pixel's shade is its grey level; a colour pixel's is the mean of
-/// its red, green and blue, and alpha is left out.
-fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap> {
-    use image::{DynamicImage as D, ImageFormat};
-    let reader = image::io::Reader::with_format(std::io::Cursor::new(bytes), ImageFormat::Png);
-    let (w, h) = reader
-        .into_dimensions()
-        .context("not a readable PNG image")?;
-    if u64::from(w) * u64::from(h) > MAX_PNG_PIXELS {
-        bail!(
-            "a PNG image of {w} × {h} pixels is above the {MAX_PNG_PIXELS} pixels a map may have"
-        );
-    }
-    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png)
-        .context("not a readable PNG image")?;
-    let (w, h) = (w as usize, h as usize);
-    // The mean of the first `colours` of every `channels` samples.
-    fn shades<T: Copy + Into<f64>>(
-        raw: &[T],
-        channels: usize,
-        colours: usize,
-    ) -> impl Iterator<Item = f64> + '_ {
-        raw.chunks_exact(channels).map(move |px| {
-            let sum: f64 = px[..colours].iter().map(|&v| v.into()).sum();
-            sum / colours as f64
-        })
-    }
-    const MAX8: f64 = 255.0;
-    const MAX16: f64 = 65535.0;
-    let map = match &img {
-        D::ImageLuma8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX8, yaml),
-        D::ImageLumaA8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX8, yaml),
-        D::ImageRgb8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX8, yaml),
-        D::ImageRgba8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX8, yaml),
-        D::ImageLuma16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX16, yaml),
-        D::ImageLumaA16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX16, yaml),
-        D::ImageRgb16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX16, yaml),
-        D::ImageRgba16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX16, yaml),
-        other => bail!(
-            "a PNG image of colour type {:?} is not a map image",
-            other.color()
-        ),
-    };
-    Ok(map?)
 }
 
 /// A world by built-in name, or from a file: a BARN arena (`*_arena.txt`), a MovingAI `.map` or a
@@ -172,17 +112,8 @@ pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
         return Ok(world);
     }
     let map = load_map(path, cell_size)?;
-    // Start and goal come from the command line; until then, the map's centre.
-    let (x0, y0, x1, y1) = map.extent();
-    let c = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-    Ok(World {
-        name,
-        map,
-        start: models::geom::Pose::new(c.0, c.1, 0.0),
-        goal: c,
-        goal_radius: 0.2,
-        time_limit_s: 600.0,
-    })
+    // Start and goal come from the command line.
+    Ok(World::from_map(&name, map))
 }
 
 /// Takes the start, goal, success radius and time limit of a BARN arena from its
@@ -238,6 +169,7 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
 mod tests {
     use super::*;
     use image::{ImageBuffer, Luma, LumaA, Rgb, Rgba};
+    use models::mapfile::PNG_SIGNATURE;
 
     fn scratch(name: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("agvnav-maps-{}-{name}", std::process::id()));

@@ -269,6 +269,22 @@ impl World {
         })
     }
 
+    /// A known map as a world with no start and goal of its own: both are placed at the map's
+    /// centre until the caller gives them (a MovingAI `.map` or a map_server `.yaml`, whose
+    /// files hold neither). Success within 0.2 m, 600 s limit.
+    pub fn from_map(name: &str, map: KnownMap) -> World {
+        let (x0, y0, x1, y1) = map.extent();
+        let c = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        World {
+            name: name.to_string(),
+            map,
+            start: Pose::new(c.0, c.1, 0.0),
+            goal: c,
+            goal_radius: 0.2,
+            time_limit_s: 600.0,
+        }
+    }
+
     /// A BARN arena (`world_N_arena.txt`): 30 lines of 94 characters, '#' obstacle and '.' free,
     /// cells of 0.15 m. BARN's line index runs along +x and its character index along +y (cell
     /// centre x = −4.425 + 0.15·line, y = 5.175 + 0.15·(char − 34)), so the map is the transpose:
