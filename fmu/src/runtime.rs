@@ -352,6 +352,18 @@ pub const MAX_FILE_BYTES: u64 = 64 << 20;
 /// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`]; `what` names it in
 /// the error. A device, a pipe or a directory is refused before anything is read from it.
 pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
+    let bytes = read_file(path, what)?;
+    String::from_utf8(bytes).map_err(|e| {
+        format!(
+            "cannot read {what} {}: not text (byte {} is not UTF-8)",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        )
+    })
+}
+
+/// The bytes of the regular file at `path`, as [`read_text_file`] reads its text.
+pub fn read_file(path: &Path, what: &str) -> Result<Vec<u8>, String> {
     let shown = path.display();
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {what} {shown}: {e}"))?;
     if !meta.is_file() {
@@ -363,22 +375,40 @@ pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
             meta.len()
         ));
     }
-    let mut text = String::new();
+    let mut bytes = Vec::new();
     use std::io::Read;
     std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_string(&mut text))
+        .and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes))
         .map_err(|e| format!("cannot read {what} {shown}: {e}"))?;
-    if text.len() as u64 > MAX_FILE_BYTES {
+    if bytes.len() as u64 > MAX_FILE_BYTES {
         return Err(format!(
             "{what} {shown} grew past {MAX_FILE_BYTES} bytes as it was read"
         ));
     }
-    Ok(text)
+    Ok(bytes)
 }
 
-fn load_world(spec: &str, seed: u64, resources: Option<&Path>) -> Result<World, String> {
+/// A world and whether it has a start and a goal of its own (a map file has neither).
+struct LoadedWorld {
+    world: World,
+    own_poses: bool,
+}
+
+/// The world `spec` names: a built-in world, or a file (found as given, or in the FMU's
+/// resources): a BARN arena, a MovingAI `.map` (cells of `cell_size` m) or a map_server
+/// `.yaml` with its PGM or PNG image.
+fn load_world(
+    spec: &str,
+    seed: u64,
+    cell_size: f64,
+    resources: Option<&Path>,
+) -> Result<LoadedWorld, String> {
     if BUILTIN_WORLDS.contains(&spec) {
-        return World::builtin(spec, seed).map_err(|e| e.to_string());
+        let world = World::builtin(spec, seed).map_err(|e| e.to_string())?;
+        return Ok(LoadedWorld {
+            world,
+            own_poses: true,
+        });
     }
     let direct = Path::new(spec);
     let path = if direct.exists() {
@@ -391,10 +421,49 @@ fn load_world(spec: &str, seed: u64, resources: Option<&Path>) -> Result<World, 
             BUILTIN_WORLDS.join(", ")
         ));
     };
-    let text = read_text_file(&path, "world file")?;
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world");
-    World::from_barn_arena(name, &text)
-        .map_err(|e| format!("in world file {}: {e}", path.display()))
+    let shown = path.display();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let map = match ext.as_str() {
+        "map" => {
+            if !(cell_size.is_finite() && cell_size > 0.0) {
+                return Err(format!(
+                    "map_cell_size must be positive for the MovingAI map {shown} (got {})",
+                    Num(cell_size)
+                ));
+            }
+            let text = read_text_file(&path, "map file")?;
+            models::mapfile::parse_movingai_map(&text, cell_size)
+                .map_err(|e| format!("in map file {shown}: {e}"))?
+        }
+        "yaml" | "yml" => {
+            let text = read_text_file(&path, "map file")?;
+            let yaml = models::mapfile::parse_map_yaml(&text)
+                .map_err(|e| format!("in map file {shown}: {e}"))?;
+            let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
+            let bytes =
+                read_file(&image, "map image").map_err(|e| format!("{e} (named by {shown})"))?;
+            models::mapfile::known_map_from_image(&bytes, &yaml)
+                .map_err(|e| format!("in map image {}: {e}", image.display()))?
+        }
+        _ => {
+            let text = read_text_file(&path, "world file")?;
+            let world = World::from_barn_arena(name, &text)
+                .map_err(|e| format!("in world file {shown}: {e}"))?;
+            return Ok(LoadedWorld {
+                world,
+                own_poses: true,
+            });
+        }
+    };
+    Ok(LoadedWorld {
+        world: World::from_map(name, map),
+        own_poses: false,
+    })
 }
 
 /// The sensor errors of the noisy plant (as `robot sim --noise`).
@@ -435,7 +504,36 @@ impl Runtime {
                 let seed = v.int[r.seed as usize];
                 let seed = u64::try_from(seed)
                     .map_err(|_| format!("seed must not be negative (got {seed})"))?;
-                let world = load_world(&v.string[r.world as usize], seed, resources)?;
+                let spec = &v.string[r.world as usize];
+                let cell_size = v.real[r.map_cell_size as usize];
+                let LoadedWorld { world, own_poses } =
+                    load_world(spec, seed, cell_size, resources)?;
+                let use_start = v.boolean[r.use_world_start as usize];
+                let use_goal = v.boolean[r.use_world_goal as usize];
+                if !own_poses && (use_start || use_goal) {
+                    let (flag, set) = if use_start {
+                        ("use_world_start", "start_x, start_y, start_theta")
+                    } else {
+                        ("use_world_goal", "target_x, target_y")
+                    };
+                    return Err(format!(
+                        "world {spec:?} is a map, with no start or goal of its own: set {flag} \
+                         false and give {set}"
+                    ));
+                }
+                let goal = if use_goal {
+                    world.goal
+                } else {
+                    let [x, y] = v.reals(&r.target);
+                    if !(x.is_finite() && y.is_finite()) {
+                        return Err(format!(
+                            "target_x and target_y must be finite (got {}, {})",
+                            Num(x),
+                            Num(y)
+                        ));
+                    }
+                    (x, y)
+                };
                 let mut pc = PlantConfig::default();
                 [
                     pc.kinematics.wheel_base,
@@ -447,7 +545,7 @@ impl Runtime {
                 if v.boolean[r.noise as usize] {
                     noisy(&mut pc);
                 }
-                let start = if v.boolean[r.use_world_start as usize] {
+                let start = if use_start {
                     world.start
                 } else {
                     let [x, y, theta] = v.reals(&r.start);
@@ -460,7 +558,7 @@ impl Runtime {
                 let mut rt = PlantRuntime {
                     plant,
                     odo,
-                    goal: world.goal,
+                    goal,
                     cmd_warned: false,
                 };
                 rt.publish(r, v);

@@ -193,6 +193,12 @@ pub struct PlantRefs {
     pub seed: u32,
     /// Parameters wheel_base, max_wheel_speed, robot_radius.
     pub geometry: [u32; 3],
+    /// Parameter `use_world_goal` (Boolean).
+    pub use_world_goal: u32,
+    /// Parameters target_x, target_y: the goal when use_world_goal is false.
+    pub target: [u32; 2],
+    /// Parameter `map_cell_size`: the cell size of a MovingAI `.map` world.
+    pub map_cell_size: u32,
 }
 
 /// Value references by model.
@@ -396,7 +402,11 @@ impl ModelSpec {
             Parameter,
             Start::String(Some("paper".into())),
             None,
-            "a built-in world (paper, u-trap, corridor, clutter) or a BARN arena file",
+            format!(
+                "a built-in world ({}), a BARN arena file, or a MovingAI .map or map_server .yaml \
+                 (these two hold no start or goal: set use_world_start and use_world_goal false)",
+                models::plant::world::BUILTIN_WORLDS.join(", ")
+            ),
         );
         let use_world_start = b.add(
             "use_world_start",
@@ -466,6 +476,37 @@ impl ModelSpec {
                 "radius of the robot's disc",
             ),
         ];
+        // Added after the others, so that the earlier value references stay as they were.
+        let use_world_goal = b.add(
+            "use_world_goal",
+            Parameter,
+            Start::Boolean(Some(true)),
+            None,
+            "the goal outputs give the world's goal (false: target_x, target_y)",
+        );
+        let target = [
+            b.real(
+                "target_x",
+                Parameter,
+                paper.goal.0,
+                "m",
+                "goal x when use_world_goal is false",
+            ),
+            b.real(
+                "target_y",
+                Parameter,
+                paper.goal.1,
+                "m",
+                "goal y when use_world_goal is false",
+            ),
+        ];
+        let map_cell_size = b.real(
+            "map_cell_size",
+            Parameter,
+            0.2,
+            "m",
+            "cell size of a MovingAI .map world (the other worlds carry their own)",
+        );
         let refs = Refs::Plant(PlantRefs {
             wheels,
             pose,
@@ -479,6 +520,9 @@ impl ModelSpec {
             noise,
             seed,
             geometry,
+            use_world_goal,
+            target,
+            map_cell_size,
         });
         finish(
             ModelKind::Plant,

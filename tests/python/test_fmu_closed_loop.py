@@ -1,14 +1,20 @@
 """The closed loop in fmpy: the SSP simulated by simulate_ssp, and the two FMUs coupled step by
 step from Python (at 20 ms, and at 5 ms with the navigator at its 20 ms control period), all
-reach the goal on the paper world without collision."""
+reach the goal on the paper world without collision; and on a map file's world (a MovingAI .map,
+and the same map as a map_server .yaml with its image), as the Rust simulator does."""
 
 import json
+import struct
 import subprocess
+import zlib
 
 import numpy as np
+from fmpy.fmi1 import FMICallException  # where every fmpy release defines it
 from fmpy.ssp.simulation import simulate_ssp
 
-from fmuhelp import NAV_FMU, PLANT_FMU, ROBOT, SSP, ClosedLoop, Slave
+import pytest
+
+from fmuhelp import NAV_FMU, PLANT_FMU, ROBOT, ROOT, SSP, ClosedLoop, Slave, scratch_dir
 
 
 def test_ssp_closed_loop_reaches_the_goal_on_paper():
@@ -66,4 +72,62 @@ def test_plant_parameters_choose_the_world_and_start():
                        "start_theta": 0.5})
     assert (plant.get("true_x"), plant.get("true_y"), plant.get("true_theta")) == (1.0, 1.0, 0.5)
     assert (plant.get("x"), plant.get("y")) == (1.0, 1.0)
+    plant.free()
+
+
+ARENA = ROOT / "tests/data/movingai/arena.map"
+ARENA_RUN = {"use_world_start": False, "start_x": 1.5, "start_y": 1.5, "start_theta": 0.0,
+             "use_world_goal": False, "target_x": 8.0, "target_y": 8.0}
+
+
+def png_chunk(kind, data):
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def arena_as_map_server_files(image):
+    """The arena map as a map_server YAML and a PGM or 8-bit grey PNG `image` of 0.2 m cells:
+    blocked cells black."""
+    lines = ARENA.read_text().splitlines()
+    rows = lines[lines.index("map") + 1:]
+    width, height = len(rows[0]), len(rows)
+    shade = [bytes(0 if c in "@OTW" else 254 for c in row) for row in rows]
+    d = scratch_dir()
+    if image == "pgm":
+        data = f"P5\n{width} {height}\n255\n".encode() + b"".join(shade)
+    else:
+        data = (b"\x89PNG\r\n\x1a\n" + png_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+                + png_chunk(b"IDAT", zlib.compress(b"".join(b"\0" + row for row in shade)))
+                + png_chunk(b"IEND", b""))
+    (d / f"arena.{image}").write_bytes(data)
+    (d / "arena.yaml").write_text(f"image: arena.{image}\nresolution: 0.2\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+                                  "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return d / "arena.yaml"
+
+
+@pytest.mark.parametrize("world", ["map", "pgm", "png"])
+def test_a_map_file_world_drives_like_the_rust_simulator_on_it(world):
+    path = ARENA if world == "map" else arena_as_map_server_files(world)
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init()
+    plant.init(params={"world": str(path), **ARENA_RUN})
+    assert (plant.get("goal_x"), plant.get("goal_y")) == (8.0, 8.0)
+    out = ClosedLoop(nav, plant).run(120.0)
+    nav.free()
+    plant.free()
+    assert out["reached"] and not out["collided"] and not out["trapped"]
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--world", str(ARENA),
+                                     "--start", "1.5,1.5,0", "--goal", "8,8"],
+                                    capture_output=True, text=True, check=True).stdout)
+    assert out["steps"] == sim["steps"]
+    assert abs(np.hypot(out["x"] - 8.0, out["y"] - 8.0) - sim["final_goal_distance_m"]) < 1e-12
+
+
+@pytest.mark.parametrize("unset, names", [("use_world_start", "start_x, start_y, start_theta"),
+                                          ("use_world_goal", "target_x, target_y")])
+def test_a_map_file_world_needs_the_start_and_the_goal_given(unset, names):
+    params = {"world": str(ARENA), **ARENA_RUN, unset: True}
+    plant = Slave(PLANT_FMU, "plant")
+    with pytest.raises(FMICallException):
+        plant.init(params=params)
+    assert any(f"set {unset} false and give {names}" in m for m in plant.errors()), plant.errors()
     plant.free()
