@@ -263,11 +263,17 @@ pub struct Instance {
 
 /// The specs of the models this library serves, for the default configuration.
 pub fn specs() -> [ModelSpec; 3] {
-    let cfg = Config::default();
+    specs_for(&Config::default())
+}
+
+/// The specs of the models for the configuration `cfg` (its sonars, its start values): those
+/// of FMUs packaged for another robot (`cargo run --release -p fmu -- --config FILE`), which ship
+/// `cfg` in their resources.
+pub fn specs_for(cfg: &Config) -> [ModelSpec; 3] {
     [
-        ModelSpec::navigator(&cfg),
-        ModelSpec::plant(&cfg),
-        ModelSpec::passthrough(&cfg),
+        ModelSpec::navigator(cfg),
+        ModelSpec::plant(cfg),
+        ModelSpec::passthrough(cfg),
     ]
 }
 
@@ -293,11 +299,6 @@ impl Instance {
             );
             msg
         };
-        let Some(spec) = specs().into_iter().find(|s| s.guid == guid) else {
-            return Err(report(format!(
-                "unknown GUID {guid:?}: this library serves other models"
-            )));
-        };
         // The configuration the FMU ships in its resources; the built-in one when the importer
         // gives no resource location, or (with a warning) one without the file.
         let base = match resources.as_ref().map(|r| r.join(CONFIG_FILE)) {
@@ -320,6 +321,17 @@ impl Instance {
                 Config::default()
             }
             None => Config::default(),
+        };
+        // An FMU packaged for this configuration, or (its resources edited by hand since) one
+        // of the default configuration's.
+        let spec = specs_for(&base)
+            .into_iter()
+            .chain(specs())
+            .find(|s| s.guid == guid);
+        let Some(spec) = spec else {
+            return Err(report(format!(
+                "unknown GUID {guid:?}: this library serves other models"
+            )));
         };
         let mut start_values = Values::start(&spec);
         start_values

@@ -3,7 +3,12 @@
 //! benchmark model) and `agv_closed_loop.ssp`.
 //!
 //! Usage: `cargo run --release -p fmu [-- [--no-build] [--platforms LIST] [--profile NAME]
-//! [--out DIR]]`.
+//! [--out DIR] [--config FILE]]`.
+//!
+//! `--config` packages the FMUs for another robot: its configuration (as `robot config` prints
+//! it) gives the sonars (their number too) and every parameter's start value, and ships in the
+//! FMUs' resources. The reference results, which belong to the default configuration, are then
+//! left out of the documentation.
 //!
 //! `--profile` builds (or, with `--no-build`, takes) the libraries of another cargo profile
 //! than `release`, and `--out` writes the files to DIR instead of `target/fmu`: the Python tests
@@ -27,7 +32,7 @@
 //! --release`, which has built the library already) and `cargo build` with the `--target` for
 //! win64.
 
-use agvfmu::instance::{specs, CONFIG_FILE};
+use agvfmu::instance::{specs_for, CONFIG_FILE};
 use agvfmu::spec::{Causality, ModelSpec, VarType};
 use agvfmu::xml::{escape, model_description};
 use anyhow::{bail, Context, Result};
@@ -289,8 +294,11 @@ fn build_lib(
     Ok(())
 }
 
+/// Writes the FMU of `spec` to `out`: for the configuration `cfg`, with the reference results
+/// of `root`'s fmu/reference when `cfg` is the default one.
 fn write_fmu(
     spec: &ModelSpec,
+    cfg: &Config,
     libs: &[(Platform, Vec<u8>)],
     root: &Path,
     out: &Path,
@@ -304,7 +312,7 @@ fn write_fmu(
         ),
         (
             format!("resources/{CONFIG_FILE}"),
-            Config::default().to_toml().into_bytes(),
+            cfg.to_toml().into_bytes(),
         ),
         (
             "documentation/index.html".to_string(),
@@ -315,7 +323,12 @@ fn write_fmu(
         files.push((platform.binary(id), lib.clone()));
     }
     let reference = root.join("fmu/reference");
-    for name in [format!("{id}_ref.csv"), format!("{id}_in.csv")] {
+    let references = if *cfg == Config::default() {
+        vec![format!("{id}_ref.csv"), format!("{id}_in.csv")]
+    } else {
+        Vec::new()
+    };
+    for name in references {
         let path = reference.join(&name);
         if path.exists() {
             let data =
@@ -406,6 +419,18 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     ))
 }
 
+/// The navigator's configuration in the robot's configuration file `text`: all of it but the
+/// `[runtime]` table, which is the robot binary's (its links, rates and failsafes).
+fn navigator_config(text: &str) -> Result<Config> {
+    let mut table: toml::Table = toml::from_str(text)?;
+    if table.remove("runtime").is_none() {
+        // Parsed from the text itself, so that an error names its line.
+        return Ok(Config::from_toml(text)?);
+    }
+    say!("the configuration's [runtime] table is the robot binary's: left out of the FMUs");
+    Ok(Config::from_toml(&toml::to_string(&table)?)?)
+}
+
 /// The value after a flag: the next argument, unless it is missing, empty or another flag
 /// (then `missing` is the error).
 fn flag_value(args: &mut impl Iterator<Item = String>, missing: &'static str) -> Result<String> {
@@ -419,9 +444,10 @@ fn main() -> Result<()> {
     let mut required: Option<Vec<Platform>> = None;
     let mut profile = "release".to_string();
     let mut out_dir: Option<PathBuf> = None;
+    let mut cfg = Config::default();
     let mut args = std::env::args().skip(1);
     let usage = format!(
-        "usage: fmu [--no-build] [--platforms {}] [--profile NAME] [--out DIR]",
+        "usage: fmu [--no-build] [--platforms {}] [--profile NAME] [--out DIR] [--config FILE]",
         Platform::names(",")
     );
     while let Some(a) = args.next() {
@@ -430,7 +456,9 @@ fn main() -> Result<()> {
                 say!(
                     "{usage}\n\nBuilds the FMU library (cargo build --profile NAME, release by \
                      default) for each platform and writes agvnav.fmu, agvplant.fmu, \
-                     agvpass.fmu and agv_closed_loop.ssp to DIR (default target/fmu)."
+                     agvpass.fmu and agv_closed_loop.ssp to DIR (default target/fmu), for the \
+                     robot of the configuration FILE (default: the built-in one, as `robot \
+                     config` prints it): its sonars and the parameters' start values."
                 );
                 return Ok(());
             }
@@ -444,6 +472,14 @@ fn main() -> Result<()> {
             "--out" => {
                 let dir = flag_value(&mut args, "--out needs a folder, e.g. target/fmu")?;
                 out_dir = Some(PathBuf::from(dir));
+            }
+            "--config" => {
+                let file = flag_value(&mut args, "--config needs a configuration file")?;
+                let path = Path::new(&file);
+                let text = agvfmu::runtime::read_text_file(path, "configuration file")
+                    .map_err(anyhow::Error::msg)?;
+                cfg = navigator_config(&text)
+                    .with_context(|| format!("in configuration file {}", path.display()))?;
             }
             "--platforms" => {
                 let list = args
@@ -564,11 +600,11 @@ fn main() -> Result<()> {
     }
     let out = out_dir.unwrap_or_else(|| target.join("fmu"));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let [nav, plant, pass] = specs();
+    let [nav, plant, pass] = specs_for(&cfg);
     let names: Vec<&str> = libs.iter().map(|(p, _)| p.name()).collect();
     for spec in [&nav, &plant, &pass] {
         let path = out.join(format!("{}.fmu", spec.model_identifier));
-        write_fmu(spec, &libs, &root, &path)?;
+        write_fmu(spec, &cfg, &libs, &root, &path)?;
         say!("wrote {} ({})", path.display(), names.join(", "));
     }
     let ssp = out.join("agv_closed_loop.ssp");
