@@ -2,9 +2,10 @@
 //! lists and sets its parameters, over the same framing, signing and links as the robot (robot's
 //! library).
 //!
-//! Exit status: 0 done (goal reached, mission complete, command accepted), 2 bad usage or
-//! input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot refused,
-//! 6 the timeout passed, 7 the robot left the command's mode (GUIDED, AUTO) before it was done.
+//! Exit status: 0 done (goal reached, mission complete, home reached, command accepted), 2 bad
+//! usage or input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot
+//! refused, 6 the timeout passed, 7 the robot left the command's mode (GUIDED, AUTO, RTL)
+//! before it was done.
 
 #![allow(deprecated)] // MISSION_REQUEST (float) still comes from older peers.
 
@@ -28,9 +29,9 @@ use std::time::{Duration, Instant, SystemTime};
     version,
     about = "agvnav ground station",
     after_help = "Exit status: 0 done; 2 bad input; 3 the robot is trapped; 4 the robot does not \
-                  answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED or AUTO, or took \
-                  another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): goto \
-                  and mission switch the robot to HOLD first; 141 the output closed."
+                  answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED, AUTO or RTL, or \
+                  took another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): \
+                  goto, mission and rtl switch the robot to HOLD first; 141 the output closed."
 )]
 struct Cli {
     /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
@@ -85,6 +86,18 @@ enum Cmd {
         /// One JSON object a line.
         #[arg(long)]
         json: bool,
+    },
+    /// Switch to RTL, arm and drive back to the start (the robot's home position).
+    ///
+    /// Waits until the robot says it is home; it stops there, still in RTL. Ctrl-C (or
+    /// SIGTERM) switches the robot to HOLD, then exits with 130 (143).
+    Rtl {
+        /// Exit once the robot has switched to RTL.
+        #[arg(long)]
+        no_wait: bool,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 300.0, value_parser = robot::args::seconds)]
+        timeout: f64,
     },
     /// Switch to HOLD.
     Stop,
@@ -326,6 +339,25 @@ impl Station {
             ),
             None => fail(4, format!("the robot did not answer {cmd:?} (3 tries)")),
         }
+    }
+
+    /// The robot's home position (east, north), asked for with GET_HOME_POSITION (3 tries,
+    /// 1 s each).
+    async fn home(&mut self) -> std::result::Result<(f64, f64), Failure> {
+        let ask = robot::gcs::command(MavCmd::MAV_CMD_GET_HOME_POSITION, 0.0, 0.0);
+        for _ in 0..3 {
+            self.send(&ask).await;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while let Some(m) = self.next(deadline).await? {
+                self.shown_text(&m);
+                if let MavMessage::HOME_POSITION(h) = m {
+                    if h.x.is_finite() && h.y.is_finite() {
+                        return Ok(ned_to_enu(f64::from(h.x), f64::from(h.y)));
+                    }
+                }
+            }
+        }
+        fail(4, "the robot did not say where its home is (3 tries)")
     }
 
     async fn set_mode(&mut self, m: Mode) -> std::result::Result<(), Failure> {
@@ -794,7 +826,10 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     // A goto or a mission drives the robot: interrupted (Ctrl-C, or SIGTERM from a `timeout`
     // around it), the station switches it to HOLD before it exits, as an operator who stops the
     // command means the robot to stop. Every other command just ends.
-    let drives = matches!(cli.command, Cmd::Goto { .. } | Cmd::Mission { .. });
+    let drives = matches!(
+        cli.command,
+        Cmd::Goto { .. } | Cmd::Mission { .. } | Cmd::Rtl { .. }
+    );
     let done = {
         let work = perform(&mut st, cli.command, mission);
         tokio::pin!(work);
@@ -923,6 +958,30 @@ async fn perform(
             })
             .await?;
             outln!("mission complete");
+            Ok(())
+        }
+        Cmd::Rtl { no_wait, timeout } => {
+            let home = st.home().await?;
+            st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
+                .await?;
+            st.command(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0)
+                .await?;
+            errln!("returning to {:.2} {:.2}", home.0, home.1);
+            if no_wait {
+                return Ok(());
+            }
+            // Near home the command goes again, so that a lost "home reached" is said again.
+            let again = robot::gcs::command(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0);
+            follow(
+                st,
+                timeout,
+                Some((home, &again)),
+                &[],
+                Mode::Rtl,
+                |_, text| text == Some("home reached"),
+            )
+            .await?;
+            outln!("home reached");
             Ok(())
         }
         Cmd::Stop => {

@@ -225,6 +225,32 @@ fn next_message(robot: &SimulatedRobot, kind: &str) -> serde_json::Value {
 }
 
 #[test]
+fn rtl_drives_the_robot_back_to_its_start() {
+    let robot = SimulatedRobot::start();
+    let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let at = |p: &serde_json::Value| (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    // LOCAL_POSITION_NED: x north, y east; the paper world starts at (0.9, 0.9).
+    let (n, e) = at(&next_message(&robot, "LOCAL_POSITION_NED"));
+    let away = ((n - 0.9).powi(2) + (e - 0.9).powi(2)).sqrt();
+    assert!(away > 0.5, "only {away} m from the start");
+    let (code, out, err) = robot.ground(&["rtl", "--timeout", "60"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "home reached");
+    assert!(err.contains("returning to 0.90 0.90"), "{err}");
+    let (n, e) = at(&next_message(&robot, "LOCAL_POSITION_NED"));
+    let home = ((n - 0.9).powi(2) + (e - 0.9).powi(2)).sqrt();
+    assert!(home < 0.5, "{home} m from the start");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(
+        (&hb["mode"], &hb["armed"]),
+        (&"RTL".into(), &true.into()),
+        "{hb}"
+    );
+}
+
+#[test]
 fn disarm_stops_a_robot_that_a_goto_armed() {
     let robot = SimulatedRobot::start();
     let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);

@@ -49,6 +49,8 @@ pub enum Mode {
     Auto,
     /// The goal from SET_POSITION_TARGET_LOCAL_NED.
     Guided,
+    /// Back to the start (the home position), then stopped there.
+    Rtl,
 }
 
 impl Mode {
@@ -58,6 +60,7 @@ impl Mode {
             Mode::Manual => 0,
             Mode::Hold => 4,
             Mode::Auto => 10,
+            Mode::Rtl => 11,
             Mode::Guided => 15,
         }
     }
@@ -67,6 +70,7 @@ impl Mode {
             0 => Some(Mode::Manual),
             4 => Some(Mode::Hold),
             10 => Some(Mode::Auto),
+            11 => Some(Mode::Rtl),
             15 => Some(Mode::Guided),
             _ => None,
         }
@@ -78,6 +82,7 @@ impl Mode {
             Mode::Hold => "HOLD",
             Mode::Auto => "AUTO",
             Mode::Guided => "GUIDED",
+            Mode::Rtl => "RTL",
         }
     }
 }
@@ -332,6 +337,7 @@ impl Vehicle {
         match self.mode {
             Mode::Guided => self.guided_goal,
             Mode::Auto => self.mission.get(self.mission_seq).copied(),
+            Mode::Rtl => Some(self.home()),
             _ => None,
         }
     }
@@ -733,6 +739,8 @@ impl Vehicle {
                         self.mission_phase = MissionState::MISSION_STATE_COMPLETE;
                         self.set_mode(Mode::Hold);
                     }
+                } else if self.mode == Mode::Rtl {
+                    self.say(MavSeverity::MAV_SEVERITY_INFO, "home reached");
                 } else {
                     self.say(MavSeverity::MAV_SEVERITY_INFO, "goal reached");
                 }
@@ -968,6 +976,21 @@ impl Vehicle {
         );
     }
 
+    /// The home position (the start), world frame.
+    fn home(&self) -> (f64, f64) {
+        (self.rt.start[0], self.rt.start[1])
+    }
+
+    /// Switches to RTL; a robot in RTL already says "home reached" again when it is there (the
+    /// first text may have been lost on the way).
+    fn return_home(&mut self, now: f64) {
+        if self.mode == Mode::Rtl {
+            self.announced = false;
+        }
+        self.set_mode(Mode::Rtl);
+        self.ground_clock_start = now;
+    }
+
     fn send_home(&mut self) {
         let (lat, lon) = self.origin.to_geo(self.rt.start[0], self.rt.start[1]);
         let (n, e) = enu_to_ned(self.rt.start[0], self.rt.start[1]);
@@ -1048,12 +1071,14 @@ impl Vehicle {
                 };
                 self.command(now, sys, comp, &long)
             }
-            MavMessage::SET_MODE(m) => {
-                if let Some(mode) = Mode::from_custom(m.custom_mode) {
+            MavMessage::SET_MODE(m) => match Mode::from_custom(m.custom_mode) {
+                Some(Mode::Rtl) => self.return_home(now),
+                Some(mode) => {
                     self.set_mode(mode);
                     self.ground_clock_start = now;
                 }
-            }
+                None => {}
+            },
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target(now, t),
             MavMessage::MANUAL_CONTROL(m) => {
                 self.manual = Some((now, m.x as f64 / 1000.0, m.r as f64 / 1000.0));
@@ -1259,6 +1284,10 @@ impl Vehicle {
             MavCmd::MAV_CMD_DO_SET_MODE => {
                 let custom = (c.param1 as u32) & 1 != 0;
                 match Mode::from_custom(c.param2 as u32) {
+                    Some(Mode::Rtl) if custom && c.param2.fract() == 0.0 => {
+                        self.return_home(now);
+                        MAV_RESULT_ACCEPTED
+                    }
                     Some(m) if custom && c.param2.fract() == 0.0 => {
                         self.set_mode(m);
                         self.ground_clock_start = now;
@@ -1266,6 +1295,10 @@ impl Vehicle {
                     }
                     _ => MAV_RESULT_DENIED,
                 }
+            }
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                self.return_home(now);
+                MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_MISSION_START => {
                 if self.mission.is_empty() {

@@ -179,6 +179,52 @@ fn guided_goal_in_the_paper_world_is_reached() {
 }
 
 #[test]
+fn return_to_launch_drives_back_to_the_start_and_stops_there() {
+    // 15 s toward the paper world's goal, then RTL by command (as a ground station's "return"
+    // button sends it); the ground goes silent on the way home, which RTL does not stop for.
+    let (mut lb, w) = driving_in_paper(15.0);
+    let away = lb
+        .board
+        .plant()
+        .true_pose()
+        .distance_to(w.start.x, w.start.y);
+    assert!(away > 2.0, "only {away} m from the start");
+    lb.send_ground(&command(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            MavResult::MAV_RESULT_ACCEPTED
+        ))
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Rtl);
+    assert_eq!(lb.vehicle.goal(), Some((w.start.x, w.start.y)));
+    let t = lb.now;
+    lb.run_until(t + 120.0, |lb| has_text(lb, "home reached"));
+    assert!(has_text(&lb, "home reached"), "texts: {:?}", texts(&lb));
+    assert!(lb.now - t > 10.0, "the ground link was lost on the way");
+    let p = lb.board.plant().true_pose();
+    let d = p.distance_to(w.start.x, w.start.y);
+    assert!(d < 0.5, "true pose {p:?} is {d} m from the start");
+    assert!(!lb.board.plant().collided());
+    // It stays in RTL, stopped at home, and its heartbeat says RTL (ArduPilot Rover's 11).
+    lb.run_until(lb.now + 2.0, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Rtl);
+    assert!(stopped_lately(&lb, 20));
+    let last_mode = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::HEARTBEAT(h) => Some(h.custom_mode),
+        _ => None,
+    });
+    assert_eq!(last_mode, Some(11));
+    // Asked again (by mode this time), it says so again.
+    let home = |lb: &Loopback| texts(lb).iter().filter(|t| *t == "home reached").count();
+    assert_eq!(home(&lb), 1);
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 11.0));
+    lb.run_until(lb.now + 0.5, |_| false);
+    assert_eq!(home(&lb), 2, "texts: {:?}", texts(&lb));
+}
+
+#[test]
 fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);

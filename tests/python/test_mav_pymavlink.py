@@ -1,6 +1,6 @@
 """pymavlink as the ground station of a simulated robot (`robot sim --ground`): GUIDED, armed,
 a position target (SET_POSITION_TARGET_LOCAL_NED, type_mask 3576), and LOCAL_POSITION_NED
-followed until it converges on the goal; and the outcome the run prints at its end (--json)."""
+followed until it converges on the goal, then home again in RTL; and the outcome the run prints at its end (--json)."""
 
 import json
 import math
@@ -8,7 +8,7 @@ import time
 
 from mavhelp import Station, free_udp_port, simulated_robot, mavutil
 
-GUIDED, HOLD = 15, 4
+GUIDED, HOLD, RTL = 15, 4, 11
 # A goal east of the start, in open floor of the paper world (world frame, metres).
 GOAL = (2.5, 1.6)
 
@@ -61,6 +61,16 @@ def test_guided_position_target_converges():
             # Stopped at the goal: the reported velocity is zero.
             p = st.recv({"LOCAL_POSITION_NED"}, 2)
             assert p is not None and math.hypot(p.vx, p.vy) < 0.02
+            # Home again, as pymavlink asks it (MAV_CMD_NAV_RETURN_TO_LAUNCH): RTL, back to the
+            # start, where the robot says so and stops.
+            st.mav.set_mode_rtl()
+            deadline = time.monotonic() + 40
+            while "home reached" not in st.texts and time.monotonic() < deadline:
+                st.recv({"STATUSTEXT"}, 1)
+            assert "home reached" in st.texts, st.texts
+            assert st.last["HEARTBEAT"].custom_mode == RTL or st.recv({"HEARTBEAT"}, 2).custom_mode == RTL
+            p = st.recv({"LOCAL_POSITION_NED"}, 2)
+            assert p is not None and math.hypot(p.y - 0.9, p.x - 0.9) < 0.3
         finally:
             st.close()
 
