@@ -745,7 +745,8 @@ fn known_map_from_png(_: &[u8], _: &MapYaml) -> Result<KnownMap, MapError> {
 
 /// A known map from a PNG map image (grey or colour, 8 or 16 bits, with or without alpha) and
 /// its YAML. As for a PGM, a pixel's shade is its grey level; a colour pixel's is the mean of
-/// its red, green and blue, as map_server takes it, and alpha is left out.
+/// its red, green and blue, as map_server takes it. Alpha is left out, except in `scale` mode,
+/// where a pixel that is not opaque is unknown (free), as map_server reads it.
 #[cfg(feature = "png")]
 fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError> {
     use image::{DynamicImage as D, ImageFormat};
@@ -763,13 +764,20 @@ fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError
     }
     let img = image::load_from_memory_with_format(bytes, ImageFormat::Png).map_err(unreadable)?;
     let (w, h) = (w as usize, h as usize);
-    // The mean of the first `colours` of every `channels` samples.
+    let scale = yaml.mode == MapMode::Scale;
+    // The mean of the first `colours` of every `channels` samples (NaN, unknown, for a pixel
+    // whose alpha, the sample after its colours, is below `opaque` in scale mode).
     fn shades<T: Copy + Into<f64>>(
         raw: &[T],
         channels: usize,
         colours: usize,
+        scale: bool,
+        opaque: f64,
     ) -> impl Iterator<Item = f64> + '_ {
         raw.chunks_exact(channels).map(move |px| {
+            if scale && channels > colours && px[colours].into() < opaque {
+                return f64::NAN;
+            }
             let sum: f64 = px[..colours].iter().map(|&v| v.into()).sum();
             sum / colours as f64
         })
@@ -777,14 +785,30 @@ fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError
     const MAX8: f64 = 255.0;
     const MAX16: f64 = 65535.0;
     match &img {
-        D::ImageLuma8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX8, yaml),
-        D::ImageLumaA8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX8, yaml),
-        D::ImageRgb8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX8, yaml),
-        D::ImageRgba8(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX8, yaml),
-        D::ImageLuma16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 1, 1), MAX16, yaml),
-        D::ImageLumaA16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 2, 1), MAX16, yaml),
-        D::ImageRgb16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 3, 3), MAX16, yaml),
-        D::ImageRgba16(b) => known_map_from_shades(w, h, shades(b.as_raw(), 4, 3), MAX16, yaml),
+        D::ImageLuma8(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 1, 1, scale, MAX8), MAX8, yaml)
+        }
+        D::ImageLumaA8(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 2, 1, scale, MAX8), MAX8, yaml)
+        }
+        D::ImageRgb8(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 3, 3, scale, MAX8), MAX8, yaml)
+        }
+        D::ImageRgba8(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 4, 3, scale, MAX8), MAX8, yaml)
+        }
+        D::ImageLuma16(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 1, 1, scale, MAX16), MAX16, yaml)
+        }
+        D::ImageLumaA16(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 2, 1, scale, MAX16), MAX16, yaml)
+        }
+        D::ImageRgb16(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 3, 3, scale, MAX16), MAX16, yaml)
+        }
+        D::ImageRgba16(b) => {
+            known_map_from_shades(w, h, shades(b.as_raw(), 4, 3, scale, MAX16), MAX16, yaml)
+        }
         other => Err(MapError::Png {
             problem: format!("colour type {:?} is not a map image's", other.color()),
         }),
@@ -808,7 +832,7 @@ pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapE
 /// map_server's (255 − v) / 255). In `raw` mode the pixel is the occupancy in percent, as
 /// map_server reads it: r = round(255 · v / maxval) (the sample itself in an 8-bit image),
 /// p = r / 100, and r above 100 is unknown (255 is how such maps mark it), which counts as free
-/// like the unknown shades of the other modes. The placement's origin is the YAML origin (the
+/// like the unknown shades of the other modes. A NaN shade is unknown too. The placement's origin is the YAML origin (the
 /// lower-left corner); its yaw is not applied.
 pub fn known_map_from_shades(
     width: usize,

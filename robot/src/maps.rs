@@ -270,6 +270,20 @@ mod tests {
     }
 
     #[test]
+    fn in_scale_mode_a_pixel_that_is_not_opaque_is_unknown() {
+        let dir = scratch("alpha");
+        // Black opaque, black half transparent, white opaque.
+        let px = [[0u8, 0, 0, 255], [0, 0, 0, 128], [255, 255, 255, 255]];
+        ImageBuffer::from_fn(3, 1, |x, _| Rgba(px[x as usize]))
+            .save(dir.join("a.png"))
+            .unwrap();
+        let m = load_map(&yaml_for(&dir, "a.png", "negate: 0\n"), 0.2).unwrap();
+        assert_eq!(m.blocked.data(), &[true, true, false]);
+        let m = load_map(&yaml_for(&dir, "a.png", "negate: 0\nmode: scale\n"), 0.2).unwrap();
+        assert_eq!(m.blocked.data(), &[true, false, false]);
+    }
+
+    #[test]
     fn a_broken_or_huge_png_is_refused_with_the_file_named() {
         let dir = scratch("bad-png");
         let mut broken = PNG_SIGNATURE.to_vec();
