@@ -384,7 +384,7 @@ const SILENCE: Duration = Duration::from_secs(5);
 
 /// The start of the robot's text when the ground-link failsafe holds it: it resumes the mode
 /// when it hears a ground station again, so the command is paused, not over.
-const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost";
+const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost, holding";
 
 /// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) on stderr,
 /// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the

@@ -970,6 +970,30 @@ fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
 }
 
 #[test]
+fn a_ground_link_failsafe_that_returns_home_ends_goto_with_7() {
+    // With GCS_LOSS_ACT 2 the robot drives home instead of holding: the goal is over, and goto
+    // says so rather than waiting for a GUIDED that will not come back.
+    let started = Instant::now();
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| {
+            if n == 1 {
+                f.mode = 11;
+                say(
+                    f,
+                    "failsafe: ground link lost, returning home (GUIDED ended)",
+                );
+            }
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(err.contains("left GUIDED for RTL"), "{err}");
+    assert!(!err.contains("holds until it hears"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
+#[test]
 fn a_lost_goal_reached_is_asked_again_near_the_goal() {
     // The robot stands at the goal (east 1, north 2); its first "goal reached" was lost, and
     // it says so again when the goal comes again, as the robot does.

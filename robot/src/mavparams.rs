@@ -114,11 +114,13 @@ pub const PARAMS: &[Param] = &[
             |rt| match rt.ground_loss_action {
                 GroundLossAction::Hold => 0.0,
                 GroundLossAction::Continue => 1.0,
+                GroundLossAction::Rtl => 2.0,
             },
             |rt, v| {
-                rt.ground_loss_action = match whole(v, 0.0, 1.0)? {
+                rt.ground_loss_action = match whole(v, 0.0, 2.0)? {
                     0.0 => GroundLossAction::Hold,
-                    _ => GroundLossAction::Continue,
+                    1.0 => GroundLossAction::Continue,
+                    _ => GroundLossAction::Rtl,
                 };
                 Ok(())
             },
@@ -211,6 +213,10 @@ mod tests {
         assert_eq!(next.ground_loss_action, GroundLossAction::Continue);
         assert_eq!(act.value(&next, &cfg), 1.0);
         assert!(act.set(&rt, 0.5).unwrap_err().contains("whole number"));
+        let rtl = act.set(&rt, 2.0).unwrap();
+        assert_eq!(rtl.ground_loss_action, GroundLossAction::Rtl);
+        assert_eq!(act.value(&rtl, &cfg), 2.0);
+        assert!(act.set(&rt, 3.0).is_err());
         let items = &PARAMS[index_of("MIS_MAX_ITEMS").unwrap()];
         assert!(items.set(&rt, 70000.0).is_err());
         assert_eq!(items.set(&rt, 20.0).unwrap().mission_max_items, 20);

@@ -13,6 +13,8 @@ pub enum GroundLossAction {
     Hold,
     /// Carry on.
     Continue,
+    /// Drive back to the start (RTL), and stay there: the station's command is over.
+    Rtl,
 }
 
 /// The `[runtime]` table.
@@ -29,7 +31,7 @@ pub struct RuntimeParams {
     /// A ground heartbeat older than this triggers `ground_loss_action` in GUIDED or AUTO, s
     /// (default 5).
     pub ground_timeout_s: f64,
-    /// `hold` (default) or `continue`.
+    /// `hold` (default), `continue` or `rtl` (drive back to the start).
     pub ground_loss_action: GroundLossAction,
     /// MANUAL_CONTROL input older than this stops the wheels in MANUAL, s (default 0.5).
     pub manual_timeout_s: f64,

@@ -811,6 +811,19 @@ impl Vehicle {
         if now - heard > self.rt.ground_timeout_s {
             let m = self.mode;
             self.stats.ground_failsafes += 1;
+            if self.rt.ground_loss_action == GroundLossAction::Rtl {
+                // Home, for good: the command the station gave ends here.
+                self.set_mode(Mode::Rtl);
+                self.ground_lost = true;
+                self.say(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!(
+                        "failsafe: ground link lost, returning home ({} ended)",
+                        m.name()
+                    ),
+                );
+                return;
+            }
             self.set_mode(Mode::Hold);
             self.ground_lost = true;
             self.resume_mode = Some(m);

@@ -225,6 +225,37 @@ fn return_to_launch_drives_back_to_the_start_and_stops_there() {
 }
 
 #[test]
+fn ground_silence_with_rtl_drives_home() {
+    let (mut lb, w) = driving_in_paper(15.0);
+    lb.send_ground(&param_set("GCS_LOSS_ACT", 2.0));
+    lb.send_ground(&heartbeat());
+    let silent_from = lb.now;
+    lb.run_until(silent_from + 6.0, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Rtl);
+    assert!(
+        has_text(
+            &lb,
+            "failsafe: ground link lost, returning home (GUIDED ended)"
+        ),
+        "texts: {:?}",
+        texts(&lb)
+    );
+    lb.run_until(lb.now + 120.0, |lb| has_text(lb, "home reached"));
+    assert!(has_text(&lb, "home reached"), "texts: {:?}", texts(&lb));
+    let d = lb
+        .board
+        .plant()
+        .true_pose()
+        .distance_to(w.start.x, w.start.y);
+    assert!(d < 0.5, "{d} m from the start");
+    // The station heard again, the robot stays home in RTL: the goal it had is not resumed.
+    lb.send_ground(&heartbeat());
+    lb.run_until(lb.now + 2.0, |_| false);
+    assert_eq!(lb.vehicle.mode(), Mode::Rtl);
+    assert!(stopped_lately(&lb, 20));
+}
+
+#[test]
 fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
