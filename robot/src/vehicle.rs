@@ -158,6 +158,8 @@ pub struct Vehicle {
     cfg: Config,
     rt: RuntimeParams,
     origin: GeoOrigin,
+    /// Where RTL drives to and HOME_POSITION says: the start, until DO_SET_HOME moves it.
+    home: Pose,
     nav: Navigator,
     odo: Odometry,
     ranges: Vec<f64>,
@@ -274,6 +276,7 @@ impl Vehicle {
         let n = cfg.sonar.mounts.len();
         Ok(Vehicle {
             odo: Odometry::new(start, cfg.robot.wheel_base),
+            home: start,
             origin: GeoOrigin {
                 lat_deg: rt.origin[0],
                 lon_deg: rt.origin[1],
@@ -991,7 +994,30 @@ impl Vehicle {
 
     /// The home position (the start), world frame.
     fn home(&self) -> (f64, f64) {
-        (self.rt.start[0], self.rt.start[1])
+        (self.home.x, self.home.y)
+    }
+
+    /// DO_SET_HOME, answered: home at the believed pose (`use_current` 1), or at latitude and
+    /// longitude `lat`, `lon` (degrees, placed relative to the origin), then HOME_POSITION;
+    /// DENIED, and home unchanged, for a position that is not one.
+    fn do_set_home(&mut self, sys: u8, comp: u8, use_current: f32, lat: f64, lon: f64) {
+        let home = if use_current == 1.0 {
+            Some(self.odo.pose())
+        } else if use_current == 0.0 && lat.abs() <= 90.0 && lon.abs() <= 180.0 {
+            let (x, y) = self.origin.to_world(lat, lon);
+            (x.is_finite() && y.is_finite()).then(|| Pose::new(x, y, self.home.theta))
+        } else {
+            None
+        };
+        let result = match home {
+            Some(h) => {
+                self.home = h;
+                self.send_home();
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            None => MavResult::MAV_RESULT_DENIED,
+        };
+        self.ack((sys, comp), MavCmd::MAV_CMD_DO_SET_HOME, result);
     }
 
     /// Switches to RTL; a robot in RTL already says "home reached" again when it is there (the
@@ -1005,9 +1031,9 @@ impl Vehicle {
     }
 
     fn send_home(&mut self) {
-        let (lat, lon) = self.origin.to_geo(self.rt.start[0], self.rt.start[1]);
-        let (n, e) = enu_to_ned(self.rt.start[0], self.rt.start[1]);
-        let yaw = theta_to_yaw(self.rt.start[2]);
+        let (lat, lon) = self.origin.to_geo(self.home.x, self.home.y);
+        let (n, e) = enu_to_ned(self.home.x, self.home.y);
+        let yaw = theta_to_yaw(self.home.theta);
         self.send(
             Dest::Ground,
             MavMessage::HOME_POSITION(HOME_POSITION_DATA {
@@ -1068,6 +1094,12 @@ impl Vehicle {
             MavMessage::COMMAND_LONG(c) => self.command(now, sys, comp, c),
             // The same commands in their integer form (ground stations send some that way);
             // none of those handled takes a position, so x and y pass as plain numbers.
+            // DO_SET_HOME's x and y are degrees × 1e7, read whole (an f32 holds a latitude to
+            // about half a metre).
+            MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_SET_HOME => {
+                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
+                self.do_set_home(sys, comp, c.param1, lat, lon);
+            }
             MavMessage::COMMAND_INT(c) => {
                 let long = COMMAND_LONG_DATA {
                     param1: c.param1,
@@ -1321,6 +1353,10 @@ impl Vehicle {
                     self.ground_clock_start = now;
                     MAV_RESULT_ACCEPTED
                 }
+            }
+            MavCmd::MAV_CMD_DO_SET_HOME => {
+                let (lat, lon) = (f64::from(c.param5), f64::from(c.param6));
+                return self.do_set_home(sys, comp, c.param1, lat, lon);
             }
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
                 self.send_home();

@@ -224,6 +224,66 @@ fn return_to_launch_drives_back_to_the_start_and_stops_there() {
     assert_eq!(home(&lb), 2, "texts: {:?}", texts(&lb));
 }
 
+/// The last HOME_POSITION the robot sent, as world (east, north).
+fn last_home(lb: &Loopback) -> Option<(f64, f64)> {
+    lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::HOME_POSITION(h) => Some((f64::from(h.y), f64::from(h.x))),
+        _ => None,
+    })
+}
+
+#[test]
+fn set_home_moves_where_rtl_goes_and_what_home_position_says() {
+    let (mut lb, w) = driving_in_paper(8.0);
+    // Home where the robot is now.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_HOME, 1.0, 0.0));
+    let here = lb.vehicle.pose();
+    let h = last_home(&lb).expect("a HOME_POSITION");
+    assert!(
+        (h.0 - here.x).abs() < 1e-5 && (h.1 - here.y).abs() < 1e-5,
+        "{h:?}"
+    );
+    // Home at a latitude and longitude, in the integer form: open floor east of the start.
+    let spot = (2.5, 1.6);
+    let origin = robot::frames::GeoOrigin {
+        lat_deg: 0.0,
+        lon_deg: 0.0,
+    };
+    let (lat, lon) = origin.to_geo(spot.0, spot.1);
+    let set_at = |lat: f64, lon: f64| {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            command: MavCmd::MAV_CMD_DO_SET_HOME,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            x: (lat * 1e7).round() as i32,
+            y: (lon * 1e7).round() as i32,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    lb.send_ground(&set_at(lat, lon));
+    let h = last_home(&lb).expect("a HOME_POSITION");
+    assert!(
+        (h.0 - spot.0).abs() < 0.02 && (h.1 - spot.1).abs() < 0.02,
+        "{h:?}"
+    );
+    // A latitude beyond the pole is refused and home stays.
+    lb.send_ground(&set_at(91.0, 0.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_DO_SET_HOME, MavResult::MAV_RESULT_DENIED))
+    );
+    assert_eq!(last_home(&lb), Some(h));
+    // RTL goes to the new home, not to the start.
+    lb.send_ground(&command(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0));
+    let until = lb.now + 120.0;
+    run_with_heartbeats(&mut lb, until, |lb| has_text(lb, "home reached"));
+    assert!(has_text(&lb, "home reached"), "texts: {:?}", texts(&lb));
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(spot.0, spot.1) < 0.5, "{p:?}");
+    assert!(p.distance_to(w.start.x, w.start.y) > 1.0, "{p:?}");
+}
+
 #[test]
 fn ground_silence_with_rtl_drives_home() {
     let (mut lb, w) = driving_in_paper(15.0);
