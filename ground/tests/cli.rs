@@ -197,9 +197,8 @@ fn param_lists_shows_and_sets_the_robots_parameters() {
     assert_eq!(code, Some(2), "{err}");
 }
 
-/// The next message of `kind` the robot sends, as `ground watch --json` prints it.
-fn next_message(robot: &SimulatedRobot, kind: &str) -> serde_json::Value {
-    use std::io::BufRead;
+/// `ground watch --json` on `robot`, and its output.
+fn watch_json(robot: &SimulatedRobot) -> (std::process::Child, std::process::ChildStdout) {
     let link = format!("udpin:127.0.0.1:{}", robot.1);
     let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
         .args([
@@ -215,6 +214,13 @@ fn next_message(robot: &SimulatedRobot, kind: &str) -> serde_json::Value {
         .spawn()
         .expect("ground watch runs");
     let out = watch.stdout.take().unwrap();
+    (watch, out)
+}
+
+/// The next message of `kind` the robot sends, as `ground watch --json` prints it.
+fn next_message(robot: &SimulatedRobot, kind: &str) -> serde_json::Value {
+    use std::io::BufRead;
+    let (mut watch, out) = watch_json(robot);
     let heartbeat = std::io::BufReader::new(out)
         .lines()
         .map(|l| serde_json::from_str::<serde_json::Value>(&l.expect("a line")).expect("JSON"))
@@ -283,21 +289,7 @@ fn disarm_stops_a_robot_that_a_goto_armed() {
 fn watch_prints_the_robots_telemetry_as_json_lines() {
     use std::io::BufRead;
     let robot = SimulatedRobot::start();
-    let link = format!("udpin:127.0.0.1:{}", robot.1);
-    let mut watch = Command::new(env!("CARGO_BIN_EXE_ground"))
-        .args([
-            "--link",
-            &link,
-            "--connect-timeout",
-            "20",
-            "watch",
-            "--json",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("ground watch runs");
-    let out = watch.stdout.take().unwrap();
+    let (mut watch, out) = watch_json(&robot);
     let mut seen = std::collections::BTreeMap::new();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
     for line in std::io::BufReader::new(out).lines() {

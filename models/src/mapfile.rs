@@ -782,36 +782,35 @@ fn known_map_from_png(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapError
             sum / colours as f64
         })
     }
-    const MAX8: f64 = 255.0;
-    const MAX16: f64 = 65535.0;
-    match &img {
-        D::ImageLuma8(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 1, 1, scale, MAX8), MAX8, yaml)
+    use image::ColorType as C;
+    let (channels, colours) = match img.color() {
+        C::L8 | C::L16 => (1, 1),
+        C::La8 | C::La16 => (2, 1),
+        C::Rgb8 | C::Rgb16 => (3, 3),
+        C::Rgba8 | C::Rgba16 => (4, 3),
+        other => {
+            return Err(MapError::Png {
+                problem: format!("colour type {other:?} is not a map image's"),
+            })
         }
-        D::ImageLumaA8(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 2, 1, scale, MAX8), MAX8, yaml)
+    };
+    let wide: Option<&[u16]> = match &img {
+        D::ImageLuma16(b) => Some(b.as_raw()),
+        D::ImageLumaA16(b) => Some(b.as_raw()),
+        D::ImageRgb16(b) => Some(b.as_raw()),
+        D::ImageRgba16(b) => Some(b.as_raw()),
+        _ => None,
+    };
+    match wide {
+        Some(raw) => {
+            let max = 65535.0;
+            known_map_from_shades(w, h, shades(raw, channels, colours, scale, max), max, yaml)
         }
-        D::ImageRgb8(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 3, 3, scale, MAX8), MAX8, yaml)
+        // The 8-bit images' samples, one byte each.
+        None => {
+            let (raw, max) = (img.as_bytes(), 255.0);
+            known_map_from_shades(w, h, shades(raw, channels, colours, scale, max), max, yaml)
         }
-        D::ImageRgba8(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 4, 3, scale, MAX8), MAX8, yaml)
-        }
-        D::ImageLuma16(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 1, 1, scale, MAX16), MAX16, yaml)
-        }
-        D::ImageLumaA16(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 2, 1, scale, MAX16), MAX16, yaml)
-        }
-        D::ImageRgb16(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 3, 3, scale, MAX16), MAX16, yaml)
-        }
-        D::ImageRgba16(b) => {
-            known_map_from_shades(w, h, shades(b.as_raw(), 4, 3, scale, MAX16), MAX16, yaml)
-        }
-        other => Err(MapError::Png {
-            problem: format!("colour type {:?} is not a map image's", other.color()),
-        }),
     }
 }
 

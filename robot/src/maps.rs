@@ -283,16 +283,19 @@ mod tests {
         assert_eq!(m.blocked.data(), &[true, false, false]);
     }
 
+    /// The error, with its causes, of loading the map of image `name` in `dir`.
+    fn refusal(dir: &Path, name: &str) -> String {
+        let yaml = yaml_for(dir, name, "negate: 0\n");
+        format!("{:#}", load_map(&yaml, 0.2).unwrap_err())
+    }
+
     #[test]
     fn a_broken_or_huge_png_is_refused_with_the_file_named() {
         let dir = scratch("bad-png");
         let mut broken = PNG_SIGNATURE.to_vec();
         broken.extend_from_slice(b"not the chunks of an image");
         std::fs::write(dir.join("broken.png"), &broken).unwrap();
-        let e = format!(
-            "{:#}",
-            load_map(&yaml_for(&dir, "broken.png", "negate: 0\n"), 0.2).unwrap_err()
-        );
+        let e = refusal(&dir, "broken.png");
         assert!(
             e.contains("broken.png") && e.contains("not a readable PNG image"),
             "{e}"
@@ -313,10 +316,7 @@ mod tests {
             huge.extend_from_slice(&crc32(kind).to_be_bytes());
         }
         std::fs::write(dir.join("huge.png"), &huge).unwrap();
-        let e = format!(
-            "{:#}",
-            load_map(&yaml_for(&dir, "huge.png", "negate: 0\n"), 0.2).unwrap_err()
-        );
+        let e = refusal(&dir, "huge.png");
         assert!(
             e.contains("huge.png") && e.contains("100000 × 100000 pixels"),
             "{e}"
