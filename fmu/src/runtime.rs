@@ -2,7 +2,7 @@
 //! passthrough. Built from the parameters at the end of initialization, stepped at each doStep.
 
 use crate::spec::{ModelSpec, NavRefs, PlantRefs, Refs, Start};
-use models::config::{Config, SonarMount};
+use models::config::{Config, PlannerKind, SonarMount};
 use models::geom::Pose;
 use models::navigator::{NavInputs, NavOutputs, NavSnapshot, NavState, Navigator, TrapReason};
 use models::odometry::Odometry;
@@ -84,6 +84,7 @@ impl Values {
                 for vr in &r.sonar {
                     self.real[*vr as usize] = cfg.sonar.max_range;
                 }
+                self.string[r.planner as usize] = cfg.planner.name().to_string();
             }
             Refs::Plant(r) => {
                 if cfg.sonar.mounts.len() != r.sonar.len() {
@@ -137,6 +138,9 @@ pub fn nav_config(base: &Config, r: &NavRefs, v: &Values) -> Result<Config, Stri
     };
     cfg.window.width = size(r.window[0], "window_width")?;
     cfg.window.height = size(r.window[1], "window_height")?;
+    let planner = &v.string[r.planner as usize];
+    cfg.planner = PlannerKind::from_name(planner)
+        .ok_or_else(|| format!("planner must be fallback, paper or vff (got {planner:?})"))?;
     cfg.validate()
         .map_err(|e| with_parameter_names(&e.to_string()))?;
     Ok(cfg)

@@ -164,6 +164,8 @@ pub struct NavRefs {
     /// Parameter control_period: 0 = a control step per doStep, else the navigator's own
     /// sample period.
     pub control_period: u32,
+    /// Parameter `planner` (String): fallback, paper or vff.
+    pub planner: u32,
 }
 
 /// Value references of the plant's variables.
@@ -730,6 +732,15 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
          control_period s from the start time (the robot's period: 0.02 s at 50 Hz) on the \
          inputs of the doStep that holds the instant, its outputs held in between",
     );
+    // After control_period, for the same reason.
+    let planner = b.add(
+        "planner",
+        Parameter,
+        Start::String(Some(cfg.planner.name().into())),
+        None,
+        "fallback: the paper's window method with whole-map planning out of cul-de-sacs; \
+         paper: the window method as published; vff: the Virtual Force Field baseline",
+    );
     let refs = Refs::Nav(NavRefs {
         pose,
         goal,
@@ -744,6 +755,7 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         geometry,
         window,
         control_period,
+        planner,
     });
     let (id, description) = match kind {
         ModelKind::Passthrough => (

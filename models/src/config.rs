@@ -38,6 +38,28 @@ pub enum PlannerKind {
     Vff,
 }
 
+impl PlannerKind {
+    /// Every planner, in the order the names list them.
+    pub const ALL: [PlannerKind; 3] = [PlannerKind::Fallback, PlannerKind::Paper, PlannerKind::Vff];
+
+    /// The planner's name, as the configuration file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlannerKind::Fallback => "fallback",
+            PlannerKind::Paper => "paper",
+            PlannerKind::Vff => "vff",
+        }
+    }
+
+    /// The planner called `name` (or `default`, the fallback planner's other name).
+    pub fn from_name(name: &str) -> Option<PlannerKind> {
+        match name {
+            "default" => Some(PlannerKind::Fallback),
+            _ => Self::ALL.into_iter().find(|p| p.name() == name),
+        }
+    }
+}
+
 /// Geometry and limits of the robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -41,6 +41,27 @@ fn default_config_round_trips_through_toml() {
 }
 
 #[test]
+fn a_planner_s_name_is_the_one_the_configuration_file_writes() {
+    for p in PlannerKind::ALL {
+        assert_eq!(PlannerKind::from_name(p.name()), Some(p));
+        let cfg = Config {
+            planner: p,
+            ..Config::default()
+        };
+        assert!(
+            cfg.to_toml()
+                .contains(&format!("planner = \"{}\"", p.name())),
+            "{p:?}"
+        );
+    }
+    assert_eq!(
+        PlannerKind::from_name("default"),
+        Some(PlannerKind::Fallback)
+    );
+    assert_eq!(PlannerKind::from_name("astar"), None);
+}
+
+#[test]
 fn partial_config_keeps_defaults() {
     let cfg = Config::from_toml("planner = \"paper\"\n[window]\nwidth = 21\n").unwrap();
     assert_eq!(cfg.planner, PlannerKind::Paper);

@@ -155,14 +155,6 @@ pub struct RunResult {
     pub trajectory: Vec<(f64, f64)>,
 }
 
-fn planner_name(p: PlannerKind) -> &'static str {
-    match p {
-        PlannerKind::Paper => "paper",
-        PlannerKind::Fallback => "fallback",
-        PlannerKind::Vff => "vff",
-    }
-}
-
 /// A planner, and whether it runs through the robot's runtime (vehicle core and virtual board
 /// joined by the MAVLink codec, [`robot::simloop`]) or directly on the plant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -185,7 +177,7 @@ impl Method {
 
     /// The name in tables and files: the planner's, with `+mavlink` through the runtime.
     pub fn name(&self) -> String {
-        let p = planner_name(self.planner);
+        let p = self.planner.name();
         if self.mavlink {
             format!("{p}+mavlink")
         } else {
@@ -203,11 +195,9 @@ fn parse_planners(s: &str) -> Result<Vec<Method>> {
                 Some(p) => (p, true),
                 None => (m, false),
             };
-            let planner = match p {
-                "paper" => PlannerKind::Paper,
-                "fallback" | "default" => PlannerKind::Fallback,
-                "vff" => PlannerKind::Vff,
-                _ => bail!(
+            let planner = match PlannerKind::from_name(p) {
+                Some(planner) => planner,
+                None => bail!(
                     "--planners: {m:?} is not a planner: use paper, fallback or vff, each \
                      optionally with +mavlink"
                 ),

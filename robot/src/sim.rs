@@ -105,11 +105,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         ..rt
     };
     if let Some(p) = &args.planner {
-        cfg.planner = match p.as_str() {
-            "paper" => PlannerKind::Paper,
-            "fallback" | "default" => PlannerKind::Fallback,
-            "vff" => PlannerKind::Vff,
-            other => bail!("--planner {other:?} is not a planner: use fallback, paper or vff"),
+        cfg.planner = match PlannerKind::from_name(p) {
+            Some(planner) => planner,
+            None => bail!("--planner {p:?} is not a planner: use fallback, paper or vff"),
         };
     }
     let cell_size = crate::maps::cell_size_for(&args.world, args.cell_size)?;

@@ -31,16 +31,19 @@ def test_ssp_closed_loop_reaches_the_goal_on_paper():
     assert not r["navigator.trapped"][later].any()
 
 
-def test_python_loop_over_fmu2slave_reaches_like_the_rust_simulator():
+@pytest.mark.parametrize("planner", ["fallback", "paper", "vff"])
+def test_python_loop_over_fmu2slave_reaches_like_the_rust_simulator(planner):
+    """Each planner the `planner` parameter selects (the default first) drives as `robot sim
+    --planner` does."""
     nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
-    nav.init()
+    nav.init(params={} if planner == "fallback" else {"planner": planner})
     plant.init()
     out = ClosedLoop(nav, plant).run(120.0)
     nav.free()
     plant.free()
     assert out["reached"] and not out["collided"] and not out["trapped"]
-    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json"], capture_output=True, text=True,
-                                    check=True).stdout)
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--planner", planner],
+                                    capture_output=True, text=True, check=True).stdout)
     # The loop couples navigator, plant and dead reckoning exactly as the Rust core loop does.
     assert out["steps"] == sim["steps"]
     assert abs(np.hypot(out["x"] - 5.1, out["y"] - 7.1) - sim["final_goal_distance_m"]) < 1e-12

@@ -161,6 +161,14 @@ def test_percent_signs_in_messages_are_passed_as_text():
     p.free()
 
 
+def test_an_unknown_planner_is_an_error_that_names_the_choices():
+    p = Slave(NAV_FMU, "navigator")
+    with pytest.raises(FMICallException):
+        p.init(params={"planner": "astar"})
+    assert any('planner must be fallback, paper or vff (got "astar")' in m for m in p.errors()), p.errors()
+    p.free()
+
+
 def test_bad_world_and_negative_seed_are_errors():
     for params, text in [({"world": "atlantis"}, "neither a built-in world"), ({"seed": -1}, "seed must not be negative")]:
         p = Slave(PLANT_FMU, "plant")
