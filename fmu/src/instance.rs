@@ -2,7 +2,7 @@
 //! values, its logger and its saved states. The FFI shell only converts arguments and calls in.
 
 use crate::runtime::{Runtime, RuntimeState, Values};
-use crate::spec::{Causality, ModelSpec, VarType, LOG_CATEGORIES};
+use crate::spec::{Causality, ModelKind, ModelSpec, Refs, VarType, LOG_CATEGORIES};
 use models::config::Config;
 use models::text::Num;
 use serde::{Deserialize, Serialize};
@@ -381,6 +381,17 @@ impl Instance {
         self.log.log(&self.name, status, category, message);
     }
 
+    /// The navigator's `reached` and `trap_reason` outputs (None for the other models).
+    fn nav_outcome(&self) -> Option<(bool, i32)> {
+        match (&self.spec.refs, self.spec.kind) {
+            (Refs::Nav(r), ModelKind::Navigator) => Some((
+                self.values.boolean[r.reached as usize],
+                self.values.int[r.trap_reason as usize],
+            )),
+            _ => None,
+        }
+    }
+
     fn event(&self, message: &str) {
         if self.logging_on && self.categories[0] {
             self.emit(Status::Ok, LOG_CATEGORIES[0].0, message);
@@ -675,6 +686,7 @@ impl Instance {
                 ));
             }
         }
+        let outcome_before = self.nav_outcome();
         let Some(rt) = self.runtime.as_mut() else {
             return fail("the model is not built");
         };
@@ -687,6 +699,23 @@ impl Instance {
         }
         self.time = current + h;
         let every_step = rt.control_period() == Some(0.0);
+        let outcome = self.nav_outcome();
+        if outcome != outcome_before {
+            let t = Num(self.time);
+            match outcome {
+                Some((true, _)) => self.event(&format!("fmi2DoStep: goal reached at {t} s")),
+                Some((false, code)) => {
+                    if let Some(reason) = crate::runtime::trap_of_code(code) {
+                        self.event(&format!(
+                            "fmi2DoStep: trapped at {t} s: {} (trap_reason {code}); the wheels \
+                             are stopped until the goal changes",
+                            reason.describe()
+                        ));
+                    }
+                }
+                None => {}
+            }
+        }
         if every_step && !self.step_hinted && (h - self.spec.step_size).abs() > 1e-9 * h {
             self.step_hinted = true;
             self.event(&format!(

@@ -635,6 +635,28 @@ impl Runtime {
     }
 }
 
+/// The navigator FMU's `trap_reason` output for `reason` (its description says which is which).
+pub fn trap_code(reason: TrapReason) -> i32 {
+    match reason {
+        TrapReason::GoalBlocked => 1,
+        TrapReason::GoalEnclosed => 2,
+        TrapReason::NoProgress => 3,
+        TrapReason::OutOfReach => 4,
+    }
+}
+
+/// The reason a `trap_reason` output stands for.
+pub fn trap_of_code(code: i32) -> Option<TrapReason> {
+    [
+        TrapReason::GoalBlocked,
+        TrapReason::GoalEnclosed,
+        TrapReason::NoProgress,
+        TrapReason::OutOfReach,
+    ]
+    .into_iter()
+    .find(|&r| trap_code(r) == code)
+}
+
 /// The goal inputs as the navigator takes them: none unless both are finite.
 fn finite_goal((gx, gy): (f64, f64)) -> Option<(f64, f64)> {
     (gx.is_finite() && gy.is_finite()).then_some((gx, gy))
@@ -688,6 +710,10 @@ impl NavRuntime {
         }
         v.boolean[r.reached as usize] = out.state == NavState::Reached;
         v.boolean[r.trapped as usize] = matches!(out.state, NavState::Trapped(_));
+        v.int[r.trap_reason as usize] = match out.state {
+            NavState::Trapped(reason) => trap_code(reason),
+            _ => 0,
+        };
         v.int[r.invalid_readings as usize] =
             i32::try_from(out.invalid_readings).unwrap_or(i32::MAX);
         Ok(())

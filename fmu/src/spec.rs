@@ -166,6 +166,8 @@ pub struct NavRefs {
     pub control_period: u32,
     /// Parameter `planner` (String): fallback, paper or vff.
     pub planner: u32,
+    /// Output `trap_reason` (Integer): why the navigator is trapped, 0 when it is not.
+    pub trap_reason: u32,
 }
 
 /// Value references of the plant's variables.
@@ -741,6 +743,15 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         "fallback: the paper's window method with whole-map planning out of cul-de-sacs; \
          paper: the window method as published; vff: the Virtual Force Field baseline",
     );
+    let trap_reason = b.add(
+        "trap_reason",
+        Output,
+        Start::Integer(Some(0)),
+        None,
+        "why the navigator is trapped: 0 it is not, 1 the goal lies inside an obstacle, 2 no \
+         path over the known map leads to it, 3 no progress toward it, 4 it is beyond the \
+         map's limit",
+    );
     let refs = Refs::Nav(NavRefs {
         pose,
         goal,
@@ -756,6 +767,7 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         window,
         control_period,
         planner,
+        trap_reason,
     });
     let (id, description) = match kind {
         ModelKind::Passthrough => (

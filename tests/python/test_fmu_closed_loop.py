@@ -35,13 +35,15 @@ def test_ssp_closed_loop_reaches_the_goal_on_paper():
 def test_python_loop_over_fmu2slave_reaches_like_the_rust_simulator(planner):
     """Each planner the `planner` parameter selects (the default first) drives as `robot sim
     --planner` does."""
-    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav, plant = Slave(NAV_FMU, "navigator", logging_on=True), Slave(PLANT_FMU, "plant")
     nav.init(params={} if planner == "fallback" else {"planner": planner})
     plant.init()
     out = ClosedLoop(nav, plant).run(120.0)
     nav.free()
     plant.free()
     assert out["reached"] and not out["collided"] and not out["trapped"]
+    reached = [m for _, category, m in nav.messages if category == "logEvents" and "goal reached" in m]
+    assert reached == [f"fmi2DoStep: goal reached at {out['steps'] * 0.02:g} s"], nav.messages[-5:]
     sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--planner", planner],
                                     capture_output=True, text=True, check=True).stdout)
     # The loop couples navigator, plant and dead reckoning exactly as the Rust core loop does.
@@ -134,3 +136,26 @@ def test_a_map_file_world_needs_the_start_and_the_goal_given(unset, names):
         plant.init(params=params)
     assert any(f"set {unset} false and give {names}" in m for m in plant.errors()), plant.errors()
     plant.free()
+
+
+def test_a_trap_says_why_in_trap_reason_and_in_an_event():
+    """The paper's window method in the u-trap world: trapped for want of progress, as `robot sim
+    --planner paper` is; the reason is the output trap_reason and the text of a logEvents
+    message."""
+    nav, plant = Slave(NAV_FMU, "navigator", logging_on=True), Slave(PLANT_FMU, "plant")
+    nav.init(params={"planner": "paper"})
+    plant.init(params={"world": "u-trap"})
+    assert nav.get("trap_reason") == 0
+    out = ClosedLoop(nav, plant).run(120.0)
+    reason = nav.get("trap_reason")
+    nav.free()
+    plant.free()
+    assert out["trapped"] and not out["reached"]
+    # Exit status 1: the goal was not reached.
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--world", "u-trap", "--planner",
+                                     "paper"], capture_output=True, text=True).stdout)
+    assert (sim["trap_reason"], out["steps"]) == ("no_progress", sim["steps"])
+    assert reason == 3
+    events = [m for status, category, m in nav.messages if category == "logEvents" and "trapped at" in m]
+    assert events == [f"fmi2DoStep: trapped at {sim['time_s']:g} s: no progress toward the goal (trap_reason 3); "
+                      "the wheels are stopped until the goal changes"], nav.messages[-5:]
