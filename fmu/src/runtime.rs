@@ -470,16 +470,32 @@ fn load_world(
     })
 }
 
-/// The sensor errors of the noisy plant (as `robot sim --noise`).
-fn noisy(p: &mut PlantConfig) {
-    p.noise.encoder.noise_per_sqrt_m = 0.002;
-    p.noise.encoder.left_scale_error = 0.003;
-    p.noise.encoder.right_scale_error = -0.002;
-    p.noise.encoder.slip_rate_per_m = 0.05;
-    p.noise.encoder.slip_max = 0.01;
-    p.noise.sonar.range_std = 0.02;
-    p.noise.sonar.dropout_probability = 0.01;
-    p.noise.sonar.no_echo_probability = 0.01;
+/// The sensor errors of the noisy plant (as `robot sim --noise`), in the order of
+/// [`crate::spec::PLANT_NOISE`]: the noise parameters' start values.
+pub const NOISY_LEVELS: [f64; 8] = [0.002, 0.003, -0.002, 0.05, 0.01, 0.02, 0.01, 0.01];
+
+/// The plant's sensor errors set to `levels` (in the order of [`crate::spec::PLANT_NOISE`]).
+fn noisy(p: &mut PlantConfig, levels: [f64; 8]) {
+    let e = &mut p.noise.encoder;
+    let s = &mut p.noise.sonar;
+    [
+        e.noise_per_sqrt_m,
+        e.left_scale_error,
+        e.right_scale_error,
+        e.slip_rate_per_m,
+        e.slip_max,
+        s.range_std,
+        s.dropout_probability,
+        s.no_echo_probability,
+    ] = levels;
+}
+
+/// A plant configuration error with the FMU parameters it is about in place of the
+/// configuration's keys.
+fn with_noise_names(msg: String) -> String {
+    crate::spec::PLANT_NOISE
+        .iter()
+        .fold(msg, |m, (name, key, _, _)| m.replace(key, name))
 }
 
 impl Runtime {
@@ -547,7 +563,7 @@ impl Runtime {
                 pc.sonar = base.sonar.clone();
                 pc.noise.seed = seed;
                 if v.boolean[r.noise as usize] {
-                    noisy(&mut pc);
+                    noisy(&mut pc, v.reals(&r.noise_levels));
                 }
                 let start = if use_start {
                     world.start
@@ -555,7 +571,8 @@ impl Runtime {
                     let [x, y, theta] = v.reals(&r.start);
                     Pose::new(x, y, theta)
                 };
-                let plant = Plant::new(pc, &world.map, start).map_err(|e| e.to_string())?;
+                let plant = Plant::new(pc, &world.map, start)
+                    .map_err(|e| with_noise_names(e.to_string()))?;
                 let mut odo = Odometry::new(start, plant.config().kinematics.wheel_base);
                 let (l, rr) = plant.wheel_distances();
                 odo.update(l, rr);

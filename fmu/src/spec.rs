@@ -106,7 +106,9 @@ impl Var {
 }
 
 /// Units used by the models, with their SI base-unit exponents (m, s, rad).
-pub const UNITS: [(&str, i32, i32, i32); 4] = [
+pub const UNITS: [(&str, i32, i32, i32); 6] = [
+    ("1", 0, 0, 0),
+    ("1/m", -1, 0, 0),
     ("m", 1, 0, 0),
     ("m/s", 1, -1, 0),
     ("rad", 0, 0, 1),
@@ -203,7 +205,62 @@ pub struct PlantRefs {
     pub target: [u32; 2],
     /// Parameter `map_cell_size`: the cell size of a MovingAI `.map` world.
     pub map_cell_size: u32,
+    /// The noise levels with `noise` on, in the order of [`PLANT_NOISE`].
+    pub noise_levels: [u32; 8],
 }
+
+/// The plant FMU's noise parameters: name, the plant configuration's key (which its errors
+/// name), unit, description. Their start values are `robot sim --noise`'s levels.
+pub const PLANT_NOISE: [(&str, &str, &str, &str); 8] = [
+    (
+        "encoder_noise_per_sqrt_m",
+        "noise.encoder.noise_per_sqrt_m",
+        "m",
+        "with noise: standard deviation of an encoder's error after 1 m of rolling (per sqrt m)",
+    ),
+    (
+        "encoder_left_scale_error",
+        "noise.encoder.left_scale_error",
+        "1",
+        "with noise: scale factor error of the left encoder (0.01 reads 1 % long)",
+    ),
+    (
+        "encoder_right_scale_error",
+        "noise.encoder.right_scale_error",
+        "1",
+        "with noise: scale factor error of the right encoder",
+    ),
+    (
+        "encoder_slip_rate_per_m",
+        "noise.encoder.slip_rate_per_m",
+        "1/m",
+        "with noise: expected slip events per metre a wheel rolls",
+    ),
+    (
+        "encoder_slip_max",
+        "noise.encoder.slip_max",
+        "m",
+        "with noise: largest extra distance one slip counts",
+    ),
+    (
+        "sonar_range_std",
+        "noise.sonar.range_std",
+        "m",
+        "with noise: standard deviation of the error added to an echo",
+    ),
+    (
+        "sonar_dropout_probability",
+        "noise.sonar.dropout_probability",
+        "1",
+        "with noise: probability that a reading is missing (NaN)",
+    ),
+    (
+        "sonar_no_echo_probability",
+        "noise.sonar.no_echo_probability",
+        "1",
+        "with noise: probability that an echo is lost (reads the max range)",
+    ),
+];
 
 /// Value references by model.
 #[derive(Debug, Clone, PartialEq)]
@@ -511,6 +568,11 @@ impl ModelSpec {
             "m",
             "cell size of a MovingAI .map world (the other worlds carry their own)",
         );
+        let levels = crate::runtime::NOISY_LEVELS;
+        let noise_levels = std::array::from_fn(|i| {
+            let (name, _, unit, description) = PLANT_NOISE[i];
+            b.real(name, Parameter, levels[i], unit, description)
+        });
         let refs = Refs::Plant(PlantRefs {
             wheels,
             pose,
@@ -527,6 +589,7 @@ impl ModelSpec {
             use_world_goal,
             target,
             map_cell_size,
+            noise_levels,
         });
         finish(
             ModelKind::Plant,

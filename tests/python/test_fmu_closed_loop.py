@@ -159,3 +159,38 @@ def test_a_trap_says_why_in_trap_reason_and_in_an_event():
     events = [m for status, category, m in nav.messages if category == "logEvents" and "trapped at" in m]
     assert events == [f"fmi2DoStep: trapped at {sim['time_s']:g} s: no progress toward the goal (trap_reason 3); "
                       "the wheels are stopped until the goal changes"], nav.messages[-5:]
+
+
+def test_the_noisy_plant_drives_as_the_rust_simulator_with_noise():
+    """noise on, at its default levels (the noise parameters' start values): the loop of
+    `robot sim --noise` with the same seed, step for step."""
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init()
+    plant.init(params={"noise": True, "seed": 3})
+    out = ClosedLoop(nav, plant).run(120.0)
+    nav.free()
+    plant.free()
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--noise", "--seed", "3"],
+                                    capture_output=True, text=True).stdout)
+    assert out["reached"] and sim["reached"]
+    assert out["steps"] == sim["steps"]
+    assert abs(np.hypot(out["x"] - 5.1, out["y"] - 7.1) - sim["final_goal_distance_m"]) < 1e-12
+
+
+def test_noise_levels_are_parameters_checked_by_name():
+    plant = Slave(PLANT_FMU, "plant")
+    plant.init(params={"noise": True, "sonar_dropout_probability": 1.0})
+    plant.fmu.doStep(0.0, 0.02)
+    assert all(np.isnan(plant.get(f"sonar[{i}]")) for i in range(1, 17))
+    plant.free()
+    # Without noise the levels do nothing.
+    plant = Slave(PLANT_FMU, "plant")
+    plant.init(params={"sonar_dropout_probability": 1.0})
+    plant.fmu.doStep(0.0, 0.02)
+    assert not any(np.isnan(plant.get(f"sonar[{i}]")) for i in range(1, 17))
+    plant.free()
+    plant = Slave(PLANT_FMU, "plant")
+    with pytest.raises(FMICallException):
+        plant.init(params={"noise": True, "sonar_range_std": -0.1})
+    assert any("sonar_range_std" in m for m in plant.errors()), plant.errors()
+    plant.free()
