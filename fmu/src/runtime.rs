@@ -470,9 +470,22 @@ fn load_world(
     })
 }
 
-/// The sensor errors of the noisy plant (as `robot sim --noise`), in the order of
-/// [`crate::spec::PLANT_NOISE`]: the noise parameters' start values.
-pub const NOISY_LEVELS: [f64; 8] = [0.002, 0.003, -0.002, 0.05, 0.01, 0.02, 0.01, 0.01];
+/// The noise parameters' start values: the typical sensor errors (`robot sim --noise`), in the
+/// order of [`crate::spec::PLANT_NOISE`].
+pub fn typical_noise_levels() -> [f64; 8] {
+    let n = models::plant::NoiseParams::typical(0);
+    let (e, s) = (n.encoder, n.sonar);
+    [
+        e.noise_per_sqrt_m,
+        e.left_scale_error,
+        e.right_scale_error,
+        e.slip_rate_per_m,
+        e.slip_max,
+        s.range_std,
+        s.dropout_probability,
+        s.no_echo_probability,
+    ]
+}
 
 /// The plant's sensor errors set to `levels` (in the order of [`crate::spec::PLANT_NOISE`]).
 fn noisy(p: &mut PlantConfig, levels: [f64; 8]) {

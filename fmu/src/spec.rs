@@ -568,7 +568,7 @@ impl ModelSpec {
             "m",
             "cell size of a MovingAI .map world (the other worlds carry their own)",
         );
-        let levels = crate::runtime::NOISY_LEVELS;
+        let levels = crate::runtime::typical_noise_levels();
         let noise_levels = std::array::from_fn(|i| {
             let (name, _, unit, description) = PLANT_NOISE[i];
             b.real(name, Parameter, levels[i], unit, description)

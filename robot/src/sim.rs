@@ -85,14 +85,7 @@ pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
     let mut p = models::sim::plant_for(cfg);
     p.noise.seed = seed;
     if noise {
-        p.noise.encoder.noise_per_sqrt_m = 0.002;
-        p.noise.encoder.left_scale_error = 0.003;
-        p.noise.encoder.right_scale_error = -0.002;
-        p.noise.encoder.slip_rate_per_m = 0.05;
-        p.noise.encoder.slip_max = 0.01;
-        p.noise.sonar.range_std = 0.02;
-        p.noise.sonar.dropout_probability = 0.01;
-        p.noise.sonar.no_echo_probability = 0.01;
+        p.noise = models::plant::NoiseParams::typical(seed);
     }
     p
 }

@@ -95,6 +95,28 @@ pub struct NoiseParams {
 }
 
 impl NoiseParams {
+    /// The sensor errors of a typical AGV (`robot sim --noise`, the plant FMU's `noise`), with
+    /// `seed`: encoders 0.002 m/√m of noise, scale errors +0.3 % left and −0.2 % right, 0.05
+    /// slips a metre of up to 1 cm; sonars 2 cm of range noise, 1 % dropouts and 1 % lost
+    /// echoes.
+    pub fn typical(seed: u64) -> NoiseParams {
+        NoiseParams {
+            seed,
+            encoder: EncoderNoise {
+                noise_per_sqrt_m: 0.002,
+                left_scale_error: 0.003,
+                right_scale_error: -0.002,
+                slip_rate_per_m: 0.05,
+                slip_max: 0.01,
+            },
+            sonar: SonarNoise {
+                range_std: 0.02,
+                dropout_probability: 0.01,
+                no_echo_probability: 0.01,
+            },
+        }
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), PlantError> {
         self.encoder.validate()?;
