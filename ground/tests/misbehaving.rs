@@ -1206,7 +1206,7 @@ fn only_the_robots_unsigned_frames_count_in_the_key_hint() {
 
 /// `ground ARGS` against a fake robot behaving as `behave`, sent `signal` (`-INT` for Ctrl-C,
 /// `-TERM`) half a second after it switched the robot to `drive_mode`: its status, what it said
-/// on stderr, and the modes it asked for.
+/// on stderr, and the modes it asked for (RTL's command counting as mode 11).
 #[cfg(unix)]
 fn interrupted(
     args: &[&str],
@@ -1223,6 +1223,10 @@ fn interrupted(
             if let Some(MavMessage::COMMAND_LONG(c)) = m {
                 if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
                     seen.lock().unwrap().push(c.param2 as u32);
+                }
+                // RTL (11) asked for by its own command.
+                if c.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH {
+                    seen.lock().unwrap().push(11);
                 }
             }
             behave(f, m);
@@ -1255,7 +1259,7 @@ fn interrupted(
 
 #[cfg(unix)]
 #[test]
-fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130_or_143() {
+fn an_interrupted_goto_mission_or_rtl_switches_the_robot_to_hold_and_exits_130_or_143() {
     // Ctrl-C during `goto`, or SIGTERM (a `timeout` around it) during `mission`: the operator
     // means the robot to stop, not to drive on until its ground-link failsafe (5 s) decides. It
     // used to end the station and nothing more (killed by the signal: no status).
@@ -1288,4 +1292,35 @@ fn an_interrupted_goto_or_mission_switches_the_robot_to_hold_and_exits_130_or_14
     );
     // AUTO (10) to follow the mission, then HOLD.
     assert_eq!(modes, [10, 4], "{said:?}");
+    // And `rtl`, on a robot that says where home is and drives there.
+    let (code, said, modes) = interrupted(
+        &["rtl", "--timeout", "30"],
+        "-INT",
+        11,
+        Box::new(|f, m| {
+            if let Some(MavMessage::COMMAND_LONG(c)) = m {
+                if c.command == MavCmd::MAV_CMD_GET_HOME_POSITION {
+                    f.send(&MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                        x: 0.9,
+                        y: 0.9,
+                        ..Default::default()
+                    }));
+                }
+                if c.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH {
+                    f.mode = 11;
+                }
+                obey(f, c);
+            }
+        }),
+    );
+    assert_eq!(code, Some(130), "{said:?}");
+    assert!(
+        said.iter().any(|l| l == "returning to 0.90 0.90"),
+        "{said:?}"
+    );
+    assert_eq!(
+        said.last().map(String::as_str),
+        Some("interrupted: the robot holds")
+    );
+    assert_eq!(modes, [11, 4], "{said:?}");
 }
