@@ -565,11 +565,23 @@ fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
 /// The `seq`-th NAV_WAYPOINT of an upload; MISSION_COUNT's u16 counts at most 65535 of them
 /// (seq 0 to 65534).
 fn waypoint(seq: usize, (frame, x, y): (MavFrame, i32, i32)) -> Result<MISSION_ITEM_INT_DATA> {
-    let Some(seq) = u16::try_from(seq).ok().filter(|&s| s < u16::MAX) else {
-        bail!("a mission holds at most 65535 waypoints");
-    };
-    Ok(robot::gcs::waypoint(seq, frame, x, y))
+    Ok(robot::gcs::waypoint(item_seq(seq)?, frame, x, y))
 }
+
+/// The `seq`-th item of an upload as a u16 (see [`waypoint`]).
+fn item_seq(seq: usize) -> Result<u16> {
+    u16::try_from(seq)
+        .ok()
+        .filter(|&s| s < u16::MAX)
+        .context("a mission holds at most 65535 waypoints")
+}
+
+/// The mission commands a file may hold: NAV_WAYPOINT (16), and NAV_RETURN_TO_LAUNCH (20), which
+/// drives home (a ground station's "return at the end" item; its frame and position are
+/// ignored).
+const NAV_WAYPOINT: u64 = 16;
+const NAV_RETURN_TO_LAUNCH: u64 = 20;
+const ONLY_THESE: &str = "only NAV_WAYPOINT (16) and NAV_RETURN_TO_LAUNCH (20) items are supported";
 
 /// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
 /// (metres, world frame); `#` starts a comment line.
@@ -602,8 +614,12 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 if f.len() < 12 {
                     bail!("a QGC WPL line has 12 fields: {l:?}");
                 }
-                if num(3)? as u32 != 16 {
-                    bail!("only NAV_WAYPOINT (16) items are supported");
+                match num(3)? {
+                    c if c == NAV_RETURN_TO_LAUNCH as f64 => {
+                        return Ok(robot::gcs::return_to_launch(item_seq(items.len())?))
+                    }
+                    c if c == NAV_WAYPOINT as f64 => {}
+                    c => bail!("{ONLY_THESE} (got {c})"),
                 }
                 frame_xy(num(2)? as u64, num(8)?, num(9)?)?
             } else {
@@ -628,7 +644,8 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
 }
 
 /// A QGroundControl `.plan` file: the SimpleItem NAV_WAYPOINTs (command 16) of its mission, in a
-/// global (0, 3) or local NED (1) frame, latitude and longitude (or x, y) in `params[4..6]`.
+/// global (0, 3) or local NED (1) frame, latitude and longitude (or x, y) in `params[4..6]`,
+/// and its NAV_RETURN_TO_LAUNCH items (20).
 /// Its geofence and rally points are not sent (the robot keeps none).
 fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     let v: serde_json::Value = serde_json::from_str(text).context("not a JSON .plan file")?;
@@ -647,11 +664,12 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                     it["type"]
                 );
             }
-            if it["command"].as_u64() != Some(16) {
-                bail!(
-                    "only NAV_WAYPOINT (16) items are supported (got {})",
-                    it["command"]
-                );
+            match it["command"].as_u64() {
+                Some(NAV_RETURN_TO_LAUNCH) => {
+                    return Ok(robot::gcs::return_to_launch(item_seq(items.len())?))
+                }
+                Some(NAV_WAYPOINT) => {}
+                _ => bail!("{ONLY_THESE} (got {})", it["command"]),
             }
             let frame = it["frame"].as_u64().context("no frame")?;
             let p = it["params"].as_array().filter(|p| p.len() == 7);
@@ -1329,6 +1347,40 @@ mod tests {
         assert_eq!((items[0].x, items[0].y), (473_977_419, 85_455_939));
         assert_eq!((items[1].seq, items[1].current), (1, 0));
         assert_eq!(items[0].current, 1);
+    }
+
+    #[test]
+    fn a_return_to_launch_item_ends_a_plan_or_a_wpl_file_as_it_does_in_a_ground_station() {
+        // The item QGroundControl writes for "return at the end": frame 2, no position.
+        let rtl = r#"{ "autoContinue": true, "command": 20, "doJumpId": 3, "frame": 2,
+              "params": [0, 0, 0, 0, 0, 0, 0], "type": "SimpleItem" }"#;
+        let plan = PLAN.replacen("\n        ],", &format!(",\n{rtl}\n        ],"), 1);
+        let items = parse_mission(&plan).expect("the plan parses");
+        assert_eq!(items.len(), 3);
+        assert_eq!(
+            (items[2].seq, items[2].command, items[2].frame),
+            (
+                2,
+                MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                MavFrame::MAV_FRAME_MISSION
+            )
+        );
+        let wpl = "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t1.5\t2.5\t0\t1\n\
+                   1\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n";
+        let items = parse_mission(wpl).expect("the file parses");
+        assert_eq!(
+            items.iter().map(|i| i.command).collect::<Vec<_>>(),
+            [
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH
+            ]
+        );
+        let loiter = wpl.replace("\t20\t", "\t17\t");
+        let e = format!("{:#}", parse_mission(&loiter).unwrap_err());
+        assert!(
+            e.contains("line 3") && e.contains("NAV_RETURN_TO_LAUNCH (20)") && e.contains("got 17"),
+            "{e}"
+        );
     }
 
     #[test]

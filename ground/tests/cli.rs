@@ -257,6 +257,34 @@ fn rtl_drives_the_robot_back_to_its_start() {
 }
 
 #[test]
+fn a_mission_that_ends_with_return_to_launch_comes_back_to_the_start() {
+    let robot = SimulatedRobot::start();
+    // A waypoint 1.2 m east of the start (frame 1: north, east), then RTL (frame 2, no
+    // position), as a ground station's "return at the end" writes it.
+    let dir = std::env::temp_dir().join(format!("agvnav-ground-rtl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("there-and-back.waypoints");
+    std::fs::write(
+        &file,
+        "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
+         1\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n",
+    )
+    .unwrap();
+    let (code, out, err) = robot.ground(&["mission", file.to_str().unwrap(), "--timeout", "60"]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
+    assert!(
+        err.contains("reached waypoint 0") && err.contains("reached waypoint 1"),
+        "{err}"
+    );
+    let p = next_message(&robot, "LOCAL_POSITION_NED");
+    let (n, e) = (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    let home = ((n - 0.9).powi(2) + (e - 0.9).powi(2)).sqrt();
+    assert!(home < 0.5, "{home} m from the start");
+}
+
+#[test]
 fn disarm_stops_a_robot_that_a_goto_armed() {
     let robot = SimulatedRobot::start();
     let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);

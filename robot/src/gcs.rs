@@ -95,6 +95,18 @@ pub fn waypoint(seq: u16, frame: MavFrame, x: i32, y: i32) -> MISSION_ITEM_INT_D
     }
 }
 
+/// The mission's item `seq` for the robot: a NAV_RETURN_TO_LAUNCH (drive home), with no
+/// position, in the mission frame.
+pub fn return_to_launch(seq: u16) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        frame: MavFrame::MAV_FRAME_MISSION,
+        x: 0,
+        y: 0,
+        ..waypoint(seq, MavFrame::MAV_FRAME_MISSION, 0, 0)
+    }
+}
+
 /// PARAM_REQUEST_LIST to the robot: every parameter.
 pub fn param_request_list() -> MavMessage {
     MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {

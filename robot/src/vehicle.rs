@@ -87,6 +87,15 @@ impl Mode {
     }
 }
 
+/// An item of the uploaded mission.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MissionItem {
+    /// NAV_WAYPOINT: drive to (x, y), world frame.
+    Waypoint(f64, f64),
+    /// NAV_RETURN_TO_LAUNCH: drive home, where home is when the robot gets to the item.
+    Home,
+}
+
 /// Which link a message goes out on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dest {
@@ -147,7 +156,7 @@ pub struct Stats {
 struct Upload {
     from: (u8, u8),
     count: u16,
-    items: Vec<(f64, f64)>,
+    items: Vec<MissionItem>,
     deadline: f64,
     tries_left: u32,
 }
@@ -188,7 +197,7 @@ pub struct Vehicle {
     mode: Mode,
     armed: bool,
     guided_goal: Option<(f64, f64)>,
-    mission: Vec<(f64, f64)>,
+    mission: Vec<MissionItem>,
     mission_seq: usize,
     upload: Option<Upload>,
     announced: bool,
@@ -339,13 +348,16 @@ impl Vehicle {
     pub fn goal(&self) -> Option<(f64, f64)> {
         match self.mode {
             Mode::Guided => self.guided_goal,
-            Mode::Auto => self.mission.get(self.mission_seq).copied(),
+            Mode::Auto => match self.mission.get(self.mission_seq)? {
+                MissionItem::Waypoint(x, y) => Some((*x, *y)),
+                MissionItem::Home => Some(self.home()),
+            },
             Mode::Rtl => Some(self.home()),
             _ => None,
         }
     }
     /// The uploaded mission, world frame.
-    pub fn mission(&self) -> &[(f64, f64)] {
+    pub fn mission(&self) -> &[MissionItem] {
         &self.mission
     }
     /// The board's readings and heartbeat are fresh.
@@ -1616,13 +1628,15 @@ impl Vehicle {
         }
         let from = u.from;
         let fail = match xy {
+            // Its position is home's, wherever that is when the robot gets there.
+            _ if command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Ok(MissionItem::Home),
             _ if command != MavCmd::MAV_CMD_NAV_WAYPOINT => Err((
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
-                "only NAV_WAYPOINT in LOCAL_NED or global frames",
+                "only NAV_WAYPOINT in LOCAL_NED or global frames, and NAV_RETURN_TO_LAUNCH",
             )),
             None => Err((
                 MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
-                "only NAV_WAYPOINT in LOCAL_NED or global frames",
+                "only NAV_WAYPOINT in LOCAL_NED or global frames, and NAV_RETURN_TO_LAUNCH",
             )),
             Some(Err(r)) => Err((
                 r,
@@ -1632,10 +1646,10 @@ impl Vehicle {
                     "y (east or longitude) is not a position"
                 },
             )),
-            Some(Ok(xy)) => Ok(xy),
+            Some(Ok((x, y))) => Ok(MissionItem::Waypoint(x, y)),
         };
-        let (x, y) = match fail {
-            Ok(xy) => xy,
+        let item = match fail {
+            Ok(item) => item,
             Err((r, why)) => {
                 self.upload = None;
                 self.mission_ack(from, r);
@@ -1647,7 +1661,7 @@ impl Vehicle {
             }
         };
         let Some(u) = &mut self.upload else { return };
-        u.items.push((x, y));
+        u.items.push(item);
         u.deadline = now + self.rt.mission_item_timeout_s;
         u.tries_left = self.rt.mission_retries - 1;
         if u.items.len() == u.count as usize {
@@ -1670,11 +1684,23 @@ impl Vehicle {
     }
 
     fn send_item(&mut self, sys: u8, comp: u8, seq: u16, int: bool) {
-        let Some(&(x, y)) = self.mission.get(seq as usize) else {
+        let Some(&item) = self.mission.get(seq as usize) else {
             self.mission_ack((sys, comp), MavMissionResult::MAV_MISSION_INVALID_SEQUENCE);
             return;
         };
-        let (n, e) = enu_to_ned(x, y);
+        // A return to launch goes back as it came: no position, in the mission frame.
+        let (command, frame, (n, e)) = match item {
+            MissionItem::Waypoint(x, y) => (
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                enu_to_ned(x, y),
+            ),
+            MissionItem::Home => (
+                MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                MavFrame::MAV_FRAME_MISSION,
+                (0.0, 0.0),
+            ),
+        };
         let current = (seq as usize == self.mission_seq) as u8;
         let msg = if int {
             MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
@@ -1686,10 +1712,10 @@ impl Vehicle {
                 y: (e * 1e4).round() as i32,
                 z: 0.0,
                 seq,
-                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                command,
                 target_system: sys,
                 target_component: comp,
-                frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                frame,
                 current,
                 autocontinue: 1,
                 mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
@@ -1704,10 +1730,10 @@ impl Vehicle {
                 y: e as f32,
                 z: 0.0,
                 seq,
-                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                command,
                 target_system: sys,
                 target_component: comp,
-                frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                frame,
                 current,
                 autocontinue: 1,
                 mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,

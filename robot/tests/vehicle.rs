@@ -18,7 +18,7 @@ use robot::gcs::{
 };
 use robot::loopback::Loopback;
 use robot::params::RuntimeParams;
-use robot::vehicle::{Mode, Vehicle};
+use robot::vehicle::{MissionItem, Mode, Vehicle};
 
 fn setup(world: &str, cfg: Config) -> (Loopback, World) {
     let w = World::builtin(world, 1).expect("world");
@@ -482,7 +482,10 @@ fn a_mission_of_three_waypoints_reaches_each() {
         MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
             && a.target_system == 255 && a.target_component == 190)));
     assert_eq!(lb.vehicle.mission().len(), 3);
-    assert!((lb.vehicle.mission()[1].1 - pts[1].1).abs() < 1e-3);
+    let MissionItem::Waypoint(_, y1) = lb.vehicle.mission()[1] else {
+        panic!("item 1 is a waypoint")
+    };
+    assert!((y1 - pts[1].1).abs() < 1e-3);
     lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
     run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
@@ -610,6 +613,73 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
 }
 
 #[test]
+fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back() {
+    // A waypoint a metre east of the start, then RTL, as a ground station's "return at the
+    // end" writes it: no position, in the mission frame.
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
+    lb.send_ground(&mission_count(2, mission));
+    let (n, e) = enu_to_ned(w.start.x + 1.0, w.start.y);
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(waypoint(
+        0,
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        (n * 1e4).round() as i32,
+        (e * 1e4).round() as i32,
+    )));
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+        seq: 1,
+        command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        frame: MavFrame::MAV_FRAME_MISSION,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    assert_eq!(lb.vehicle.mission().len(), 2);
+    assert_eq!(lb.vehicle.mission()[1], MissionItem::Home);
+    // Downloaded, the second item is the return as it came.
+    lb.send_ground(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq: 1,
+        target_system: 1,
+        target_component: 1,
+        mission_type: mission,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
+        _ => None,
+    });
+    let item = item.expect("the item");
+    assert_eq!(
+        (item.seq, item.command, item.frame),
+        (
+            1,
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            MavFrame::MAV_FRAME_MISSION
+        )
+    );
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
+    let reached: Vec<u16> = lb
+        .ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reached, vec![0, 1], "texts: {:?}", texts(&lb));
+    let d = lb
+        .board
+        .plant()
+        .true_pose()
+        .distance_to(w.start.x, w.start.y);
+    assert!(d < 0.5, "{d} m from the start");
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+}
+
+#[test]
 fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
@@ -627,7 +697,8 @@ fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
         Some((_, MavMessage::MISSION_ACK(a))) if a.mavtype == MavMissionResult::MAV_MISSION_UNSUPPORTED)
     );
     // The reason is longer than one STATUSTEXT: it arrives in chunks, whole.
-    let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames";
+    let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames, and \
+               NAV_RETURN_TO_LAUNCH";
     assert!(why.len() > 50);
     assert!(texts(&lb).iter().any(|t| t == why), "{:?}", texts(&lb));
     assert!(lb.vehicle.mission().is_empty());
