@@ -497,6 +497,17 @@ async fn follow(
             if t.starts_with("trapped") {
                 return fail(3, t.clone());
             }
+            // The robot names every goal it takes (to the centimetre, of the f32 it got): a goal
+            // in global coordinates from another station comes with no local echo, only that.
+            if let (Some((gx, gy)), Some((x, y))) = (goal, goal_named(t)) {
+                let (gx, gy) = (f64::from(gx as f32), f64::from(gy as f32));
+                if (x - gx).abs() > 0.006 || (y - gy).abs() > 0.006 {
+                    return fail(
+                        7,
+                        format!("another station sent the robot to {x:.2} {y:.2}"),
+                    );
+                }
+            }
             if t.starts_with(GROUND_LOSS_TEXT) {
                 errln!("the robot holds until it hears this station again");
                 paused = true;
@@ -530,6 +541,14 @@ async fn follow(
             }
         }
     }
+}
+
+/// The goal a robot's "goal X Y" text names (world frame, metres).
+fn goal_named(text: &str) -> Option<(f64, f64)> {
+    let mut words = text.strip_prefix("goal ")?.split(' ');
+    let x = words.next()?.parse::<f64>().ok()?;
+    let y = words.next()?.parse::<f64>().ok()?;
+    words.next().is_none().then_some((x, y))
 }
 
 /// A coordinate as MISSION_ITEM_INT's scaled i32 (`scale` 1e4 for metres, 1e7 for degrees),

@@ -919,6 +919,26 @@ fn a_goal_from_another_station_ends_goto_with_7() {
 }
 
 #[test]
+fn a_goal_from_a_station_in_global_coordinates_ends_goto_with_7() {
+    // Another station's goal in latitude and longitude (DO_REPOSITION, say) comes with no local
+    // echo: the robot only names it. Its own goal named again is no such goal.
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| match n {
+            1 => say(f, "goal 1.00 2.00"),
+            3 => say(f, "goal 2.50 1.60"),
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(
+        err.contains("another station sent the robot to 2.50 1.60"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_goal_west_and_south_of_the_origin_is_sent_as_typed() {
     // `goto -3 -2.5`: negative coordinates are numbers, not flags (they used to be refused
     // as "unexpected argument '-3'"). The target goes out in NED: north -2.5, east -3.

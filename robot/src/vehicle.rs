@@ -1009,6 +1009,21 @@ impl Vehicle {
         (self.home.x, self.home.y)
     }
 
+    /// DO_REPOSITION, answered: a GUIDED goal at latitude `lat` and longitude `lon`; with bit 0
+    /// of `flags` (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) the robot switches to GUIDED first.
+    fn reposition(&mut self, now: f64, sys: u8, comp: u8, flags: f32, lat: f64, lon: f64) {
+        if flags.is_finite() && (flags as u32) & 1 != 0 && self.mode != Mode::Guided {
+            self.set_mode(Mode::Guided);
+            self.ground_clock_start = now;
+        }
+        let result = if self.global_goal(lat, lon) {
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_DENIED
+        };
+        self.ack((sys, comp), MavCmd::MAV_CMD_DO_REPOSITION, result);
+    }
+
     /// DO_SET_HOME, answered: home at the believed pose (`use_current` 1), or at latitude and
     /// longitude `lat`, `lon` (degrees, placed relative to the origin), then HOME_POSITION;
     /// DENIED, and home unchanged, for a position that is not one.
@@ -1108,6 +1123,10 @@ impl Vehicle {
             // none of those handled takes a position, so x and y pass as plain numbers.
             // DO_SET_HOME's x and y are degrees × 1e7, read whole (an f32 holds a latitude to
             // about half a metre).
+            MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_REPOSITION => {
+                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
+                self.reposition(now, sys, comp, c.param2, lat, lon);
+            }
             MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_SET_HOME => {
                 let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
                 self.do_set_home(sys, comp, c.param1, lat, lon);
@@ -1137,6 +1156,20 @@ impl Vehicle {
                 None => {}
             },
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target(now, t),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.global_position_target(t),
+            // A "guided" goal as a mission item with current 2 (outside an upload).
+            MavMessage::MISSION_ITEM_INT(i) if i.current == 2 && self.upload.is_none() => {
+                let scale = if i.frame == MavFrame::MAV_FRAME_LOCAL_NED {
+                    1e-4
+                } else {
+                    1e-7
+                };
+                let (x, y) = (f64::from(i.x) * scale, f64::from(i.y) * scale);
+                self.guided_item((sys, comp), i.frame, x, y);
+            }
+            MavMessage::MISSION_ITEM(i) if i.current == 2 && self.upload.is_none() => {
+                self.guided_item((sys, comp), i.frame, f64::from(i.x), f64::from(i.y));
+            }
             MavMessage::MANUAL_CONTROL(m) => {
                 self.manual = Some((now, m.x as f64 / 1000.0, m.r as f64 / 1000.0));
             }
@@ -1370,6 +1403,10 @@ impl Vehicle {
                 let (lat, lon) = (f64::from(c.param5), f64::from(c.param6));
                 return self.do_set_home(sys, comp, c.param1, lat, lon);
             }
+            MavCmd::MAV_CMD_DO_REPOSITION => {
+                let (lat, lon) = (f64::from(c.param5), f64::from(c.param6));
+                return self.reposition(now, sys, comp, c.param2, lat, lon);
+            }
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
                 self.send_home();
                 MAV_RESULT_ACCEPTED
@@ -1446,24 +1483,8 @@ impl Vehicle {
             return;
         }
         let (x, y) = ned_to_enu(t.x as f64, t.y as f64);
-        if !(x.is_finite() && y.is_finite()) {
-            self.say(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "target ignored: position not finite",
-            );
+        if !self.set_guided_goal(x, y) {
             return;
-        }
-        if self.guided_goal != Some((x, y)) {
-            self.guided_goal = Some((x, y));
-            self.announced = false;
-            self.say(
-                MavSeverity::MAV_SEVERITY_INFO,
-                &format!("goal {x:.2} {y:.2}"),
-            );
-        } else if self.announced {
-            // The goal it reached, sent again: a ground station whose "goal reached" was lost
-            // on the way asks again, and hears it again.
-            self.say(MavSeverity::MAV_SEVERITY_INFO, "goal reached");
         }
         self.send(
             Dest::Ground,
@@ -1484,6 +1505,113 @@ impl Vehicle {
                 coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             }),
         );
+    }
+
+    /// The GUIDED goal (x, y), world frame, said as a STATUSTEXT; false, with the reason said,
+    /// for a position that is not finite.
+    fn set_guided_goal(&mut self, x: f64, y: f64) -> bool {
+        if !(x.is_finite() && y.is_finite()) {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: position not finite",
+            );
+            return false;
+        }
+        if self.guided_goal != Some((x, y)) {
+            self.guided_goal = Some((x, y));
+            self.announced = false;
+            self.say(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("goal {x:.2} {y:.2}"),
+            );
+        } else if self.announced {
+            // The goal it reached, sent again: a ground station whose "goal reached" was lost
+            // on the way asks again, and hears it again.
+            self.say(MavSeverity::MAV_SEVERITY_INFO, "goal reached");
+        }
+        true
+    }
+
+    /// A GUIDED goal at latitude `lat` and longitude `lon` (degrees, placed relative to the
+    /// origin), from a station that works in global coordinates; false, with the reason said,
+    /// when it is not taken (not in GUIDED, or not a position).
+    fn global_goal(&mut self, lat: f64, lon: f64) -> bool {
+        if self.mode != Mode::Guided {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: not in GUIDED",
+            );
+            return false;
+        }
+        if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: not a latitude and longitude",
+            );
+            return false;
+        }
+        let (x, y) = self.origin.to_world(lat, lon);
+        self.set_guided_goal(x, y)
+    }
+
+    /// SET_POSITION_TARGET_GLOBAL_INT: a position-only target in a global frame, in GUIDED,
+    /// echoed as POSITION_TARGET_GLOBAL_INT when taken.
+    fn global_position_target(&mut self, t: &SET_POSITION_TARGET_GLOBAL_INT_DATA) {
+        let mask = t.type_mask.bits();
+        let position_only = mask & 0b11 == 0 && mask & 0b1_1111_1000 == 0b1_1111_1000;
+        if !is_global(t.coordinate_frame) || !position_only {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: only global positions (type_mask 3576)",
+            );
+            return;
+        }
+        let (lat, lon) = (f64::from(t.lat_int) * 1e-7, f64::from(t.lon_int) * 1e-7);
+        if !self.global_goal(lat, lon) {
+            return;
+        }
+        self.send(
+            Dest::Ground,
+            MavMessage::POSITION_TARGET_GLOBAL_INT(POSITION_TARGET_GLOBAL_INT_DATA {
+                time_boot_ms: t.time_boot_ms,
+                lat_int: t.lat_int,
+                lon_int: t.lon_int,
+                type_mask: t.type_mask,
+                coordinate_frame: t.coordinate_frame,
+                ..Default::default()
+            }),
+        );
+    }
+
+    /// A mission item with `current` 2 outside an upload: a GUIDED goal, as some ground stations
+    /// send one (answered with MISSION_ACK).
+    fn guided_item(&mut self, to: (u8, u8), frame: MavFrame, x: f64, y: f64) {
+        let taken = if frame == MavFrame::MAV_FRAME_LOCAL_NED {
+            if self.mode == Mode::Guided {
+                let (ex, ny) = ned_to_enu(x, y);
+                self.set_guided_goal(ex, ny)
+            } else {
+                self.say(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    "target ignored: not in GUIDED",
+                );
+                false
+            }
+        } else if is_global(frame) {
+            self.global_goal(x, y)
+        } else {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: only LOCAL_NED or global positions",
+            );
+            false
+        };
+        let r = if taken {
+            MavMissionResult::MAV_MISSION_ACCEPTED
+        } else {
+            MavMissionResult::MAV_MISSION_ERROR
+        };
+        self.mission_ack(to, r);
     }
 
     // ----- mission protocol -----

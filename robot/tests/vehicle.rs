@@ -316,6 +316,141 @@ fn ground_silence_with_rtl_drives_home() {
 }
 
 #[test]
+fn goals_in_global_coordinates_come_three_ways_in_guided() {
+    // A station that works in latitude and longitude: SET_POSITION_TARGET_GLOBAL_INT, a
+    // "guided" mission item (current 2), or DO_REPOSITION. The origin is (0°, 0°).
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let origin = robot::frames::GeoOrigin {
+        lat_deg: 0.0,
+        lon_deg: 0.0,
+    };
+    let e7 = |(lat, lon): (f64, f64)| ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32);
+    let near = |g: Option<(f64, f64)>, want: (f64, f64)| {
+        g.is_some_and(|g| (g.0 - want.0).abs() < 0.02 && (g.1 - want.1).abs() < 0.02)
+    };
+    let last_mission_ack = |lb: &Loopback| {
+        lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        })
+    };
+    let target = |at: (f64, f64)| {
+        let (lat_int, lon_int) = e7(origin.to_geo(at.0, at.1));
+        MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+            lat_int,
+            lon_int,
+            type_mask: PositionTargetTypemask::from_bits_truncate(3576),
+            coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    let item = |at: (f64, f64)| {
+        let (x, y) = e7(origin.to_geo(at.0, at.1));
+        MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            x,
+            y,
+            current: 2,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    let reposition = |at: (f64, f64), flags: f32| {
+        let (x, y) = e7(origin.to_geo(at.0, at.1));
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            param1: -1.0,
+            param2: flags,
+            x,
+            y,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
+    // In HOLD: each is refused, with its reason.
+    lb.send_ground(&target((2.5, 1.6)));
+    lb.send_ground(&item((2.5, 1.6)));
+    assert_eq!(
+        last_mission_ack(&lb),
+        Some(MavMissionResult::MAV_MISSION_ERROR)
+    );
+    lb.send_ground(&reposition((2.5, 1.6), 0.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_DO_REPOSITION, MavResult::MAV_RESULT_DENIED))
+    );
+    assert!(
+        texts(&lb)
+            .iter()
+            .filter(|t| *t == "target ignored: not in GUIDED")
+            .count()
+            >= 3
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    // DO_REPOSITION that may change the mode switches to GUIDED and takes the goal.
+    lb.send_ground(&reposition((2.5, 1.6), 1.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            MavResult::MAV_RESULT_ACCEPTED
+        ))
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert!(
+        near(lb.vehicle.goal(), (2.5, 1.6)),
+        "{:?}",
+        lb.vehicle.goal()
+    );
+    // In GUIDED the other two are taken, the target echoed.
+    lb.send_ground(&target((2.0, 2.2)));
+    assert!(
+        near(lb.vehicle.goal(), (2.0, 2.2)),
+        "{:?}",
+        lb.vehicle.goal()
+    );
+    assert!(matches!(
+        lb.ground_rx.last(),
+        Some((_, MavMessage::POSITION_TARGET_GLOBAL_INT(_)))
+    ));
+    lb.send_ground(&item((1.5, 2.5)));
+    assert!(
+        near(lb.vehicle.goal(), (1.5, 2.5)),
+        "{:?}",
+        lb.vehicle.goal()
+    );
+    assert_eq!(
+        last_mission_ack(&lb),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+    );
+    // Not a position: refused, the goal kept.
+    let mut bad = reposition((0.0, 0.0), 0.0);
+    if let MavMessage::COMMAND_INT(c) = &mut bad {
+        c.x = 950_000_000; // 95°
+    }
+    lb.send_ground(&bad);
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_DO_REPOSITION, MavResult::MAV_RESULT_DENIED))
+    );
+    assert!(
+        near(lb.vehicle.goal(), (1.5, 2.5)),
+        "{:?}",
+        lb.vehicle.goal()
+    );
+    // The guided item left the mission (none) as it was.
+    assert!(lb.vehicle.mission().is_empty());
+}
+
+#[test]
 fn a_goal_outside_guided_is_ignored_and_disarmed_robot_stays() {
     let (mut lb, w) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
@@ -400,7 +535,8 @@ fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_
         })
     };
     lb.send_ground(&int(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
-    lb.send_ground(&int(MavCmd::MAV_CMD_DO_REPOSITION, -1.0, 0.0));
+    // A command the robot does not handle (it has no servos).
+    lb.send_ground(&int(MavCmd::MAV_CMD_DO_SET_SERVO, 1.0, 1500.0));
     lb.send_ground(&int(MavCmd::MAV_CMD_REQUEST_MESSAGE, 242.0, 0.0));
     for id in [f32::NAN, -1.0, 2.5, f32::INFINITY] {
         lb.send_ground(&command(MavCmd::MAV_CMD_REQUEST_MESSAGE, id, 0.0));
@@ -414,7 +550,7 @@ fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_
         vec![
             (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
             (
-                MavCmd::MAV_CMD_DO_REPOSITION,
+                MavCmd::MAV_CMD_DO_SET_SERVO,
                 MavResult::MAV_RESULT_UNSUPPORTED
             ),
             (
@@ -1358,7 +1494,7 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
     let frames = [
         MavFrame::MAV_FRAME_LOCAL_NED,
         MavFrame::MAV_FRAME_GLOBAL,
-        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
         MavFrame::MAV_FRAME_BODY_NED,
         MavFrame::MAV_FRAME_MISSION,
     ];
