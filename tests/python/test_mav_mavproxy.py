@@ -2,7 +2,8 @@
 a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and `wp list` reads
 the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED.
 With its default modules MAVProxy fetches the robot's parameters on connecting, sets one, and
-reads no fence breach into the robot's status."""
+reads no fence breach into the robot's status. And MAVProxy alone switches to GUIDED, arms, and
+sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches."""
 
 import math
 import queue
@@ -15,7 +16,7 @@ from pathlib import Path
 from mavhelp import Station, free_udp_port, geo_of, simulated_robot, mavutil
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
-AUTO = 10
+AUTO, GUIDED = 10, 15
 # The waypoint, world frame (metres): open floor east and a little north of the start.
 WAYPOINT = (2.1, 1.5)
 
@@ -154,3 +155,27 @@ def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
             assert v is not None and abs(v.param_value - 0.4) < 1e-6, v
         finally:
             st.close()
+
+
+def test_mavproxy_guided_to_a_latitude_and_longitude(tmp_path):
+    port = free_udp_port()
+    with simulated_robot(port, seconds=90):
+        mp = MavProxy(port, tmp_path, modules="wp,mode,arm")
+        try:
+            assert mp.expect("online system 1", 20), mp.seen
+            mp.send(f"mode {GUIDED}")
+            assert mp.expect("DO_SET_MODE: ACCEPTED", 10), "\n".join(mp.seen)
+            mp.send("arm throttle")
+            assert mp.expect("armed", 10), "\n".join(mp.seen)
+            # The robot's origin is 0°, 0° (its default `[runtime] origin`).
+            lat, lon = geo_of(*WAYPOINT, 0.0, 0.0, home=(0.0, 0.0))
+            mp.send(f"guided {lat:.9f} {lon:.9f} 0")
+            assert mp.expect("DO_REPOSITION: ACCEPTED", 10), "\n".join(mp.seen)
+            # It names the goal (to the centimetre, from 1e-7° in the command), then reaches it.
+            named = [line for line in mp.seen if "goal " in line and "reached" not in line]
+            assert named, "\n".join(mp.seen)
+            x, y = (float(v) for v in named[-1].split("goal ")[1].split()[:2])
+            assert math.hypot(x - WAYPOINT[0], y - WAYPOINT[1]) < 0.03, named
+            assert mp.expect("goal reached", 60), "\n".join(mp.seen)
+        finally:
+            mp.close()
