@@ -3,7 +3,8 @@ a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and 
 the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED.
 With its default modules MAVProxy fetches the robot's parameters on connecting, sets one, and
 reads no fence breach into the robot's status. And MAVProxy alone switches to GUIDED, arms, and
-sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches."""
+sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches, and
+sends it home (`rtl`)."""
 
 import math
 import queue
@@ -157,7 +158,7 @@ def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
             st.close()
 
 
-def test_mavproxy_guided_to_a_latitude_and_longitude(tmp_path):
+def test_mavproxy_guided_to_a_latitude_and_longitude_and_home_again(tmp_path):
     port = free_udp_port()
     with simulated_robot(port, seconds=90):
         mp = MavProxy(port, tmp_path, modules="wp,mode,arm")
@@ -177,5 +178,8 @@ def test_mavproxy_guided_to_a_latitude_and_longitude(tmp_path):
             x, y = (float(v) for v in named[-1].split("goal ")[1].split()[:2])
             assert math.hypot(x - WAYPOINT[0], y - WAYPOINT[1]) < 0.03, named
             assert mp.expect("goal reached", 60), "\n".join(mp.seen)
+            # And back home: `rtl` (MAV_CMD_NAV_RETURN_TO_LAUNCH).
+            mp.send("rtl")
+            assert mp.expect("home reached", 60), "\n".join(mp.seen)
         finally:
             mp.close()
