@@ -1447,7 +1447,9 @@ impl Vehicle {
             MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
                 capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
                     | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                    | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                     | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                    | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                     | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
                 uid: 0,
                 flight_sw_version: 0x0001_0000,

@@ -375,6 +375,16 @@ fn goals_in_global_coordinates_come_three_ways_in_guided() {
             ..Default::default()
         })
     };
+    // The robot says it takes them (and commands in their integer form).
+    // AUTOPILOT_VERSION is message 148.
+    lb.send_ground(&command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 148.0, 0.0));
+    let caps = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::AUTOPILOT_VERSION(v) => Some(v.capabilities),
+        _ => None,
+    });
+    let want = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT;
+    assert!(caps.is_some_and(|c| c.contains(want)), "{caps:?}");
     // In HOLD: each is refused, with its reason.
     lb.send_ground(&target((2.5, 1.6)));
     lb.send_ground(&item((2.5, 1.6)));
