@@ -1187,6 +1187,8 @@ fn robot_key(p: &std::path::Path) -> Result<robot::codec::SigningKey> {
 /// A telemetry field's value, printed as JSON (a NaN or an infinity as null) or plain.
 enum Field {
     Num(f64),
+    /// Degrees of latitude or longitude, shown to 1e-7 (about a centimetre).
+    Deg(f64),
     Int(i64),
     Bool(bool),
     Str(String),
@@ -1195,7 +1197,7 @@ enum Field {
 impl Field {
     fn json(&self) -> serde_json::Value {
         match self {
-            Field::Num(v) => serde_json::json!(v),
+            Field::Num(v) | Field::Deg(v) => serde_json::json!(v),
             Field::Int(v) => serde_json::json!(v),
             Field::Bool(v) => serde_json::json!(v),
             Field::Str(v) => serde_json::json!(v),
@@ -1205,6 +1207,7 @@ impl Field {
         match self {
             // Millimetres and milliradians: what an operator reads.
             Field::Num(v) => format!("{v:.3}"),
+            Field::Deg(v) => format!("{v:.7}"),
             Field::Int(v) => v.to_string(),
             Field::Bool(v) => v.to_string(),
             Field::Str(v) => v.clone(),
@@ -1243,6 +1246,10 @@ fn telemetry(m: &MavMessage, text: Option<String>) -> Option<Vec<(&'static str, 
             ]
         }
         MavMessage::ATTITUDE(a) => vec![("theta", Num(yaw_to_theta(a.yaw as f64)))],
+        MavMessage::GLOBAL_POSITION_INT(g) => vec![
+            ("lat", Deg(f64::from(g.lat) * 1e-7)),
+            ("lon", Deg(f64::from(g.lon) * 1e-7)),
+        ],
         MavMessage::NAV_CONTROLLER_OUTPUT(n) => vec![
             ("wp_dist", Int(n.wp_dist.into())),
             ("nav_bearing", Int(n.nav_bearing.into())),

@@ -591,13 +591,23 @@ fn plain_watch_shows_texts_as_written_and_fields_by_name() {
                     vx: f32::NAN,
                     ..Default::default()
                 }));
+                f.send(&MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                    lat: 473_977_419,
+                    lon: -85_455_939,
+                    ..Default::default()
+                }));
             }
         }),
         false,
         |lines| {
-            ["STATUSTEXT", "LOCAL_POSITION_NED", "HEARTBEAT"]
-                .iter()
-                .all(|t| lines.iter().any(|l| l.starts_with(t)))
+            [
+                "STATUSTEXT",
+                "LOCAL_POSITION_NED",
+                "HEARTBEAT",
+                "GLOBAL_POSITION_INT",
+            ]
+            .iter()
+            .all(|t| lines.iter().any(|l| l.starts_with(t)))
         },
     );
     let of = |t: &str| lines.iter().find(|l| l.starts_with(t)).cloned();
@@ -613,6 +623,11 @@ fn plain_watch_shows_texts_as_written_and_fields_by_name() {
     assert_eq!(
         of("HEARTBEAT").as_deref(),
         Some("HEARTBEAT mode=HOLD armed=false")
+    );
+    // Degrees to 1e-7, a centimetre.
+    assert_eq!(
+        of("GLOBAL_POSITION_INT").as_deref(),
+        Some("GLOBAL_POSITION_INT lat=47.3977419 lon=-8.5455939")
     );
 }
 

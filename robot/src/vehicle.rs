@@ -965,6 +965,25 @@ impl Vehicle {
                 vz: 0.0,
             }),
         );
+        // The same in latitude and longitude from the origin: where a ground station's map
+        // puts the robot.
+        let (lat, lon) = self.origin.to_geo(p.x, p.y);
+        let yaw_deg = theta_to_yaw(p.theta).to_degrees().rem_euclid(360.0);
+        let cm_s = |v: f64| finite_or((v * 100.0).round(), 0.0).clamp(-32767.0, 32767.0) as i16;
+        self.send(
+            Dest::Ground,
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: ms,
+                lat: finite_or((lat * 1e7).round(), 0.0) as i32,
+                lon: finite_or((lon * 1e7).round(), 0.0) as i32,
+                alt: 0,
+                relative_alt: 0,
+                vx: cm_s(vn),
+                vy: cm_s(ve),
+                vz: 0,
+                hdg: finite_or((yaw_deg * 100.0).round(), 0.0).min(35999.0) as u16,
+            }),
+        );
         self.send(
             Dest::Ground,
             MavMessage::ATTITUDE(ATTITUDE_DATA {

@@ -155,6 +155,7 @@ fn guided_goal_in_the_paper_world_is_reached() {
     assert!(count(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_))) >= 3 * secs);
     assert!(count(|m| matches!(m, MavMessage::ATTITUDE(_))) >= 3 * secs);
     assert!(count(|m| matches!(m, MavMessage::NAV_CONTROLLER_OUTPUT(_))) >= 3 * secs);
+    assert!(count(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_))) >= 3 * secs);
     // Stopped at the goal, the last LOCAL_POSITION_NED is the believed pose in NED.
     lb.run_until(lb.now + 1.0, |_| false);
     let Some(MavMessage::LOCAL_POSITION_NED(lp)) = lb
@@ -168,6 +169,26 @@ fn guided_goal_in_the_paper_world_is_reached() {
     };
     let b = lb.vehicle.pose();
     assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
+    // And in latitude and longitude from the origin (0°, 0°), with the heading, for a ground
+    // station's map.
+    let Some(MavMessage::GLOBAL_POSITION_INT(gp)) = lb
+        .ground_rx
+        .iter()
+        .rev()
+        .map(|(_, m)| m)
+        .find(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_)))
+    else {
+        panic!("no GLOBAL_POSITION_INT");
+    };
+    let origin = robot::frames::GeoOrigin {
+        lat_deg: 0.0,
+        lon_deg: 0.0,
+    };
+    let (x, y) = origin.to_world(f64::from(gp.lat) * 1e-7, f64::from(gp.lon) * 1e-7);
+    assert!((x - b.x).abs() < 0.05 && (y - b.y).abs() < 0.05, "{gp:?}");
+    let yaw = (90.0 - b.theta.to_degrees()).rem_euclid(360.0);
+    let off = (f64::from(gp.hdg) / 100.0 - yaw + 540.0).rem_euclid(360.0) - 180.0;
+    assert!(off.abs() < 1.0, "{gp:?} against {yaw}");
     // No wheel command left the control range.
     assert!(commands_in_range(&lb));
     // The same goal sent again (its "goal reached" lost, say) is answered with the text again.
