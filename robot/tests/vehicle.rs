@@ -1538,6 +1538,7 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
         MavCmd::MAV_CMD_NAV_WAYPOINT,
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
         MavCmd::MAV_CMD_DO_REPOSITION,
+        MavCmd::MAV_CMD_DO_SET_HOME,
     ];
     match rng.below(11) {
         0 => heartbeat(),
@@ -1601,6 +1602,8 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
             y: wild_i32(rng),
             z: wild_f32(rng),
             param1: wild_f32(rng),
+            // 2: a guided goal outside an upload.
+            current: rng.below(3) as u8,
             target_system: 1,
             target_component: 1,
             ..Default::default()
@@ -1612,11 +1615,38 @@ fn wild_message(rng: &mut models::rng::Rng) -> MavMessage {
             x: wild_f32(rng),
             y: wild_f32(rng),
             z: wild_f32(rng),
+            current: rng.below(3) as u8,
             target_system: 1,
             target_component: 1,
             ..Default::default()
         }),
-        _ => match rng.below(8) {
+        _ => match rng.below(10) {
+            8 => MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                lat_int: wild_i32(rng),
+                lon_int: wild_i32(rng),
+                alt: wild_f32(rng),
+                type_mask: if rng.chance(0.7) {
+                    PositionTargetTypemask::from_bits_truncate(3576)
+                } else {
+                    PositionTargetTypemask::from_bits_truncate(rng.next_u64() as u16)
+                },
+                coordinate_frame: frames[pick(rng, frames.len())],
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            }),
+            9 => MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                command: cmds[pick(rng, cmds.len())],
+                frame: frames[pick(rng, frames.len())],
+                param1: if rng.chance(0.5) { 1.0 } else { wild_f32(rng) },
+                param2: if rng.chance(0.5) { 1.0 } else { wild_f32(rng) },
+                x: wild_i32(rng),
+                y: wild_i32(rng),
+                z: wild_f32(rng),
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            }),
             4 => {
                 let params = robot::mavparams::PARAMS;
                 let id = if rng.chance(0.8) {
