@@ -470,37 +470,32 @@ fn load_world(
     })
 }
 
+/// The noise levels of `n`, in the order of [`crate::spec::PLANT_NOISE`].
+fn noise_levels(n: &mut models::plant::NoiseParams) -> [&mut f64; 8] {
+    let (e, s) = (&mut n.encoder, &mut n.sonar);
+    [
+        &mut e.noise_per_sqrt_m,
+        &mut e.left_scale_error,
+        &mut e.right_scale_error,
+        &mut e.slip_rate_per_m,
+        &mut e.slip_max,
+        &mut s.range_std,
+        &mut s.dropout_probability,
+        &mut s.no_echo_probability,
+    ]
+}
+
 /// The noise parameters' start values: the typical sensor errors (`robot sim --noise`), in the
 /// order of [`crate::spec::PLANT_NOISE`].
 pub fn typical_noise_levels() -> [f64; 8] {
-    let n = models::plant::NoiseParams::typical(0);
-    let (e, s) = (n.encoder, n.sonar);
-    [
-        e.noise_per_sqrt_m,
-        e.left_scale_error,
-        e.right_scale_error,
-        e.slip_rate_per_m,
-        e.slip_max,
-        s.range_std,
-        s.dropout_probability,
-        s.no_echo_probability,
-    ]
+    noise_levels(&mut models::plant::NoiseParams::typical(0)).map(|v| *v)
 }
 
 /// The plant's sensor errors set to `levels` (in the order of [`crate::spec::PLANT_NOISE`]).
 fn noisy(p: &mut PlantConfig, levels: [f64; 8]) {
-    let e = &mut p.noise.encoder;
-    let s = &mut p.noise.sonar;
-    [
-        e.noise_per_sqrt_m,
-        e.left_scale_error,
-        e.right_scale_error,
-        e.slip_rate_per_m,
-        e.slip_max,
-        s.range_std,
-        s.dropout_probability,
-        s.no_echo_probability,
-    ] = levels;
+    for (level, v) in noise_levels(&mut p.noise).into_iter().zip(levels) {
+        *level = v;
+    }
 }
 
 /// A plant configuration error with the FMU parameters it is about in place of the

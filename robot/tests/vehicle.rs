@@ -633,6 +633,17 @@ fn upload(lb: &mut Loopback, points: &[(f64, f64)]) {
     }
 }
 
+/// The items the robot said it reached (MISSION_ITEM_REACHED), in order.
+fn items_reached(lb: &Loopback) -> Vec<u16> {
+    lb.ground_rx
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
+            _ => None,
+        })
+        .collect()
+}
+
 #[test]
 fn a_mission_of_three_waypoints_reaches_each() {
     let (mut lb, w) = setup("paper", Config::default());
@@ -656,14 +667,7 @@ fn a_mission_of_three_waypoints_reaches_each() {
     lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
     run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
-    let reached: Vec<u16> = lb
-        .ground_rx
-        .iter()
-        .filter_map(|(_, m)| match m {
-            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
-            _ => None,
-        })
-        .collect();
+    let reached = items_reached(&lb);
     assert_eq!(reached, vec![0, 1, 2]);
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
     // MISSION_CURRENT told the mission's length and where it stood: not started after the
@@ -828,14 +832,7 @@ fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back
     lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
     run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
-    let reached: Vec<u16> = lb
-        .ground_rx
-        .iter()
-        .filter_map(|(_, m)| match m {
-            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
-            _ => None,
-        })
-        .collect();
+    let reached = items_reached(&lb);
     assert_eq!(reached, vec![0, 1], "texts: {:?}", texts(&lb));
     let d = lb
         .board
