@@ -852,6 +852,10 @@ impl PlantRuntime {
             v.real[*vr as usize] = *value;
         }
         v.boolean[r.collided as usize] = self.plant.collided();
+        let radius = self.plant.config().kinematics.robot_radius;
+        let reach = crate::spec::CLEARANCE_REACH_M;
+        v.real[r.clearance as usize] =
+            models::sim::clearance(self.plant.map(), t.x, t.y, reach + radius) - radius;
     }
 
     fn step(

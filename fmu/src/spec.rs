@@ -3,6 +3,7 @@
 
 use models::config::Config;
 use models::plant::world::World;
+use models::text::Num;
 use serde::{Deserialize, Serialize};
 
 /// Who sets a variable.
@@ -207,7 +208,13 @@ pub struct PlantRefs {
     pub map_cell_size: u32,
     /// The noise levels with `noise` on, in the order of [`PLANT_NOISE`].
     pub noise_levels: [u32; 8],
+    /// Output `clearance`: from the robot's disc to the nearest obstacle, m.
+    pub clearance: u32,
 }
+
+/// How far the plant's `clearance` output looks from the robot's disc, m: the output is this
+/// when no obstacle is nearer.
+pub const CLEARANCE_REACH_M: f64 = 1.0;
 
 /// The plant FMU's noise parameters: name, the plant configuration's key (which its errors
 /// name), unit, description. Their start values are `robot sim --noise`'s levels.
@@ -573,6 +580,17 @@ impl ModelSpec {
             let (name, _, unit, description) = PLANT_NOISE[i];
             b.real(name, Parameter, levels[i], unit, description)
         });
+        let clearance = b.real(
+            "clearance",
+            Output,
+            0.0,
+            "m",
+            format!(
+                "true distance from the robot's disc to the nearest obstacle ({} when none is \
+                 nearer; below 0 when the disc overlaps one)",
+                Num(CLEARANCE_REACH_M)
+            ),
+        );
         let refs = Refs::Plant(PlantRefs {
             wheels,
             pose,
@@ -590,6 +608,7 @@ impl ModelSpec {
             target,
             map_cell_size,
             noise_levels,
+            clearance,
         });
         finish(
             ModelKind::Plant,

@@ -194,3 +194,26 @@ def test_noise_levels_are_parameters_checked_by_name():
         plant.init(params={"noise": True, "sonar_range_std": -0.1})
     assert any("sonar_range_std" in m for m in plant.errors()), plant.errors()
     plant.free()
+
+
+def test_the_plant_s_clearance_is_the_rust_simulator_s_measure():
+    """The plant's clearance output, step by step over the closed loop: its smallest value is
+    the min_clearance_m of `robot sim --direct`, bit for bit (both measure from the true pose to
+    the nearest blocked cell's square, less the radius)."""
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init()
+    plant.init()
+    loop = ClosedLoop(nav, plant)
+    seen = [plant.get("clearance")]
+    reached = False
+    while not reached and loop.t < 120.0:
+        reached, _ = loop.step()
+        seen.append(plant.get("clearance"))
+    nav.free()
+    plant.free()
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json"], capture_output=True, text=True,
+                                    check=True).stdout)
+    assert reached
+    assert min(seen) == sim["min_clearance_m"]
+    # Never above the output's reach, a metre.
+    assert max(seen) <= 1.0
