@@ -44,6 +44,16 @@ fn texts(lb: &Loopback) -> Vec<String> {
         .collect()
 }
 
+/// The last message named `name` (as MAVLink names it) that the robot sent the ground.
+fn last_named<'a>(lb: &'a Loopback, name: &str) -> Option<&'a MavMessage> {
+    use mavlink::Message;
+    lb.ground_rx
+        .iter()
+        .rev()
+        .map(|(_, m)| m)
+        .find(|m| m.message_name() == name)
+}
+
 fn acks(lb: &Loopback) -> Vec<(MavCmd, MavResult)> {
     lb.ground_rx
         .iter()
@@ -158,26 +168,14 @@ fn guided_goal_in_the_paper_world_is_reached() {
     assert!(count(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_))) >= 3 * secs);
     // Stopped at the goal, the last LOCAL_POSITION_NED is the believed pose in NED.
     lb.run_until(lb.now + 1.0, |_| false);
-    let Some(MavMessage::LOCAL_POSITION_NED(lp)) = lb
-        .ground_rx
-        .iter()
-        .rev()
-        .map(|(_, m)| m)
-        .find(|m| matches!(m, MavMessage::LOCAL_POSITION_NED(_)))
-    else {
+    let Some(MavMessage::LOCAL_POSITION_NED(lp)) = last_named(&lb, "LOCAL_POSITION_NED") else {
         panic!("no LOCAL_POSITION_NED");
     };
     let b = lb.vehicle.pose();
     assert!((lp.x as f64 - b.y).abs() < 0.05 && (lp.y as f64 - b.x).abs() < 0.05);
     // And in latitude and longitude from the origin (0°, 0°), with the heading, for a ground
     // station's map.
-    let Some(MavMessage::GLOBAL_POSITION_INT(gp)) = lb
-        .ground_rx
-        .iter()
-        .rev()
-        .map(|(_, m)| m)
-        .find(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_)))
-    else {
+    let Some(MavMessage::GLOBAL_POSITION_INT(gp)) = last_named(&lb, "GLOBAL_POSITION_INT") else {
         panic!("no GLOBAL_POSITION_INT");
     };
     let origin = robot::frames::GeoOrigin {
