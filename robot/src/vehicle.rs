@@ -1138,18 +1138,23 @@ impl Vehicle {
                 }
             }
             MavMessage::COMMAND_LONG(c) => self.command(now, sys, comp, c),
-            // The same commands in their integer form (ground stations send some that way);
+            // DO_REPOSITION's and DO_SET_HOME's x and y in the integer form are degrees × 1e7,
+            // read whole (an f32 holds a latitude to about half a metre).
+            MavMessage::COMMAND_INT(c)
+                if matches!(
+                    c.command,
+                    MavCmd::MAV_CMD_DO_REPOSITION | MavCmd::MAV_CMD_DO_SET_HOME
+                ) =>
+            {
+                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
+                if c.command == MavCmd::MAV_CMD_DO_REPOSITION {
+                    self.reposition(now, sys, comp, c.param2, lat, lon);
+                } else {
+                    self.do_set_home(sys, comp, c.param1, lat, lon);
+                }
+            }
+            // The other commands in their integer form (ground stations send some that way);
             // none of those handled takes a position, so x and y pass as plain numbers.
-            // DO_SET_HOME's x and y are degrees × 1e7, read whole (an f32 holds a latitude to
-            // about half a metre).
-            MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_REPOSITION => {
-                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
-                self.reposition(now, sys, comp, c.param2, lat, lon);
-            }
-            MavMessage::COMMAND_INT(c) if c.command == MavCmd::MAV_CMD_DO_SET_HOME => {
-                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
-                self.do_set_home(sys, comp, c.param1, lat, lon);
-            }
             MavMessage::COMMAND_INT(c) => {
                 let long = COMMAND_LONG_DATA {
                     param1: c.param1,
@@ -1486,21 +1491,14 @@ impl Vehicle {
     }
 
     fn position_target(&mut self, _now: f64, t: &SET_POSITION_TARGET_LOCAL_NED_DATA) {
-        let mask = t.type_mask.bits();
-        // Position only: x and y used, velocities and accelerations ignored.
-        let position_only = mask & 0b11 == 0 && mask & 0b1_1111_1000 == 0b1_1111_1000;
-        if t.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || !position_only {
+        if t.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED || !position_only(t.type_mask) {
             self.say(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 "target ignored: only LOCAL_NED positions (type_mask 3576)",
             );
             return;
         }
-        if self.mode != Mode::Guided {
-            self.say(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "target ignored: not in GUIDED",
-            );
+        if !self.in_guided() {
             return;
         }
         let (x, y) = ned_to_enu(t.x as f64, t.y as f64);
@@ -1526,6 +1524,18 @@ impl Vehicle {
                 coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
             }),
         );
+    }
+
+    /// Whether the robot is in GUIDED, where targets are taken; when not, says the target is
+    /// ignored.
+    fn in_guided(&mut self) -> bool {
+        if self.mode != Mode::Guided {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "target ignored: not in GUIDED",
+            );
+        }
+        self.mode == Mode::Guided
     }
 
     /// The GUIDED goal (x, y), world frame, said as a STATUSTEXT; false, with the reason said,
@@ -1557,11 +1567,7 @@ impl Vehicle {
     /// origin), from a station that works in global coordinates; false, with the reason said,
     /// when it is not taken (not in GUIDED, or not a position).
     fn global_goal(&mut self, lat: f64, lon: f64) -> bool {
-        if self.mode != Mode::Guided {
-            self.say(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "target ignored: not in GUIDED",
-            );
+        if !self.in_guided() {
             return false;
         }
         if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
@@ -1578,9 +1584,7 @@ impl Vehicle {
     /// SET_POSITION_TARGET_GLOBAL_INT: a position-only target in a global frame, in GUIDED,
     /// echoed as POSITION_TARGET_GLOBAL_INT when taken.
     fn global_position_target(&mut self, t: &SET_POSITION_TARGET_GLOBAL_INT_DATA) {
-        let mask = t.type_mask.bits();
-        let position_only = mask & 0b11 == 0 && mask & 0b1_1111_1000 == 0b1_1111_1000;
-        if !is_global(t.coordinate_frame) || !position_only {
+        if !is_global(t.coordinate_frame) || !position_only(t.type_mask) {
             self.say(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 "target ignored: only global positions (type_mask 3576)",
@@ -1608,16 +1612,8 @@ impl Vehicle {
     /// send one (answered with MISSION_ACK).
     fn guided_item(&mut self, to: (u8, u8), frame: MavFrame, x: f64, y: f64) {
         let taken = if frame == MavFrame::MAV_FRAME_LOCAL_NED {
-            if self.mode == Mode::Guided {
-                let (ex, ny) = ned_to_enu(x, y);
-                self.set_guided_goal(ex, ny)
-            } else {
-                self.say(
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    "target ignored: not in GUIDED",
-                );
-                false
-            }
+            let (east, north) = ned_to_enu(x, y);
+            self.in_guided() && self.set_guided_goal(east, north)
         } else if is_global(frame) {
             self.global_goal(x, y)
         } else {
@@ -1890,6 +1886,13 @@ impl Vehicle {
         };
         self.send(Dest::Ground, msg);
     }
+}
+
+/// Whether a position target's type mask takes its position only: x and y used, velocities
+/// and accelerations ignored (3576 and the like).
+fn position_only(mask: PositionTargetTypemask) -> bool {
+    let mask = mask.bits();
+    mask & 0b11 == 0 && mask & 0b1_1111_1000 == 0b1_1111_1000
 }
 
 #[allow(deprecated)]
