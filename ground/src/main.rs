@@ -386,8 +386,8 @@ const SILENCE: Duration = Duration::from_secs(5);
 /// when it hears a ground station again, so the command is paused, not over.
 const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost, holding";
 
-/// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission) on stderr,
-/// once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the
+/// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission, RTL for home)
+/// on stderr, once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the
 /// timeout, and 7 when the robot leaves `mode` for good (another station's command, a mode
 /// switch on the robot).
 ///
@@ -860,9 +860,9 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         texts: robot::gcs::TextJoiner::default(),
     };
     st.connect(cli.connect_timeout, &cli.link).await?;
-    // A goto or a mission drives the robot: interrupted (Ctrl-C, or SIGTERM from a `timeout`
-    // around it), the station switches it to HOLD before it exits, as an operator who stops the
-    // command means the robot to stop. Every other command just ends.
+    // A goto, a mission or an rtl drives the robot: interrupted (Ctrl-C, or SIGTERM from a
+    // `timeout` around it), the station switches it to HOLD before it exits, as an operator who
+    // stops the command means the robot to stop. Every other command just ends.
     let drives = matches!(
         cli.command,
         Cmd::Goto { .. } | Cmd::Mission { .. } | Cmd::Rtl { .. }
@@ -885,7 +885,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     }
 }
 
-/// After a Ctrl-C or a SIGTERM during a goto or a mission: HOLD (with the usual tries), then
+/// After a Ctrl-C or a SIGTERM during a goto, a mission or an rtl: HOLD (with the usual tries), then
 /// `status` (130 or 143). A second signal ends at once.
 async fn hold_when_interrupted(st: &mut Station, status: u8) -> std::result::Result<(), Failure> {
     errln!("interrupted: switching the robot to HOLD (Ctrl-C again to leave it as it is)");

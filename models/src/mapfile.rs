@@ -831,8 +831,8 @@ pub fn known_map_from_pgm(bytes: &[u8], yaml: &MapYaml) -> Result<KnownMap, MapE
 /// map_server's (255 − v) / 255). In `raw` mode the pixel is the occupancy in percent, as
 /// map_server reads it: r = round(255 · v / maxval) (the sample itself in an 8-bit image),
 /// p = r / 100, and r above 100 is unknown (255 is how such maps mark it), which counts as free
-/// like the unknown shades of the other modes. A NaN shade is unknown too. The placement's origin is the YAML origin (the
-/// lower-left corner); its yaw is not applied.
+/// like the unknown shades of the other modes. A NaN shade is unknown too. The placement's
+/// origin is the YAML origin (the lower-left corner); its yaw is not applied.
 pub fn known_map_from_shades(
     width: usize,
     height: usize,
