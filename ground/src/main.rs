@@ -30,8 +30,8 @@ use std::time::{Duration, Instant, SystemTime};
     about = "agvnav ground station",
     after_help = "Exit status: 0 done; 2 bad input; 3 the robot is trapped; 4 the robot does not \
                   answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED, AUTO or RTL, or \
-                  took another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM): \
-                  goto, mission and rtl switch the robot to HOLD first; 141 the output closed."
+                  took another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), \
+                  129 hung up (SIGHUP): goto, mission and rtl switch the robot to HOLD first; 141 the output closed."
 )]
 struct Cli {
     /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
@@ -51,8 +51,8 @@ struct Cli {
 enum Cmd {
     /// Switch to GUIDED, arm and drive to X Y (world frame, metres).
     ///
-    /// Waits until the robot says it reached the goal. Ctrl-C (or SIGTERM) switches the robot to
-    /// HOLD, then exits with 130 (143).
+    /// Waits until the robot says it reached the goal. Ctrl-C (or SIGTERM, or SIGHUP) switches the
+    /// robot to HOLD, then exits with 130 (143, 129).
     Goto {
         /// Goal x (east), m.
         #[arg(allow_negative_numbers = true)]
@@ -69,8 +69,8 @@ enum Cmd {
     },
     /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
     ///
-    /// Waits until the robot completes the mission. Ctrl-C (or SIGTERM) switches the robot to
-    /// HOLD, then exits with 130 (143).
+    /// Waits until the robot completes the mission. Ctrl-C (or SIGTERM, or SIGHUP) switches the
+    /// robot to HOLD, then exits with 130 (143, 129).
     Mission {
         /// The waypoint file.
         file: PathBuf,
@@ -90,7 +90,7 @@ enum Cmd {
     /// Switch to RTL, arm and drive back to the start (the robot's home position).
     ///
     /// Waits until the robot says it is home; it stops there, still in RTL. Ctrl-C (or
-    /// SIGTERM) switches the robot to HOLD, then exits with 130 (143).
+    /// SIGTERM, or SIGHUP) switches the robot to HOLD, then exits with 130 (143, 129).
     Rtl {
         /// Exit once the robot has switched to RTL.
         #[arg(long)]
@@ -885,8 +885,8 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
     }
 }
 
-/// After a Ctrl-C or a SIGTERM during a goto, a mission or an rtl: HOLD (with the usual tries), then
-/// `status` (130 or 143). A second signal ends at once.
+/// After a Ctrl-C, a SIGTERM or a SIGHUP during a goto, a mission or an rtl: HOLD (with the usual
+/// tries), then `status` (130, 143 or 129). A second signal ends at once.
 async fn hold_when_interrupted(st: &mut Station, status: u8) -> std::result::Result<(), Failure> {
     errln!("interrupted: switching the robot to HOLD (Ctrl-C again to leave it as it is)");
     tokio::select! {
@@ -1321,11 +1321,7 @@ fn main() -> ExitCode {
     match rt.block_on(run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
         // Ended by a signal: what happened, not an error.
-        Err(Failure(code, msg))
-            if [StopSignal::Interrupt, StopSignal::Terminate]
-                .iter()
-                .any(|s| s.exit_status() == code) =>
-        {
+        Err(Failure(code, msg)) if StopSignal::ALL.iter().any(|s| s.exit_status() == code) => {
             errln!("{msg}");
             ExitCode::from(code)
         }

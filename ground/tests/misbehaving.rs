@@ -1294,10 +1294,11 @@ fn interrupted(
 
 #[cfg(unix)]
 #[test]
-fn an_interrupted_goto_mission_or_rtl_switches_the_robot_to_hold_and_exits_130_or_143() {
-    // Ctrl-C during `goto`, or SIGTERM (a `timeout` around it) during `mission`: the operator
-    // means the robot to stop, not to drive on until its ground-link failsafe (5 s) decides. It
-    // used to end the station and nothing more (killed by the signal: no status).
+fn an_interrupted_goto_mission_or_rtl_switches_the_robot_to_hold_and_exits_130_143_or_129() {
+    // Ctrl-C during `goto`, SIGTERM (a `timeout` around it) during `mission`, or SIGHUP (the
+    // station's terminal closed) during `rtl`: the operator means the robot to stop, not to
+    // drive on until its ground-link failsafe (5 s) decides. It used to end the station and
+    // nothing more (killed by the signal: no status).
     let (code, said, modes) = interrupted(
         &["goto", "1", "2", "--timeout", "30"],
         "-INT",
@@ -1330,7 +1331,7 @@ fn an_interrupted_goto_mission_or_rtl_switches_the_robot_to_hold_and_exits_130_o
     // And `rtl`, on a robot that says where home is and drives there.
     let (code, said, modes) = interrupted(
         &["rtl", "--timeout", "30"],
-        "-INT",
+        "-HUP",
         11,
         Box::new(|f, m| {
             if let Some(MavMessage::COMMAND_LONG(c)) = m {
@@ -1348,7 +1349,7 @@ fn an_interrupted_goto_mission_or_rtl_switches_the_robot_to_hold_and_exits_130_o
             }
         }),
     );
-    assert_eq!(code, Some(130), "{said:?}");
+    assert_eq!(code, Some(129), "{said:?}");
     assert!(
         said.iter().any(|l| l == "returning to 0.90 0.90"),
         "{said:?}"

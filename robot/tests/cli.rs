@@ -716,11 +716,12 @@ fn closed_standard_error_does_not_stop_the_robot() {
 
 #[cfg(unix)]
 #[test]
-fn sigterm_stops_the_robot_as_ctrl_c_does() {
-    // `systemctl stop` (or any service manager) sends SIGTERM: the robot stops as on Ctrl-C,
-    // commanding the wheels to zero and printing its summary. SIGTERM used to kill it where it
-    // stood, leaving the wheels to the board's watchdog.
-    for signal in ["-TERM", "-INT"] {
+fn sigterm_and_sighup_stop_the_robot_as_ctrl_c_does() {
+    // `systemctl stop` (or any service manager) sends SIGTERM, and a closed terminal or remote
+    // session SIGHUP: the robot stops as on Ctrl-C, commanding the wheels to zero and printing
+    // its summary. Either signal used to kill it where it stood, leaving the wheels to the
+    // board's watchdog.
+    for signal in ["-TERM", "-INT", "-HUP"] {
         let (mut child, mut err) = boardless_run("60");
         // The loop is running (its first line is out): the signal comes now.
         std::thread::sleep(std::time::Duration::from_millis(300));
