@@ -493,6 +493,7 @@ impl Instance {
             &self.base,
             &mut self.values,
             self.resources.as_deref(),
+            &mut self.warnings,
         );
         match rt {
             Ok(rt) => self.runtime = Some(rt),
@@ -560,9 +561,17 @@ impl Instance {
             return Ok(());
         }
         let mut v = self.values.clone();
-        Runtime::build(&self.spec, &self.base, &mut v, self.resources.as_deref())
-            .map_err(|e| format!("cannot compute the initial outputs: bad parameters: {e}"))
-            .or_else(fail)?;
+        // Its warnings are told when the model is built for the run, at
+        // fmi2ExitInitializationMode.
+        Runtime::build(
+            &self.spec,
+            &self.base,
+            &mut v,
+            self.resources.as_deref(),
+            &mut Vec::new(),
+        )
+        .map_err(|e| format!("cannot compute the initial outputs: bad parameters: {e}"))
+        .or_else(fail)?;
         self.init_outputs = Some(v);
         Ok(())
     }

@@ -9,6 +9,7 @@ use models::odometry::Odometry;
 use models::plant::world::{World, BUILTIN_WORLDS};
 use models::plant::{Plant, PlantConfig};
 use models::text::Num;
+use models::worldfile::LoadedWorld;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -392,15 +393,24 @@ pub fn read_file(path: &Path, what: &str) -> Result<Vec<u8>, String> {
     Ok(bytes)
 }
 
-/// A world and whether it has a start and a goal of its own (a map file has neither).
-struct LoadedWorld {
-    world: World,
-    own_poses: bool,
+/// The files of a world, read from disk with the FMU's size limit.
+struct Disk;
+
+impl models::worldfile::Files for Disk {
+    fn text(&mut self, path: &Path, what: &str) -> Result<String, String> {
+        read_text_file(path, what)
+    }
+    fn bytes(&mut self, path: &Path, what: &str) -> Result<Vec<u8>, String> {
+        read_file(path, what)
+    }
+    fn exists(&mut self, path: &Path) -> bool {
+        path.exists()
+    }
 }
 
 /// The world `spec` names: a built-in world, or a file (found as given, or in the FMU's
-/// resources): a BARN arena, a MovingAI `.map` (cells of `cell_size` m) or a map_server
-/// `.yaml` with its PGM or PNG image.
+/// resources): a BARN arena (with the `arena_meta.json` beside it), a MovingAI `.map` (cells of
+/// `cell_size` m) or a map_server `.yaml` with its PGM or PNG image, as `robot sim` reads them.
 fn load_world(
     spec: &str,
     seed: u64,
@@ -412,6 +422,7 @@ fn load_world(
         return Ok(LoadedWorld {
             world,
             own_poses: true,
+            warnings: Vec::new(),
         });
     }
     let direct = Path::new(spec);
@@ -425,49 +436,15 @@ fn load_world(
             BUILTIN_WORLDS.join(", ")
         ));
     };
-    let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("world");
-    let shown = path.display();
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let map = match ext.as_str() {
-        "map" => {
-            if !(cell_size.is_finite() && cell_size > 0.0) {
-                return Err(format!(
-                    "map_cell_size must be positive for the MovingAI map {shown} (got {})",
-                    Num(cell_size)
-                ));
-            }
-            let text = read_text_file(&path, "map file")?;
-            models::mapfile::parse_movingai_map(&text, cell_size)
-                .map_err(|e| format!("in map file {shown}: {e}"))?
-        }
-        "yaml" | "yml" => {
-            let text = read_text_file(&path, "map file")?;
-            let yaml = models::mapfile::parse_map_yaml(&text)
-                .map_err(|e| format!("in map file {shown}: {e}"))?;
-            let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
-            let bytes =
-                read_file(&image, "map image").map_err(|e| format!("{e} (named by {shown})"))?;
-            models::mapfile::known_map_from_image(&bytes, &yaml)
-                .map_err(|e| format!("in map image {}: {e}", image.display()))?
-        }
-        _ => {
-            let text = read_text_file(&path, "world file")?;
-            let world = World::from_barn_arena(name, &text)
-                .map_err(|e| format!("in world file {shown}: {e}"))?;
-            return Ok(LoadedWorld {
-                world,
-                own_poses: true,
-            });
-        }
-    };
-    Ok(LoadedWorld {
-        world: World::from_map(name, map),
-        own_poses: false,
-    })
+    let movingai = models::worldfile::Kind::of(&path) == Some(models::worldfile::Kind::MovingAi);
+    if movingai && !(cell_size.is_finite() && cell_size > 0.0) {
+        return Err(format!(
+            "map_cell_size must be positive for the MovingAI map {} (got {})",
+            path.display(),
+            Num(cell_size)
+        ));
+    }
+    models::worldfile::load_world(&path, cell_size, &mut Disk)
 }
 
 /// The noise levels of `n`, in the order of [`crate::spec::PLANT_NOISE`].
@@ -508,12 +485,14 @@ fn with_noise_names(msg: String) -> String {
 
 impl Runtime {
     /// Builds the model from its parameters; `base` is the configuration the FMU was
-    /// instantiated with. Writes the initial outputs.
+    /// instantiated with. Writes the initial outputs; what the logger should be told (a map's
+    /// yaw that is not applied) goes to `warnings`.
     pub fn build(
         spec: &ModelSpec,
         base: &Config,
         v: &mut Values,
         resources: Option<&Path>,
+        warnings: &mut Vec<String>,
     ) -> Result<Runtime, String> {
         match (&spec.refs, spec.kind) {
             (Refs::Nav(_), crate::spec::ModelKind::Passthrough) => Ok(Runtime::Pass),
@@ -534,8 +513,12 @@ impl Runtime {
                     .map_err(|_| format!("seed must not be negative (got {seed})"))?;
                 let spec = &v.string[r.world as usize];
                 let cell_size = v.real[r.map_cell_size as usize];
-                let LoadedWorld { world, own_poses } =
-                    load_world(spec, seed, cell_size, resources)?;
+                let LoadedWorld {
+                    world,
+                    own_poses,
+                    warnings: said,
+                } = load_world(spec, seed, cell_size, resources)?;
+                warnings.extend(said);
                 let use_start = v.boolean[r.use_world_start as usize];
                 let use_goal = v.boolean[r.use_world_goal as usize];
                 if !own_poses && (use_start || use_goal) {

@@ -23,3 +23,4 @@ pub mod sim;
 pub mod text;
 pub mod vff;
 pub mod window;
+pub mod worldfile;

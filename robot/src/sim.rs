@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// The longest simulated run, s (a day): `--time-limit` and a BARN arena's own limit.
-pub const MAX_TIME_LIMIT_S: f64 = 86_400.0;
+pub use models::worldfile::MAX_TIME_LIMIT_S;
 
 /// Arguments of `robot sim`.
 #[derive(clap::Args, Debug)]

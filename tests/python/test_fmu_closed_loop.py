@@ -127,6 +127,44 @@ def test_a_map_file_world_drives_like_the_rust_simulator_on_it(world):
     assert abs(np.hypot(out["x"] - 8.0, out["y"] - 8.0) - sim["final_goal_distance_m"]) < 1e-12
 
 
+def test_a_barn_arena_s_metadata_sets_the_plant_s_start_and_goal_as_in_the_rust_simulator():
+    """A BARN arena with an arena_meta.json of its own beside it: the plant starts and aims where
+    the metadata says, as `robot sim` does on the same files. The metadata's success radius is the
+    navigator's goal tolerance in `robot sim`; the navigator FMU, which knows no world, is given it."""
+    d = scratch_dir()
+    barn = ROOT / "tests/data/barn"
+    (d / "world_0_arena.txt").write_text((barn / "world_0_arena.txt").read_text())
+    meta = json.loads((barn / "arena_meta.json").read_text())
+    meta["start_world"] = [-1.95, 3.3, 1.2]
+    meta["goal_world"] = [-1.8, 12.4]
+    meta["success_radius_m"] = 0.8
+    (d / "arena_meta.json").write_text(json.dumps(meta))
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init(params={"goal_tolerance": 0.8})
+    plant.init(params={"world": str(d / "world_0_arena.txt")})
+    got = [plant.get(n) for n in ("true_x", "true_y", "true_theta", "goal_x", "goal_y")]
+    assert got == [-1.95, 3.3, 1.2, -1.8, 12.4]
+    out = ClosedLoop(nav, plant).run(120.0)
+    nav.free()
+    plant.free()
+    assert out["reached"] and not out["collided"] and not out["trapped"]
+    sim = json.loads(subprocess.run([str(ROBOT), "sim", "--direct", "--json", "--world", str(d / "world_0_arena.txt")],
+                                    capture_output=True, text=True, check=True).stdout)
+    assert out["steps"] == sim["steps"]
+    assert abs(np.hypot(out["x"] + 1.8, out["y"] - 12.4) - sim["final_goal_distance_m"]) < 1e-12
+
+
+def test_a_map_s_yaw_that_is_not_applied_is_logged_as_a_warning():
+    path = arena_as_map_server_files("pgm")
+    path.write_text(path.read_text().replace("origin: [0.0, 0.0, 0.0]", "origin: [0.0, 0.0, 0.5]"))
+    plant = Slave(PLANT_FMU, "plant", logging_on=True)
+    plant.init(params={"world": str(path), **ARENA_RUN})
+    warned = [m for status, category, m in plant.messages if category == "logStatusWarning"]
+    plant.free()
+    assert warned == [f"fmi2ExitInitializationMode: map file {path}: origin yaw 0.5 rad is not applied: the map is "
+                      "placed unrotated, with its lower-left pixel at (0, 0)"], warned
+
+
 @pytest.mark.parametrize("unset, names", [("use_world_start", "start_x, start_y, start_theta"),
                                           ("use_world_goal", "target_x, target_y")])
 def test_a_map_file_world_needs_the_start_and_the_goal_given(unset, names):
