@@ -103,6 +103,16 @@ enum Cmd {
     Stop,
     /// Disarm: the wheels stop, in any mode, until a goto or a mission arms the robot again.
     Disarm,
+    /// Cap the robot's speed at SPEED m/s (DO_CHANGE_SPEED), in every mode, until the next
+    /// change; or, with --lift, lift the cap: the robot's own top speed again.
+    Speed {
+        /// The speed, m/s: positive.
+        #[arg(value_parser = speed_value, required_unless_present = "lift")]
+        speed: Option<f32>,
+        /// Lift the cap instead.
+        #[arg(long, conflicts_with = "speed")]
+        lift: bool,
+    },
     /// List the robot's parameters, show one (NAME), or set one (NAME VALUE).
     Param {
         /// The parameter's id, as the list prints it.
@@ -123,6 +133,17 @@ fn param_value(s: &str) -> std::result::Result<f32, String> {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err(format!(
             "{s} must be a finite number, within ±3.4e38 (MAVLink's f32)"
+        )),
+        Err(e) => Err(format!("{s} is not a number: {e}")),
+    }
+}
+
+/// A speed cap: a positive number of m/s, as MAVLink's f32 holds it, checked before connecting.
+fn speed_value(s: &str) -> std::result::Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(_) => Err(format!(
+            "{s} must be a positive speed in m/s (HOLD stops the robot)"
         )),
         Err(e) => Err(format!("{s} is not a number: {e}")),
     }
@@ -1030,6 +1051,17 @@ async fn perform(
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)
                 .await?;
             outln!("disarmed");
+            Ok(())
+        }
+        Cmd::Speed { speed, lift } => {
+            // Ground speed (type 1); −2 is MAVLink's "back to the vehicle's default".
+            let v = if lift { -2.0 } else { speed.unwrap_or(-2.0) };
+            st.command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, v).await?;
+            if v > 0.0 {
+                outln!("speed limit {v} m/s");
+            } else {
+                outln!("speed limit lifted");
+            }
             Ok(())
         }
         Cmd::Param { name: None, .. } => {

@@ -314,6 +314,45 @@ fn disarm_stops_a_robot_that_a_goto_armed() {
 }
 
 #[test]
+fn speed_caps_a_driving_robot_until_it_is_lifted() {
+    let robot = SimulatedRobot::start();
+    let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, out, err) = robot.ground(&["speed", "0.1"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "speed limit 0.1 m/s");
+    assert!(
+        err.contains("speed limit 0.10 m/s"),
+        "the robot's text: {err}"
+    );
+    // Slowed within a second; then 2 s at 0.1 m/s at most (the telemetry's positions are f32).
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let at = |p: &serde_json::Value| (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    let (before, t0) = (
+        at(&next_message(&robot, "LOCAL_POSITION_NED")),
+        std::time::Instant::now(),
+    );
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let after = at(&next_message(&robot, "LOCAL_POSITION_NED"));
+    let moved = models::fmath::hypot(after.0 - before.0, after.1 - before.1);
+    let secs = t0.elapsed().as_secs_f64() + 0.3;
+    assert!(moved > 0.02 && moved <= 0.1 * secs, "{moved} m in {secs} s");
+    let (code, out, err) = robot.ground(&["speed", "--lift"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "speed limit lifted");
+    // Bad speeds never reach the robot.
+    for bad in [
+        &["speed", "0"][..],
+        &["speed", "nan"],
+        &["speed", "fast"],
+        &["speed"],
+    ] {
+        let o = ground(bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+    }
+}
+
+#[test]
 fn watch_prints_the_robots_telemetry_as_json_lines() {
     use std::io::BufRead;
     let robot = SimulatedRobot::start();

@@ -323,6 +323,9 @@ pub struct Navigator {
     scratch: Scratch,
     /// The VFF baseline, when the planner is `vff`.
     vff: Option<Vff>,
+    /// The cap on the average wheel speed, m/s (+inf: none): a setting, like the configuration,
+    /// so not part of a [`NavSnapshot`].
+    speed_limit: f64,
 }
 
 impl Navigator {
@@ -360,7 +363,32 @@ impl Navigator {
             mem: Memory::new(),
             scratch: Scratch::default(),
             vff,
+            speed_limit: f64::INFINITY,
         })
+    }
+
+    /// Caps the average of the wheel speeds at `limit` m/s from the next step on, whatever the
+    /// planner (a ground station's change of speed); `None` lifts the cap. The speed control
+    /// meets the cap as it meets the safety slow-down near obstacles: the speed it last
+    /// commanded, its input, is the capped one. A limit must be finite and positive (stopping
+    /// is a matter of modes, not speeds); the error says so.
+    pub fn set_speed_limit(&mut self, limit: Option<f64>) -> Result<(), String> {
+        match limit {
+            None => self.speed_limit = f64::INFINITY,
+            Some(v) if v.is_finite() && v > 0.0 => self.speed_limit = v,
+            Some(v) => {
+                return Err(format!(
+                    "a speed limit must be finite and positive (got {} m/s)",
+                    crate::text::Num(v)
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    /// The cap set by [`Navigator::set_speed_limit`], if any, m/s.
+    pub fn speed_limit(&self) -> Option<f64> {
+        self.speed_limit.is_finite().then_some(self.speed_limit)
     }
 
     /// The configuration it was built from.
@@ -469,8 +497,15 @@ impl Navigator {
             ..inp.pose
         };
         if let Some(vff) = self.vff.as_mut() {
-            let out = vff.step(&pose, inp.goal, inp.ranges, self.mem.time, dt);
+            let mut out = vff.step(&pose, inp.goal, inp.ranges, self.mem.time, dt);
             self.mem.state = out.state;
+            // The forward speed is no state of VFF's (its filter holds the turn rate only):
+            // capped after the step, the wheels mixed again.
+            if out.speed > self.speed_limit {
+                out.speed = self.speed_limit;
+                let max = self.config.robot.max_wheel_speed;
+                (out.left, out.right) = mix(out.speed, out.delta_omega, max);
+            }
             return out;
         }
         // The pose's sine and cosine, for the beams and the arc scan alike.
@@ -1115,6 +1150,7 @@ impl Navigator {
         } else {
             0.0
         };
+        let cap = cap.min(self.speed_limit);
         let speed = self.speed_ctl.evaluate(phi, self.mem.prev_speed).min(cap);
         // Held by the safety stop (nothing may move forward), the robot turns in place at
         // least at `safety.held_turn`, the way it was already turning while held, until its

@@ -168,3 +168,75 @@ fn same_seed_same_run() {
         "the encoder noise made dead reckoning drift"
     );
 }
+
+/// The paper world driven with the navigator's speed capped at `limit` (none: `None`), by each
+/// planner: whether it reached the goal without a collision, in how many steps, and the fastest
+/// average wheel speed it commanded.
+fn capped_run(planner: PlannerKind, limit: Option<f64>) -> (bool, u32, f64) {
+    use models::navigator::{NavInputs, NavState, Navigator};
+    use models::odometry::Odometry;
+    use models::plant::Plant;
+    let world = World::builtin("paper", 0).unwrap();
+    let cfg = Config {
+        planner,
+        ..Config::default()
+    };
+    let mut nav = Navigator::new(cfg.clone()).unwrap();
+    nav.set_speed_limit(limit).unwrap();
+    let mut plant = Plant::in_world(plant_for(&cfg), &world).unwrap();
+    let mut odo = Odometry::new(world.start, cfg.robot.wheel_base);
+    let (l, r) = plant.wheel_distances();
+    odo.update(l, r);
+    let mut fastest = 0.0f64;
+    for k in 1..=6000 {
+        let ranges = plant.sonar_ranges().to_vec();
+        let out = nav.step(
+            &NavInputs {
+                pose: odo.pose(),
+                goal: Some(world.goal),
+                ranges: &ranges,
+            },
+            0.02,
+        );
+        fastest = fastest.max(0.5 * (out.left + out.right));
+        plant.step(out.left, out.right, 0.02).unwrap();
+        let (l, r) = plant.wheel_distances();
+        odo.update(l, r);
+        if plant.collided() {
+            return (false, k, fastest);
+        }
+        if out.state == NavState::Reached {
+            return (true, k, fastest);
+        }
+    }
+    (false, 6000, fastest)
+}
+
+#[test]
+fn a_speed_limit_caps_the_wheels_and_the_goal_is_still_reached() {
+    // A ground station's change of speed: the average wheel speed stays within it, for every
+    // planner, and the run takes longer for it.
+    for planner in PlannerKind::ALL {
+        let (free_reached, free_steps, free_fastest) = capped_run(planner, None);
+        let (reached, steps, fastest) = capped_run(planner, Some(0.15));
+        assert!(free_reached && reached, "{planner:?}");
+        assert!(free_fastest > 0.2, "{planner:?}: {free_fastest}");
+        assert!(fastest <= 0.15 + 1e-12, "{planner:?}: {fastest}");
+        assert!(steps > free_steps, "{planner:?}: {steps} <= {free_steps}");
+    }
+}
+
+#[test]
+fn a_speed_limit_is_finite_and_positive() {
+    let mut nav = models::navigator::Navigator::new(Config::default()).unwrap();
+    assert_eq!(nav.speed_limit(), None);
+    for bad in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+        let e = nav.set_speed_limit(Some(bad)).unwrap_err();
+        assert!(e.contains("finite and positive"), "{e}");
+        assert_eq!(nav.speed_limit(), None);
+    }
+    nav.set_speed_limit(Some(0.2)).unwrap();
+    assert_eq!(nav.speed_limit(), Some(0.2));
+    nav.set_speed_limit(None).unwrap();
+    assert_eq!(nav.speed_limit(), None);
+}

@@ -1066,6 +1066,32 @@ impl Vehicle {
         self.ack((sys, comp), MavCmd::MAV_CMD_DO_SET_HOME, result);
     }
 
+    /// DO_CHANGE_SPEED: the navigator's average wheel speed capped at `speed` m/s (of type 0,
+    /// airspeed, or 1, ground speed: a rover has only the one), in every mode, until the next
+    /// change; −1 keeps the speed as it is, −2 lifts the cap (the robot's own top speed). A cap
+    /// is said in a STATUSTEXT. DENIED for any other speed (zero: stopping is HOLD's) or type.
+    fn change_speed(&mut self, kind: f32, speed: f32) -> MavResult {
+        if kind != 0.0 && kind != 1.0 {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let limit = match speed {
+            -1.0 => return MavResult::MAV_RESULT_ACCEPTED,
+            -2.0 => None,
+            v => Some(f64::from(v)),
+        };
+        if self.nav.set_speed_limit(limit).is_err() {
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let top = self.nav.config().robot.max_wheel_speed;
+        let said = match limit {
+            None => format!("speed limit lifted: up to {top:.2} m/s"),
+            Some(v) if v >= top => format!("speed limit {v:.2} m/s: above the top speed {top:.2}"),
+            Some(v) => format!("speed limit {v:.2} m/s"),
+        };
+        self.say(MavSeverity::MAV_SEVERITY_INFO, &said);
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
     /// Switches to RTL; a robot in RTL already says "home reached" again when it is there (the
     /// first text may have been lost on the way).
     fn return_home(&mut self, now: f64) {
@@ -1431,6 +1457,7 @@ impl Vehicle {
                 let (lat, lon) = (f64::from(c.param5), f64::from(c.param6));
                 return self.reposition(now, sys, comp, c.param2, lat, lon);
             }
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED => self.change_speed(c.param1, c.param2),
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
                 self.send_home();
                 MAV_RESULT_ACCEPTED

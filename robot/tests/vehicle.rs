@@ -243,6 +243,67 @@ fn return_to_launch_drives_back_to_the_start_and_stops_there() {
     assert_eq!(home(&lb), 2, "texts: {:?}", texts(&lb));
 }
 
+#[test]
+fn a_change_of_speed_caps_the_robot_until_it_is_lifted() {
+    // A ground station's DO_CHANGE_SPEED (MAVProxy's `setspeed`, a "change speed" action): the
+    // robot drives on at the speed given, in GUIDED as in any mode, until the cap is lifted.
+    let (mut lb, w) = driving_in_paper(6.0);
+    let speed = |lb: &mut Loopback, secs: f64| {
+        let (p0, t0) = (lb.board.plant().true_pose(), lb.now);
+        run_with_heartbeats(lb, t0 + secs, |_| false);
+        let p1 = lb.board.plant().true_pose();
+        p1.distance_to(p0.x, p0.y) / (lb.now - t0)
+    };
+    let free = speed(&mut lb, 2.0);
+    assert!(free > 0.25, "{free} m/s before the change");
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, 0.15));
+    let change = (
+        MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+        MavResult::MAV_RESULT_ACCEPTED,
+    );
+    assert_eq!(acks(&lb).last(), Some(&change));
+    assert!(has_text(&lb, "speed limit 0.15 m/s"), "{:?}", texts(&lb));
+    assert_eq!(lb.vehicle.navigator().speed_limit(), Some(0.15f32 as f64));
+    // Slowed within a second, then no faster than the cap.
+    let t = lb.now + 1.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    let capped = speed(&mut lb, 4.0);
+    assert!(
+        capped > 0.05 && capped <= 0.15 + 1e-3,
+        "{capped} m/s capped"
+    );
+    // −1 keeps it; a speed of another kind, zero, negative or NaN is denied and keeps it too.
+    for (kind, v, result) in [
+        (1.0, -1.0, MavResult::MAV_RESULT_ACCEPTED),
+        (2.0, 0.3, MavResult::MAV_RESULT_DENIED),
+        (1.0, 0.0, MavResult::MAV_RESULT_DENIED),
+        (0.0, -0.5, MavResult::MAV_RESULT_DENIED),
+        (1.0, f32::NAN, MavResult::MAV_RESULT_DENIED),
+    ] {
+        lb.send_ground(&command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, kind, v));
+        assert_eq!(
+            acks(&lb).last(),
+            Some(&(MavCmd::MAV_CMD_DO_CHANGE_SPEED, result)),
+            "type {kind}, speed {v}"
+        );
+        assert_eq!(lb.vehicle.navigator().speed_limit(), Some(0.15f32 as f64));
+    }
+    // −2 lifts it: the robot's own speed again, and the goal is reached.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, -2.0));
+    assert_eq!(acks(&lb).last(), Some(&change));
+    assert!(has_text(&lb, "speed limit lifted"), "{:?}", texts(&lb));
+    assert_eq!(lb.vehicle.navigator().speed_limit(), None);
+    let t = lb.now + 1.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    let lifted = speed(&mut lb, 2.0);
+    assert!(lifted > 0.2, "{lifted} m/s after the cap was lifted");
+    let t = lb.now + 120.0;
+    run_with_heartbeats(&mut lb, t, |lb| has_text(lb, "goal reached"));
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(w.goal.0, w.goal.1) < 0.5, "{p:?}");
+    assert!(!lb.board.plant().collided());
+}
+
 /// The last HOME_POSITION the robot sent, as world (east, north).
 fn last_home(lb: &Loopback) -> Option<(f64, f64)> {
     lb.ground_rx.iter().rev().find_map(|(_, m)| match m {

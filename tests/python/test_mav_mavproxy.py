@@ -3,8 +3,8 @@ a waypoint file (QGC WPL 110, global frame, from the robot's HOME_POSITION) and 
 the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSION_ITEM_REACHED.
 With its default modules MAVProxy fetches the robot's parameters on connecting, sets one, and
 reads no fence breach into the robot's status. And MAVProxy alone switches to GUIDED, arms, and
-sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches, and
-sends it home (`rtl`)."""
+sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches at
+the speed `setspeed` caps it at, and sends it home (`rtl`)."""
 
 import math
 import queue
@@ -161,7 +161,7 @@ def test_mavproxy_fetches_the_parameters_and_sets_one(tmp_path):
 def test_mavproxy_guided_to_a_latitude_and_longitude_and_home_again(tmp_path):
     port = free_udp_port()
     with simulated_robot(port, seconds=90):
-        mp = MavProxy(port, tmp_path, modules="wp,mode,arm")
+        mp = MavProxy(port, tmp_path, modules="wp,mode,arm,cmdlong")
         try:
             assert mp.expect("online system 1", 20), mp.seen
             mp.send(f"mode {GUIDED}")
@@ -172,13 +172,21 @@ def test_mavproxy_guided_to_a_latitude_and_longitude_and_home_again(tmp_path):
             lat, lon = geo_of(*WAYPOINT, 0.0, 0.0, home=(0.0, 0.0))
             mp.send(f"guided {lat:.9f} {lon:.9f} 0")
             assert mp.expect("DO_REPOSITION: ACCEPTED", 10), "\n".join(mp.seen)
+            # Slower, please (`setspeed`, a DO_CHANGE_SPEED of type 0, airspeed: a rover's only one).
+            mp.send("setspeed 0.12")
+            # The robot says the cap, then acknowledges it.
+            assert mp.expect("speed limit 0.12 m/s", 10), "\n".join(mp.seen)
+            assert mp.expect("DO_CHANGE_SPEED: ACCEPTED", 10), "\n".join(mp.seen)
             # It names the goal (to the centimetre, from 1e-7° in the command), then reaches it.
             named = [line for line in mp.seen if "goal " in line and "reached" not in line]
             assert named, "\n".join(mp.seen)
             x, y = (float(v) for v in named[-1].split("goal ")[1].split()[:2])
             assert math.hypot(x - WAYPOINT[0], y - WAYPOINT[1]) < 0.03, named
             assert mp.expect("goal reached", 60), "\n".join(mp.seen)
-            # And back home: `rtl` (MAV_CMD_NAV_RETURN_TO_LAUNCH).
+            # And back home at its own speed: `setspeed -2` lifts the cap, `rtl`
+            # (MAV_CMD_NAV_RETURN_TO_LAUNCH) sends it home.
+            mp.send("setspeed -2")
+            assert mp.expect("speed limit lifted", 10), "\n".join(mp.seen)
             mp.send("rtl")
             assert mp.expect("home reached", 60), "\n".join(mp.seen)
         finally:
