@@ -616,12 +616,33 @@ fn item_seq(seq: usize) -> Result<u16> {
         .context("a mission holds at most 65535 waypoints")
 }
 
-/// The mission commands a file may hold: NAV_WAYPOINT (16), and NAV_RETURN_TO_LAUNCH (20), which
+/// The mission commands a file may hold: NAV_WAYPOINT (16); NAV_RETURN_TO_LAUNCH (20), which
 /// drives home (a ground station's "return at the end" item; its frame and position are
-/// ignored).
+/// ignored); and DO_CHANGE_SPEED (178), which sets the speed from there on (a ground station's
+/// mission speed), with its type in param 1 and its speed in param 2.
 const NAV_WAYPOINT: u64 = 16;
 const NAV_RETURN_TO_LAUNCH: u64 = 20;
-const ONLY_THESE: &str = "only NAV_WAYPOINT (16) and NAV_RETURN_TO_LAUNCH (20) items are supported";
+const DO_CHANGE_SPEED: u64 = 178;
+const ONLY_THESE: &str = "only NAV_WAYPOINT (16), NAV_RETURN_TO_LAUNCH (20) and DO_CHANGE_SPEED \
+                          (178) items are supported";
+
+/// The `seq`-th item of an upload: a DO_CHANGE_SPEED of type `kind` (0 airspeed or 1 ground
+/// speed: the same to a rover) to `speed` m/s, or −1 (no change) or −2 (the cap lifted).
+fn change_speed(seq: usize, kind: f64, speed: f64) -> Result<MISSION_ITEM_INT_DATA> {
+    if kind != 0.0 && kind != 1.0 {
+        bail!("a DO_CHANGE_SPEED's type (param 1) must be 0 or 1, ground speed (got {kind})");
+    }
+    let taken = speed == -1.0 || speed == -2.0 || (speed > 0.0 && speed < f64::from(f32::MAX));
+    if !taken {
+        bail!("a DO_CHANGE_SPEED's speed (param 2) must be positive, -1 or -2 (got {speed})");
+    }
+    Ok(robot::gcs::change_speed(item_seq(seq)?, speed as f32))
+}
+
+/// Whether a mission item drives somewhere (a waypoint, or home), not only changes the speed.
+fn drives(item: &MISSION_ITEM_INT_DATA) -> bool {
+    item.command != MavCmd::MAV_CMD_DO_CHANGE_SPEED
+}
 
 /// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
 /// (metres, world frame); `#` starts a comment line.
@@ -658,6 +679,9 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                     c if c == NAV_RETURN_TO_LAUNCH as f64 => {
                         return Ok(robot::gcs::return_to_launch(item_seq(items.len())?))
                     }
+                    c if c == DO_CHANGE_SPEED as f64 => {
+                        return change_speed(items.len(), num(4)?, num(5)?)
+                    }
                     c if c == NAV_WAYPOINT as f64 => {}
                     c => bail!("{ONLY_THESE} (got {c})"),
                 }
@@ -677,7 +701,7 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
         };
         items.push(item().with_context(|| format!("line {}", i + 1))?);
     }
-    if items.is_empty() {
+    if !items.iter().any(drives) {
         bail!("the mission file has no waypoints");
     }
     Ok(items)
@@ -708,7 +732,7 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 Some(NAV_RETURN_TO_LAUNCH) => {
                     return Ok(robot::gcs::return_to_launch(item_seq(items.len())?))
                 }
-                Some(NAV_WAYPOINT) => {}
+                Some(NAV_WAYPOINT) | Some(DO_CHANGE_SPEED) => {}
                 _ => bail!("{ONLY_THESE} (got {})", it["command"]),
             }
             let frame = it["frame"].as_u64().context("no frame")?;
@@ -718,11 +742,21 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                     .filter(|v| v.is_finite())
                     .context("params must be 7 numbers, [4] and [5] the position")
             };
+            if it["command"].as_u64() == Some(DO_CHANGE_SPEED) {
+                // No position: its type and speed (QGroundControl writes null for params it
+                // leaves unset, as the position here).
+                let param = |i: usize| {
+                    p.and_then(|p| p[i].as_f64())
+                        .filter(|v| v.is_finite())
+                        .context("a DO_CHANGE_SPEED's params [0] and [1] are its type and speed")
+                };
+                return change_speed(items.len(), param(0)?, param(1)?);
+            }
             waypoint(items.len(), frame_xy(frame, coord(4)?, coord(5)?)?)
         };
         items.push(item().with_context(|| format!("mission item {}", k + 1))?);
     }
-    if items.is_empty() {
+    if !items.iter().any(drives) {
         bail!("the .plan file's mission has no waypoints");
     }
     Ok(items)
@@ -1435,6 +1469,59 @@ mod tests {
             e.contains("line 3") && e.contains("NAV_RETURN_TO_LAUNCH (20)") && e.contains("got 17"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_change_of_speed_item_in_a_plan_or_a_wpl_file_goes_to_the_robot_as_it_is() {
+        // The item QGroundControl writes for a mission's speed: frame 2, type 1 (ground
+        // speed), the speed, throttle −1 and the unset params as null.
+        let speed = r#"{ "autoContinue": true, "command": 178, "doJumpId": 1, "frame": 2,
+              "params": [1, 0.25, -1, 0, null, null, null], "type": "SimpleItem" }"#;
+        let plan = PLAN.replacen("\"items\": [", &format!("\"items\": [\n{speed},"), 1);
+        let items = parse_mission(&plan).expect("the plan parses");
+        assert_eq!(items.len(), 3);
+        let first = &items[0];
+        assert_eq!(
+            (
+                first.seq,
+                first.command,
+                first.frame,
+                first.param1,
+                first.param2
+            ),
+            (
+                0,
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                MavFrame::MAV_FRAME_MISSION,
+                1.0,
+                0.25
+            )
+        );
+        assert_eq!(items[1].command, MavCmd::MAV_CMD_NAV_WAYPOINT);
+        let wpl = "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t1.5\t2.5\t0\t1\n\
+                   1\t0\t2\t178\t0\t-2\t-1\t0\t0\t0\t0\t1\n";
+        let items = parse_mission(wpl).expect("the file parses");
+        assert_eq!(
+            (items[1].command, items[1].param1, items[1].param2),
+            (MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, -2.0)
+        );
+        for (bad, why) in [
+            (
+                "\t178\t0\t0\t",
+                "speed (param 2) must be positive, -1 or -2 (got 0)",
+            ),
+            ("\t178\t0\t-3\t", "got -3"),
+            ("\t178\t2\t0.5\t", "type (param 1) must be 0 or 1"),
+        ] {
+            let e = format!(
+                "{:#}",
+                parse_mission(&wpl.replace("\t178\t0\t-2\t", bad)).unwrap_err()
+            );
+            assert!(e.contains("line 3") && e.contains(why), "{bad:?}: {e}");
+        }
+        // Speeds alone drive nowhere.
+        let only = "QGC WPL 110\n0\t1\t2\t178\t1\t0.3\t-1\t0\t0\t0\t0\t1\n";
+        assert!(format!("{:#}", parse_mission(only).unwrap_err()).contains("no waypoints"));
     }
 
     #[test]

@@ -285,6 +285,32 @@ fn a_mission_that_ends_with_return_to_launch_comes_back_to_the_start() {
 }
 
 #[test]
+fn a_mission_s_speed_items_go_to_the_robot_and_one_may_end_it() {
+    let robot = SimulatedRobot::start();
+    // A mission speed of 0.2 m/s (DO_CHANGE_SPEED, frame 2, no position), the waypoint 1.2 m
+    // east of the start, and the cap lifted as the last item: the mission ends after it.
+    let dir = std::env::temp_dir().join(format!("agvnav-ground-speed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("slow.waypoints");
+    std::fs::write(
+        &file,
+        "QGC WPL 110\n0\t1\t2\t178\t1\t0.2\t-1\t0\t0\t0\t0\t1\n\
+         1\t0\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
+         2\t0\t2\t178\t1\t-2\t-1\t0\t0\t0\t0\t1\n",
+    )
+    .unwrap();
+    let (code, out, err) = robot.ground(&["mission", file.to_str().unwrap(), "--timeout", "60"]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
+    assert!(err.contains("speed limit 0.20 m/s"), "{err}");
+    assert!(err.contains("reached waypoint 1"), "{err}");
+    assert!(err.contains("speed limit lifted"), "{err}");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(hb["mode"], "HOLD", "{hb}");
+}
+
+#[test]
 fn disarm_stops_a_robot_that_a_goto_armed() {
     let robot = SimulatedRobot::start();
     let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);

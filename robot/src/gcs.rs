@@ -107,6 +107,17 @@ pub fn return_to_launch(seq: u16) -> MISSION_ITEM_INT_DATA {
     }
 }
 
+/// The mission's item `seq` for the robot: a DO_CHANGE_SPEED to `speed` m/s of ground speed
+/// (−1 no change, −2 the cap lifted), with no position, in the mission frame.
+pub fn change_speed(seq: u16, speed: f32) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        command: MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+        param1: 1.0,
+        param2: speed,
+        ..return_to_launch(seq)
+    }
+}
+
 /// PARAM_REQUEST_LIST to the robot: every parameter.
 pub fn param_request_list() -> MavMessage {
     MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {

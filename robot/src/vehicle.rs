@@ -94,6 +94,14 @@ pub enum MissionItem {
     Waypoint(f64, f64),
     /// NAV_RETURN_TO_LAUNCH: drive home, where home is when the robot gets to the item.
     Home,
+    /// DO_CHANGE_SPEED: the speed as the command takes it (m/s; −1 no change, −2 the cap
+    /// lifted), set when the mission gets to the item, which then goes on to the next.
+    Speed(f32),
+}
+
+/// Whether `speed` is one that DO_CHANGE_SPEED takes: a cap (finite, positive), −1 or −2.
+fn speed_taken(speed: f32) -> bool {
+    speed == -1.0 || speed == -2.0 || (speed.is_finite() && speed > 0.0)
 }
 
 /// Which link a message goes out on.
@@ -351,6 +359,8 @@ impl Vehicle {
             Mode::Auto => match self.mission.get(self.mission_seq)? {
                 MissionItem::Waypoint(x, y) => Some((*x, *y)),
                 MissionItem::Home => Some(self.home()),
+                // Passed at the next control step.
+                MissionItem::Speed(_) => None,
             },
             Mode::Rtl => Some(self.home()),
             _ => None,
@@ -684,6 +694,7 @@ impl Vehicle {
         }
         self.prev_pose = Some((now, pose));
         let (mut left, mut right) = (0.0, 0.0);
+        self.pass_speed_items();
         let goal = self.goal();
         let driving = self.armed && self.board_ok && goal.is_some();
         if driving {
@@ -729,6 +740,31 @@ impl Vehicle {
         self.command_wheels(now, left, right);
     }
 
+    /// In AUTO, the mission's DO_CHANGE_SPEED items from the current one on: each sets the
+    /// speed, and the mission goes on to the next item (it is complete after the last).
+    fn pass_speed_items(&mut self) {
+        while self.mode == Mode::Auto {
+            let Some(&MissionItem::Speed(v)) = self.mission.get(self.mission_seq) else {
+                return;
+            };
+            // Checked when it was uploaded: always taken.
+            self.change_speed(1.0, v);
+            if self.mission_seq + 1 < self.mission.len() {
+                self.mission_seq += 1;
+                self.announced = false;
+                self.send_mission_current();
+            } else {
+                self.complete_mission();
+            }
+        }
+    }
+
+    fn complete_mission(&mut self) {
+        self.say(MavSeverity::MAV_SEVERITY_INFO, "mission complete");
+        self.mission_phase = MissionState::MISSION_STATE_COMPLETE;
+        self.set_mode(Mode::Hold);
+    }
+
     fn after_step(&mut self, out: NavOutputs) {
         match out.state {
             NavState::Reached if !self.announced => {
@@ -750,9 +786,7 @@ impl Vehicle {
                         self.announced = false;
                         self.send_mission_current();
                     } else {
-                        self.say(MavSeverity::MAV_SEVERITY_INFO, "mission complete");
-                        self.mission_phase = MissionState::MISSION_STATE_COMPLETE;
-                        self.set_mode(Mode::Hold);
+                        self.complete_mission();
                     }
                 } else if self.mode == Mode::Rtl {
                     self.say(MavSeverity::MAV_SEVERITY_INFO, "home reached");
@@ -1228,19 +1262,51 @@ impl Vehicle {
                 let xy = match i.frame {
                     MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64 / 1e4, i.y as f64 / 1e4)),
                     f if is_global(f) => Err((i.x as f64 / 1e7, i.y as f64 / 1e7)),
-                    _ => return self.mission_item(now, sys, comp, i.seq, i.command, None),
+                    _ => {
+                        return self.mission_item(
+                            now,
+                            (sys, comp),
+                            i.seq,
+                            i.command,
+                            (i.param1, i.param2),
+                            None,
+                        )
+                    }
                 };
                 let xy = self.item_position(xy);
-                self.mission_item(now, sys, comp, i.seq, i.command, Some(xy));
+                self.mission_item(
+                    now,
+                    (sys, comp),
+                    i.seq,
+                    i.command,
+                    (i.param1, i.param2),
+                    Some(xy),
+                );
             }
             MavMessage::MISSION_ITEM(i) => {
                 let xy = match i.frame {
                     MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64, i.y as f64)),
                     f if is_global(f) => Err((i.x as f64, i.y as f64)),
-                    _ => return self.mission_item(now, sys, comp, i.seq, i.command, None),
+                    _ => {
+                        return self.mission_item(
+                            now,
+                            (sys, comp),
+                            i.seq,
+                            i.command,
+                            (i.param1, i.param2),
+                            None,
+                        )
+                    }
                 };
                 let xy = self.item_position(xy);
-                self.mission_item(now, sys, comp, i.seq, i.command, Some(xy));
+                self.mission_item(
+                    now,
+                    (sys, comp),
+                    i.seq,
+                    i.command,
+                    (i.param1, i.param2),
+                    Some(xy),
+                );
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
                 let n = self.mission.len() as u16;
@@ -1774,21 +1840,21 @@ impl Vehicle {
         })
     }
 
-    /// A mission item arriving: `xy` is `None` for a frame not taken, else its position or
-    /// why that is refused.
+    /// A mission item arriving from `from`, with its first two params: `xy` is `None` for a
+    /// frame not taken, else its position or why that is refused.
     fn mission_item(
         &mut self,
         now: f64,
-        sys: u8,
-        comp: u8,
+        from: (u8, u8),
         seq: u16,
         command: MavCmd,
+        (param1, param2): (f32, f32),
         xy: Option<Result<(f64, f64), MavMissionResult>>,
     ) {
         let Some(u) = &mut self.upload else {
             return;
         };
-        if u.from != (sys, comp) {
+        if u.from != from {
             return;
         }
         let expected = u.items.len() as u16;
@@ -1798,18 +1864,31 @@ impl Vehicle {
             self.request_item(from, expected);
             return;
         }
-        let from = u.from;
+        const ONLY: &str = "only NAV_WAYPOINT in LOCAL_NED or global frames, \
+                            NAV_RETURN_TO_LAUNCH and DO_CHANGE_SPEED";
         let fail = match xy {
             // Its position is home's, wherever that is when the robot gets there.
             _ if command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Ok(MissionItem::Home),
-            _ if command != MavCmd::MAV_CMD_NAV_WAYPOINT => Err((
-                MavMissionResult::MAV_MISSION_UNSUPPORTED,
-                "only NAV_WAYPOINT in LOCAL_NED or global frames, and NAV_RETURN_TO_LAUNCH",
-            )),
-            None => Err((
-                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
-                "only NAV_WAYPOINT in LOCAL_NED or global frames, and NAV_RETURN_TO_LAUNCH",
-            )),
+            // Of any frame: it has no position.
+            _ if command == MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
+                if param1 != 0.0 && param1 != 1.0 {
+                    Err((
+                        MavMissionResult::MAV_MISSION_INVALID_PARAM1,
+                        "DO_CHANGE_SPEED of a type other than 0 or 1 (ground speed)",
+                    ))
+                } else if !speed_taken(param2) {
+                    Err((
+                        MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+                        "speed must be positive, -1 or -2",
+                    ))
+                } else {
+                    Ok(MissionItem::Speed(param2))
+                }
+            }
+            _ if command != MavCmd::MAV_CMD_NAV_WAYPOINT => {
+                Err((MavMissionResult::MAV_MISSION_UNSUPPORTED, ONLY))
+            }
+            None => Err((MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME, ONLY)),
             Some(Err(r)) => Err((
                 r,
                 if r == MavMissionResult::MAV_MISSION_INVALID_PARAM5_X {
@@ -1847,7 +1926,7 @@ impl Vehicle {
             self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
             self.say(
                 MavSeverity::MAV_SEVERITY_INFO,
-                &format!("mission of {n} waypoints received"),
+                &format!("mission of {n} items received"),
             );
             self.send_mission_current();
         } else {
@@ -1872,12 +1951,22 @@ impl Vehicle {
                 MavFrame::MAV_FRAME_MISSION,
                 (0.0, 0.0),
             ),
+            MissionItem::Speed(_) => (
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                MavFrame::MAV_FRAME_MISSION,
+                (0.0, 0.0),
+            ),
+        };
+        // A change of speed's type (ground speed) and speed.
+        let (param1, param2) = match item {
+            MissionItem::Speed(v) => (1.0, v),
+            _ => (0.0, 0.0),
         };
         let current = (seq as usize == self.mission_seq) as u8;
         let msg = if int {
             MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
-                param1: 0.0,
-                param2: 0.0,
+                param1,
+                param2,
                 param3: 0.0,
                 param4: 0.0,
                 x: (n * 1e4).round() as i32,
@@ -1894,8 +1983,8 @@ impl Vehicle {
             })
         } else {
             MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
-                param1: 0.0,
-                param2: 0.0,
+                param1,
+                param2,
                 param3: 0.0,
                 param4: 0.0,
                 x: n as f32,

@@ -903,6 +903,125 @@ fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back
 }
 
 #[test]
+fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
+    // As a ground station writes a mission speed: a DO_CHANGE_SPEED (no position, mission
+    // frame) before the waypoints; here a second one lifts the cap before the last leg.
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
+    let (a, b) = (
+        (w.start.x + 1.0, w.start.y),
+        (w.start.x + 2.0, w.start.y + 1.0),
+    );
+    let at = |seq: u16, (x, y): (f64, f64)| {
+        let (n, e) = enu_to_ned(x, y);
+        let (n, e) = ((n * 1e4).round() as i32, (e * 1e4).round() as i32);
+        MavMessage::MISSION_ITEM_INT(waypoint(seq, MavFrame::MAV_FRAME_LOCAL_NED, n, e))
+    };
+    let speed = |seq: u16, v: f32| MavMessage::MISSION_ITEM_INT(robot::gcs::change_speed(seq, v));
+    lb.send_ground(&mission_count(4, mission));
+    for item in [speed(0, 0.12), at(1, a), speed(2, -2.0), at(3, b)] {
+        lb.send_ground(&item);
+    }
+    assert_eq!(
+        lb.vehicle.mission(),
+        [
+            MissionItem::Speed(0.12),
+            MissionItem::Waypoint(a.0, a.1),
+            MissionItem::Speed(-2.0),
+            MissionItem::Waypoint(b.0, b.1)
+        ]
+    );
+    assert!(
+        has_text(&lb, "mission of 4 items received"),
+        "{:?}",
+        texts(&lb)
+    );
+    // Downloaded, a change of speed is as it came.
+    lb.send_ground(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq: 0,
+        target_system: 1,
+        target_component: 1,
+        mission_type: mission,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
+        _ => None,
+    });
+    let item = item.expect("the item");
+    assert_eq!(
+        (item.command, item.frame, item.param1, item.param2),
+        (
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            MavFrame::MAV_FRAME_MISSION,
+            1.0,
+            0.12
+        )
+    );
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    // The first leg at 0.12 m/s at most (1 m: 8.3 s at least), the second at full speed.
+    let fastest = |lb: &Loopback, from: f64, to: f64| {
+        let poses: Vec<_> = lb
+            .ground_rx
+            .iter()
+            .filter(|(t, _)| (from..to).contains(t))
+            .filter_map(|(t, m)| match m {
+                MavMessage::LOCAL_POSITION_NED(p) => Some((*t, p.vx, p.vy)),
+                _ => None,
+            })
+            .collect();
+        poses
+            .iter()
+            .map(|(_, vx, vy)| models::fmath::hypot(f64::from(*vx), f64::from(*vy)))
+            .fold(0.0, f64::max)
+    };
+    let t0 = lb.now;
+    run_with_heartbeats(&mut lb, t0 + 60.0, |lb| has_text(lb, "reached waypoint 1"));
+    let t1 = lb.now;
+    assert!(has_text(&lb, "speed limit 0.12 m/s"), "{:?}", texts(&lb));
+    assert!(t1 - t0 > 8.0, "first leg in {} s", t1 - t0);
+    assert!(
+        fastest(&lb, t0, t1) <= 0.12 + 1e-3,
+        "{}",
+        fastest(&lb, t0, t1)
+    );
+    run_with_heartbeats(&mut lb, t1 + 60.0, |lb| has_text(lb, "mission complete"));
+    assert!(has_text(&lb, "speed limit lifted"), "{:?}", texts(&lb));
+    assert!(
+        fastest(&lb, t1, lb.now) > 0.2,
+        "{}",
+        fastest(&lb, t1, lb.now)
+    );
+    // Only the waypoints are reached; the mission ends on the last one, holding.
+    assert_eq!(items_reached(&lb), vec![1, 3], "texts: {:?}", texts(&lb));
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(b.0, b.1) < 0.5, "{p:?}");
+    // A change of speed that is none is refused, naming its parameter, and leaves no mission.
+    for (kind, v, result) in [
+        (1.0, 0.0, MavMissionResult::MAV_MISSION_INVALID_PARAM2),
+        (1.0, f32::NAN, MavMissionResult::MAV_MISSION_INVALID_PARAM2),
+        (3.0, 0.5, MavMissionResult::MAV_MISSION_INVALID_PARAM1),
+    ] {
+        let (mut lb, _) = setup("paper", Config::default());
+        lb.run_until(0.2, |_| false);
+        lb.send_ground(&mission_count(1, mission));
+        lb.send_ground(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: kind,
+            ..robot::gcs::change_speed(0, v)
+        }));
+        let ack = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        });
+        assert_eq!(ack, Some(result), "type {kind}, speed {v}");
+        assert!(lb.vehicle.mission().is_empty());
+    }
+}
+
+#[test]
 fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
@@ -920,8 +1039,8 @@ fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
         Some((_, MavMessage::MISSION_ACK(a))) if a.mavtype == MavMissionResult::MAV_MISSION_UNSUPPORTED)
     );
     // The reason is longer than one STATUSTEXT: it arrives in chunks, whole.
-    let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames, and \
-               NAV_RETURN_TO_LAUNCH";
+    let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames, \
+               NAV_RETURN_TO_LAUNCH and DO_CHANGE_SPEED";
     assert!(why.len() > 50);
     assert!(texts(&lb).iter().any(|t| t == why), "{:?}", texts(&lb));
     assert!(lb.vehicle.mission().is_empty());
