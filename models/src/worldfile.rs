@@ -195,15 +195,24 @@ pub fn apply_barn_meta(world: &mut World, text: &str) -> Result<(), String> {
 mod tests {
     use super::*;
     use std::collections::HashMap;
-    use std::path::PathBuf;
 
-    /// Files held in memory, by path.
+    /// Files held in memory, by path (with `/` for a separator on every platform: a file's
+    /// neighbour is joined with the platform's own).
     #[derive(Default)]
-    struct Memory(HashMap<PathBuf, Vec<u8>>);
+    struct Memory(HashMap<String, Vec<u8>>);
+
+    fn key(path: &Path) -> String {
+        path.to_string_lossy().replace('\\', "/")
+    }
+
+    /// `dir`'s file `name`, as this platform writes the path of a neighbour.
+    fn beside(dir: &str, name: &str) -> String {
+        Path::new(dir).join(name).display().to_string()
+    }
 
     impl Memory {
         fn with(mut self, path: &str, bytes: &[u8]) -> Self {
-            self.0.insert(PathBuf::from(path), bytes.to_vec());
+            self.0.insert(path.to_string(), bytes.to_vec());
             self
         }
     }
@@ -215,12 +224,12 @@ mod tests {
         }
         fn bytes(&mut self, path: &Path, what: &str) -> Result<Vec<u8>, String> {
             self.0
-                .get(path)
+                .get(&key(path))
                 .cloned()
                 .ok_or_else(|| format!("cannot read {what} {}: no such file", path.display()))
         }
         fn exists(&mut self, path: &Path) -> bool {
-            self.0.contains_key(path)
+            self.0.contains_key(&key(path))
         }
     }
 
@@ -277,8 +286,9 @@ mod tests {
                 .with("d/w.txt", arena().as_bytes())
                 .with("d/arena_meta.json", meta.as_bytes());
             let e = load_world(Path::new("d/w.txt"), 0.2, &mut files).unwrap_err();
+            let meta = beside("d", "arena_meta.json");
             assert!(
-                e.starts_with("d/arena_meta.json: ") && e.contains(why),
+                e.starts_with(&format!("{meta}: ")) && e.contains(why),
                 "{e}"
             );
         }
@@ -311,8 +321,9 @@ mod tests {
         // Its image named by the YAML that wants it, when it cannot be read.
         let mut files = Memory::default().with("m/flat.yaml", yaml("0").as_bytes());
         let e = load_map(Path::new("m/flat.yaml"), 0.2, &mut files).unwrap_err();
+        let image = beside("m", "m.pgm");
         assert!(
-            e.contains("m/m.pgm") && e.ends_with("(named by m/flat.yaml)"),
+            e.contains(&image) && e.ends_with("(named by m/flat.yaml)"),
             "{e}"
         );
     }
