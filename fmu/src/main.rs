@@ -366,10 +366,11 @@ fn connectors(spec: &ModelSpec) -> String {
 }
 
 /// The closed loop: the plant's believed pose, sonar ranges and goal into the navigator, the
-/// navigator's wheel speeds into the plant.
+/// navigator's wheel speeds into the plant. The navigator's `speed_limit`, an operator's
+/// setting, is left at its start value (no cap).
 fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     let mut links: Vec<(&str, &str, &str, &str)> = Vec::new();
-    for v in nav.vars.iter().filter(|v| v.causality == Causality::Input) {
+    for v in nav.driven_inputs() {
         if plant.by_name(&v.name).map(|p| p.causality) != Some(Causality::Output) {
             bail!("navigator input {} has no plant output", v.name);
         }

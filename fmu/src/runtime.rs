@@ -303,6 +303,9 @@ pub struct NavFlags {
     /// existed read it as false).
     #[serde(default)]
     reach_warned: bool,
+    /// The speed_limit input is not a limit (likewise false in older states).
+    #[serde(default)]
+    limit_warned: bool,
 }
 
 /// The plant with the dead reckoning that makes its pose outputs.
@@ -695,6 +698,21 @@ impl NavRuntime {
             ));
         }
         self.flags.goal_warned = no_goal;
+        let limit = v.real[r.speed_limit as usize];
+        let bad_limit = self
+            .nav
+            .set_speed_limit((limit != f64::INFINITY).then_some(limit))
+            .is_err();
+        if bad_limit {
+            self.nav.set_speed_limit(None).ok();
+            if !self.flags.limit_warned {
+                warnings.push(format!(
+                    "speed_limit {} m/s is not a limit (finite and positive, or +inf): no cap",
+                    Num(limit)
+                ));
+            }
+        }
+        self.flags.limit_warned = bad_limit;
         self.ranges.clear();
         self.ranges
             .extend(r.sonar.iter().map(|vr| v.real[*vr as usize]));

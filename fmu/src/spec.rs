@@ -171,6 +171,9 @@ pub struct NavRefs {
     pub planner: u32,
     /// Output `trap_reason` (Integer): why the navigator is trapped, 0 when it is not.
     pub trap_reason: u32,
+    /// Input `speed_limit`: the cap on the average wheel speed (a ground station's change of
+    /// speed on the robot).
+    pub speed_limit: u32,
 }
 
 /// Value references of the plant's variables.
@@ -360,6 +363,21 @@ impl ModelSpec {
     /// The variable called `name`.
     pub fn by_name(&self, name: &str) -> Option<&Var> {
         self.vars.iter().find(|v| v.name == name)
+    }
+
+    /// A navigator's inputs that the plant drives, in value-reference order: the pose, the goal
+    /// and the ranges (not `speed_limit`, an operator's setting); none for the plant.
+    pub fn driven_inputs(&self) -> Vec<&Var> {
+        match &self.refs {
+            Refs::Nav(r) => r
+                .pose
+                .iter()
+                .chain(&r.goal)
+                .chain(&r.sonar)
+                .map(|&vr| &self.vars[vr as usize])
+                .collect(),
+            Refs::Plant(_) => Vec::new(),
+        }
     }
 
     /// The variables (value references, ascending) that the outputs depend on at a
@@ -834,6 +852,16 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
          path over the known map leads to it, 3 no progress toward it, 4 it is beyond the \
          map's limit",
     );
+    // After trap_reason, for the same reason.
+    let speed_limit = b.real(
+        "speed_limit",
+        Input,
+        cfg.robot.max_wheel_speed,
+        "m/s",
+        "cap on the average wheel speed, as a ground station's DO_CHANGE_SPEED sets it on the \
+         robot; the start value, the top speed, caps nothing, and neither does +inf; NaN or \
+         <= 0 = invalid (no cap, logged once)",
+    );
     let refs = Refs::Nav(NavRefs {
         pose,
         goal,
@@ -850,6 +878,7 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         control_period,
         planner,
         trap_reason,
+        speed_limit,
     });
     let (id, description) = match kind {
         ModelKind::Passthrough => (

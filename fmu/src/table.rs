@@ -1,17 +1,18 @@
 //! The CSV tables of the FMUs' recorded inputs and reference results (`fmu/reference/`): a
 //! header of column names, then rows of numbers.
 
-use crate::spec::{Causality, ModelSpec};
+use crate::spec::ModelSpec;
 use models::config::Config;
 
-/// The navigator FMU's inputs for the configuration `cfg`, in the order of their value
-/// references (the pose, the goal and the ranges), as `spec.rs` declares them.
+/// The navigator FMU's inputs that the plant drives, for the configuration `cfg`: the pose, the
+/// goal and the ranges, in the order of their value references, as `spec.rs` declares them; the
+/// columns of its recorded inputs. Not `speed_limit`, which stands for an operator's setting
+/// and keeps its start value unless a user sets it.
 pub fn nav_input_names(cfg: &Config) -> Vec<String> {
-    ModelSpec::navigator(cfg)
-        .vars
-        .into_iter()
-        .filter(|v| v.causality == Causality::Input)
-        .map(|v| v.name)
+    let spec = ModelSpec::navigator(cfg);
+    spec.driven_inputs()
+        .iter()
+        .map(|v| v.name.clone())
         .collect()
 }
 

@@ -255,3 +255,43 @@ def test_the_plant_s_clearance_is_the_rust_simulator_s_measure():
     assert min(seen) == sim["min_clearance_m"]
     # Never above the output's reach, a metre.
     assert max(seen) <= 1.0
+
+
+def capped_loop(limit, logging_on=False):
+    """The paper world's closed loop with the navigator's speed_limit input set to `limit` (None:
+    left at its start value): the outcome, the fastest average wheel speed commanded, and the
+    navigator's messages."""
+    nav, plant = Slave(NAV_FMU, "navigator", logging_on=logging_on), Slave(PLANT_FMU, "plant")
+    nav.init()
+    plant.init()
+    if limit is not None:
+        nav.set("speed_limit", limit)
+    loop = ClosedLoop(nav, plant)
+    fastest, out = 0.0, None
+    while loop.t < 120.0:
+        reached, trapped = loop.step()
+        left, right = nav.fmu.getReal(loop.wheels_out)
+        fastest = max(fastest, 0.5 * (left + right))
+        if reached or trapped or plant.get("collided"):
+            break
+    out = {"reached": reached, "collided": plant.get("collided"), "steps": loop.steps}
+    messages = nav.messages if logging_on else []
+    nav.free()
+    plant.free()
+    return out, fastest, messages
+
+
+def test_the_speed_limit_input_caps_the_wheels_as_a_change_of_speed_caps_the_robot():
+    """speed_limit stands for a ground station's DO_CHANGE_SPEED: at 0.15 m/s the average wheel
+    speed stays within it and the goal takes longer; its start value (the top speed) and +inf cap
+    nothing, step for step; NaN is no cap either, and says so once."""
+    free, free_fastest, _ = capped_loop(None)
+    assert free["reached"] and not free["collided"] and free_fastest > 0.2
+    capped, fastest, _ = capped_loop(0.15)
+    assert capped["reached"] and not capped["collided"]
+    assert fastest <= 0.15 + 1e-12 and capped["steps"] > free["steps"]
+    assert capped_loop(float("inf"))[:2] == (free, free_fastest)
+    nan, nan_fastest, messages = capped_loop(float("nan"), logging_on=True)
+    assert (nan, nan_fastest) == (free, free_fastest)
+    said = [m for _, category, m in messages if "speed_limit" in m]
+    assert said == ["fmi2DoStep: speed_limit NaN m/s is not a limit (finite and positive, or +inf): no cap"], said

@@ -93,12 +93,14 @@ def test_reference_results_ship_in_the_documentation(path, files):
 
 
 def test_the_ssp_connects_every_navigator_input_and_plant_input():
+    """Every navigator input the plant drives is connected; speed_limit, an operator's setting
+    with no plant output behind it, keeps its start value (the top speed: no cap)."""
     ssd = read_ssd(str(SSP))
     ends = {(c.endElement, c.endConnector) for c in ssd.system.connections}
     md = read_model_description(str(NAV_FMU))
     for v in md.modelVariables:
         if v.causality == "input":
-            assert ("navigator", v.name) in ends, v.name
+            assert (("navigator", v.name) in ends) == (v.name != "speed_limit"), v.name
     assert ("plant", "wheel_speed_left") in ends and ("plant", "wheel_speed_right") in ends
 
 
