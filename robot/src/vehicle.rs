@@ -1260,53 +1260,23 @@ impl Vehicle {
             MavMessage::MISSION_COUNT(c) => self.mission_count(now, sys, comp, c.count),
             MavMessage::MISSION_ITEM_INT(i) => {
                 let xy = match i.frame {
-                    MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64 / 1e4, i.y as f64 / 1e4)),
-                    f if is_global(f) => Err((i.x as f64 / 1e7, i.y as f64 / 1e7)),
-                    _ => {
-                        return self.mission_item(
-                            now,
-                            (sys, comp),
-                            i.seq,
-                            i.command,
-                            (i.param1, i.param2),
-                            None,
-                        )
-                    }
+                    MavFrame::MAV_FRAME_LOCAL_NED => Some(Ok((i.x as f64 / 1e4, i.y as f64 / 1e4))),
+                    f if is_global(f) => Some(Err((i.x as f64 / 1e7, i.y as f64 / 1e7))),
+                    _ => None,
                 };
-                let xy = self.item_position(xy);
-                self.mission_item(
-                    now,
-                    (sys, comp),
-                    i.seq,
-                    i.command,
-                    (i.param1, i.param2),
-                    Some(xy),
-                );
+                let xy = xy.map(|xy| self.item_position(xy));
+                let params = (i.param1, i.param2);
+                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy);
             }
             MavMessage::MISSION_ITEM(i) => {
                 let xy = match i.frame {
-                    MavFrame::MAV_FRAME_LOCAL_NED => Ok((i.x as f64, i.y as f64)),
-                    f if is_global(f) => Err((i.x as f64, i.y as f64)),
-                    _ => {
-                        return self.mission_item(
-                            now,
-                            (sys, comp),
-                            i.seq,
-                            i.command,
-                            (i.param1, i.param2),
-                            None,
-                        )
-                    }
+                    MavFrame::MAV_FRAME_LOCAL_NED => Some(Ok((i.x as f64, i.y as f64))),
+                    f if is_global(f) => Some(Err((i.x as f64, i.y as f64))),
+                    _ => None,
                 };
-                let xy = self.item_position(xy);
-                self.mission_item(
-                    now,
-                    (sys, comp),
-                    i.seq,
-                    i.command,
-                    (i.param1, i.param2),
-                    Some(xy),
-                );
+                let xy = xy.map(|xy| self.item_position(xy));
+                let params = (i.param1, i.param2);
+                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy);
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
                 let n = self.mission.len() as u16;

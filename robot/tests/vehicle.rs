@@ -842,6 +842,21 @@ fn geofence_and_rally_transactions_leave_the_mission_alone() {
         Some((_, MavMessage::COMMAND_ACK(a))) if (a.target_system, a.target_component) == (255, 190)));
 }
 
+/// The mission's item `seq` as the robot sends it back on MISSION_REQUEST_INT.
+fn downloaded_item(lb: &mut Loopback, seq: u16) -> MISSION_ITEM_INT_DATA {
+    lb.send_ground(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
+        _ => None,
+    });
+    item.expect("the item")
+}
+
 #[test]
 fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back() {
     // A waypoint a metre east of the start, then RTL, as a ground station's "return at the
@@ -869,17 +884,7 @@ fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back
     assert_eq!(lb.vehicle.mission().len(), 2);
     assert_eq!(lb.vehicle.mission()[1], MissionItem::Home);
     // Downloaded, the second item is the return as it came.
-    lb.send_ground(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-        seq: 1,
-        target_system: 1,
-        target_component: 1,
-        mission_type: mission,
-    }));
-    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
-        MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
-        _ => None,
-    });
-    let item = item.expect("the item");
+    let item = downloaded_item(&mut lb, 1);
     assert_eq!(
         (item.seq, item.command, item.frame),
         (
@@ -939,17 +944,7 @@ fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
         texts(&lb)
     );
     // Downloaded, a change of speed is as it came.
-    lb.send_ground(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-        seq: 0,
-        target_system: 1,
-        target_component: 1,
-        mission_type: mission,
-    }));
-    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
-        MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
-        _ => None,
-    });
-    let item = item.expect("the item");
+    let item = downloaded_item(&mut lb, 0);
     assert_eq!(
         (item.command, item.frame, item.param1, item.param2),
         (
