@@ -22,6 +22,9 @@ pub struct SimParams {
     pub control_rate_hz: f64,
     /// Time limit in seconds; `None` takes the world's.
     pub time_limit_s: Option<f64>,
+    /// The navigator's speed limit from the start, m/s, as a ground station's change of speed
+    /// sets it on the robot; `None` (the default): no cap.
+    pub speed_limit: Option<f64>,
 }
 
 impl Default for SimParams {
@@ -29,6 +32,7 @@ impl Default for SimParams {
         SimParams {
             control_rate_hz: 50.0,
             time_limit_s: None,
+            speed_limit: None,
         }
     }
 }
@@ -289,6 +293,8 @@ pub fn run(
     let limit = run_time_limit(world, params.time_limit_s)?;
     let mut nav =
         Navigator::new(nav_config.clone()).map_err(|e| SimError::Navigator(e.to_string()))?;
+    nav.set_speed_limit(params.speed_limit)
+        .map_err(SimError::Params)?;
     let mut plant =
         Plant::in_world(plant_config.clone(), world).map_err(|e| SimError::Plant(e.to_string()))?;
     let mut odo = Odometry::new(world.start, nav_config.robot.wheel_base);

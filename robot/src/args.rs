@@ -13,6 +13,11 @@ pub fn seconds(s: &str) -> Result<f64, String> {
     bounded(s, MAX_SECONDS, "(0, 1e9] s")
 }
 
+/// A speed cap in m/s: a number in (0, 1000].
+pub fn speed(s: &str) -> Result<f64, String> {
+    bounded(s, 1000.0, "(0, 1000] m/s")
+}
+
 /// The slowest control or board rate taken on a command line, in Hz: a board cycle must come
 /// well within the robot's board timeout (0.5 s), or every step is a failsafe.
 pub const MIN_RATE_HZ: f64 = 5.0;

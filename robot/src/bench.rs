@@ -323,7 +323,7 @@ pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Resu
     let plant = plant_for(&cfg, false, 1);
     let params = SimParams {
         control_rate_hz: rate,
-        time_limit_s: None,
+        ..SimParams::default()
     };
     let dt = 1.0 / rate;
     let mut inputs: Vec<(Pose, Vec<f64>)> = Vec::new();
@@ -337,7 +337,7 @@ pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Resu
             control_rate_hz: rate,
             ..Default::default()
         };
-        robot::simloop::run(world, &cfg, &rt, &plant, None, record)
+        robot::simloop::run(world, &cfg, &rt, &plant, (None, None), record)
     } else {
         models::sim::run(world, &cfg, &plant, &params, record)
     }

@@ -51,6 +51,10 @@ pub struct SimArgs {
     /// Time limit in seconds (default: the world's).
     #[arg(long)]
     time_limit: Option<f64>,
+    /// Cap the average wheel speed at this many m/s from the start, as a ground station's change
+    /// of speed (DO_CHANGE_SPEED) caps the robot (not with --ground: there the station sets it).
+    #[arg(long, value_parser = robot::args::speed, conflicts_with = "ground")]
+    speed_limit: Option<f64>,
     /// Cell size in metres of a MovingAI world (default 0.2; the other worlds have their own).
     #[arg(long)]
     cell_size: Option<f64>,
@@ -117,7 +121,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // "reached the goal" at once).
     let map_file = !models::plant::world::BUILTIN_WORLDS.contains(&args.world.as_str())
         && std::path::Path::new(&args.world).exists()
-        && !args.world.ends_with(".txt");
+        && models::worldfile::Kind::of(std::path::Path::new(&args.world))
+            != Some(models::worldfile::Kind::BarnArena);
     if map_file && (args.start.is_none() || args.goal.is_none()) {
         bail!(
             "world {:?} is a map file, with no start or goal of its own: give --start X,Y and --goal X,Y",
@@ -159,6 +164,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let params = SimParams {
         control_rate_hz: args.rate,
         time_limit_s: args.time_limit,
+        speed_limit: args.speed_limit,
     };
     let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
 
@@ -257,7 +263,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let (outcome, nav) = if args.direct {
         models::sim::run(&world, &cfg, &plant, &params, on_step)?
     } else {
-        robot::simloop::run(&world, &cfg, &rt, &plant, params.time_limit_s, on_step)?
+        let limits = (params.time_limit_s, params.speed_limit);
+        robot::simloop::run(&world, &cfg, &rt, &plant, limits, on_step)?
     };
     bar.finish_and_clear();
     let log_name = || {

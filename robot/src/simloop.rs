@@ -25,14 +25,16 @@ const GROUND_START_S: f64 = 0.2;
 
 /// Runs `world` through the runtime: the goal is sent at [`GROUND_START_S`] and the run ends
 /// when the goal is reached, the navigator reports a trap, the robot collides, or `time_limit_s`
-/// (default: the world's) has passed since the goal was sent. Times in the outcome and in the
-/// step records count from the goal. `on_step` sees every control step the navigator drove.
+/// (default: the world's) has passed since the goal was sent. With a `speed_limit` (m/s), the
+/// ground station sends it as a DO_CHANGE_SPEED after the goal (an f32, as MAVLink carries it).
+/// Times in the outcome and in the step records count from the goal. `on_step` sees every
+/// control step the navigator drove.
 pub fn run(
     world: &World,
     cfg: &Config,
     rt: &RuntimeParams,
     plant_config: &PlantConfig,
-    time_limit_s: Option<f64>,
+    (time_limit_s, speed_limit): (Option<f64>, Option<f64>),
     mut on_step: impl FnMut(&StepRecord<'_>),
 ) -> Result<(SimOutcome, Navigator), SimError> {
     let limit = run_time_limit(world, time_limit_s)?;
@@ -56,6 +58,15 @@ pub fn run(
         return Err(SimError::Params(
             "the robot did not take the goal (not armed in GUIDED)".into(),
         ));
+    }
+    if let Some(v) = speed_limit {
+        lb.send_ground(&command(MavCmd::MAV_CMD_DO_CHANGE_SPEED, 1.0, v as f32));
+        if lb.vehicle.navigator().speed_limit().is_none() {
+            return Err(SimError::Params(format!(
+                "the robot refused the speed limit {} m/s",
+                models::text::Num(v)
+            )));
+        }
     }
     let mut meter = RunMeter::new(
         world,

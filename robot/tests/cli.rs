@@ -639,6 +639,25 @@ fn sim_barn_arena_file() {
     let v: serde_json::Value =
         serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
     assert_eq!(v["world"], "world_0_arena");
+    // An arena's extension in capitals is an arena all the same, with a start and a goal of
+    // its own (not a map file that needs them given).
+    let dir = scratch("barncaps");
+    let arena = dir.join("WORLD_0.TXT");
+    std::fs::copy(repo().join("tests/data/barn/world_0_arena.txt"), &arena).unwrap();
+    let args = [
+        "sim",
+        "--direct",
+        "--json",
+        "--time-limit",
+        "0.1",
+        "--world",
+    ];
+    let o = robot(&[&args[..], &[arena.to_str().unwrap()]].concat());
+    let (out, err) = text(&o);
+    let _ = std::fs::remove_dir_all(&dir);
+    let v: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
+    assert_eq!(v["world"], "WORLD_0", "{err}");
 }
 
 #[test]
@@ -812,4 +831,47 @@ fn bench_names_bad_suites_and_planners() {
     ]);
     assert!(o.status.success(), "{}", text(&o).1);
     assert!(text(&o).0.contains("3 runs on 3 threads"), "{}", text(&o).0);
+}
+
+#[test]
+fn sim_speed_limit_slows_the_run_in_both_loops() {
+    // `--speed-limit` is the cap a ground station's change of speed sets: through the runtime
+    // it goes to the robot as a DO_CHANGE_SPEED, in the core loop to the navigator directly.
+    let run = |args: &[&str]| {
+        let mut a = vec!["sim", "--json"];
+        a.extend_from_slice(args);
+        let o = robot(&a);
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{args:?}: {err}");
+        let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+        assert_eq!(v["reached"], true, "{args:?}: {v}");
+        v["time_s"].as_f64().unwrap()
+    };
+    for direct in [&[][..], &["--direct"]] {
+        let free = run(direct);
+        let capped = run(&[direct, &["--speed-limit", "0.15"][..]].concat());
+        // The paper world's path is about 7.5 m: at 0.15 m/s at most, 50 s at least.
+        assert!(
+            capped > 50.0 && capped > free,
+            "{direct:?}: {capped} s against {free} s"
+        );
+    }
+    for bad in ["0", "nan", "-1", "fast", "1e9"] {
+        let flag = format!("--speed-limit={bad}");
+        let o = robot(&["sim", flag.as_str()]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            text(&o).1.contains("--speed-limit"),
+            "{bad}: {}",
+            text(&o).1
+        );
+    }
+    let o = robot(&[
+        "sim",
+        "--speed-limit",
+        "0.2",
+        "--ground",
+        "udpout:127.0.0.1:9",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
 }

@@ -13,7 +13,7 @@ fn through_runtime(world: &World) -> SimOutcome {
         &cfg,
         &RuntimeParams::default(),
         &plant_for(&cfg),
-        None,
+        (None, None),
         |_| {},
     )
     .expect("a run");
@@ -41,7 +41,7 @@ fn runs_through_the_runtime_repeat_exactly() {
     let plant = plant_for(&cfg);
     let rt = RuntimeParams::default();
     for log in [&mut a, &mut b] {
-        robot::simloop::run(&w, &cfg, &rt, &plant, None, |r| {
+        robot::simloop::run(&w, &cfg, &rt, &plant, (None, None), |r| {
             log.push((r.t, r.true_pose, r.nav.left, r.nav.right));
         })
         .unwrap();
