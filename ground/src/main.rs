@@ -101,6 +101,11 @@ enum Cmd {
     },
     /// Switch to HOLD.
     Stop,
+    /// Pause (DO_PAUSE_CONTINUE): the robot holds, keeping its goal, mission or way home for
+    /// `continue`.
+    Pause,
+    /// Go on with what `pause` paused (refused when nothing is, or the mode was set since).
+    Continue,
     /// Disarm: the wheels stop, in any mode, until a goto or a mission arms the robot again.
     Disarm,
     /// Cap the robot's speed at SPEED m/s (DO_CHANGE_SPEED), in every mode, until the next
@@ -1085,6 +1090,18 @@ async fn perform(
             st.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)
                 .await?;
             outln!("disarmed");
+            Ok(())
+        }
+        Cmd::Pause => {
+            st.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 0.0, 0.0)
+                .await?;
+            outln!("paused");
+            Ok(())
+        }
+        Cmd::Continue => {
+            st.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0, 0.0)
+                .await?;
+            outln!("continuing");
             Ok(())
         }
         Cmd::Speed { speed, lift } => {

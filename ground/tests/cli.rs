@@ -445,3 +445,24 @@ fn a_tcp_robot_that_refuses_the_connection_does_not_answer() {
         "{err}"
     );
 }
+
+#[test]
+fn pause_holds_a_driving_robot_and_continue_takes_it_on() {
+    let robot = SimulatedRobot::start();
+    let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, out, err) = robot.ground(&["pause"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "paused");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(hb["mode"], "HOLD", "{hb}");
+    let (code, out, err) = robot.ground(&["continue"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "continuing");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(hb["mode"], "GUIDED", "{hb}");
+    // Nothing is paused now: the robot refuses (status 5).
+    let (code, _, err) = robot.ground(&["continue"]);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("DO_PAUSE_CONTINUE"), "{err}");
+}

@@ -213,6 +213,9 @@ pub struct Vehicle {
     ground_clock_start: f64,
     ground_lost: bool,
     resume_mode: Option<Mode>,
+    /// The mode a DO_PAUSE_CONTINUE paused, to go on in when it says continue; forgotten at any
+    /// other change of mode.
+    paused: Option<Mode>,
     manual: Option<(f64, f64, f64)>,
     last_step: Option<f64>,
     last_cmd: Option<f64>,
@@ -323,6 +326,7 @@ impl Vehicle {
             ground_clock_start: now,
             ground_lost: false,
             resume_mode: None,
+            paused: None,
             manual: None,
             last_step: None,
             last_cmd: None,
@@ -468,6 +472,7 @@ impl Vehicle {
             self.mode = mode;
             self.announced = false;
             self.resume_mode = None;
+            self.paused = None;
             self.send_heartbeat(Dest::Ground);
         }
     }
@@ -1126,9 +1131,60 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
+    /// A mode a station sets (SET_MODE, DO_SET_MODE): RTL by [`Vehicle::return_home`], the
+    /// others with the ground link's clock started again. A pause is forgotten, even when the
+    /// mode is the one the robot is in: HOLD set while paused means stay.
+    fn station_mode(&mut self, now: f64, mode: Mode) {
+        self.paused = None;
+        if mode == Mode::Rtl {
+            self.return_home(now);
+        } else {
+            self.set_mode(mode);
+            self.ground_clock_start = now;
+        }
+    }
+
+    /// DO_PAUSE_CONTINUE: 0 pauses GUIDED, AUTO or RTL (the robot holds, the goal, the
+    /// mission's place or the way home kept), 1 goes on in the mode it paused. Pausing a robot
+    /// that holds already is accepted and changes nothing; pausing MANUAL, going on when nothing
+    /// is paused (or the mode was changed since), or any other param 1 is DENIED.
+    fn pause_continue(&mut self, now: f64, what: f32) -> MavResult {
+        match what {
+            0.0 => match self.mode {
+                Mode::Guided | Mode::Auto | Mode::Rtl => {
+                    let m = self.mode;
+                    self.set_mode(Mode::Hold);
+                    self.paused = Some(m);
+                    self.say(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("paused: holding ({} paused)", m.name()),
+                    );
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
+                Mode::Hold => MavResult::MAV_RESULT_ACCEPTED,
+                Mode::Manual => MavResult::MAV_RESULT_DENIED,
+            },
+            1.0 => match self.paused.take() {
+                Some(m) if self.mode == Mode::Hold => {
+                    self.set_mode(m);
+                    // The ground link's clock starts again, as at any mode the station sets.
+                    self.ground_clock_start = now;
+                    self.say(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("continuing: {} resumed", m.name()),
+                    );
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
+                _ => MavResult::MAV_RESULT_DENIED,
+            },
+            _ => MavResult::MAV_RESULT_DENIED,
+        }
+    }
+
     /// Switches to RTL; a robot in RTL already says "home reached" again when it is there (the
     /// first text may have been lost on the way).
     fn return_home(&mut self, now: f64) {
+        self.paused = None;
         if self.mode == Mode::Rtl {
             self.announced = false;
         }
@@ -1231,14 +1287,11 @@ impl Vehicle {
                 };
                 self.command(now, sys, comp, &long)
             }
-            MavMessage::SET_MODE(m) => match Mode::from_custom(m.custom_mode) {
-                Some(Mode::Rtl) => self.return_home(now),
-                Some(mode) => {
-                    self.set_mode(mode);
-                    self.ground_clock_start = now;
+            MavMessage::SET_MODE(m) => {
+                if let Some(mode) = Mode::from_custom(m.custom_mode) {
+                    self.station_mode(now, mode);
                 }
-                None => {}
-            },
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => self.position_target(now, t),
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => self.global_position_target(t),
             // A "guided" goal as a mission item with current 2 (outside an upload).
@@ -1460,13 +1513,8 @@ impl Vehicle {
             MavCmd::MAV_CMD_DO_SET_MODE => {
                 let custom = (c.param1 as u32) & 1 != 0;
                 match Mode::from_custom(c.param2 as u32) {
-                    Some(Mode::Rtl) if custom && c.param2.fract() == 0.0 => {
-                        self.return_home(now);
-                        MAV_RESULT_ACCEPTED
-                    }
                     Some(m) if custom && c.param2.fract() == 0.0 => {
-                        self.set_mode(m);
-                        self.ground_clock_start = now;
+                        self.station_mode(now, m);
                         MAV_RESULT_ACCEPTED
                     }
                     _ => MAV_RESULT_DENIED,
@@ -1494,6 +1542,7 @@ impl Vehicle {
                 return self.reposition(now, sys, comp, c.param2, lat, lon);
             }
             MavCmd::MAV_CMD_DO_CHANGE_SPEED => self.change_speed(c.param1, c.param2),
+            MavCmd::MAV_CMD_DO_PAUSE_CONTINUE => self.pause_continue(now, c.param1),
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
                 self.send_home();
                 MAV_RESULT_ACCEPTED

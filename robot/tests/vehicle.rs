@@ -304,6 +304,64 @@ fn a_change_of_speed_caps_the_robot_until_it_is_lifted() {
     assert!(!lb.board.plant().collided());
 }
 
+#[test]
+fn pause_holds_the_robot_and_continue_goes_on_with_the_goal() {
+    // DO_PAUSE_CONTINUE: a pause holds the robot where it is and keeps what it was doing; a
+    // continue takes it up again. Nothing paused, nothing to go on with.
+    let (mut lb, w) = driving_in_paper(5.0);
+    let pause = |lb: &mut Loopback, what: f32| {
+        lb.send_ground(&command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, what, 0.0));
+        match acks(lb).last() {
+            Some(&(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, r)) => r,
+            other => panic!("no answer: {other:?}"),
+        }
+    };
+    use MavResult::*;
+    let goal = lb.vehicle.goal();
+    assert_eq!(pause(&mut lb, 0.0), MAV_RESULT_ACCEPTED);
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(
+        has_text(&lb, "paused: holding (GUIDED paused)"),
+        "{:?}",
+        texts(&lb)
+    );
+    // A second pause changes nothing.
+    assert_eq!(pause(&mut lb, 0.0), MAV_RESULT_ACCEPTED);
+    let t = lb.now + 3.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    assert!(stopped_lately(&lb, 50), "holding while paused");
+    let held = lb.board.plant().true_pose();
+    assert_eq!(pause(&mut lb, 1.0), MAV_RESULT_ACCEPTED);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert_eq!(lb.vehicle.goal(), goal);
+    assert!(
+        has_text(&lb, "continuing: GUIDED resumed"),
+        "{:?}",
+        texts(&lb)
+    );
+    // Nothing is paused now.
+    assert_eq!(pause(&mut lb, 1.0), MAV_RESULT_DENIED);
+    assert_eq!(pause(&mut lb, 2.0), MAV_RESULT_DENIED);
+    let t = lb.now + 120.0;
+    run_with_heartbeats(&mut lb, t, |lb| has_text(lb, "goal reached"));
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(w.goal.0, w.goal.1) < 0.5, "{p:?}");
+    assert!(
+        p.distance_to(held.x, held.y) > 1.0,
+        "it went on from {held:?}"
+    );
+    // A mode set while paused forgets the pause: a continue then does not undo it.
+    let (mut lb, _) = driving_in_paper(3.0);
+    assert_eq!(pause(&mut lb, 0.0), MAV_RESULT_ACCEPTED);
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
+    assert_eq!(pause(&mut lb, 1.0), MAV_RESULT_DENIED);
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    // MANUAL has nothing to pause.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 0.0));
+    assert_eq!(lb.vehicle.mode(), Mode::Manual);
+    assert_eq!(pause(&mut lb, 0.0), MAV_RESULT_DENIED);
+}
+
 /// The last HOME_POSITION the robot sent, as world (east, north).
 fn last_home(lb: &Loopback) -> Option<(f64, f64)> {
     lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
