@@ -67,8 +67,10 @@ enum Cmd {
         #[arg(long, default_value_t = 300.0, value_parser = robot::args::seconds)]
         timeout: f64,
     },
-    /// Upload waypoints (lines of `x y`, or a QGC WPL 110 file), start AUTO and follow it.
+    /// Upload waypoints (lines of `x y`, a QGC WPL 110 file or a QGroundControl .plan), start
+    /// AUTO and follow it.
     ///
+    /// A WPL or .plan file may also hold returns to launch (20) and changes of speed (178).
     /// Waits until the robot completes the mission. Ctrl-C (or SIGTERM, or SIGHUP) switches the
     /// robot to HOLD, then exits with 130 (143, 129).
     Mission {
