@@ -636,11 +636,11 @@ const ONLY_THESE: &str = "only NAV_WAYPOINT (16), NAV_RETURN_TO_LAUNCH (20) and 
 /// The `seq`-th item of an upload: a DO_CHANGE_SPEED of type `kind` (0 airspeed or 1 ground
 /// speed: the same to a rover) to `speed` m/s, or −1 (no change) or −2 (the cap lifted).
 fn change_speed(seq: usize, kind: f64, speed: f64) -> Result<MISSION_ITEM_INT_DATA> {
-    if kind != 0.0 && kind != 1.0 {
+    if !robot::gcs::speed_type_taken(kind as f32) {
         bail!("a DO_CHANGE_SPEED's type (param 1) must be 0 or 1, ground speed (got {kind})");
     }
-    let taken = speed == -1.0 || speed == -2.0 || (speed > 0.0 && speed < f64::from(f32::MAX));
-    if !taken {
+    // Beyond f32, a speed becomes an infinity, which is not taken.
+    if !robot::gcs::speed_taken(speed as f32) {
         bail!("a DO_CHANGE_SPEED's speed (param 2) must be positive, -1 or -2 (got {speed})");
     }
     Ok(robot::gcs::change_speed(item_seq(seq)?, speed as f32))

@@ -1,5 +1,6 @@
-//! The messages a ground station sends the robot, built in one place for `ground` and the tests,
-//! and the joining of the robot's chunked STATUSTEXTs.
+//! The messages a ground station sends the robot, built in one place for `ground` and the tests;
+//! which changes of speed the robot takes, for the robot and `ground` alike; and the joining of
+//! the robot's chunked STATUSTEXTs.
 
 use crate::frames::enu_to_ned;
 use crate::vehicle::{ROBOT_COMPONENT, SYSTEM_ID};
@@ -116,6 +117,18 @@ pub fn change_speed(seq: u16, speed: f32) -> MISSION_ITEM_INT_DATA {
         param2: speed,
         ..return_to_launch(seq)
     }
+}
+
+/// Whether `kind` is a DO_CHANGE_SPEED type that the robot takes: 0 (airspeed) or 1 (ground
+/// speed), the same to a rover.
+pub fn speed_type_taken(kind: f32) -> bool {
+    kind == 0.0 || kind == 1.0
+}
+
+/// Whether `speed` is a DO_CHANGE_SPEED speed that the robot takes: a cap (finite, positive),
+/// −1 (no change) or −2 (the cap lifted).
+pub fn speed_taken(speed: f32) -> bool {
+    speed == -1.0 || speed == -2.0 || (speed.is_finite() && speed > 0.0)
 }
 
 /// PARAM_REQUEST_LIST to the robot: every parameter.

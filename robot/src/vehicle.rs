@@ -17,6 +17,7 @@
 #![allow(deprecated)]
 
 use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
+use crate::gcs::{speed_taken, speed_type_taken};
 use crate::mavparams::{self, PARAMS};
 use crate::params::{GroundLossAction, RuntimeParams};
 use mavlink::dialects::common::*;
@@ -97,11 +98,6 @@ pub enum MissionItem {
     /// DO_CHANGE_SPEED: the speed as the command takes it (m/s; −1 no change, −2 the cap
     /// lifted), set when the mission gets to the item, which then goes on to the next.
     Speed(f32),
-}
-
-/// Whether `speed` is one that DO_CHANGE_SPEED takes: a cap (finite, positive), −1 or −2.
-fn speed_taken(speed: f32) -> bool {
-    speed == -1.0 || speed == -2.0 || (speed.is_finite() && speed > 0.0)
 }
 
 /// Which link a message goes out on.
@@ -1110,7 +1106,7 @@ impl Vehicle {
     /// change; −1 keeps the speed as it is, −2 lifts the cap (the robot's own top speed). A cap
     /// is said in a STATUSTEXT. DENIED for any other speed (zero: stopping is HOLD's) or type.
     fn change_speed(&mut self, kind: f32, speed: f32) -> MavResult {
-        if kind != 0.0 && kind != 1.0 {
+        if !speed_type_taken(kind) {
             return MavResult::MAV_RESULT_DENIED;
         }
         let limit = match speed {
@@ -1890,7 +1886,7 @@ impl Vehicle {
             _ if command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Ok(MissionItem::Home),
             // Of any frame: it has no position.
             _ if command == MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
-                if param1 != 0.0 && param1 != 1.0 {
+                if !speed_type_taken(param1) {
                     Err((
                         MavMissionResult::MAV_MISSION_INVALID_PARAM1,
                         "DO_CHANGE_SPEED of a type other than 0 or 1 (ground speed)",
