@@ -53,6 +53,10 @@ impl Kind {
 /// The name of a BARN folder's metadata file, beside its arenas.
 pub const BARN_META: &str = "arena_meta.json";
 
+/// What [`Files::text`] is told it reads for a BARN arena's metadata (a small file, which a
+/// reader may hold to a smaller size limit than maps).
+pub const BARN_META_WHAT: &str = "arena metadata";
+
 /// The longest time limit an arena's metadata may set, s (a day).
 pub const MAX_TIME_LIMIT_S: f64 = 86_400.0;
 
@@ -130,7 +134,7 @@ pub fn load_world(
                 .map_err(|e| format!("in world file {}: {e}", path.display()))?;
             let meta = path.with_file_name(BARN_META);
             if files.exists(&meta) {
-                let text = files.text(&meta, "arena metadata")?;
+                let text = files.text(&meta, BARN_META_WHAT)?;
                 apply_barn_meta(&mut world, &text)
                     .map_err(|e| format!("{}: {e}", meta.display()))?;
             }

@@ -38,7 +38,7 @@ struct Disk;
 
 impl models::worldfile::Files for Disk {
     fn text(&mut self, path: &Path, what: &str) -> std::result::Result<String, String> {
-        let max = if what == "arena metadata" {
+        let max = if what == models::worldfile::BARN_META_WHAT {
             MAX_CONFIG_BYTES
         } else {
             MAX_MAP_BYTES
@@ -75,7 +75,7 @@ pub fn load_map(path: &Path, cell_size: f64) -> Result<KnownMap> {
     Ok(map)
 }
 
-/// A world by built-in name, or from a file: a BARN arena (`*_arena.txt`, with the
+/// A world by built-in name, or from a file: a BARN arena (a `.txt`, with the
 /// `arena_meta.json` beside it), a MovingAI `.map` or a map_server `.yaml` (these two need
 /// `--start` and `--goal`).
 pub fn load_world(spec: &str, seed: u64, cell_size: f64) -> Result<World> {
