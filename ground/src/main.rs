@@ -120,6 +120,27 @@ enum Cmd {
         #[arg(long, conflicts_with = "speed")]
         lift: bool,
     },
+    /// Show how often the robot sends a telemetry message, or set it (HZ), turn it off
+    /// (--off) or give it its default back (--default), by SET_MESSAGE_INTERVAL.
+    ///
+    /// MESSAGE is a MAVLink message name (GLOBAL_POSITION_INT, VFR_HUD, ...) or id. The robot
+    /// streams SYS_STATUS, MISSION_CURRENT, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE,
+    /// NAV_CONTROLLER_OUTPUT and VFR_HUD; it refuses others (status 5) and keeps its heartbeat
+    /// at 1 Hz. The rates last until the robot restarts.
+    Rate {
+        /// The message: its name or its id.
+        #[arg(value_parser = message_of)]
+        message: (u16, &'static str),
+        /// Messages a second: in [1e-9, 10000].
+        #[arg(value_parser = rate_value, conflicts_with_all = ["off", "default"])]
+        hz: Option<f64>,
+        /// Stop sending it.
+        #[arg(long, conflicts_with = "default")]
+        off: bool,
+        /// Back to the robot's own rate for it.
+        #[arg(long)]
+        default: bool,
+    },
     /// List the robot's parameters, show one (NAME), or set one (NAME VALUE).
     Param {
         /// The parameter's id, as the list prints it.
@@ -151,6 +172,38 @@ fn speed_value(s: &str) -> std::result::Result<f32, String> {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         Ok(_) => Err(format!(
             "{s} must be a positive speed in m/s (HOLD stops the robot)"
+        )),
+        Err(e) => Err(format!("{s} is not a number: {e}")),
+    }
+}
+
+/// A message by its MAVLink name (in any case) or its id, with its name: checked before
+/// connecting. MESSAGE_INTERVAL, which says a message's rate, holds a 16-bit id.
+fn message_of(s: &str) -> std::result::Result<(u16, &'static str), String> {
+    use mavlink::Message;
+    let t = s.trim();
+    let id = match t.parse::<u32>() {
+        Ok(id) => id,
+        Err(_) => MavMessage::message_id_from_name(&t.to_ascii_uppercase())
+            .ok_or_else(|| format!("{s} is not a MAVLink message name or id"))?,
+    };
+    let name = MavMessage::default_message_from_id(id)
+        .map(|m| m.message_name())
+        .ok_or_else(|| format!("{s} is not a message of MAVLink's common set"))?;
+    let id = u16::try_from(id).map_err(|_| format!("{name}: its id {id} is beyond 65535"))?;
+    Ok((id, name))
+}
+
+/// Messages a second, as the robot takes them: at most [`robot::args::MAX_RATE_HZ`], and one
+/// at least every [`robot::args::MAX_SECONDS`].
+fn rate_value(s: &str) -> std::result::Result<f64, String> {
+    let (lo, hi) = (1.0 / robot::args::MAX_SECONDS, robot::args::MAX_RATE_HZ);
+    match s.trim().parse::<f64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        Ok(_) => Err(format!(
+            "{s} must be a rate in [{}, {}] Hz",
+            Num(lo),
+            Num(hi)
         )),
         Err(e) => Err(format!("{s} is not a number: {e}")),
     }
@@ -386,6 +439,35 @@ impl Station {
             }
         }
         fail(4, "the robot did not say where its home is (3 tries)")
+    }
+
+    /// The interval in µs at which the robot sends message `id` (−1 off, 0 not sent), asked for
+    /// as a MESSAGE_INTERVAL with REQUEST_MESSAGE (3 tries, 1 s each); a refusal is status 5.
+    async fn interval(&mut self, id: u16) -> std::result::Result<i32, Failure> {
+        let ask = robot::gcs::command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 244.0, f32::from(id));
+        for _ in 0..3 {
+            self.send(&ask).await;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while let Some(m) = self.next(deadline).await? {
+                self.shown_text(&m);
+                match m {
+                    MavMessage::MESSAGE_INTERVAL(i) if i.message_id == id => {
+                        return Ok(i.interval_us)
+                    }
+                    MavMessage::COMMAND_ACK(a)
+                        if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE
+                            && a.result != MavResult::MAV_RESULT_ACCEPTED =>
+                    {
+                        return fail(
+                            5,
+                            format!("the robot refused to say the interval: {:?}", a.result),
+                        );
+                    }
+                    _ => {}
+                }
+            }
+        }
+        fail(4, "the robot did not say the message's interval (3 tries)")
     }
 
     async fn set_mode(&mut self, m: Mode) -> std::result::Result<(), Failure> {
@@ -1117,6 +1199,30 @@ async fn perform(
             }
             Ok(())
         }
+        Cmd::Rate {
+            message: (id, name),
+            hz,
+            off,
+            default,
+        } => {
+            let us = match (hz, off, default) {
+                (Some(hz), _, _) => Some((1e6 / hz) as f32),
+                (None, true, _) => Some(-1.0),
+                (None, _, true) => Some(0.0),
+                _ => None,
+            };
+            if let Some(us) = us {
+                st.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, f32::from(id), us)
+                    .await?;
+            }
+            let shown = match st.interval(id).await? {
+                -1 => "off".to_string(),
+                0 => "not sent".to_string(),
+                us => format!("{} Hz", Num(1e6 / f64::from(us))),
+            };
+            outln!("{name} {shown}");
+            Ok(())
+        }
         Cmd::Param { name: None, .. } => {
             for (id, value) in param_list(st).await? {
                 outln!("{id:<16} {value}");
@@ -1339,6 +1445,11 @@ fn telemetry(m: &MavMessage, text: Option<String>) -> Option<Vec<(&'static str, 
             ("wp_dist", Int(n.wp_dist.into())),
             ("nav_bearing", Int(n.nav_bearing.into())),
             ("target_bearing", Int(n.target_bearing.into())),
+        ],
+        MavMessage::VFR_HUD(h) => vec![
+            ("speed", Num(h.groundspeed.into())),
+            ("heading", Int(h.heading.into())),
+            ("throttle", Int(h.throttle.into())),
         ],
         MavMessage::STATUSTEXT(_) => vec![("text", Str(text?))],
         MavMessage::MISSION_CURRENT(c) => vec![

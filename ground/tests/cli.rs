@@ -466,3 +466,95 @@ fn pause_holds_a_driving_robot_and_continue_takes_it_on() {
     assert_eq!(code, Some(5), "{err}");
     assert!(err.contains("DO_PAUSE_CONTINUE"), "{err}");
 }
+
+#[test]
+fn rate_sets_shows_and_turns_off_a_telemetry_message() {
+    let robot = SimulatedRobot::start();
+    // The default: the telemetry rate, 4 Hz; by name in any case, or by id.
+    let (code, out, err) = robot.ground(&["rate", "global_position_int"]);
+    assert_eq!(
+        (code, out.trim()),
+        (Some(0), "GLOBAL_POSITION_INT 4 Hz"),
+        "{err}"
+    );
+    let (code, out, err) = robot.ground(&["rate", "74", "10"]);
+    assert_eq!((code, out.trim()), (Some(0), "VFR_HUD 10 Hz"), "{err}");
+    let (code, out, err) = robot.ground(&["rate", "VFR_HUD"]);
+    assert_eq!((code, out.trim()), (Some(0), "VFR_HUD 10 Hz"), "{err}");
+    let (code, out, err) = robot.ground(&["rate", "ATTITUDE", "--off"]);
+    assert_eq!((code, out.trim()), (Some(0), "ATTITUDE off"), "{err}");
+    // Watched for two seconds: VFR_HUD at about 10 Hz, no ATTITUDE.
+    let (mut watch, stdout) = watch_json(&robot);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    // The first second may catch the end of the link's start.
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    while rx.try_recv().is_ok() {}
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let lines: Vec<String> = rx.try_iter().collect();
+    let _ = watch.kill();
+    let _ = watch.wait();
+    let count = |kind: &str| {
+        lines
+            .iter()
+            .filter(|l| l.contains(&format!("\"type\":\"{kind}\"")))
+            .count()
+    };
+    assert!((16..=24).contains(&count("VFR_HUD")), "{lines:?}");
+    assert_eq!(count("ATTITUDE"), 0, "{lines:?}");
+    assert!(count("HEARTBEAT") >= 1, "{lines:?}");
+    let (code, out, err) = robot.ground(&["rate", "ATTITUDE", "--default"]);
+    assert_eq!((code, out.trim()), (Some(0), "ATTITUDE 4 Hz"), "{err}");
+    // Refused by the robot (status 5): the heartbeat, and a message it does not stream.
+    let (code, _, err) = robot.ground(&["rate", "HEARTBEAT", "2"]);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("the heartbeat keeps its 1 Hz"), "{err}");
+    let (code, _, err) = robot.ground(&["rate", "GPS_RAW_INT", "1"]);
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("UNSUPPORTED"), "{err}");
+    // A message it does not stream is said so.
+    let (code, out, err) = robot.ground(&["rate", "HOME_POSITION"]);
+    assert_eq!(
+        (code, out.trim()),
+        (Some(0), "HOME_POSITION not sent"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_bad_message_or_rate_is_refused_before_connecting() {
+    for (args, says) in [
+        (
+            vec!["rate", "NO_SUCH_MESSAGE"],
+            "not a MAVLink message name or id",
+        ),
+        (
+            vec!["rate", "99999"],
+            "not a message of MAVLink's common set",
+        ),
+        (vec!["rate", "VFR_HUD", "0"], "[1e-9, 10000] Hz"),
+        (vec!["rate", "VFR_HUD", "20000"], "[1e-9, 10000] Hz"),
+        (vec!["rate", "VFR_HUD", "nan"], "[1e-9, 10000] Hz"),
+        (vec!["rate", "VFR_HUD", "fast"], "not a number"),
+        (vec!["rate", "VFR_HUD", "5", "--off"], "cannot be used with"),
+        (
+            vec!["rate", "VFR_HUD", "--off", "--default"],
+            "cannot be used with",
+        ),
+    ] {
+        let o = unconnected(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

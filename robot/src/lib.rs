@@ -20,4 +20,5 @@ pub mod pty;
 pub mod runtime;
 pub mod signals;
 pub mod simloop;
+pub mod streams;
 pub mod vehicle;

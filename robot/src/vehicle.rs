@@ -20,6 +20,7 @@ use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
 use crate::gcs::{speed_taken, speed_type_taken};
 use crate::mavparams::{self, PARAMS};
 use crate::params::{GroundLossAction, RuntimeParams};
+use crate::streams::{self, Interval, Stream, Streams};
 use mavlink::dialects::common::*;
 use mavlink::Message;
 use models::config::Config;
@@ -221,8 +222,10 @@ pub struct Vehicle {
     velocity: (f64, f64, f64),
     prev_pose: Option<(f64, Pose)>,
     next_heartbeat: f64,
-    next_telemetry: f64,
-    next_slow: f64,
+    /// The telemetry streams: their intervals and when each is next due.
+    streams: Streams,
+    /// The last wheel command's mean, in percent of the top speed (VFR_HUD's throttle).
+    throttle: u16,
     outbox: VecDeque<Transmit>,
     stats: Stats,
 }
@@ -331,8 +334,8 @@ impl Vehicle {
             velocity: (0.0, 0.0, 0.0),
             prev_pose: None,
             next_heartbeat: now,
-            next_telemetry: now,
-            next_slow: now,
+            streams: Streams::new(now),
+            throttle: 0,
             outbox: VecDeque::new(),
             stats: Stats::default(),
             cfg,
@@ -413,10 +416,7 @@ impl Vehicle {
     /// When `handle_timeout` should next be called.
     pub fn poll_timeout(&self) -> f64 {
         let period = 1.0 / self.rt.control_rate_hz;
-        let mut t = self
-            .next_heartbeat
-            .min(self.next_telemetry)
-            .min(self.next_slow);
+        let mut t = self.next_heartbeat.min(self.streams.next_due());
         // The failsafe checks and the zero commands run at the control rate.
         // While steps run, the next check is when one would be overdue; otherwise the zero
         // commands go out at the control rate.
@@ -659,6 +659,7 @@ impl Vehicle {
         let mut controls = [0.0f32; 8];
         controls[0] = f(left);
         controls[1] = f(right);
+        self.throttle = (50.0 * (controls[0] + controls[1]).abs()).round() as u16;
         self.last_cmd = Some(now);
         self.send(
             Dest::Board,
@@ -828,14 +829,8 @@ impl Vehicle {
             self.send_heartbeat(Dest::Ground);
             self.send_heartbeat(Dest::Board);
         }
-        if now >= self.next_slow {
-            self.next_slow = now + 1.0;
-            self.send_sys_status();
-            self.send_mission_current();
-        }
-        if now >= self.next_telemetry {
-            self.next_telemetry = now + 1.0 / self.rt.telemetry_rate_hz;
-            self.send_telemetry(now);
+        for s in self.streams.take_due(now, self.rt.telemetry_rate_hz) {
+            self.send_stream(s, now);
         }
     }
 
@@ -983,7 +978,20 @@ impl Vehicle {
         );
     }
 
-    fn send_telemetry(&mut self, now: f64) {
+    /// One message of stream `s`, as of `now`.
+    fn send_stream(&mut self, s: Stream, now: f64) {
+        match s {
+            Stream::SysStatus => self.send_sys_status(),
+            Stream::MissionCurrent => self.send_mission_current(),
+            Stream::LocalPosition => self.send_local_position(now),
+            Stream::GlobalPosition => self.send_global_position(now),
+            Stream::Attitude => self.send_attitude(now),
+            Stream::NavController => self.send_nav_controller(),
+            Stream::VfrHud => self.send_vfr_hud(),
+        }
+    }
+
+    fn send_local_position(&mut self, now: f64) {
         let p = self.odo.pose();
         let ms = (now.max(0.0) * 1000.0) as u32;
         let (n, e) = enu_to_ned(p.x, p.y);
@@ -1000,8 +1008,14 @@ impl Vehicle {
                 vz: 0.0,
             }),
         );
-        // The same in latitude and longitude from the origin: where a ground station's map
-        // puts the robot.
+    }
+
+    /// The position in latitude and longitude from the origin: where a ground station's map
+    /// puts the robot.
+    fn send_global_position(&mut self, now: f64) {
+        let p = self.odo.pose();
+        let ms = (now.max(0.0) * 1000.0) as u32;
+        let (vn, ve) = enu_to_ned(self.velocity.0, self.velocity.1);
         let (lat, lon) = self.origin.to_geo(p.x, p.y);
         let yaw_deg = theta_to_yaw(p.theta).to_degrees().rem_euclid(360.0);
         let cm_s = |v: f64| finite_or((v * 100.0).round(), 0.0).clamp(-32767.0, 32767.0) as i16;
@@ -1019,6 +1033,11 @@ impl Vehicle {
                 hdg: finite_or((yaw_deg * 100.0).round(), 0.0).min(35999.0) as u16,
             }),
         );
+    }
+
+    fn send_attitude(&mut self, now: f64) {
+        let p = self.odo.pose();
+        let ms = (now.max(0.0) * 1000.0) as u32;
         self.send(
             Dest::Ground,
             MavMessage::ATTITUDE(ATTITUDE_DATA {
@@ -1031,6 +1050,10 @@ impl Vehicle {
                 yawspeed: -self.velocity.2 as f32,
             }),
         );
+    }
+
+    fn send_nav_controller(&mut self) {
+        let p = self.odo.pose();
         let (dist, bearing) = match self.goal() {
             Some((gx, gy)) => {
                 let b = theta_to_yaw(models::fmath::atan2(gy - p.y, gx - p.x));
@@ -1054,6 +1077,28 @@ impl Vehicle {
                 nav_bearing: deg(nav_bearing),
                 target_bearing: deg(bearing),
                 wp_dist: finite_or(dist.round(), 0.0).clamp(0.0, 65535.0) as u16,
+            }),
+        );
+    }
+
+    /// Ground speed, heading and throttle, as a station's instrument panel shows them (a rover
+    /// has no airspeed: its speed over the ground stands in).
+    fn send_vfr_hud(&mut self) {
+        let p = self.odo.pose();
+        let speed = finite_or(models::fmath::hypot(self.velocity.0, self.velocity.1), 0.0) as f32;
+        let heading = finite_or(
+            theta_to_yaw(p.theta).to_degrees().rem_euclid(360.0).round(),
+            0.0,
+        );
+        self.send(
+            Dest::Ground,
+            MavMessage::VFR_HUD(VFR_HUD_DATA {
+                airspeed: speed,
+                groundspeed: speed,
+                alt: 0.0,
+                climb: 0.0,
+                heading: (heading as i16) % 360,
+                throttle: self.throttle.min(100),
             }),
         );
     }
@@ -1547,30 +1592,103 @@ impl Vehicle {
                 self.send_version();
                 MAV_RESULT_ACCEPTED
             }
-            // A message id is a whole number (NaN read as an id would be 0, the heartbeat).
-            MavCmd::MAV_CMD_REQUEST_MESSAGE
-                if !(c.param1 >= 0.0 && c.param1.fract() == 0.0 && c.param1 < 1e7) =>
-            {
-                MAV_RESULT_DENIED
-            }
-            MavCmd::MAV_CMD_REQUEST_MESSAGE => match c.param1 as u32 {
-                242 => {
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => match streams::message_id(c.param1) {
+                None => MAV_RESULT_DENIED,
+                Some(242) => {
                     self.send_home();
                     MAV_RESULT_ACCEPTED
                 }
-                148 => {
+                Some(148) => {
                     self.send_version();
                     MAV_RESULT_ACCEPTED
                 }
-                0 => {
+                Some(streams::HEARTBEAT_ID) => {
                     self.send_heartbeat(Dest::Ground);
                     MAV_RESULT_ACCEPTED
                 }
-                _ => MAV_RESULT_UNSUPPORTED,
+                // MESSAGE_INTERVAL, of the message whose id is param 2 (what superseded
+                // GET_MESSAGE_INTERVAL).
+                Some(streams::MESSAGE_INTERVAL_ID) => self.message_interval(c.param2),
+                Some(id) => match Stream::of_message(id) {
+                    Some(s) => {
+                        self.send_stream(s, now);
+                        MAV_RESULT_ACCEPTED
+                    }
+                    None => MAV_RESULT_UNSUPPORTED,
+                },
             },
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => self.set_message_interval(now, c),
+            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => self.message_interval(c.param1),
             _ => MAV_RESULT_UNSUPPORTED,
         };
         self.ack((sys, comp), c.command, result);
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL: param 1 the message id, param 2 the interval in µs (−1
+    /// off, 0 the default). Messages the robot does not stream are UNSUPPORTED; the heartbeat,
+    /// which keeps its 1 Hz, and intervals the runtime would not take from its configuration
+    /// are DENIED.
+    fn set_message_interval(&mut self, now: f64, c: &COMMAND_LONG_DATA) -> MavResult {
+        let Some(id) = streams::message_id(c.param1) else {
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        if id == streams::HEARTBEAT_ID {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "the heartbeat keeps its 1 Hz",
+            );
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let Some(s) = Stream::of_message(id) else {
+            return MavResult::MAV_RESULT_UNSUPPORTED;
+        };
+        let Some(interval) = Interval::from_param(c.param2) else {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "interval of message {id} refused: {} us is not -1 (off), 0 (default) or \
+                     {}..={} us",
+                    c.param2,
+                    1e6 / crate::args::MAX_RATE_HZ,
+                    crate::args::MAX_SECONDS * 1e6
+                ),
+            );
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        self.streams.set(s, interval, now);
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MESSAGE_INTERVAL for the message whose id is `p` (DENIED when `p` is no message id, or
+    /// beyond MESSAGE_INTERVAL's 16 bits).
+    fn message_interval(&mut self, p: f32) -> MavResult {
+        match streams::message_id(p) {
+            Some(id) if id <= u32::from(u16::MAX) => {
+                self.send_message_interval(id as u16);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            _ => MavResult::MAV_RESULT_DENIED,
+        }
+    }
+
+    /// MESSAGE_INTERVAL for message `id`: its interval in µs, −1 when off, 0 when the robot
+    /// does not stream it.
+    fn send_message_interval(&mut self, id: u16) {
+        let interval_us = match Stream::of_message(u32::from(id)) {
+            Some(s) => match self.streams.period(s, self.rt.telemetry_rate_hz) {
+                Some(p) => (p * 1e6).round().min(f64::from(i32::MAX)) as i32,
+                None => -1,
+            },
+            None if u32::from(id) == streams::HEARTBEAT_ID => 1_000_000,
+            None => 0,
+        };
+        self.send(
+            Dest::Ground,
+            MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                interval_us,
+                message_id: id,
+            }),
+        );
     }
 
     fn send_version(&mut self) {

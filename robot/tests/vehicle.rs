@@ -713,6 +713,177 @@ fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_
     );
 }
 
+/// How many messages named `name` the ground received in [t0, t1).
+fn count_named(lb: &Loopback, name: &str, t0: f64, t1: f64) -> usize {
+    use mavlink::Message;
+    lb.ground_rx
+        .iter()
+        .filter(|(t, m)| *t >= t0 && *t < t1 && m.message_name() == name)
+        .count()
+}
+
+/// The interval (µs) of the last MESSAGE_INTERVAL for message `id`.
+fn last_interval(lb: &Loopback, id: u16) -> Option<i32> {
+    lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MESSAGE_INTERVAL(i) if i.message_id == id => Some(i.interval_us),
+        _ => None,
+    })
+}
+
+/// REQUEST_MESSAGE for the MESSAGE_INTERVAL of message `id`.
+fn ask_interval(id: f32) -> MavMessage {
+    command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 244.0, id)
+}
+
+#[test]
+fn a_station_sets_reads_and_turns_off_the_interval_of_each_telemetry_message() {
+    use MavCmd::{MAV_CMD_REQUEST_MESSAGE as ASK, MAV_CMD_SET_MESSAGE_INTERVAL as SET};
+    use MavResult::*;
+    let (mut lb, _) = setup("paper", Config::default());
+    run_with_heartbeats(&mut lb, 2.0, |_| false);
+    // The defaults: the telemetry rate (4 Hz) and 1 Hz for SYS_STATUS.
+    assert_eq!(count_named(&lb, "GLOBAL_POSITION_INT", 1.0, 2.0), 4);
+    assert_eq!(count_named(&lb, "VFR_HUD", 1.0, 2.0), 4);
+    assert_eq!(count_named(&lb, "SYS_STATUS", 1.0, 2.0), 1);
+    lb.send_ground(&ask_interval(33.0));
+    assert_eq!(last_interval(&lb, 33), Some(250_000));
+    assert_eq!(acks(&lb).last(), Some(&(ASK, MAV_RESULT_ACCEPTED)));
+    // The same by the older command that asks for it.
+    #[allow(deprecated)]
+    let get = MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL;
+    lb.send_ground(&command(get, 1.0, 0.0));
+    assert_eq!(last_interval(&lb, 1), Some(1_000_000));
+    assert_eq!(acks(&lb).last(), Some(&(get, MAV_RESULT_ACCEPTED)));
+
+    // GLOBAL_POSITION_INT at 10 Hz, ATTITUDE off, SYS_STATUS every 0.5 s.
+    lb.send_ground(&command(SET, 33.0, 100_000.0));
+    lb.send_ground(&command(SET, 30.0, -1.0));
+    lb.send_ground(&command(SET, 1.0, 500_000.0));
+    assert_eq!(
+        acks(&lb)[acks(&lb).len() - 3..],
+        [(SET, MAV_RESULT_ACCEPTED); 3]
+    );
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 2.0, |_| false);
+    let n = count_named(&lb, "GLOBAL_POSITION_INT", t + 1.0, t + 2.0);
+    assert!((9..=11).contains(&n), "{n} a second at 10 Hz");
+    assert_eq!(count_named(&lb, "ATTITUDE", t + 0.01, t + 2.0), 0);
+    assert_eq!(count_named(&lb, "SYS_STATUS", t + 1.0, t + 2.0), 2);
+    // The others keep their rates.
+    assert_eq!(count_named(&lb, "LOCAL_POSITION_NED", t + 1.0, t + 2.0), 4);
+    for (id, us) in [
+        (33, 100_000),
+        (30, -1),
+        (1, 500_000),
+        (32, 250_000),
+        (0, 1_000_000),
+    ] {
+        lb.send_ground(&ask_interval(f32::from(id)));
+        assert_eq!(last_interval(&lb, id), Some(us), "message {id}");
+    }
+    // A message the robot does not stream is "not available".
+    lb.send_ground(&ask_interval(242.0));
+    assert_eq!(last_interval(&lb, 242), Some(0));
+    // Asked for, a message turned off still comes once.
+    let before = count_named(&lb, "ATTITUDE", 0.0, f64::INFINITY);
+    lb.send_ground(&command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 30.0, 0.0));
+    assert_eq!(count_named(&lb, "ATTITUDE", 0.0, f64::INFINITY), before + 1);
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_REQUEST_MESSAGE, MAV_RESULT_ACCEPTED))
+    );
+
+    // 0 gives a message its default back; the defaults follow TELEM_RATE_HZ.
+    lb.send_ground(&command(SET, 30.0, 0.0));
+    lb.send_ground(&param_set("TELEM_RATE_HZ", 2.0));
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 2.0, |_| false);
+    assert_eq!(count_named(&lb, "ATTITUDE", t + 1.0, t + 2.0), 2);
+    assert_eq!(count_named(&lb, "VFR_HUD", t + 1.0, t + 2.0), 2);
+    lb.send_ground(&ask_interval(30.0));
+    assert_eq!(last_interval(&lb, 30), Some(500_000));
+
+    // Refused: the heartbeat (with its reason), a message the robot does not stream, intervals
+    // beyond the runtime's rates, ids that are no message ids.
+    let n_acks = acks(&lb).len();
+    lb.send_ground(&command(SET, 0.0, 100_000.0));
+    lb.send_ground(&command(SET, 242.0, 100_000.0));
+    for bad in [50.0, -2.0, f32::NAN, 1e16] {
+        lb.send_ground(&command(SET, 33.0, bad));
+    }
+    lb.send_ground(&command(SET, 33.5, 100_000.0));
+    lb.send_ground(&ask_interval(f32::NAN));
+    lb.send_ground(&ask_interval(70_000.0));
+    assert_eq!(
+        acks(&lb)[n_acks..],
+        [
+            (SET, MAV_RESULT_DENIED),
+            (SET, MAV_RESULT_UNSUPPORTED),
+            (SET, MAV_RESULT_DENIED),
+            (SET, MAV_RESULT_DENIED),
+            (SET, MAV_RESULT_DENIED),
+            (SET, MAV_RESULT_DENIED),
+            (SET, MAV_RESULT_DENIED),
+            (ASK, MAV_RESULT_DENIED),
+            (ASK, MAV_RESULT_DENIED),
+        ]
+    );
+    assert!(has_text(&lb, "the heartbeat keeps its 1 Hz"));
+    assert!(texts(&lb)
+        .iter()
+        .any(|t| t.starts_with("interval of message 33 refused: 50 us")));
+    // The refused intervals changed nothing.
+    lb.send_ground(&ask_interval(33.0));
+    assert_eq!(last_interval(&lb, 33), Some(100_000));
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 2.0, |_| false);
+    assert_eq!(count_named(&lb, "HEARTBEAT", t + 1.0, t + 2.0), 1);
+}
+
+#[test]
+fn vfr_hud_gives_the_ground_speed_heading_and_throttle_of_the_drive() {
+    let (lb, _) = driving_in_paper(6.0);
+    let hud = lb
+        .ground_rx
+        .iter()
+        .rev()
+        .find_map(|(t, m)| match m {
+            MavMessage::VFR_HUD(h) => Some((*t, h.clone())),
+            _ => None,
+        })
+        .expect("a VFR_HUD");
+    // Sent beside LOCAL_POSITION_NED and ATTITUDE, from the same pose and velocity.
+    let same_time = |name: &str| {
+        lb.ground_rx
+            .iter()
+            .rev()
+            .find(|(t, m)| *t == hud.0 && mavlink::Message::message_name(m) == name)
+            .map(|(_, m)| m.clone())
+    };
+    let Some(MavMessage::LOCAL_POSITION_NED(p)) = same_time("LOCAL_POSITION_NED") else {
+        panic!("no LOCAL_POSITION_NED with the VFR_HUD");
+    };
+    let Some(MavMessage::ATTITUDE(a)) = same_time("ATTITUDE") else {
+        panic!("no ATTITUDE with the VFR_HUD");
+    };
+    let h = hud.1;
+    let speed = models::fmath::hypot(f64::from(p.vx), f64::from(p.vy));
+    assert!(speed > 0.05, "driving at {speed} m/s");
+    assert!(
+        (f64::from(h.groundspeed) - speed).abs() < 1e-3,
+        "{h:?} against {speed}"
+    );
+    assert_eq!(h.airspeed, h.groundspeed);
+    let yaw = f64::from(a.yaw).to_degrees().rem_euclid(360.0);
+    let diff = (f64::from(h.heading) - yaw).rem_euclid(360.0);
+    assert!(
+        diff <= 0.5 || diff >= 359.5,
+        "heading {} against yaw {yaw}",
+        h.heading
+    );
+    assert!((1..=100).contains(&h.throttle), "throttle {}", h.throttle);
+}
+
 #[test]
 fn a_target_that_is_not_a_position_is_ignored_with_a_statustext() {
     let (mut lb, w) = setup("paper", Config::default());

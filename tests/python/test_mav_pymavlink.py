@@ -1,6 +1,7 @@
 """pymavlink as the ground station of a simulated robot (`robot sim --ground`): GUIDED, armed,
 a position target (SET_POSITION_TARGET_LOCAL_NED, type_mask 3576), and LOCAL_POSITION_NED
-followed until it converges on the goal, then home again in RTL; and the outcome the run prints at its end (--json)."""
+followed until it converges on the goal, then home again in RTL; the outcome the run prints at its end (--json);
+and the telemetry rates a station sets with MAV_CMD_SET_MESSAGE_INTERVAL."""
 
 import json
 import math
@@ -104,3 +105,38 @@ def test_a_run_from_the_ground_reports_its_outcome_as_json():
     assert straight <= report["path_length_m"] < 2 * straight, report
     assert report["min_clearance_m"] > 0, report
     assert 24 < report["time_s"] < 27 and report["steps"] > 1000, report
+
+
+def test_message_intervals_set_by_pymavlink_change_the_telemetry_rates():
+    """MAV_CMD_SET_MESSAGE_INTERVAL as pymavlink sends it (MAVSDK's telemetry rates do the
+    same): GLOBAL_POSITION_INT at 10 Hz, ATTITUDE off, and the rates read back as
+    MESSAGE_INTERVAL through MAV_CMD_REQUEST_MESSAGE."""
+    port = free_udp_port()
+    mav = mavutil.mavlink
+    with simulated_robot(port, seconds=40):
+        st = Station(port)
+        try:
+            st.wait_heartbeat()
+            assert st.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 100_000) == mav.MAV_RESULT_ACCEPTED
+            assert st.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1) == mav.MAV_RESULT_ACCEPTED
+            assert st.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 100_000) == mav.MAV_RESULT_DENIED
+            # A second to settle, then two counted.
+            st.recv(set(), 1.0)
+            counts = {}
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                m = st.recv({"GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "HEARTBEAT"},
+                            deadline - time.monotonic())
+                if m is not None:
+                    counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+            assert 16 <= counts.get("GLOBAL_POSITION_INT", 0) <= 24, counts
+            assert counts.get("ATTITUDE", 0) == 0, counts
+            assert 6 <= counts.get("VFR_HUD", 0) <= 10, counts
+            assert counts.get("HEARTBEAT", 0) >= 1, counts
+            for msg_id, interval in [(33, 100_000), (30, -1), (74, 250_000)]:
+                assert st.command(mav.MAV_CMD_REQUEST_MESSAGE, 244, msg_id) == mav.MAV_RESULT_ACCEPTED
+                got = st.last.get("MESSAGE_INTERVAL")
+                assert got is not None and got.message_id == msg_id, got
+                assert got.interval_us == interval, got
+        finally:
+            st.close()
