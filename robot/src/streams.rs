@@ -9,6 +9,11 @@
 //! a station on a slow radio keeps the position and drops the rest. The heartbeat keeps its
 //! 1 Hz: stations and the robot's own ground failsafe count on it.
 //!
+//! REQUEST_DATA_STREAM, the older request by groups of messages that MAVProxy sends on
+//! connecting and again every few seconds (its `streamrate` setting, 4 Hz by default; −1 stops
+//! it asking), sets the rate of every stream in the group, grouped as ArduPilot groups them
+//! ([`Stream::of_group`]).
+//!
 //! The intervals last until the robot restarts. Streams whose intervals are equal stay in step:
 //! each is sent when due and due again one interval later, in the order of [`Stream::ALL`].
 
@@ -78,6 +83,25 @@ impl Stream {
         !matches!(self, Stream::SysStatus | Stream::MissionCurrent)
     }
 
+    /// The streams of a REQUEST_DATA_STREAM group (MAV_DATA_STREAM_*), grouped as ArduPilot
+    /// groups them: ALL (0) every stream, EXTENDED_STATUS (2) SYS_STATUS, MISSION_CURRENT and
+    /// NAV_CONTROLLER_OUTPUT, POSITION (6) the two positions, EXTRA1 (10) ATTITUDE, EXTRA2 (11)
+    /// VFR_HUD; the groups of sensors and channels the robot does not send (1, 3, 4, 12) none.
+    pub fn of_group(group: u8) -> &'static [Stream] {
+        match group {
+            0 => &Stream::ALL,
+            2 => &[
+                Stream::SysStatus,
+                Stream::MissionCurrent,
+                Stream::NavController,
+            ],
+            6 => &[Stream::LocalPosition, Stream::GlobalPosition],
+            10 => &[Stream::Attitude],
+            11 => &[Stream::VfrHud],
+            _ => &[],
+        }
+    }
+
     fn index(self) -> usize {
         self as usize
     }
@@ -110,6 +134,19 @@ impl Interval {
         (1e6 / MAX_RATE_HZ..=MAX_SECONDS * 1e6)
             .contains(&us)
             .then_some(Interval::Every(us * 1e-6))
+    }
+}
+
+impl Interval {
+    /// The interval a REQUEST_DATA_STREAM asks for: `rate_hz` messages a second when
+    /// `start_stop` is 1, off when it is 0 or the rate is 0 (as ArduPilot takes them); `None`
+    /// for a rate above [`MAX_RATE_HZ`] or another `start_stop`.
+    pub fn of_data_stream(rate_hz: u16, start_stop: u8) -> Option<Interval> {
+        match (start_stop, rate_hz) {
+            (0, _) | (1, 0) => Some(Interval::Off),
+            (1, r) if f64::from(r) <= MAX_RATE_HZ => Some(Interval::Every(1.0 / f64::from(r))),
+            _ => None,
+        }
     }
 }
 
@@ -244,6 +281,23 @@ mod tests {
         for bad in [f32::NAN, -2.0, -0.5, 99.0, 1e16, f32::INFINITY] {
             assert_eq!(Interval::from_param(bad), None, "{bad}");
         }
+    }
+
+    #[test]
+    fn data_stream_groups_and_rates_are_ardupilots() {
+        let mut all: Vec<Stream> = [2, 6, 10, 11]
+            .into_iter()
+            .flat_map(|g| Stream::of_group(g).iter().copied())
+            .collect();
+        all.sort_by_key(|s| s.index());
+        assert_eq!(all, Stream::ALL.to_vec(), "each stream in one group");
+        assert_eq!(Stream::of_group(0), &Stream::ALL);
+        assert!(Stream::of_group(1).is_empty() && Stream::of_group(12).is_empty());
+        assert_eq!(Interval::of_data_stream(4, 1), Some(Interval::Every(0.25)));
+        assert_eq!(Interval::of_data_stream(4, 0), Some(Interval::Off));
+        assert_eq!(Interval::of_data_stream(0, 1), Some(Interval::Off));
+        assert_eq!(Interval::of_data_stream(10_001, 1), None);
+        assert_eq!(Interval::of_data_stream(4, 2), None);
     }
 
     #[test]

@@ -1295,6 +1295,7 @@ impl Vehicle {
                 }
             }
             MavMessage::COMMAND_LONG(c) => self.command(now, sys, comp, c),
+            MavMessage::REQUEST_DATA_STREAM(r) => self.request_data_stream(now, r),
             // DO_REPOSITION's and DO_SET_HOME's x and y in the integer form are degrees × 1e7,
             // read whole (an f32 holds a latitude to about half a metre).
             MavMessage::COMMAND_INT(c)
@@ -1657,6 +1658,27 @@ impl Vehicle {
         };
         self.streams.set(s, interval, now);
         MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// REQUEST_DATA_STREAM: the rate of a group of streams. It has no answer, so a rate the
+    /// robot refuses is said in a STATUSTEXT.
+    fn request_data_stream(&mut self, now: f64, r: &REQUEST_DATA_STREAM_DATA) {
+        match Interval::of_data_stream(r.req_message_rate, r.start_stop) {
+            Some(interval) => {
+                for &s in Stream::of_group(r.req_stream_id as u8) {
+                    self.streams.set(s, interval, now);
+                }
+            }
+            None => self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "stream rate {} Hz (start_stop {}) refused: at most {} Hz, start_stop 0 or 1",
+                    r.req_message_rate,
+                    r.start_stop,
+                    crate::args::MAX_RATE_HZ
+                ),
+            ),
+        }
     }
 
     /// MESSAGE_INTERVAL for the message whose id is `p` (DENIED when `p` is no message id, or

@@ -840,6 +840,63 @@ fn a_station_sets_reads_and_turns_off_the_interval_of_each_telemetry_message() {
     assert_eq!(count_named(&lb, "HEARTBEAT", t + 1.0, t + 2.0), 1);
 }
 
+/// REQUEST_DATA_STREAM, as MAVProxy sends it (`rate` messages a second, `start_stop` 1 or 0).
+#[allow(deprecated)]
+fn data_stream(group: MavDataStream, rate: u16, start_stop: u8) -> MavMessage {
+    MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+        req_message_rate: rate,
+        target_system: 1,
+        target_component: 1,
+        req_stream_id: group,
+        start_stop,
+    })
+}
+
+#[test]
+#[allow(deprecated)]
+fn request_data_stream_sets_the_rates_of_its_group_as_mavproxy_asks() {
+    use MavDataStream::*;
+    let (mut lb, _) = setup("paper", Config::default());
+    run_with_heartbeats(&mut lb, 1.0, |_| false);
+    // MAVProxy's request on connecting: every stream at its streamrate (here 2 Hz).
+    lb.send_ground(&data_stream(MAV_DATA_STREAM_ALL, 2, 1));
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 2.0, |_| false);
+    for name in [
+        "SYS_STATUS",
+        "MISSION_CURRENT",
+        "GLOBAL_POSITION_INT",
+        "ATTITUDE",
+        "VFR_HUD",
+    ] {
+        assert_eq!(count_named(&lb, name, t + 1.0, t + 2.0), 2, "{name}");
+    }
+    // The positions at 10 Hz, ATTITUDE stopped; the others keep 2 Hz.
+    lb.send_ground(&data_stream(MAV_DATA_STREAM_POSITION, 10, 1));
+    lb.send_ground(&data_stream(MAV_DATA_STREAM_EXTRA1, 5, 0));
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 2.0, |_| false);
+    for name in ["GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"] {
+        let n = count_named(&lb, name, t + 1.0, t + 2.0);
+        assert!((9..=11).contains(&n), "{name}: {n}");
+    }
+    assert_eq!(count_named(&lb, "ATTITUDE", t + 0.01, t + 2.0), 0);
+    assert_eq!(count_named(&lb, "VFR_HUD", t + 1.0, t + 2.0), 2);
+    lb.send_ground(&ask_interval(30.0));
+    assert_eq!(last_interval(&lb, 30), Some(-1));
+    // A rate beyond the runtime's is refused with a text and changes nothing; a group of
+    // messages the robot does not send changes nothing either.
+    lb.send_ground(&data_stream(MAV_DATA_STREAM_EXTRA2, 20_000, 1));
+    lb.send_ground(&data_stream(MAV_DATA_STREAM_RC_CHANNELS, 1, 1));
+    assert!(texts(&lb)
+        .iter()
+        .any(|t| t.starts_with("stream rate 20000 Hz (start_stop 1) refused")));
+    lb.send_ground(&ask_interval(74.0));
+    assert_eq!(last_interval(&lb, 74), Some(500_000));
+    lb.send_ground(&ask_interval(33.0));
+    assert_eq!(last_interval(&lb, 33), Some(100_000));
+}
+
 #[test]
 fn vfr_hud_gives_the_ground_speed_heading_and_throttle_of_the_drive() {
     let (lb, _) = driving_in_paper(6.0);

@@ -4,7 +4,8 @@ the mission back; then pymavlink arms the robot, starts AUTO and waits for MISSI
 With its default modules MAVProxy fetches the robot's parameters on connecting, sets one, and
 reads no fence breach into the robot's status. And MAVProxy alone switches to GUIDED, arms, and
 sends a goal in latitude and longitude (`guided`, a DO_REPOSITION), which the robot reaches at
-the speed `setspeed` caps it at, and sends it home (`rtl`)."""
+the speed `setspeed` caps it at, and sends it home (`rtl`). Its `streamrate` setting sets the
+robot's telemetry rates (REQUEST_DATA_STREAM)."""
 
 import math
 import queue
@@ -27,9 +28,12 @@ class MavProxy:
     (MAVProxy runs `--cmd` before the link is up, and udpin cannot send before it heard the
     robot), its output lines read by a thread."""
 
-    def __init__(self, port, workdir, modules="wp"):
-        """`modules`: MAVProxy's --default-modules, or None for its own default set."""
+    def __init__(self, port, workdir, modules="wp", out=None):
+        """`modules`: MAVProxy's --default-modules, or None for its own default set; `out`: a
+        UDP port MAVProxy forwards the robot's messages to."""
         chosen = [] if modules is None else [f"--default-modules={modules}"]
+        if out is not None:
+            chosen.append(f"--out=udpout:127.0.0.1:{out}")
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
              f"--state-basedir={workdir}", *chosen],
@@ -191,3 +195,40 @@ def test_mavproxy_guided_to_a_latitude_and_longitude_and_home_again(tmp_path):
             assert mp.expect("home reached", 60), "\n".join(mp.seen)
         finally:
             mp.close()
+
+
+def rate_of(listener, kind, seconds):
+    """Messages of `kind` a second that reach `listener` over the next `seconds` s (those
+    waiting in its socket from before are read and passed over first)."""
+    while listener.recv_match(blocking=False) is not None:
+        pass
+    n = 0
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        m = listener.recv_match(type=kind, blocking=True, timeout=0.2)
+        if m is not None and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
+            n += 1
+    return n / seconds
+
+
+def test_mavproxy_streamrate_sets_the_robots_telemetry_rates(tmp_path):
+    port, out = free_udp_port(), free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{out}", dialect="common")
+    with simulated_robot(port, seconds=60):
+        mp = MavProxy(port, tmp_path, modules="", out=out)
+        try:
+            assert rate_of(listener, "HEARTBEAT", 5) > 0, "MAVProxy forwards nothing"
+            mp.send("set streamrate 1")
+            time.sleep(1.5)
+            slow = rate_of(listener, "GLOBAL_POSITION_INT", 4)
+            mp.send("set streamrate 10")
+            time.sleep(1.5)
+            fast = rate_of(listener, "GLOBAL_POSITION_INT", 4)
+            # Every stream of the group ALL follows, SYS_STATUS too.
+            status = rate_of(listener, "SYS_STATUS", 3)
+        finally:
+            mp.close()
+            listener.close()
+    assert 0.5 <= slow <= 1.5, slow
+    assert 8 <= fast <= 12, fast
+    assert 8 <= status <= 12, status
