@@ -83,6 +83,16 @@ enum Cmd {
         #[arg(long, default_value_t = 600.0, value_parser = robot::args::seconds)]
         timeout: f64,
     },
+    /// Download the robot's mission to FILE as QGC WPL 110 (`-` for standard output): the
+    /// file `mission` uploads again.
+    ///
+    /// Waypoints come in the local NED frame (1), x north and y east in metres, as the robot
+    /// holds them; returns to launch (20) and changes of speed (178) in the mission frame (2).
+    /// The file is written only once the whole mission has come.
+    Download {
+        /// Where to write it; `-` for standard output.
+        file: PathBuf,
+    },
     /// Print telemetry as it arrives.
     Watch {
         /// One JSON object a line.
@@ -851,6 +861,114 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     Ok(items)
 }
 
+/// A mission as a QGC WPL 110 file, one tab-separated line an item (seq, current, frame,
+/// command, params 1 to 4, x, y, z, autocontinue), with positions in metres (local NED) or
+/// degrees (global frames), as [`parse_mission`] reads them.
+fn wpl_text(items: &[MISSION_ITEM_INT_DATA]) -> String {
+    let mut out = String::from("QGC WPL 110\n");
+    for it in items {
+        // Divided, not multiplied by 1e-4: the quotient is the double nearest the decimal, so
+        // it prints as typed.
+        let xy = |v: i32| match it.frame {
+            MavFrame::MAV_FRAME_LOCAL_NED => f64::from(v) / 1e4,
+            MavFrame::MAV_FRAME_MISSION => 0.0,
+            _ => f64::from(v) / 1e7,
+        };
+        out += &format!(
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\n",
+            it.seq,
+            it.current,
+            it.frame as u32,
+            it.command as u32,
+            it.param1,
+            it.param2,
+            it.param3,
+            it.param4,
+            xy(it.x),
+            xy(it.y),
+            it.z,
+            it.autocontinue
+        );
+    }
+    out
+}
+
+/// The robot's mission, downloaded: MISSION_REQUEST_LIST, then each item by MISSION_REQUEST_INT
+/// (3 tries, 1 s each, for the count and for every item), then MISSION_ACK. A refusal is
+/// status 5, silence 4.
+async fn download(st: &mut Station) -> std::result::Result<Vec<MISSION_ITEM_INT_DATA>, Failure> {
+    let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
+    let mut count = None;
+    for _ in 0..3 {
+        st.send(&robot::gcs::mission_request_list()).await;
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while let Some(m) = st.next(deadline).await? {
+            st.shown_text(&m);
+            if let MavMessage::MISSION_COUNT(c) = m {
+                if c.mission_type == mission {
+                    count = Some(c.count);
+                    break;
+                }
+            }
+        }
+        if count.is_some() {
+            break;
+        }
+    }
+    let Some(count) = count else {
+        return fail(
+            4,
+            "the robot did not say how many mission items it holds (3 tries)",
+        );
+    };
+    let mut items = Vec::with_capacity(usize::from(count));
+    for seq in 0..count {
+        let mut got = None;
+        for _ in 0..3 {
+            st.send(&robot::gcs::mission_request_int(seq)).await;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while let Some(m) = st.next(deadline).await? {
+                st.shown_text(&m);
+                match m {
+                    MavMessage::MISSION_ITEM_INT(i)
+                        if i.seq == seq && i.mission_type == mission =>
+                    {
+                        got = Some(i);
+                        break;
+                    }
+                    MavMessage::MISSION_ACK(a) => {
+                        return fail(
+                            5,
+                            format!(
+                                "the robot ended the download at item {seq}: {:?}",
+                                a.mavtype
+                            ),
+                        );
+                    }
+                    _ => {}
+                }
+            }
+            if got.is_some() {
+                break;
+            }
+        }
+        match got {
+            Some(i) => items.push(i),
+            None => {
+                return fail(
+                    4,
+                    format!("the robot did not send mission item {seq} of {count} (3 tries)"),
+                )
+            }
+        }
+    }
+    st.send(&robot::gcs::mission_ack(
+        MavMissionResult::MAV_MISSION_ACCEPTED,
+    ))
+    .await;
+    Ok(items)
+}
+
 /// How often one item of an upload is sent on request before the upload is given up: a robot
 /// asks again for an item it did not get, but one that asks on and on would hold the upload
 /// forever.
@@ -1163,6 +1281,29 @@ async fn perform(
             )
             .await?;
             outln!("home reached");
+            Ok(())
+        }
+        Cmd::Download { file } => {
+            let items = download(st).await?;
+            let text = wpl_text(&items);
+            if file.as_os_str() == "-" {
+                outln!("{}", text.trim_end());
+            } else {
+                std::fs::write(&file, text).or_else(|e| {
+                    fail(
+                        2,
+                        format!("cannot write the mission to {}: {e}", file.display()),
+                    )
+                })?;
+                outln!(
+                    "{} mission items written to {}",
+                    items.len(),
+                    file.display()
+                );
+            }
+            if items.is_empty() {
+                errln!("the robot holds no mission");
+            }
             Ok(())
         }
         Cmd::Stop => {
@@ -1556,6 +1697,23 @@ mod tests {
     "rallyPoints": { "points": [], "version": 2 },
     "version": 1
 }"#;
+
+    #[test]
+    fn a_downloaded_mission_written_as_wpl_reads_back_as_the_same_items() {
+        let wpl = "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t1.5\t-2.5\t0\t1\n\
+                   1\t0\t2\t178\t1\t0.12\t-1\t0\t0\t0\t0\t1\n\
+                   2\t0\t3\t16\t0\t0\t0\t0\t47.3977419\t8.5455939\t0\t1\n\
+                   3\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n";
+        let items = parse_mission(wpl).expect("the file parses");
+        let again = parse_mission(&wpl_text(&items)).expect("the written file parses");
+        assert_eq!(again, items);
+        // Metres to the 1e-4 of MISSION_ITEM_INT, degrees to the 1e-7, as typed.
+        let text = wpl_text(&items);
+        assert!(text.contains("\t1.5\t-2.5\t"), "{text}");
+        assert!(text.contains("\t47.3977419\t8.5455939\t"), "{text}");
+        assert!(text.contains("\t178\t1\t0.12\t"), "{text}");
+        assert_eq!(wpl_text(&[]), "QGC WPL 110\n");
+    }
 
     #[test]
     fn a_qgroundcontrol_plan_gives_its_waypoints() {

@@ -256,20 +256,26 @@ fn rtl_drives_the_robot_back_to_its_start() {
     );
 }
 
+/// A folder of this test process's own, named `name`, holding the file `name.waypoints` with
+/// `text`; the caller removes the folder.
+fn mission_file(name: &str, text: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("agvnav-ground-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(format!("{name}.waypoints"));
+    std::fs::write(&file, text).unwrap();
+    (dir, file)
+}
+
 #[test]
 fn a_mission_that_ends_with_return_to_launch_comes_back_to_the_start() {
     let robot = SimulatedRobot::start();
     // A waypoint 1.2 m east of the start (frame 1: north, east), then RTL (frame 2, no
     // position), as a ground station's "return at the end" writes it.
-    let dir = std::env::temp_dir().join(format!("agvnav-ground-rtl-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("there-and-back.waypoints");
-    std::fs::write(
-        &file,
+    let (dir, file) = mission_file(
+        "there-and-back",
         "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
          1\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n",
-    )
-    .unwrap();
+    );
     let (code, out, err) = robot.ground(&["mission", file.to_str().unwrap(), "--timeout", "60"]);
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(code, Some(0), "{err}");
@@ -289,16 +295,12 @@ fn a_mission_s_speed_items_go_to_the_robot_and_one_may_end_it() {
     let robot = SimulatedRobot::start();
     // A mission speed of 0.2 m/s (DO_CHANGE_SPEED, frame 2, no position), the waypoint 1.2 m
     // east of the start, and the cap lifted as the last item: the mission ends after it.
-    let dir = std::env::temp_dir().join(format!("agvnav-ground-speed-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("slow.waypoints");
-    std::fs::write(
-        &file,
+    let (dir, file) = mission_file(
+        "slow",
         "QGC WPL 110\n0\t1\t2\t178\t1\t0.2\t-1\t0\t0\t0\t0\t1\n\
          1\t0\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
          2\t0\t2\t178\t1\t-2\t-1\t0\t0\t0\t0\t1\n",
-    )
-    .unwrap();
+    );
     let (code, out, err) = robot.ground(&["mission", file.to_str().unwrap(), "--timeout", "60"]);
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(code, Some(0), "{err}");
@@ -557,4 +559,64 @@ fn a_bad_message_or_rate_is_refused_before_connecting() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn download_writes_the_robots_mission_as_a_file_mission_takes_again() {
+    let robot = SimulatedRobot::start();
+    // Nothing uploaded yet: the header alone, and a word on stderr.
+    let (code, out, err) = robot.ground(&["download", "-"]);
+    assert_eq!((code, out.trim()), (Some(0), "QGC WPL 110"), "{err}");
+    assert!(err.contains("the robot holds no mission"), "{err}");
+    // A speed, two waypoints (north, east in metres) and a return home.
+    let (dir, file) = mission_file(
+        "download",
+        "QGC WPL 110\n0\t1\t2\t178\t1\t0.25\t-1\t0\t0\t0\t0\t1\n\
+         1\t0\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
+         2\t0\t1\t16\t0\t0\t0\t0\t1.6\t2.5\t0\t1\n\
+         3\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n",
+    );
+    let (code, _, err) = robot.ground(&["mission", file.to_str().unwrap(), "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, _, err) = robot.ground(&["stop"]);
+    assert_eq!(code, Some(0), "{err}");
+    let got = dir.join("got.waypoints");
+    let (code, out, err) = robot.ground(&["download", got.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(
+        out.trim(),
+        format!("4 mission items written to {}", got.display())
+    );
+    let text = std::fs::read_to_string(&got).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split('\t').collect())
+        .collect();
+    assert_eq!(text.lines().next(), Some("QGC WPL 110"), "{text}");
+    // seq, frame, command, params 1 and 2, x, y (the current flag is where the mission stands).
+    let fields = |r: &Vec<&str>| [r[0], r[2], r[3], r[4], r[5], r[8], r[9]].map(String::from);
+    assert_eq!(
+        rows.iter().map(fields).collect::<Vec<_>>(),
+        [
+            ["0", "2", "178", "1", "0.25", "0", "0"],
+            ["1", "1", "16", "0", "0", "0.9", "2.1"],
+            ["2", "1", "16", "0", "0", "1.6", "2.5"],
+            ["3", "2", "20", "0", "0", "0", "0"],
+        ]
+        .map(|r| r.map(String::from)),
+        "{text}"
+    );
+    // To standard output the same, and the file goes up again.
+    let (code, out, err) = robot.ground(&["download", "-"]);
+    assert_eq!((code, out.as_str()), (Some(0), text.as_str()), "{err}");
+    let (code, _, err) = robot.ground(&["mission", got.to_str().unwrap(), "--no-wait"]);
+    assert_eq!(code, Some(0), "{err}");
+    let _ = robot.ground(&["stop"]);
+    // A folder that is not there: the download is not written (status 2).
+    let nowhere = dir.join("no-such-folder").join("m.waypoints");
+    let (code, _, err) = robot.ground(&["download", nowhere.to_str().unwrap()]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("cannot write the mission to"), "{err}");
 }

@@ -431,6 +431,85 @@ fn mission_upload_misbehaviours() {
     let _ = std::fs::remove_file(&file);
 }
 
+fn count(n: u16) -> MavMessage {
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: n,
+        target_system: 255,
+        target_component: 190,
+        ..Default::default()
+    })
+}
+
+fn item(seq: u16) -> MavMessage {
+    MavMessage::MISSION_ITEM_INT(robot::gcs::waypoint(
+        seq,
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        10_000 * i32::from(seq),
+        5_000,
+    ))
+}
+
+#[test]
+fn mission_download_misbehaviours() {
+    // No count: the robot is not answering (4), after three tries.
+    let (code, _, err) = against(&["download", "-"], true, Box::new(|_, _| {}));
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("how many mission items"), "{err}");
+    // The second item refused with a result: 5, and nothing written.
+    let (code, out, err) = against(
+        &["download", "-"],
+        true,
+        Box::new(|f, m| match m {
+            Some(MavMessage::MISSION_REQUEST_LIST(_)) => f.send(&count(2)),
+            Some(MavMessage::MISSION_REQUEST_INT(r)) if r.seq == 0 => f.send(&item(0)),
+            Some(MavMessage::MISSION_REQUEST_INT(_)) => {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE))
+            }
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(
+        err.contains("at item 1") && err.contains("MAV_MISSION_INVALID_SEQUENCE"),
+        "{err}"
+    );
+    assert!(out.is_empty(), "{out}");
+    // Items that come as another's (the wrong seq) are not taken; the one asked for, lost once,
+    // is asked for again.
+    let asked = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = asked.clone();
+    let (code, out, err) = against(
+        &["download", "-"],
+        true,
+        Box::new(move |f, m| match m {
+            Some(MavMessage::MISSION_REQUEST_LIST(_)) => f.send(&count(2)),
+            Some(MavMessage::MISSION_REQUEST_INT(r)) => {
+                let mut a = seen.lock().unwrap();
+                a.push(r.seq);
+                match (r.seq, a.iter().filter(|&&s| s == r.seq).count()) {
+                    (0, _) => {
+                        f.send(&item(1));
+                        f.send(&item(0));
+                    }
+                    (1, 1) => {}
+                    _ => f.send(&item(1)),
+                }
+            }
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(*asked.lock().unwrap(), [0, 1, 1]);
+    assert_eq!(
+        out.lines().skip(1).collect::<Vec<_>>(),
+        [
+            "0\t1\t1\t16\t0\t0\t0\t0\t0\t0.5\t0\t1",
+            "1\t0\t1\t16\t0\t0\t0\t0\t1\t0.5\t0\t1"
+        ],
+        "{out}"
+    );
+}
+
 /// Runs `ground ARGS` against a fake robot behaving as `behave`, and closes its standard
 /// output (`stdout`) or standard error once the first line came there: its status, and what
 /// the other stream said.

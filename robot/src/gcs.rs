@@ -73,6 +73,36 @@ pub fn mission_count(count: u16, mission_type: MavMissionType) -> MavMessage {
     })
 }
 
+/// MISSION_REQUEST_LIST to the robot: a download of its mission.
+pub fn mission_request_list() -> MavMessage {
+    MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+/// MISSION_REQUEST_INT to the robot: item `seq` of a download of its mission.
+pub fn mission_request_int(seq: u16) -> MavMessage {
+    MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+/// MISSION_ACK to the robot: `result` of a download of its mission.
+pub fn mission_ack(result: MavMissionResult) -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        mavtype: result,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ..Default::default()
+    })
+}
+
 /// The mission's item `seq` for the robot: a NAV_WAYPOINT at `x`, `y` in MISSION_ITEM_INT's
 /// scaled units for `frame` (local NED: metres × 1e4; global: degrees × 1e7), the first one
 /// current.
