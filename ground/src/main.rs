@@ -70,7 +70,8 @@ enum Cmd {
     /// Upload waypoints (lines of `x y`, a QGC WPL 110 file or a QGroundControl .plan), start
     /// AUTO and follow it.
     ///
-    /// A WPL or .plan file may also hold returns to launch (20) and changes of speed (178).
+    /// A WPL or .plan file may also hold returns to launch (20), changes of speed (178) and
+    /// jumps (177: back over a route, so many times or for ever).
     /// Waits until the robot completes the mission. Ctrl-C (or SIGTERM, or SIGHUP) switches the
     /// robot to HOLD, then exits with 130 (143, 129).
     Mission {
@@ -721,9 +722,10 @@ fn item_seq(seq: usize) -> Result<u16> {
 /// mission speed), with its type in param 1 and its speed in param 2.
 const NAV_WAYPOINT: u64 = 16;
 const NAV_RETURN_TO_LAUNCH: u64 = 20;
+const DO_JUMP: u64 = 177;
 const DO_CHANGE_SPEED: u64 = 178;
-const ONLY_THESE: &str = "only NAV_WAYPOINT (16), NAV_RETURN_TO_LAUNCH (20) and DO_CHANGE_SPEED \
-                          (178) items are supported";
+const ONLY_THESE: &str = "only NAV_WAYPOINT (16), NAV_RETURN_TO_LAUNCH (20), DO_JUMP (177) and \
+                          DO_CHANGE_SPEED (178) items are supported";
 
 /// The `seq`-th item of an upload: a DO_CHANGE_SPEED of type `kind` (0 airspeed or 1 ground
 /// speed: the same to a rover) to `speed` m/s, or −1 (no change) or −2 (the cap lifted).
@@ -738,9 +740,44 @@ fn change_speed(seq: usize, kind: f64, speed: f64) -> Result<MISSION_ITEM_INT_DA
     Ok(robot::gcs::change_speed(item_seq(seq)?, speed as f32))
 }
 
-/// Whether a mission item drives somewhere (a waypoint, or home), not only changes the speed.
+/// The `seq`-th item of an upload: a DO_JUMP to item `to` (its seq in the upload), `repeat`
+/// times (−1: for ever). Whether `to` is another item of the mission is checked once the file
+/// is read whole ([`check_jumps`]).
+fn jump(seq: usize, to: f64, repeat: f64) -> Result<MISSION_ITEM_INT_DATA> {
+    if !(to.fract() == 0.0 && (0.0..f64::from(u16::MAX)).contains(&to)) {
+        bail!("a DO_JUMP's target (param 1) must be an item's number (got {to})");
+    }
+    if !(repeat.fract() == 0.0 && (-1.0..=32767.0).contains(&repeat)) {
+        bail!("a DO_JUMP's repeat (param 2) must be -1 (for ever) or 0 to 32767 (got {repeat})");
+    }
+    Ok(robot::gcs::jump(item_seq(seq)?, to as u16, repeat as i32))
+}
+
+/// Every DO_JUMP of `items` goes to another item of them.
+fn check_jumps(items: &[MISSION_ITEM_INT_DATA]) -> Result<()> {
+    for it in items
+        .iter()
+        .filter(|i| i.command == MavCmd::MAV_CMD_DO_JUMP)
+    {
+        let to = it.param1 as usize;
+        if to >= items.len() || to == usize::from(it.seq) {
+            bail!(
+                "item {} jumps to item {to}, which is not another item of the {} the mission holds",
+                it.seq,
+                items.len()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Whether a mission item drives somewhere (a waypoint, or home), not only changes the speed or
+/// jumps.
 fn drives(item: &MISSION_ITEM_INT_DATA) -> bool {
-    item.command != MavCmd::MAV_CMD_DO_CHANGE_SPEED
+    !matches!(
+        item.command,
+        MavCmd::MAV_CMD_DO_CHANGE_SPEED | MavCmd::MAV_CMD_DO_JUMP
+    )
 }
 
 /// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
@@ -781,6 +818,7 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                     c if c == DO_CHANGE_SPEED as f64 => {
                         return change_speed(items.len(), num(4)?, num(5)?)
                     }
+                    c if c == DO_JUMP as f64 => return jump(items.len(), num(4)?, num(5)?),
                     c if c == NAV_WAYPOINT as f64 => {}
                     c => bail!("{ONLY_THESE} (got {c})"),
                 }
@@ -803,12 +841,14 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     if !items.iter().any(drives) {
         bail!("the mission file has no waypoints");
     }
+    check_jumps(&items)?;
     Ok(items)
 }
 
 /// A QGroundControl `.plan` file: the SimpleItem NAV_WAYPOINTs (command 16) of its mission, in a
 /// global (0, 3) or local NED (1) frame, latitude and longitude (or x, y) in `params[4..6]`,
-/// and its NAV_RETURN_TO_LAUNCH items (20).
+/// and its NAV_RETURN_TO_LAUNCH (20), DO_CHANGE_SPEED (178) and DO_JUMP (177) items; a jump's
+/// target is the `doJumpId` of an item of the plan, as QGroundControl writes it.
 /// Its geofence and rally points are not sent (the robot keeps none).
 fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     let v: serde_json::Value = serde_json::from_str(text).context("not a JSON .plan file")?;
@@ -818,6 +858,11 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     let plan_items = v["mission"]["items"]
         .as_array()
         .context("the .plan file has no mission.items")?;
+    // QGroundControl numbers a plan's items by `doJumpId`, which its jumps name.
+    let jump_ids: Vec<Option<u64>> = plan_items
+        .iter()
+        .map(|it| it["doJumpId"].as_u64())
+        .collect();
     let mut items = Vec::new();
     for (k, it) in plan_items.iter().enumerate() {
         let item = || -> Result<MISSION_ITEM_INT_DATA> {
@@ -831,7 +876,7 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 Some(NAV_RETURN_TO_LAUNCH) => {
                     return Ok(robot::gcs::return_to_launch(item_seq(items.len())?))
                 }
-                Some(NAV_WAYPOINT) | Some(DO_CHANGE_SPEED) => {}
+                Some(NAV_WAYPOINT) | Some(DO_CHANGE_SPEED) | Some(DO_JUMP) => {}
                 _ => bail!("{ONLY_THESE} (got {})", it["command"]),
             }
             let frame = it["frame"].as_u64().context("no frame")?;
@@ -841,6 +886,18 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                     .filter(|v| v.is_finite())
                     .context("params must be 7 numbers, [4] and [5] the position")
             };
+            if it["command"].as_u64() == Some(DO_JUMP) {
+                let id = p
+                    .and_then(|p| p[0].as_u64())
+                    .context("a DO_JUMP's params [0] is the doJumpId of the item it jumps to")?;
+                let Some(to) = jump_ids.iter().position(|&j| j == Some(id)) else {
+                    bail!("a DO_JUMP's target doJumpId {id} is no item's of the plan");
+                };
+                let repeat = p
+                    .and_then(|p| p[1].as_f64())
+                    .context("a DO_JUMP's params [1] is its repeat count")?;
+                return jump(items.len(), to as f64, repeat);
+            }
             if it["command"].as_u64() == Some(DO_CHANGE_SPEED) {
                 // No position: its type and speed (QGroundControl writes null for params it
                 // leaves unset, as the position here).
@@ -858,6 +915,7 @@ fn parse_plan(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
     if !items.iter().any(drives) {
         bail!("the .plan file's mission has no waypoints");
     }
+    check_jumps(&items)?;
     Ok(items)
 }
 
@@ -1809,6 +1867,74 @@ mod tests {
         }
         // Speeds alone drive nowhere.
         let only = "QGC WPL 110\n0\t1\t2\t178\t1\t0.3\t-1\t0\t0\t0\t0\t1\n";
+        assert!(format!("{:#}", parse_mission(only).unwrap_err()).contains("no waypoints"));
+    }
+
+    #[test]
+    fn a_jump_in_a_plan_names_its_target_by_do_jump_id_and_in_a_wpl_file_by_seq() {
+        // QGroundControl's "jump to item 1, 3 times" after the plan's two waypoints.
+        let jump = r#"{ "autoContinue": true, "command": 177, "doJumpId": 3, "frame": 2,
+              "params": [1, 3, 0, 0, 0, 0, 0], "type": "SimpleItem" }"#;
+        let plan = PLAN.replacen("\n        ],", &format!(",\n{jump}\n        ],"), 1);
+        let items = parse_mission(&plan).expect("the plan parses");
+        assert_eq!(items.len(), 3);
+        let j = &items[2];
+        assert_eq!(
+            (j.seq, j.command, j.frame, j.param1, j.param2),
+            (
+                2,
+                MavCmd::MAV_CMD_DO_JUMP,
+                MavFrame::MAV_FRAME_MISSION,
+                0.0,
+                3.0
+            )
+        );
+        let e = format!(
+            "{:#}",
+            parse_mission(&plan.replacen("[1, 3, 0", "[7, 3, 0", 1)).unwrap_err()
+        );
+        assert!(
+            e.contains("mission item 3") && e.contains("doJumpId 7"),
+            "{e}"
+        );
+        // In a WPL file the target is the item's number: 0 here, for ever.
+        let wpl = "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t1.5\t2.5\t0\t1\n\
+                   1\t0\t1\t16\t0\t0\t0\t0\t2.5\t2.5\t0\t1\n\
+                   2\t0\t2\t177\t0\t-1\t0\t0\t0\t0\t0\t1\n";
+        let items = parse_mission(wpl).expect("the file parses");
+        assert_eq!(
+            (items[2].command, items[2].param1, items[2].param2),
+            (MavCmd::MAV_CMD_DO_JUMP, 0.0, -1.0)
+        );
+        assert_eq!(
+            parse_mission(&wpl_text(&items)).expect("written back"),
+            items
+        );
+        for (bad, why) in [
+            ("\t177\t2\t-1\t", "item 2 jumps to item 2"),
+            (
+                "\t177\t3\t-1\t",
+                "item 2 jumps to item 3, which is not another item of the 3",
+            ),
+            (
+                "\t177\t0.5\t-1\t",
+                "target (param 1) must be an item's number",
+            ),
+            (
+                "\t177\t0\t-2\t",
+                "repeat (param 2) must be -1 (for ever) or 0 to 32767",
+            ),
+            ("\t177\t0\t2.5\t", "got 2.5"),
+        ] {
+            let e = format!(
+                "{:#}",
+                parse_mission(&wpl.replace("\t177\t0\t-1\t", bad)).unwrap_err()
+            );
+            assert!(e.contains(why), "{bad:?}: {e}");
+        }
+        // Jumps drive nowhere.
+        let only = "QGC WPL 110\n0\t1\t2\t178\t1\t0.3\t-1\t0\t0\t0\t0\t1\n\
+                    1\t0\t2\t177\t0\t1\t0\t0\t0\t0\t0\t1\n";
         assert!(format!("{:#}", parse_mission(only).unwrap_err()).contains("no waypoints"));
     }
 

@@ -126,6 +126,17 @@ pub fn waypoint(seq: u16, frame: MavFrame, x: i32, y: i32) -> MISSION_ITEM_INT_D
     }
 }
 
+/// The mission's item `seq` for the robot: a DO_JUMP to item `to`, `repeat` times (−1: for
+/// ever), in the mission frame.
+pub fn jump(seq: u16, to: u16, repeat: i32) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        command: MavCmd::MAV_CMD_DO_JUMP,
+        param1: f32::from(to),
+        param2: repeat as f32,
+        ..waypoint(seq, MavFrame::MAV_FRAME_MISSION, 0, 0)
+    }
+}
+
 /// The mission's item `seq` for the robot: a NAV_RETURN_TO_LAUNCH (drive home), with no
 /// position, in the mission frame.
 pub fn return_to_launch(seq: u16) -> MISSION_ITEM_INT_DATA {

@@ -99,7 +99,15 @@ pub enum MissionItem {
     /// DO_CHANGE_SPEED: the speed as the command takes it (m/s; −1 no change, −2 the cap
     /// lifted), set when the mission gets to the item, which then goes on to the next.
     Speed(f32),
+    /// DO_JUMP: on to item `.0` (another item's seq), `.1` times (−1: for ever), then on to the
+    /// next item: a route driven again and again.
+    Jump(u16, i32),
 }
+
+/// The most items without a position (changes of speed, jumps) a mission passes at one control
+/// step: jumps that loop among such items alone would hold the step for ever, so past this the
+/// mission stops.
+pub const MAX_ITEMS_PASSED: usize = 256;
 
 /// Which link a message goes out on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -203,6 +211,8 @@ pub struct Vehicle {
     armed: bool,
     guided_goal: Option<(f64, f64)>,
     mission: Vec<MissionItem>,
+    /// How often each DO_JUMP of the mission has jumped (0 for the other items).
+    jumps_done: Vec<u32>,
     mission_seq: usize,
     upload: Option<Upload>,
     announced: bool,
@@ -318,6 +328,7 @@ impl Vehicle {
             armed: false,
             guided_goal: None,
             mission: Vec::new(),
+            jumps_done: Vec::new(),
             mission_seq: 0,
             upload: None,
             announced: false,
@@ -363,7 +374,7 @@ impl Vehicle {
                 MissionItem::Waypoint(x, y) => Some((*x, *y)),
                 MissionItem::Home => Some(self.home()),
                 // Passed at the next control step.
-                MissionItem::Speed(_) => None,
+                MissionItem::Speed(_) | MissionItem::Jump(..) => None,
             },
             Mode::Rtl => Some(self.home()),
             _ => None,
@@ -696,7 +707,7 @@ impl Vehicle {
         }
         self.prev_pose = Some((now, pose));
         let (mut left, mut right) = (0.0, 0.0);
-        self.pass_speed_items();
+        self.pass_items_without_position();
         let goal = self.goal();
         let driving = self.armed && self.board_ok && goal.is_some();
         if driving {
@@ -742,17 +753,45 @@ impl Vehicle {
         self.command_wheels(now, left, right);
     }
 
-    /// In AUTO, the mission's DO_CHANGE_SPEED items from the current one on: each sets the
-    /// speed, and the mission goes on to the next item (it is complete after the last).
-    fn pass_speed_items(&mut self) {
+    /// In AUTO, the mission's items without a position from the current one on: a
+    /// DO_CHANGE_SPEED sets the speed, and the mission goes on to the next item (it is complete
+    /// after the last); a DO_JUMP goes on to its target while it has jumps left. Past
+    /// [`MAX_ITEMS_PASSED`] of them the mission stops, in HOLD.
+    fn pass_items_without_position(&mut self) {
+        let mut passed = 0;
         while self.mode == Mode::Auto {
-            let Some(&MissionItem::Speed(v)) = self.mission.get(self.mission_seq) else {
-                return;
+            let seq = self.mission_seq;
+            let next = match self.mission.get(seq) {
+                Some(&MissionItem::Speed(v)) => {
+                    // Checked when it was uploaded: always taken.
+                    self.change_speed(1.0, v);
+                    seq + 1
+                }
+                Some(&MissionItem::Jump(to, repeat)) => {
+                    let done = &mut self.jumps_done[seq];
+                    if repeat < 0 || i64::from(*done) < i64::from(repeat) {
+                        *done += 1;
+                        usize::from(to)
+                    } else {
+                        seq + 1
+                    }
+                }
+                _ => return,
             };
-            // Checked when it was uploaded: always taken.
-            self.change_speed(1.0, v);
-            if self.mission_seq + 1 < self.mission.len() {
-                self.mission_seq += 1;
+            passed += 1;
+            if passed > MAX_ITEMS_PASSED {
+                self.say(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!(
+                        "mission stopped at item {seq}: more than {MAX_ITEMS_PASSED} items \
+                         without a position in a row (jumps that never reach a waypoint)"
+                    ),
+                );
+                self.set_mode(Mode::Hold);
+                return;
+            }
+            if next < self.mission.len() {
+                self.mission_seq = next;
                 self.announced = false;
                 self.send_mission_current();
             } else {
@@ -1386,11 +1425,7 @@ impl Vehicle {
                 self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type);
             }
             MavMessage::MISSION_SET_CURRENT(s) => {
-                if (s.seq as usize) < self.mission.len() {
-                    self.mission_seq = s.seq as usize;
-                    self.announced = false;
-                }
-                self.send_mission_current();
+                self.set_mission_current(usize::from(s.seq), false);
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => self.refuse_ftp((sys, comp), f),
             MavMessage::PARAM_REQUEST_LIST(_) => {
@@ -1585,6 +1620,26 @@ impl Vehicle {
             }
             MavCmd::MAV_CMD_DO_CHANGE_SPEED => self.change_speed(c.param1, c.param2),
             MavCmd::MAV_CMD_DO_PAUSE_CONTINUE => self.pause_continue(now, c.param1),
+            // Param 1 the item (−1: the current one), param 2 = 1 resets the jumps.
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                let p = c.param1;
+                let seq = if p == -1.0 {
+                    Some(self.mission_seq)
+                } else {
+                    (p >= 0.0 && p.fract() == 0.0 && p < self.mission.len() as f32)
+                        .then_some(p as usize)
+                };
+                match (seq, c.param2) {
+                    (Some(seq), r) if r == 0.0 || r == 1.0 => {
+                        self.set_mission_current(seq, r == 1.0);
+                        MAV_RESULT_ACCEPTED
+                    }
+                    _ => {
+                        self.send_mission_current();
+                        MAV_RESULT_DENIED
+                    }
+                }
+            }
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
                 self.send_home();
                 MAV_RESULT_ACCEPTED
@@ -1941,12 +1996,30 @@ impl Vehicle {
     }
 
     /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD.
+    /// Makes item `seq` the mission's current one when it has one (in AUTO the robot drives
+    /// on to it), and says where the mission stands (MISSION_CURRENT) either way. With
+    /// `reset`, the jumps start over, and a complete mission is paused at `seq`.
+    fn set_mission_current(&mut self, seq: usize, reset: bool) {
+        if seq < self.mission.len() {
+            self.mission_seq = seq;
+            self.announced = false;
+            if reset {
+                self.jumps_done.iter_mut().for_each(|d| *d = 0);
+                if self.mission_phase == MissionState::MISSION_STATE_COMPLETE {
+                    self.mission_phase = MissionState::MISSION_STATE_PAUSED;
+                }
+            }
+        }
+        self.send_mission_current();
+    }
+
     fn clear_mission(&mut self) {
         if self.mode == Mode::Auto {
             self.set_mode(Mode::Hold);
         }
         // After leaving AUTO, which would have marked the mission paused.
         self.mission.clear();
+        self.jumps_done.clear();
         self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
         self.mission_seq = 0;
     }
@@ -2013,6 +2086,7 @@ impl Vehicle {
             return;
         }
         let expected = u.items.len() as u16;
+        let count = u.count;
         if seq != expected {
             // A duplicate or an item out of order: ask again for the one missing.
             let from = u.from;
@@ -2020,7 +2094,7 @@ impl Vehicle {
             return;
         }
         const ONLY: &str = "only NAV_WAYPOINT in LOCAL_NED or global frames, \
-                            NAV_RETURN_TO_LAUNCH and DO_CHANGE_SPEED";
+                            NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED and DO_JUMP";
         let fail = match xy {
             // Its position is home's, wherever that is when the robot gets there.
             _ if command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Ok(MissionItem::Home),
@@ -2038,6 +2112,24 @@ impl Vehicle {
                     ))
                 } else {
                     Ok(MissionItem::Speed(param2))
+                }
+            }
+            _ if command == MavCmd::MAV_CMD_DO_JUMP => {
+                let whole = |v: f32| v.fract() == 0.0;
+                if !(whole(param1) && param1 >= 0.0 && param1 < f32::from(count))
+                    || param1 == f32::from(seq)
+                {
+                    Err((
+                        MavMissionResult::MAV_MISSION_INVALID_PARAM1,
+                        "DO_JUMP's target (param 1) must be another item of the mission",
+                    ))
+                } else if !(whole(param2) && (-1.0..=32767.0).contains(&param2)) {
+                    Err((
+                        MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+                        "DO_JUMP's repeat (param 2) must be -1 (for ever) or 0 to 32767",
+                    ))
+                } else {
+                    Ok(MissionItem::Jump(param1 as u16, param2 as i32))
                 }
             }
             _ if command != MavCmd::MAV_CMD_NAV_WAYPOINT => {
@@ -2074,6 +2166,7 @@ impl Vehicle {
             let items = std::mem::take(&mut u.items);
             self.upload = None;
             let n = items.len();
+            self.jumps_done = vec![0; n];
             self.mission = items;
             self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
             self.mission_seq = 0;
@@ -2111,10 +2204,16 @@ impl Vehicle {
                 MavFrame::MAV_FRAME_MISSION,
                 (0.0, 0.0),
             ),
+            MissionItem::Jump(..) => (
+                MavCmd::MAV_CMD_DO_JUMP,
+                MavFrame::MAV_FRAME_MISSION,
+                (0.0, 0.0),
+            ),
         };
-        // A change of speed's type (ground speed) and speed.
+        // A change of speed's type (ground speed) and speed; a jump's target and repeat.
         let (param1, param2) = match item {
             MissionItem::Speed(v) => (1.0, v),
+            MissionItem::Jump(to, repeat) => (f32::from(to), repeat as f32),
             _ => (0.0, 0.0),
         };
         let current = (seq as usize == self.mission_seq) as u8;

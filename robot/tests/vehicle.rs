@@ -1302,6 +1302,171 @@ fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
     }
 }
 
+/// The MISSION_ACK result of a one-item upload of `item` to a fresh robot.
+fn one_item_upload(item: MISSION_ITEM_INT_DATA, count: u16) -> Option<MavMissionResult> {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&mission_count(
+        count,
+        MavMissionType::MAV_MISSION_TYPE_MISSION,
+    ));
+    for seq in 0..item.seq {
+        lb.send_ground(&MavMessage::MISSION_ITEM_INT(waypoint(
+            seq,
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            9_000 + 1_000 * i32::from(seq),
+            19_000,
+        )));
+    }
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(item));
+    lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    })
+}
+
+#[test]
+fn a_jump_drives_the_route_again_as_often_as_it_says_and_a_reset_starts_it_over() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let (a, b) = (
+        (w.start.x + 1.0, w.start.y),
+        (w.start.x + 1.6, w.start.y + 0.7),
+    );
+    let at = |seq: u16, (x, y): (f64, f64)| {
+        let (n, e) = enu_to_ned(x, y);
+        let (n, e) = ((n * 1e4).round() as i32, (e * 1e4).round() as i32);
+        MavMessage::MISSION_ITEM_INT(waypoint(seq, MavFrame::MAV_FRAME_LOCAL_NED, n, e))
+    };
+    // a, b, back to a once more, then a last stop at b.
+    let jump = MavMessage::MISSION_ITEM_INT(robot::gcs::jump(2, 0, 1));
+    lb.send_ground(&mission_count(4, MavMissionType::MAV_MISSION_TYPE_MISSION));
+    for item in [at(0, a), at(1, b), jump, at(3, b)] {
+        lb.send_ground(&item);
+    }
+    assert_eq!(lb.vehicle.mission()[2], MissionItem::Jump(0, 1));
+    let item = downloaded_item(&mut lb, 2);
+    assert_eq!(
+        (item.command, item.frame, item.param1, item.param2),
+        (
+            MavCmd::MAV_CMD_DO_JUMP,
+            MavFrame::MAV_FRAME_MISSION,
+            0.0,
+            1.0
+        )
+    );
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    run_with_heartbeats(&mut lb, 200.0, |lb| has_text(lb, "mission complete"));
+    assert_eq!(items_reached(&lb), vec![0, 1, 0, 1, 3], "{:?}", texts(&lb));
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    // DO_SET_MISSION_CURRENT: item 0 with the jumps reset, and AUTO drives it all again.
+    let set_current =
+        |seq: f32, reset: f32| command(MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT, seq, reset);
+    for bad in [
+        set_current(4.0, 0.0),
+        set_current(0.5, 0.0),
+        set_current(0.0, 2.0),
+    ] {
+        lb.send_ground(&bad);
+        assert_eq!(
+            acks(&lb).last(),
+            Some(&(
+                MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+                MavResult::MAV_RESULT_DENIED
+            ))
+        );
+    }
+    lb.send_ground(&set_current(0.0, 1.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+            MavResult::MAV_RESULT_ACCEPTED
+        ))
+    );
+    let Some(MavMessage::MISSION_CURRENT(c)) = last_named(&lb, "MISSION_CURRENT") else {
+        panic!("no MISSION_CURRENT");
+    };
+    assert_eq!(
+        (c.seq, c.mission_state),
+        (0, MissionState::MISSION_STATE_PAUSED)
+    );
+    let n = items_reached(&lb).len();
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    let t = lb.now;
+    run_with_heartbeats(&mut lb, t + 200.0, |lb| {
+        texts(lb)
+            .iter()
+            .filter(|t| *t == "mission complete")
+            .count()
+            == 2
+    });
+    assert_eq!(items_reached(&lb)[n..], [0, 1, 0, 1, 3], "{:?}", texts(&lb));
+}
+
+#[test]
+fn jumps_that_never_reach_a_waypoint_stop_the_mission_and_bad_jumps_are_refused() {
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    // A speed, then back to it for ever: no waypoint is ever reached.
+    lb.send_ground(&mission_count(3, MavMissionType::MAV_MISSION_TYPE_MISSION));
+    for item in [
+        robot::gcs::change_speed(0, 0.2),
+        robot::gcs::jump(1, 0, -1),
+        waypoint(2, MavFrame::MAV_FRAME_LOCAL_NED, 9_000, 19_000),
+    ] {
+        lb.send_ground(&MavMessage::MISSION_ITEM_INT(item));
+    }
+    assert!(
+        has_text(&lb, "mission of 3 items received"),
+        "{:?}",
+        texts(&lb)
+    );
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    run_with_heartbeats(&mut lb, 3.0, |_| false);
+    assert!(
+        texts(&lb)
+            .iter()
+            .any(|t| t.starts_with("mission stopped at item") && t.contains("more than 256")),
+        "{:?}",
+        texts(&lb)
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(stopped_lately(&lb, 10));
+    // Refused, naming the parameter: a jump to itself, past the mission's end, to no whole item;
+    // a repeat below -1 or not whole.
+    use MavMissionResult::{MAV_MISSION_INVALID_PARAM1 as P1, MAV_MISSION_INVALID_PARAM2 as P2};
+    for (to, repeat, result) in [
+        (1.0, 1.0, P1),
+        (2.0, 1.0, P1),
+        (0.5, 1.0, P1),
+        (-1.0, 1.0, P1),
+        (0.0, -2.0, P2),
+        (0.0, 1.5, P2),
+        (0.0, 40_000.0, P2),
+    ] {
+        let item = MISSION_ITEM_INT_DATA {
+            param1: to,
+            param2: repeat,
+            ..robot::gcs::jump(1, 0, 0)
+        };
+        assert_eq!(
+            one_item_upload(item, 2),
+            Some(result),
+            "to {to}, repeat {repeat}"
+        );
+    }
+    let good = robot::gcs::jump(1, 0, -1);
+    assert_eq!(
+        one_item_upload(good, 2),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+    );
+}
+
 #[test]
 fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
     let (mut lb, _) = setup("paper", Config::default());
@@ -1321,7 +1486,7 @@ fn a_mission_item_other_than_a_waypoint_is_refused_with_the_whole_reason() {
     );
     // The reason is longer than one STATUSTEXT: it arrives in chunks, whole.
     let why = "mission item 0 refused: only NAV_WAYPOINT in LOCAL_NED or global frames, \
-               NAV_RETURN_TO_LAUNCH and DO_CHANGE_SPEED";
+               NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED and DO_JUMP";
     assert!(why.len() > 50);
     assert!(texts(&lb).iter().any(|t| t == why), "{:?}", texts(&lb));
     assert!(lb.vehicle.mission().is_empty());
