@@ -1773,6 +1773,11 @@ mod tests {
         assert_eq!(wpl_text(&[]), "QGC WPL 110\n");
     }
 
+    /// [`PLAN`] with `item` (JSON) after its two waypoints.
+    fn plan_ending_with(item: &str) -> String {
+        PLAN.replacen("\n        ],", &format!(",\n{item}\n        ],"), 1)
+    }
+
     #[test]
     fn a_qgroundcontrol_plan_gives_its_waypoints() {
         let items = parse_mission(PLAN).expect("the plan parses");
@@ -1788,7 +1793,7 @@ mod tests {
         // The item QGroundControl writes for "return at the end": frame 2, no position.
         let rtl = r#"{ "autoContinue": true, "command": 20, "doJumpId": 3, "frame": 2,
               "params": [0, 0, 0, 0, 0, 0, 0], "type": "SimpleItem" }"#;
-        let plan = PLAN.replacen("\n        ],", &format!(",\n{rtl}\n        ],"), 1);
+        let plan = plan_ending_with(rtl);
         let items = parse_mission(&plan).expect("the plan parses");
         assert_eq!(items.len(), 3);
         assert_eq!(
@@ -1875,7 +1880,7 @@ mod tests {
         // QGroundControl's "jump to item 1, 3 times" after the plan's two waypoints.
         let jump = r#"{ "autoContinue": true, "command": 177, "doJumpId": 3, "frame": 2,
               "params": [1, 3, 0, 0, 0, 0, 0], "type": "SimpleItem" }"#;
-        let plan = PLAN.replacen("\n        ],", &format!(",\n{jump}\n        ],"), 1);
+        let plan = plan_ending_with(jump);
         let items = parse_mission(&plan).expect("the plan parses");
         assert_eq!(items.len(), 3);
         let j = &items[2];

@@ -115,6 +115,19 @@ fn guided_to(lb: &mut Loopback, goal: (f64, f64)) {
     lb.send_ground(&position_target(goal.0, goal.1));
 }
 
+/// Mission item `seq`: a waypoint at world point (x, y), in LOCAL_NED.
+fn at(seq: u16, (x, y): (f64, f64)) -> MavMessage {
+    let (n, e) = enu_to_ned(x, y);
+    let (n, e) = ((n * 1e4).round() as i32, (e * 1e4).round() as i32);
+    MavMessage::MISSION_ITEM_INT(waypoint(seq, MavFrame::MAV_FRAME_LOCAL_NED, n, e))
+}
+
+/// Armed, then AUTO: the uploaded mission starts.
+fn arm_and_auto(lb: &mut Loopback) {
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+}
+
 /// The robot driving to the `paper` world's goal in GUIDED for `secs` seconds, with ground
 /// heartbeats; asserts that it moves.
 fn driving_in_paper(secs: f64) -> (Loopback, World) {
@@ -1009,8 +1022,7 @@ fn a_mission_of_three_waypoints_reaches_each() {
         panic!("item 1 is a waypoint")
     };
     assert!((y1 - pts[1].1).abs() < 1e-3);
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
     let reached = items_reached(&lb);
     assert_eq!(reached, vec![0, 1, 2]);
@@ -1143,6 +1155,12 @@ fn downloaded_item(lb: &mut Loopback, seq: u16) -> MISSION_ITEM_INT_DATA {
     item.expect("the item")
 }
 
+/// Item `seq` of the robot's mission as downloaded: its command, frame and params 1 and 2.
+fn downloaded_command(lb: &mut Loopback, seq: u16) -> (MavCmd, MavFrame, f32, f32) {
+    let item = downloaded_item(lb, seq);
+    (item.command, item.frame, item.param1, item.param2)
+}
+
 #[test]
 fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back() {
     // A waypoint a metre east of the start, then RTL, as a ground station's "return at the
@@ -1179,8 +1197,7 @@ fn a_mission_that_ends_with_return_to_launch_drives_home_and_gives_the_item_back
             MavFrame::MAV_FRAME_MISSION
         )
     );
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
     let reached = items_reached(&lb);
     assert_eq!(reached, vec![0, 1], "texts: {:?}", texts(&lb));
@@ -1205,11 +1222,6 @@ fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
         (w.start.x + 1.0, w.start.y),
         (w.start.x + 2.0, w.start.y + 1.0),
     );
-    let at = |seq: u16, (x, y): (f64, f64)| {
-        let (n, e) = enu_to_ned(x, y);
-        let (n, e) = ((n * 1e4).round() as i32, (e * 1e4).round() as i32);
-        MavMessage::MISSION_ITEM_INT(waypoint(seq, MavFrame::MAV_FRAME_LOCAL_NED, n, e))
-    };
     let speed = |seq: u16, v: f32| MavMessage::MISSION_ITEM_INT(robot::gcs::change_speed(seq, v));
     lb.send_ground(&mission_count(4, mission));
     for item in [speed(0, 0.12), at(1, a), speed(2, -2.0), at(3, b)] {
@@ -1230,9 +1242,8 @@ fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
         texts(&lb)
     );
     // Downloaded, a change of speed is as it came.
-    let item = downloaded_item(&mut lb, 0);
     assert_eq!(
-        (item.command, item.frame, item.param1, item.param2),
+        downloaded_command(&mut lb, 0),
         (
             MavCmd::MAV_CMD_DO_CHANGE_SPEED,
             MavFrame::MAV_FRAME_MISSION,
@@ -1240,8 +1251,7 @@ fn a_mission_s_change_of_speed_items_set_the_speed_on_the_way() {
             0.12
         )
     );
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     // The first leg at 0.12 m/s at most (1 m: 8.3 s at least), the second at full speed.
     let fastest = |lb: &Loopback, from: f64, to: f64| {
         let poses: Vec<_> = lb
@@ -1334,11 +1344,6 @@ fn a_jump_drives_the_route_again_as_often_as_it_says_and_a_reset_starts_it_over(
         (w.start.x + 1.0, w.start.y),
         (w.start.x + 1.6, w.start.y + 0.7),
     );
-    let at = |seq: u16, (x, y): (f64, f64)| {
-        let (n, e) = enu_to_ned(x, y);
-        let (n, e) = ((n * 1e4).round() as i32, (e * 1e4).round() as i32);
-        MavMessage::MISSION_ITEM_INT(waypoint(seq, MavFrame::MAV_FRAME_LOCAL_NED, n, e))
-    };
     // a, b, back to a once more, then a last stop at b.
     let jump = MavMessage::MISSION_ITEM_INT(robot::gcs::jump(2, 0, 1));
     lb.send_ground(&mission_count(4, MavMissionType::MAV_MISSION_TYPE_MISSION));
@@ -1346,9 +1351,8 @@ fn a_jump_drives_the_route_again_as_often_as_it_says_and_a_reset_starts_it_over(
         lb.send_ground(&item);
     }
     assert_eq!(lb.vehicle.mission()[2], MissionItem::Jump(0, 1));
-    let item = downloaded_item(&mut lb, 2);
     assert_eq!(
-        (item.command, item.frame, item.param1, item.param2),
+        downloaded_command(&mut lb, 2),
         (
             MavCmd::MAV_CMD_DO_JUMP,
             MavFrame::MAV_FRAME_MISSION,
@@ -1356,8 +1360,7 @@ fn a_jump_drives_the_route_again_as_often_as_it_says_and_a_reset_starts_it_over(
             1.0
         )
     );
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     run_with_heartbeats(&mut lb, 200.0, |lb| has_text(lb, "mission complete"));
     assert_eq!(items_reached(&lb), vec![0, 1, 0, 1, 3], "{:?}", texts(&lb));
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
@@ -1425,8 +1428,7 @@ fn jumps_that_never_reach_a_waypoint_stop_the_mission_and_bad_jumps_are_refused(
         "{:?}",
         texts(&lb)
     );
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     run_with_heartbeats(&mut lb, 3.0, |_| false);
     assert!(
         texts(&lb)
@@ -1922,8 +1924,7 @@ fn a_trap_holds_with_a_statustext_and_no_item_reached() {
     lb.run_until(0.2, |_| false);
     lb.send_ground(&heartbeat());
     upload(&mut lb, &[w.goal]);
-    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    arm_and_auto(&mut lb);
     run_with_heartbeats(&mut lb, 200.0, |lb| has_text(lb, "trapped"));
     assert!(has_text(&lb, "trapped"), "{:?}", texts(&lb));
     assert_eq!(lb.vehicle.mode(), Mode::Hold);
