@@ -94,6 +94,8 @@ enum Cmd {
         /// Where to write it; `-` for standard output.
         file: PathBuf,
     },
+    /// Clear the robot's mission (MISSION_CLEAR_ALL); in AUTO it holds.
+    Clear,
     /// Print telemetry as it arrives.
     Watch {
         /// One JSON object a line.
@@ -1027,6 +1029,24 @@ async fn download(st: &mut Station) -> std::result::Result<Vec<MISSION_ITEM_INT_
     Ok(items)
 }
 
+/// MISSION_CLEAR_ALL until the robot's MISSION_ACK (3 tries, 1 s each); a refusal is status 5.
+async fn clear(st: &mut Station) -> std::result::Result<(), Failure> {
+    for _ in 0..3 {
+        st.send(&robot::gcs::mission_clear_all()).await;
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while let Some(m) = st.next(deadline).await? {
+            st.shown_text(&m);
+            if let MavMessage::MISSION_ACK(a) = m {
+                return match a.mavtype {
+                    MavMissionResult::MAV_MISSION_ACCEPTED => Ok(()),
+                    r => fail(5, format!("the robot refused to clear its mission: {r:?}")),
+                };
+            }
+        }
+    }
+    fail(4, "the robot did not answer the clear (3 tries)")
+}
+
 /// How often one item of an upload is sent on request before the upload is given up: a robot
 /// asks again for an item it did not get, but one that asks on and on would hold the upload
 /// forever.
@@ -1362,6 +1382,11 @@ async fn perform(
             if items.is_empty() {
                 errln!("the robot holds no mission");
             }
+            Ok(())
+        }
+        Cmd::Clear => {
+            clear(st).await?;
+            outln!("mission cleared");
             Ok(())
         }
         Cmd::Stop => {

@@ -562,7 +562,7 @@ fn a_bad_message_or_rate_is_refused_before_connecting() {
 }
 
 #[test]
-fn download_writes_the_robots_mission_as_a_file_mission_takes_again() {
+fn download_writes_the_robots_mission_as_a_file_mission_takes_again_and_clear_clears_it() {
     let robot = SimulatedRobot::start();
     // Nothing uploaded yet: the header alone, and a word on stderr.
     let (code, out, err) = robot.ground(&["download", "-"]);
@@ -612,7 +612,13 @@ fn download_writes_the_robots_mission_as_a_file_mission_takes_again() {
     assert_eq!((code, out.as_str()), (Some(0), text.as_str()), "{err}");
     let (code, _, err) = robot.ground(&["mission", got.to_str().unwrap(), "--no-wait"]);
     assert_eq!(code, Some(0), "{err}");
-    let _ = robot.ground(&["stop"]);
+    // Cleared while it runs: the robot holds, and holds no mission.
+    let (code, out, err) = robot.ground(&["clear"]);
+    assert_eq!((code, out.trim()), (Some(0), "mission cleared"), "{err}");
+    let hb = next_message(&robot, "HEARTBEAT");
+    assert_eq!(hb["mode"], "HOLD", "{hb}");
+    let (code, out, err) = robot.ground(&["download", "-"]);
+    assert_eq!((code, out.trim()), (Some(0), "QGC WPL 110"), "{err}");
     // A folder that is not there: the download is not written (status 2).
     let nowhere = dir.join("no-such-folder").join("m.waypoints");
     let (code, _, err) = robot.ground(&["download", nowhere.to_str().unwrap()]);

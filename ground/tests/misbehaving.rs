@@ -510,6 +510,24 @@ fn mission_download_misbehaviours() {
     );
 }
 
+#[test]
+fn a_clear_refused_or_unanswered_is_said_so() {
+    let (code, _, err) = against(
+        &["clear"],
+        true,
+        Box::new(|f, m| {
+            if let Some(MavMessage::MISSION_CLEAR_ALL(_)) = m {
+                f.send(&mission_ack(MavMissionResult::MAV_MISSION_DENIED));
+            }
+        }),
+    );
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("MAV_MISSION_DENIED"), "{err}");
+    let (code, _, err) = against(&["clear"], true, Box::new(|_, _| {}));
+    assert_eq!(code, Some(4), "{err}");
+    assert!(err.contains("did not answer the clear"), "{err}");
+}
+
 /// Runs `ground ARGS` against a fake robot behaving as `behave`, and closes its standard
 /// output (`stdout`) or standard error once the first line came there: its status, and what
 /// the other stream said.

@@ -92,6 +92,15 @@ pub fn mission_request_int(seq: u16) -> MavMessage {
     })
 }
 
+/// MISSION_CLEAR_ALL to the robot: its mission cleared.
+pub fn mission_clear_all() -> MavMessage {
+    MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: SYSTEM_ID,
+        target_component: ROBOT_COMPONENT,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
 /// MISSION_ACK to the robot: `result` of a download of its mission.
 pub fn mission_ack(result: MavMissionResult) -> MavMessage {
     MavMessage::MISSION_ACK(MISSION_ACK_DATA {
