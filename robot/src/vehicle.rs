@@ -768,8 +768,11 @@ impl Vehicle {
                     seq + 1
                 }
                 Some(&MissionItem::Jump(to, repeat)) => {
+                    // A jump for ever counts nothing (a patrol of years would overflow).
                     let done = &mut self.jumps_done[seq];
-                    if repeat < 0 || i64::from(*done) < i64::from(repeat) {
+                    if repeat < 0 {
+                        usize::from(to)
+                    } else if i64::from(*done) < i64::from(repeat) {
                         *done += 1;
                         usize::from(to)
                     } else {
