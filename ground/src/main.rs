@@ -749,7 +749,8 @@ fn jump(seq: usize, to: f64, repeat: f64) -> Result<MISSION_ITEM_INT_DATA> {
     if !(to.fract() == 0.0 && (0.0..f64::from(u16::MAX)).contains(&to)) {
         bail!("a DO_JUMP's target (param 1) must be an item's number (got {to})");
     }
-    if !(repeat.fract() == 0.0 && (-1.0..=32767.0).contains(&repeat)) {
+    // Beyond f32, a repeat becomes an infinity, which is not taken.
+    if !robot::gcs::jump_repeat_taken(repeat as f32) {
         bail!("a DO_JUMP's repeat (param 2) must be -1 (for ever) or 0 to 32767 (got {repeat})");
     }
     Ok(robot::gcs::jump(item_seq(seq)?, to as u16, repeat as i32))
@@ -757,16 +758,18 @@ fn jump(seq: usize, to: f64, repeat: f64) -> Result<MISSION_ITEM_INT_DATA> {
 
 /// Every DO_JUMP of `items` goes to another item of them.
 fn check_jumps(items: &[MISSION_ITEM_INT_DATA]) -> Result<()> {
+    // At most 65535 items: their seqs are u16 (`item_seq`).
+    let count = items.len() as u16;
     for it in items
         .iter()
         .filter(|i| i.command == MavCmd::MAV_CMD_DO_JUMP)
     {
-        let to = it.param1 as usize;
-        if to >= items.len() || to == usize::from(it.seq) {
+        if !robot::gcs::jump_target_taken(it.param1, it.seq, count) {
             bail!(
-                "item {} jumps to item {to}, which is not another item of the {} the mission holds",
+                "item {} jumps to item {}, which is not another item of the {count} the mission \
+                 holds",
                 it.seq,
-                items.len()
+                it.param1
             );
         }
     }

@@ -146,6 +146,18 @@ pub fn jump(seq: u16, to: u16, repeat: i32) -> MISSION_ITEM_INT_DATA {
     }
 }
 
+/// Whether a DO_JUMP's repeat (param 2) is one the robot takes: −1 (for ever) or a whole
+/// number from 0 to 32767.
+pub fn jump_repeat_taken(repeat: f32) -> bool {
+    repeat.fract() == 0.0 && (-1.0..=32767.0).contains(&repeat)
+}
+
+/// Whether a DO_JUMP at item `seq` of a mission of `count` items may go to item `to` (param 1):
+/// the whole number of another item of the mission.
+pub fn jump_target_taken(to: f32, seq: u16, count: u16) -> bool {
+    to.fract() == 0.0 && to >= 0.0 && to < f32::from(count) && to != f32::from(seq)
+}
+
 /// The mission's item `seq` for the robot: a NAV_RETURN_TO_LAUNCH (drive home), with no
 /// position, in the mission frame.
 pub fn return_to_launch(seq: u16) -> MISSION_ITEM_INT_DATA {

@@ -17,7 +17,7 @@
 #![allow(deprecated)]
 
 use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
-use crate::gcs::{speed_taken, speed_type_taken};
+use crate::gcs::{jump_repeat_taken, jump_target_taken, speed_taken, speed_type_taken};
 use crate::mavparams::{self, PARAMS};
 use crate::params::{GroundLossAction, RuntimeParams};
 use crate::streams::{self, Interval, Stream, Streams};
@@ -1706,10 +1706,10 @@ impl Vehicle {
                 MavSeverity::MAV_SEVERITY_WARNING,
                 &format!(
                     "interval of message {id} refused: {} us is not -1 (off), 0 (default) or \
-                     {}..={} us",
-                    c.param2,
-                    1e6 / crate::args::MAX_RATE_HZ,
-                    crate::args::MAX_SECONDS * 1e6
+                     {} to {} us",
+                    models::text::Num(f64::from(c.param2)),
+                    models::text::Num(1e6 / crate::args::MAX_RATE_HZ),
+                    models::text::Num(crate::args::MAX_SECONDS * 1e6)
                 ),
             );
             return MavResult::MAV_RESULT_DENIED;
@@ -1998,7 +1998,6 @@ impl Vehicle {
         );
     }
 
-    /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD.
     /// Makes item `seq` the mission's current one when it has one (in AUTO the robot drives
     /// on to it), and says where the mission stands (MISSION_CURRENT) either way. With
     /// `reset`, the jumps start over, and a complete mission is paused at `seq`.
@@ -2016,6 +2015,7 @@ impl Vehicle {
         self.send_mission_current();
     }
 
+    /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD.
     fn clear_mission(&mut self) {
         if self.mode == Mode::Auto {
             self.set_mode(Mode::Hold);
@@ -2118,15 +2118,12 @@ impl Vehicle {
                 }
             }
             _ if command == MavCmd::MAV_CMD_DO_JUMP => {
-                let whole = |v: f32| v.fract() == 0.0;
-                if !(whole(param1) && param1 >= 0.0 && param1 < f32::from(count))
-                    || param1 == f32::from(seq)
-                {
+                if !jump_target_taken(param1, seq, count) {
                     Err((
                         MavMissionResult::MAV_MISSION_INVALID_PARAM1,
                         "DO_JUMP's target (param 1) must be another item of the mission",
                     ))
-                } else if !(whole(param2) && (-1.0..=32767.0).contains(&param2)) {
+                } else if !jump_repeat_taken(param2) {
                     Err((
                         MavMissionResult::MAV_MISSION_INVALID_PARAM2,
                         "DO_JUMP's repeat (param 2) must be -1 (for ever) or 0 to 32767",

@@ -842,9 +842,8 @@ fn a_station_sets_reads_and_turns_off_the_interval_of_each_telemetry_message() {
         ]
     );
     assert!(has_text(&lb, "the heartbeat keeps its 1 Hz"));
-    assert!(texts(&lb)
-        .iter()
-        .any(|t| t.starts_with("interval of message 33 refused: 50 us")));
+    assert!(texts(&lb).iter().any(|t| t
+        == "interval of message 33 refused: 50 us is not -1 (off), 0 (default) or 100 to 1e15 us"));
     // The refused intervals changed nothing.
     lb.send_ground(&ask_interval(33.0));
     assert_eq!(last_interval(&lb, 33), Some(100_000));
