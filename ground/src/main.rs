@@ -88,7 +88,8 @@ enum Cmd {
     /// file `mission` uploads again.
     ///
     /// Waypoints come in the local NED frame (1), x north and y east in metres, as the robot
-    /// holds them; returns to launch (20) and changes of speed (178) in the mission frame (2).
+    /// holds them; returns to launch (20), changes of speed (178) and jumps (177) in the
+    /// mission frame (2).
     /// The file is written only once the whole mission has come.
     Download {
         /// Where to write it; `-` for standard output.
@@ -437,50 +438,58 @@ impl Station {
 
     /// The robot's home position (east, north), asked for with GET_HOME_POSITION (3 tries,
     /// 1 s each).
-    async fn home(&mut self) -> std::result::Result<(f64, f64), Failure> {
-        let ask = robot::gcs::command(MavCmd::MAV_CMD_GET_HOME_POSITION, 0.0, 0.0);
+    /// Sends `ask` until `answer` takes one of the robot's messages (3 tries, 1 s each; the
+    /// robot's texts are shown on the way): `answer` gives `Some(Ok(v))` for the reply,
+    /// `Some(Err(..))` for a refusal that ends the command, `None` to wait on. Without a reply,
+    /// status 4, with `what` (which the robot did not do).
+    async fn ask<T>(
+        &mut self,
+        ask: &MavMessage,
+        what: &str,
+        mut answer: impl FnMut(MavMessage) -> Option<std::result::Result<T, Failure>>,
+    ) -> std::result::Result<T, Failure> {
         for _ in 0..3 {
-            self.send(&ask).await;
+            self.send(ask).await;
             let deadline = Instant::now() + Duration::from_secs(1);
             while let Some(m) = self.next(deadline).await? {
                 self.shown_text(&m);
-                if let MavMessage::HOME_POSITION(h) = m {
-                    if h.x.is_finite() && h.y.is_finite() {
-                        return Ok(ned_to_enu(f64::from(h.x), f64::from(h.y)));
-                    }
+                if let Some(r) = answer(m) {
+                    return r;
                 }
             }
         }
-        fail(4, "the robot did not say where its home is (3 tries)")
+        fail(4, format!("the robot did not {what} (3 tries)"))
+    }
+
+    async fn home(&mut self) -> std::result::Result<(f64, f64), Failure> {
+        let ask = robot::gcs::command(MavCmd::MAV_CMD_GET_HOME_POSITION, 0.0, 0.0);
+        self.ask(&ask, "say where its home is", |m| match m {
+            MavMessage::HOME_POSITION(h) if h.x.is_finite() && h.y.is_finite() => {
+                Some(Ok(ned_to_enu(f64::from(h.x), f64::from(h.y))))
+            }
+            _ => None,
+        })
+        .await
     }
 
     /// The interval in µs at which the robot sends message `id` (−1 off, 0 not sent), asked for
     /// as a MESSAGE_INTERVAL with REQUEST_MESSAGE (3 tries, 1 s each); a refusal is status 5.
     async fn interval(&mut self, id: u16) -> std::result::Result<i32, Failure> {
         let ask = robot::gcs::command(MavCmd::MAV_CMD_REQUEST_MESSAGE, 244.0, f32::from(id));
-        for _ in 0..3 {
-            self.send(&ask).await;
-            let deadline = Instant::now() + Duration::from_secs(1);
-            while let Some(m) = self.next(deadline).await? {
-                self.shown_text(&m);
-                match m {
-                    MavMessage::MESSAGE_INTERVAL(i) if i.message_id == id => {
-                        return Ok(i.interval_us)
-                    }
-                    MavMessage::COMMAND_ACK(a)
-                        if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE
-                            && a.result != MavResult::MAV_RESULT_ACCEPTED =>
-                    {
-                        return fail(
-                            5,
-                            format!("the robot refused to say the interval: {:?}", a.result),
-                        );
-                    }
-                    _ => {}
-                }
+        self.ask(&ask, "say the message's interval", |m| match m {
+            MavMessage::MESSAGE_INTERVAL(i) if i.message_id == id => Some(Ok(i.interval_us)),
+            MavMessage::COMMAND_ACK(a)
+                if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE
+                    && a.result != MavResult::MAV_RESULT_ACCEPTED =>
+            {
+                Some(fail(
+                    5,
+                    format!("the robot refused to say the interval: {:?}", a.result),
+                ))
             }
-        }
-        fail(4, "the robot did not say the message's interval (3 tries)")
+            _ => None,
+        })
+        .await
     }
 
     async fn set_mode(&mut self, m: Mode) -> std::result::Result<(), Failure> {
@@ -961,69 +970,33 @@ fn wpl_text(items: &[MISSION_ITEM_INT_DATA]) -> String {
 /// status 5, silence 4.
 async fn download(st: &mut Station) -> std::result::Result<Vec<MISSION_ITEM_INT_DATA>, Failure> {
     let mission = MavMissionType::MAV_MISSION_TYPE_MISSION;
-    let mut count = None;
-    for _ in 0..3 {
-        st.send(&robot::gcs::mission_request_list()).await;
-        let deadline = Instant::now() + Duration::from_secs(1);
-        while let Some(m) = st.next(deadline).await? {
-            st.shown_text(&m);
-            if let MavMessage::MISSION_COUNT(c) = m {
-                if c.mission_type == mission {
-                    count = Some(c.count);
-                    break;
-                }
-            }
-        }
-        if count.is_some() {
-            break;
-        }
-    }
-    let Some(count) = count else {
-        return fail(
-            4,
-            "the robot did not say how many mission items it holds (3 tries)",
-        );
-    };
+    let ask = robot::gcs::mission_request_list();
+    let count = st
+        .ask(&ask, "say how many mission items it holds", |m| match m {
+            MavMessage::MISSION_COUNT(c) if c.mission_type == mission => Some(Ok(c.count)),
+            _ => None,
+        })
+        .await?;
     let mut items = Vec::with_capacity(usize::from(count));
     for seq in 0..count {
-        let mut got = None;
-        for _ in 0..3 {
-            st.send(&robot::gcs::mission_request_int(seq)).await;
-            let deadline = Instant::now() + Duration::from_secs(1);
-            while let Some(m) = st.next(deadline).await? {
-                st.shown_text(&m);
-                match m {
-                    MavMessage::MISSION_ITEM_INT(i)
-                        if i.seq == seq && i.mission_type == mission =>
-                    {
-                        got = Some(i);
-                        break;
-                    }
-                    MavMessage::MISSION_ACK(a) => {
-                        return fail(
-                            5,
-                            format!(
-                                "the robot ended the download at item {seq}: {:?}",
-                                a.mavtype
-                            ),
-                        );
-                    }
-                    _ => {}
+        let ask = robot::gcs::mission_request_int(seq);
+        let what = format!("send mission item {seq} of {count}");
+        let item = st
+            .ask(&ask, &what, |m| match m {
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq && i.mission_type == mission => {
+                    Some(Ok(i))
                 }
-            }
-            if got.is_some() {
-                break;
-            }
-        }
-        match got {
-            Some(i) => items.push(i),
-            None => {
-                return fail(
-                    4,
-                    format!("the robot did not send mission item {seq} of {count} (3 tries)"),
-                )
-            }
-        }
+                MavMessage::MISSION_ACK(a) => Some(fail(
+                    5,
+                    format!(
+                        "the robot ended the download at item {seq}: {:?}",
+                        a.mavtype
+                    ),
+                )),
+                _ => None,
+            })
+            .await?;
+        items.push(item);
     }
     st.send(&robot::gcs::mission_ack(
         MavMissionResult::MAV_MISSION_ACCEPTED,
@@ -1034,20 +1007,15 @@ async fn download(st: &mut Station) -> std::result::Result<Vec<MISSION_ITEM_INT_
 
 /// MISSION_CLEAR_ALL until the robot's MISSION_ACK (3 tries, 1 s each); a refusal is status 5.
 async fn clear(st: &mut Station) -> std::result::Result<(), Failure> {
-    for _ in 0..3 {
-        st.send(&robot::gcs::mission_clear_all()).await;
-        let deadline = Instant::now() + Duration::from_secs(1);
-        while let Some(m) = st.next(deadline).await? {
-            st.shown_text(&m);
-            if let MavMessage::MISSION_ACK(a) = m {
-                return match a.mavtype {
-                    MavMissionResult::MAV_MISSION_ACCEPTED => Ok(()),
-                    r => fail(5, format!("the robot refused to clear its mission: {r:?}")),
-                };
-            }
-        }
-    }
-    fail(4, "the robot did not answer the clear (3 tries)")
+    let ask = robot::gcs::mission_clear_all();
+    st.ask(&ask, "answer the clear", |m| match m {
+        MavMessage::MISSION_ACK(a) => Some(match a.mavtype {
+            MavMissionResult::MAV_MISSION_ACCEPTED => Ok(()),
+            r => fail(5, format!("the robot refused to clear its mission: {r:?}")),
+        }),
+        _ => None,
+    })
+    .await
 }
 
 /// How often one item of an upload is sent on request before the upload is given up: a robot
