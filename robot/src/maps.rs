@@ -112,11 +112,12 @@ mod tests {
     use image::{ImageBuffer, Luma, LumaA, Rgb, Rgba};
     use models::mapfile::PNG_SIGNATURE;
 
-    fn scratch(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("agvnav-maps-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    /// A fresh temporary folder for one test, removed when the test drops it.
+    fn scratch(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("agvnav-maps-{name}-"))
+            .tempdir()
+            .unwrap()
     }
 
     /// Writes `image` and a YAML naming it into `dir`; returns the YAML's path.
@@ -147,7 +148,8 @@ mod tests {
         let (w, h) = (240u32, 160u32);
         let full_w = pgm.pixels.width() as u32;
         let v = |x: u32, y: u32| pgm.pixels.data()[(y * full_w + x) as usize] as u8;
-        let dir = scratch("png");
+        let tmp = scratch("png");
+        let dir = tmp.path();
         let mut p5 = format!("P5\n{w} {h}\n255\n").into_bytes();
         p5.extend(
             (0..h)
@@ -173,7 +175,7 @@ mod tests {
         ImageBuffer::from_fn(w, h, |x, y| Luma([u16::from(v(x, y)) * 257]))
             .save(dir.join("grey16.png"))
             .unwrap();
-        let want = load_map(&yaml_for(&dir, "corner.pgm", "negate: 1\n"), 0.2).unwrap();
+        let want = load_map(&yaml_for(dir, "corner.pgm", "negate: 1\n"), 0.2).unwrap();
         let cells = want.blocked.data();
         assert!(cells.iter().any(|&b| b) && cells.iter().any(|&b| !b));
         let placed = |m: &KnownMap| (m.placement.cell_size, m.placement.origin_x);
@@ -184,7 +186,7 @@ mod tests {
             "colour-alpha.png",
             "grey16.png",
         ] {
-            let got = load_map(&yaml_for(&dir, name, "negate: 1\n"), 0.2).unwrap();
+            let got = load_map(&yaml_for(dir, name, "negate: 1\n"), 0.2).unwrap();
             assert!(got.blocked == want.blocked, "{name}");
             assert_eq!(placed(&got), (0.05, -2.5), "{name}");
         }
@@ -192,7 +194,8 @@ mod tests {
 
     #[test]
     fn a_colour_pixel_s_shade_is_the_mean_of_its_colours() {
-        let dir = scratch("colour");
+        let tmp = scratch("colour");
+        let dir = tmp.path();
         // Pure green: mean 85, occupancy 0.67, blocked at 0.65 (a weighted luminance would
         // make it light, 150, and free). Pure white: free. With negate, the other way round.
         ImageBuffer::from_fn(2, 1, |x, _| {
@@ -204,23 +207,24 @@ mod tests {
         })
         .save(dir.join("g.png"))
         .unwrap();
-        let m = load_map(&yaml_for(&dir, "g.png", "negate: 0\n"), 0.2).unwrap();
+        let m = load_map(&yaml_for(dir, "g.png", "negate: 0\n"), 0.2).unwrap();
         assert_eq!(m.blocked.data(), &[true, false]);
-        let m = load_map(&yaml_for(&dir, "g.png", "negate: 1\n"), 0.2).unwrap();
+        let m = load_map(&yaml_for(dir, "g.png", "negate: 1\n"), 0.2).unwrap();
         assert_eq!(m.blocked.data(), &[false, true]);
     }
 
     #[test]
     fn in_scale_mode_a_pixel_that_is_not_opaque_is_unknown() {
-        let dir = scratch("alpha");
+        let tmp = scratch("alpha");
+        let dir = tmp.path();
         // Black opaque, black half transparent, white opaque.
         let px = [[0u8, 0, 0, 255], [0, 0, 0, 128], [255, 255, 255, 255]];
         ImageBuffer::from_fn(3, 1, |x, _| Rgba(px[x as usize]))
             .save(dir.join("a.png"))
             .unwrap();
-        let m = load_map(&yaml_for(&dir, "a.png", "negate: 0\n"), 0.2).unwrap();
+        let m = load_map(&yaml_for(dir, "a.png", "negate: 0\n"), 0.2).unwrap();
         assert_eq!(m.blocked.data(), &[true, true, false]);
-        let m = load_map(&yaml_for(&dir, "a.png", "negate: 0\nmode: scale\n"), 0.2).unwrap();
+        let m = load_map(&yaml_for(dir, "a.png", "negate: 0\nmode: scale\n"), 0.2).unwrap();
         assert_eq!(m.blocked.data(), &[true, false, false]);
     }
 
@@ -232,11 +236,12 @@ mod tests {
 
     #[test]
     fn a_broken_or_huge_png_is_refused_with_the_file_named() {
-        let dir = scratch("bad-png");
+        let tmp = scratch("bad-png");
+        let dir = tmp.path();
         let mut broken = PNG_SIGNATURE.to_vec();
         broken.extend_from_slice(b"not the chunks of an image");
         std::fs::write(dir.join("broken.png"), &broken).unwrap();
-        let e = refusal(&dir, "broken.png");
+        let e = refusal(dir, "broken.png");
         assert!(
             e.contains("broken.png") && e.contains("not a readable PNG image"),
             "{e}"
@@ -257,7 +262,7 @@ mod tests {
             huge.extend_from_slice(&crc32(kind).to_be_bytes());
         }
         std::fs::write(dir.join("huge.png"), &huge).unwrap();
-        let e = refusal(&dir, "huge.png");
+        let e = refusal(dir, "huge.png");
         assert!(
             e.contains("huge.png") && e.contains("100000 × 100000 pixels"),
             "{e}"

@@ -15,11 +15,12 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("agvnav-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh temporary folder for one test, removed when the test drops it.
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("agvnav-cli-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn text(o: &Output) -> (String, String) {
@@ -39,7 +40,9 @@ fn config_prints_defaults_that_parse_back() {
     assert_eq!(rt, robot::params::RuntimeParams::default());
     assert!(out.contains("\n[runtime]\n"), "{out}");
     // What a file sets in [runtime] is printed back, not dropped.
-    let f = scratch("runtime").join("rt.toml");
+    let tmp = scratch("runtime");
+    let dir = tmp.path();
+    let f = dir.join("rt.toml");
     std::fs::write(
         &f,
         "[runtime]\ncontrol_rate_hz = 20.0\nground_loss_action = \"continue\"\n",
@@ -58,7 +61,8 @@ fn config_prints_defaults_that_parse_back() {
 
 #[test]
 fn config_errors_name_file_and_key() {
-    let dir = scratch("cfg");
+    let tmp = scratch("cfg");
+    let dir = tmp.path();
     let f = dir.join("bad.toml");
     std::fs::write(&f, "[window]\nwidht = 13\n").unwrap();
     let o = robot(&["config", "--config", f.to_str().unwrap()]);
@@ -77,7 +81,8 @@ fn config_errors_name_file_and_key() {
 #[test]
 fn config_errors_show_huge_and_tiny_values_as_typed() {
     // A value written out in full would run to hundreds of digits: it reads back as typed.
-    let dir = scratch("cfg-numbers");
+    let tmp = scratch("cfg-numbers");
+    let dir = tmp.path();
     for (toml, shown) in [
         ("[sonar]\nmax_range = 1e308\n", "(got 1e308)"),
         ("[sonar]\nfov = -2.5e300\n", "(got -2.5e300)"),
@@ -128,7 +133,8 @@ fn plan_movingai_scenarios_match() {
 
 #[test]
 fn plan_on_the_paper_world_writes_figures() {
-    let dir = scratch("plan");
+    let tmp = scratch("plan");
+    let dir = tmp.path();
     let o = robot(&["plan", "--map", "paper", "--plot", dir.to_str().unwrap()]);
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
@@ -152,7 +158,8 @@ fn plan_on_the_paper_world_writes_figures() {
 
 #[test]
 fn a_rotated_map_yaml_is_placed_unrotated_and_says_so() {
-    let dir = scratch("yaw");
+    let tmp = scratch("yaw");
+    let dir = tmp.path();
     // 4 × 3 pixels of 0.5 m, black (occupied) at two corners.
     std::fs::write(
         dir.join("room.pgm"),
@@ -196,7 +203,8 @@ fn a_rotated_map_yaml_is_placed_unrotated_and_says_so() {
 
 #[test]
 fn plan_errors_name_what_was_wrong() {
-    let dir = scratch("planbad");
+    let tmp = scratch("planbad");
+    let dir = tmp.path();
     let bad = dir.join("bad.map");
     std::fs::write(&bad, "type octile\nheight 2\nwidth 3\nmap\n...\n.x.\n").unwrap();
     let o = robot(&[
@@ -393,7 +401,8 @@ fn sim_paper_reaches_and_reports_json() {
 
 #[test]
 fn sim_logs_are_identical_across_runs_and_figures_are_written() {
-    let dir = scratch("sim");
+    let tmp = scratch("sim");
+    let dir = tmp.path();
     let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
     let figs = dir.join("figs");
     for (log, plot) in [(&a, Some(&figs)), (&b, None)] {
@@ -432,7 +441,8 @@ fn sim_logs_are_identical_across_runs_and_figures_are_written() {
 
 #[test]
 fn sim_errors_name_what_was_wrong() {
-    let dir = scratch("simbad");
+    let tmp = scratch("simbad");
+    let dir = tmp.path();
     // A robot too wide for its start: the error gives the radius, which the configuration set.
     let wide = dir.join("wide.toml");
     std::fs::write(&wide, "[robot]\nradius = 3.0\n").unwrap();
@@ -516,7 +526,8 @@ fn errors_about_files_and_ports_name_them() {
     }
     // A tlog that cannot be created, and a board port that cannot be opened: both named, the
     // latter with the reason (the robot goes on trying until its duration ends).
-    let dir = scratch("ports");
+    let tmp = scratch("ports");
+    let dir = tmp.path();
     let o = robot(&[
         "run",
         "--board",
@@ -603,7 +614,8 @@ fn bad_rates_and_durations_are_refused_with_their_bounds() {
 
 #[test]
 fn a_barn_time_limit_beyond_a_day_is_refused() {
-    let dir = scratch("barnmeta");
+    let tmp = scratch("barnmeta");
+    let dir = tmp.path();
     std::fs::copy(
         repo().join("tests/data/barn/world_0_arena.txt"),
         dir.join("world_0_arena.txt"),
@@ -641,7 +653,8 @@ fn sim_barn_arena_file() {
     assert_eq!(v["world"], "world_0_arena");
     // An arena's extension in capitals is an arena all the same, with a start and a goal of
     // its own (not a map file that needs them given).
-    let dir = scratch("barncaps");
+    let tmp = scratch("barncaps");
+    let dir = tmp.path();
     let arena = dir.join("WORLD_0.TXT");
     std::fs::copy(repo().join("tests/data/barn/world_0_arena.txt"), &arena).unwrap();
     let args = [
@@ -654,7 +667,6 @@ fn sim_barn_arena_file() {
     ];
     let o = robot(&[&args[..], &[arena.to_str().unwrap()]].concat());
     let (out, err) = text(&o);
-    let _ = std::fs::remove_dir_all(&dir);
     let v: serde_json::Value =
         serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
     assert_eq!(v["world"], "WORLD_0", "{err}");
@@ -761,7 +773,8 @@ fn sigterm_and_sighup_stop_the_robot_as_ctrl_c_does() {
 
 #[test]
 fn bench_runs_a_small_suite_and_writes_csv() {
-    let dir = scratch("bench");
+    let tmp = scratch("bench");
+    let dir = tmp.path();
     let out = dir.join("runs.csv");
     let o = robot(&[
         "bench",

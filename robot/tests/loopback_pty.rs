@@ -12,12 +12,22 @@ fn free_udp_port() -> u16 {
     s.local_addr().expect("addr").port()
 }
 
-struct Kill(Child);
+/// A child process killed when dropped, and the temporary folder it used, removed after it
+/// (only dropped, never read).
+struct Kill(Child, #[allow(dead_code)] Option<tempfile::TempDir>);
 impl Drop for Kill {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// A fresh temporary folder, removed when dropped.
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("agvnav-{name}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 fn ground_bin() -> std::path::PathBuf {
@@ -37,13 +47,12 @@ fn start_board(secs: u32) -> (Kill, String) {
     BufReader::new(board.stdout.take().expect("stdout"))
         .read_line(&mut line)
         .expect("pty path");
-    (Kill(board), line.trim().to_string())
+    (Kill(board, None), line.trim().to_string())
 }
 
 fn start_robot(pty: &str, port: u16, extra: &[&str], secs: u32) -> Kill {
-    let dir = std::env::temp_dir().join(format!("agvnav-pty-{port}"));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let cfg = dir.join("robot.toml");
+    let tmp = scratch("pty");
+    let cfg = tmp.path().join("robot.toml");
     // The paper world starts at (0.9, 0.9) facing north.
     std::fs::write(&cfg, "[runtime]\nstart = [0.9, 0.9, 1.5707963267948966]\n").expect("cfg");
     let mut args = vec![
@@ -64,6 +73,7 @@ fn start_robot(pty: &str, port: u16, extra: &[&str], secs: u32) -> Kill {
             .stderr(Stdio::null())
             .spawn()
             .expect("robot run"),
+        Some(tmp),
     )
 }
 
@@ -97,9 +107,8 @@ fn a_mission_of_three_waypoints_over_the_pty_reports_each_reached() {
     let (_board, pty) = start_board(100);
     let port = free_udp_port();
     let _robot = start_robot(&pty, port, &[], 95);
-    let dir = std::env::temp_dir().join(format!("agvnav-mission-{port}"));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let file = dir.join("mission.txt");
+    let tmp = scratch("mission");
+    let file = tmp.path().join("mission.txt");
     // East of the start, north, east again: open floor of the paper world.
     std::fs::write(&file, "1.9 0.9\n1.9 1.9\n2.9 1.9\n").expect("mission");
     let out = Command::new(ground_bin())
@@ -131,8 +140,8 @@ fn a_mission_of_three_waypoints_over_the_pty_reports_each_reached() {
 fn a_signed_robot_ignores_an_unsigned_ground_and_answers_a_signed_one() {
     let (_board, pty) = start_board(40);
     let port = free_udp_port();
-    let dir = std::env::temp_dir().join(format!("agvnav-key-{port}"));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let tmp = scratch("key");
+    let dir = tmp.path();
     let key = dir.join("key");
     std::fs::write(&key, "a passphrase for the test\n").expect("key");
     #[cfg(unix)]

@@ -1,6 +1,7 @@
 """Helpers of the FMU tests and benchmark: the FMUs' paths, an FMU2Slave that records its log,
 and the closed loop of the navigator and plant FMUs stepped from Python."""
 
+import atexit
 import ctypes
 import itertools
 import shutil
@@ -161,8 +162,10 @@ class ClosedLoop:
 
 
 def scratch_dir():
-    """A fresh temporary directory."""
-    return Path(tempfile.mkdtemp(prefix="agvfmu-"))
+    """A fresh temporary directory, removed when the test process ends."""
+    d = Path(tempfile.mkdtemp(prefix="agvfmu-"))
+    atexit.register(shutil.rmtree, d, ignore_errors=True)
+    return d
 
 
 def elf_header(data):
