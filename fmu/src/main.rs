@@ -367,7 +367,9 @@ fn connectors(spec: &ModelSpec) -> String {
 
 /// The closed loop: the plant's believed pose, sonar ranges and goal into the navigator, the
 /// navigator's wheel speeds into the plant. The navigator's `speed_limit`, an operator's
-/// setting, is left at its start value (no cap).
+/// setting, is left at its start value (no cap). The default experiment carries the step in the
+/// annotation that Open Simulation Platform tools read for their fixed-step master (without one,
+/// they have no master to run the system with); other tools skip the annotation.
 fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     let mut links: Vec<(&str, &str, &str, &str)> = Vec::new();
     for v in nav.driven_inputs() {
@@ -396,7 +398,7 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     }
     Ok(format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="agv_closed_loop">
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" version="1.0" name="agv_closed_loop">
   <ssd:System name="closed_loop" description="the agvnav navigator driving the simulated AGV">
     <ssd:Elements>
       <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="resources/agvplant.fmu">
@@ -411,12 +413,21 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     <ssd:Connections>
 {conns}    </ssd:Connections>
   </ssd:System>
-  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop:?}"/>
+  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop:?}">
+    <ssd:Annotations>
+      <ssc:Annotation type="com.opensimulationplatform">
+        <osp:Algorithm>
+          <osp:FixedStepAlgorithm baseStepSize="{step:?}"/>
+        </osp:Algorithm>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:DefaultExperiment>
 </ssd:SystemStructureDescription>
 "#,
         pc = connectors(plant),
         nc = connectors(nav),
         stop = nav.stop_time,
+        step = nav.step_size,
     ))
 }
 
