@@ -1,11 +1,12 @@
 //! Parsers for map files: MovingAI `.map` and `.scen`, and ROS map_server PGM + YAML.
 //!
 //! They take text or bytes the caller has read; errors name the line (1-based), column, key or
-//! value that was wrong.
+//! value that was wrong, and quote what they found cut to a readable length (`text::excerpt`).
 
 use thiserror::Error;
 
 use crate::grid::{Grid, KnownMap, Placement};
+use crate::text::excerpt;
 
 /// What was wrong with a map, scenario, YAML or PGM file.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -224,7 +225,7 @@ fn header(line: usize, expected: &'static str, found: &str) -> MapError {
     MapError::Header {
         line,
         expected,
-        found: found.to_string(),
+        found: excerpt(found),
     }
 }
 
@@ -243,7 +244,7 @@ fn header_number(
         _ => Err(MapError::BadValue {
             line,
             key,
-            value: value.to_string(),
+            value: excerpt(value),
             reason: "expected a positive integer",
         }),
     }
@@ -316,7 +317,7 @@ pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
                 .map_err(|_| MapError::BadValue {
                     line: n,
                     key,
-                    value: f[i].to_string(),
+                    value: excerpt(f[i]),
                     reason: "expected a non-negative integer",
                 })
         };
@@ -348,7 +349,7 @@ pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
                 return Err(MapError::BadValue {
                     line: n,
                     key: "optimal_length",
-                    value: f[8].to_string(),
+                    value: excerpt(f[8]),
                     reason: "expected a non-negative number",
                 })
             }
@@ -358,7 +359,7 @@ pub fn parse_scen(text: &str) -> Result<Vec<ScenarioRow>, MapError> {
             bucket: u32::try_from(bucket).map_err(|_| MapError::BadValue {
                 line: n,
                 key: "bucket",
-                value: f[0].to_string(),
+                value: excerpt(f[0]),
                 reason: "too large",
             })?,
             map: f[1].to_string(),
@@ -432,27 +433,27 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
         let Some((key, value)) = l.split_once(':') else {
             return Err(MapError::YamlSyntax {
                 line,
-                found: raw.to_string(),
+                found: excerpt(raw),
             });
         };
         let (key, value) = (key.trim(), value.trim());
         if key.is_empty() {
             return Err(MapError::YamlSyntax {
                 line,
-                found: raw.to_string(),
+                found: excerpt(raw),
             });
         }
         if seen.iter().any(|k| k == key) {
             return Err(MapError::DuplicateKey {
                 line,
-                key: key.to_string(),
+                key: excerpt(key),
             });
         }
         seen.push(key.to_string());
         let bad = |key: &'static str, reason: &'static str| MapError::BadValue {
             line,
             key,
-            value: value.to_string(),
+            value: excerpt(value),
             reason,
         };
         match key {
@@ -501,7 +502,7 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
                         .filter(|v| (0.0..=1.0).contains(v))
                         .ok_or(bad("free_thresh", "expected a number in [0, 1]"))?,
                 );
-                free_at = (line, value.to_string());
+                free_at = (line, excerpt(value));
             }
             "mode" => {
                 mode = Some(match unquote(value) {
@@ -591,7 +592,7 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, MapError> {
                 line: 1,
                 field: "magic",
                 found: other
-                    .map(|t| String::from_utf8_lossy(t).into_owned())
+                    .map(|t| excerpt(&String::from_utf8_lossy(t)))
                     .unwrap_or_default(),
             })
         }
@@ -713,7 +714,7 @@ impl<'a> PgmCursor<'a> {
                 line,
                 field,
                 found: tok
-                    .map(|t| format!("`{}`", String::from_utf8_lossy(t)))
+                    .map(|t| format!("`{}`", excerpt(&String::from_utf8_lossy(t))))
                     .unwrap_or_else(|| "end of file".to_string()),
             })
     }

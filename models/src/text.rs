@@ -1,9 +1,15 @@
-//! Numbers as the project's messages show them: as typed when they are short, in exponent form
-//! when written out in full they would run to hundreds of digits.
+//! Numbers and text from outside as the project's messages show them: numbers as typed when
+//! they are short, in exponent form when written out in full they would run to hundreds of
+//! digits; a file's text whole when it is short, cut when it is not.
 //!
 //! `f64`'s own `Display` never uses an exponent, so a configuration value of `1e308` came back in
 //! an error message as 309 digits and `1e-300` as 301. [`Num`] shows those as `1e308` and
 //! `1e-300`, and every ordinary value (`0.26`, `3`, `-0.5`, `NaN`, `inf`) as `Display` does.
+//!
+//! An error that quotes a line of a file quoted all of it: a map file of one 100 MB line (the
+//! wrong file, or a binary one) filled the terminal with 100 MB. [`excerpt`] quotes a line's
+//! first [`QUOTE_CHARS`] characters and says how long it is; [`clip_lines`] cuts each line of a
+//! parser's message (TOML's quote the input's line, and mark the column under it).
 
 use std::fmt;
 
@@ -30,9 +36,85 @@ impl fmt::Display for Num {
     }
 }
 
+/// The most characters of a line from outside that a message quotes.
+pub const QUOTE_CHARS: usize = 80;
+
+/// The longest line of a parser's message that [`clip_lines`] keeps whole, in characters: more
+/// than any message of the project's own takes (a list of a section's keys runs to about 400).
+pub const MESSAGE_LINE_CHARS: usize = 1000;
+
+/// `s` as a message quotes it: whole when it has at most [`QUOTE_CHARS`] characters, else its
+/// first [`QUOTE_CHARS`], an ellipsis and how many characters it has in all.
+pub fn excerpt(s: &str) -> String {
+    cut(s, QUOTE_CHARS)
+}
+
+/// `msg` with every line of more than [`MESSAGE_LINE_CHARS`] characters cut as [`excerpt`]
+/// cuts (at that length): for messages of parsers that quote their input.
+pub fn clip_lines(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len().min(4096));
+    for (i, line) in msg.split('\n').enumerate() {
+        if i > 0 {
+            out.push('\n');
+        }
+        out.push_str(&cut(line, MESSAGE_LINE_CHARS));
+    }
+    out
+}
+
+fn cut(s: &str, max: usize) -> String {
+    match s.char_indices().nth(max) {
+        None => s.to_string(),
+        Some((end, _)) => format!("{}… ({} characters)", &s[..end], s.chars().count()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::Num;
+    use super::{clip_lines, excerpt, Num, MESSAGE_LINE_CHARS, QUOTE_CHARS};
+
+    #[test]
+    fn short_text_is_quoted_whole_and_long_text_cut_with_its_length() {
+        assert_eq!(excerpt(""), "");
+        assert_eq!(excerpt("type octile"), "type octile");
+        let full = "x".repeat(QUOTE_CHARS);
+        assert_eq!(excerpt(&full), full);
+        let long = "x".repeat(200_000);
+        assert_eq!(
+            excerpt(&long),
+            format!("{}… (200000 characters)", "x".repeat(QUOTE_CHARS))
+        );
+        // Cut between characters, never inside one; the length counts characters.
+        let wide = "é".repeat(QUOTE_CHARS + 1);
+        assert_eq!(
+            excerpt(&wide),
+            format!(
+                "{}… ({} characters)",
+                "é".repeat(QUOTE_CHARS),
+                QUOTE_CHARS + 1
+            )
+        );
+    }
+
+    #[test]
+    fn a_message_keeps_its_lines_and_each_long_one_is_cut() {
+        let line = "y".repeat(MESSAGE_LINE_CHARS + 5);
+        let msg = format!("parse error at line 1, column 3\n  |\n1 | {line}\n  |   ^\nbad key");
+        let clipped = clip_lines(&msg);
+        let lines: Vec<&str> = clipped.split('\n').collect();
+        assert_eq!(lines.len(), 5);
+        assert_eq!(lines[0], "parse error at line 1, column 3");
+        assert_eq!(
+            lines[2],
+            format!(
+                "1 | {}… ({} characters)",
+                "y".repeat(MESSAGE_LINE_CHARS - 4),
+                MESSAGE_LINE_CHARS + 9
+            )
+        );
+        assert_eq!(lines[3..], ["  |   ^", "bad key"]);
+        assert_eq!(clip_lines("short\n"), "short\n");
+    }
 
     #[test]
     fn ordinary_values_read_as_display_writes_them() {

@@ -83,6 +83,38 @@ fn movingai_map_errors() {
     assert_eq!(map.blocked.data(), &[false, false, false, true, true, true]);
 }
 
+/// The wrong file given as a map (a binary, or minified text): its line is quoted in part, with
+/// its length, not whole.
+#[test]
+fn a_long_line_is_quoted_cut_with_its_length() {
+    let long = "x".repeat(100_000);
+    let cut = format!("{}… (100000 characters)", "x".repeat(80));
+    check(
+        parse_movingai_map(&format!("{long}\n"), 1.0),
+        &format!("line 1: expected `type octile`, found `{cut}`"),
+    );
+    check(
+        parse_movingai_map(&format!("type octile\nheight {long}\n"), 1.0),
+        &format!("line 2: bad value `{cut}` for height: expected a positive integer"),
+    );
+    check(
+        parse_map_yaml(&format!("{long}\n")),
+        &format!("line 1: expected `key: value`, found `{cut}`"),
+    );
+    check(
+        parse_map_yaml(&format!("resolution: {long}\n")),
+        &format!("line 1: bad value `{cut}` for resolution: expected a positive number"),
+    );
+    check(
+        parse_scen(&format!("version 1\n{long}\t\t\t\t\t\t\t\t\n")),
+        &format!("line 2: bad value `{cut}` for bucket: expected a non-negative integer"),
+    );
+    check(
+        parse_pgm(format!("P5 {long} 1 255\n").as_bytes()),
+        &format!("pgm line 1: bad width: `{cut}`"),
+    );
+}
+
 #[test]
 fn scen_reads_and_rejects() {
     let rows =
