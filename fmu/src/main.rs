@@ -434,13 +434,13 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
 /// The navigator's configuration in the robot's configuration file `text`: all of it but the
 /// `[runtime]` table, which is the robot binary's (its links, rates and failsafes).
 fn navigator_config(text: &str) -> Result<Config> {
-    let mut table: toml::Table = toml::from_str(text)?;
-    if table.remove("runtime").is_none() {
-        // Parsed from the text itself, so that an error names its line.
-        return Ok(Config::from_toml(text)?);
+    // Parsed from the text itself either way, so that an error names its line.
+    let cfg = Config::from_toml_except(text, &["runtime"])?;
+    let table: toml::Table = toml::from_str(text)?;
+    if table.contains_key("runtime") {
+        say!("the configuration's [runtime] table is the robot binary's: left out of the FMUs");
     }
-    say!("the configuration's [runtime] table is the robot binary's: left out of the FMUs");
-    Ok(Config::from_toml(&toml::to_string(&table)?)?)
+    Ok(cfg)
 }
 
 /// The value after a flag: the next argument, unless it is missing, empty or another flag
@@ -451,7 +451,19 @@ fn flag_value(args: &mut impl Iterator<Item = String>, missing: &'static str) ->
         .context(missing)
 }
 
-fn main() -> Result<()> {
+/// The error of a run as `robot` and `ground` show theirs: one `error:` line with its causes,
+/// never a backtrace (which `RUST_BACKTRACE` would add to an error returned from `main`).
+fn main() -> std::process::ExitCode {
+    match package() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn package() -> Result<()> {
     let mut build = true;
     let mut required: Option<Vec<Platform>> = None;
     let mut profile = "release".to_string();

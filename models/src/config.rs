@@ -244,10 +244,31 @@ fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
+/// A TOML error as the project's messages show it: at its line and column of `text` (the whole
+/// document, whatever part of it was being read), each line cut to a readable length
+/// ([`crate::text::clip_lines`]: TOML's messages quote the document's line).
+pub fn toml_error(mut e: toml::de::Error, text: &str) -> String {
+    e.set_input(Some(text));
+    crate::text::clip_lines(&e.to_string())
+}
+
 impl Config {
     /// Parses a TOML document; keys not given keep their defaults.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        Self::from_toml_except(text, &[])
+    }
+
+    /// [`Config::from_toml`] of a document that also holds tables of another program's (the
+    /// robot binary's `[runtime]`): the top-level keys `others` are left out. An error still
+    /// names the line of `text` it is on. (The document with them taken out and written again
+    /// would number its lines otherwise.)
+    pub fn from_toml_except(text: &str, others: &[&str]) -> Result<Config, ConfigError> {
+        let parse = |e| ConfigError::Parse(toml_error(e, text));
+        let mut root = toml::de::DeTable::parse(text).map_err(parse)?;
+        for key in others {
+            root.get_mut().remove(*key);
+        }
+        let cfg = Config::deserialize(toml::de::Deserializer::from(root)).map_err(parse)?;
         cfg.validate()?;
         Ok(cfg)
     }

@@ -124,18 +124,21 @@ impl RuntimeParams {
 
 /// Splits a configuration document into the navigator's configuration and the `[runtime]`
 /// table; unknown keys in either are an error that names them.
+/// Errors name the line of `text` they are on, in either part.
 pub fn parse_config(text: &str) -> Result<(models::config::Config, RuntimeParams), String> {
-    let mut table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
-    let runtime = match table.remove("runtime") {
+    use models::config::toml_error;
+    let mut root = toml::de::DeTable::parse(text).map_err(|e| toml_error(e, text))?;
+    let runtime = match root.get_mut().remove("runtime") {
         Some(v) => {
-            let rt: RuntimeParams = v.try_into().map_err(|e| format!("in [runtime]: {e}"))?;
+            let rt = RuntimeParams::deserialize(toml::de::ValueDeserializer::from(v))
+                .map_err(|e| format!("in [runtime]: {}", toml_error(e, text)))?;
             rt.validate()?;
             rt
         }
         None => RuntimeParams::default(),
     };
-    let rest = toml::to_string(&table).map_err(|e| e.to_string())?;
-    let cfg = models::config::Config::from_toml(&rest).map_err(|e| e.to_string())?;
+    let cfg =
+        models::config::Config::from_toml_except(text, &["runtime"]).map_err(|e| e.to_string())?;
     Ok((cfg, runtime))
 }
 
@@ -167,5 +170,31 @@ mod tests {
         assert!(e.contains("ground_timeout_s"), "{e}");
         let e = parse_config("[robot]\nwheelbase = 1\n").unwrap_err();
         assert!(e.contains("wheelbase"), "{e}");
+    }
+
+    /// The robot's own configuration file holds `[runtime]`; an error in either part names the
+    /// line of the file it is on. (The navigator's part was written out again without
+    /// `[runtime]` and parsed, and its errors numbered the lines of that text.)
+    #[test]
+    fn errors_name_the_line_of_the_file_in_either_part() {
+        let text = "# the AGV\n\n[runtime]\ntelemetry_rate_hz = 4.0\n\n[sonar]\nfov = \"wide\"\n";
+        let e = parse_config(text).unwrap_err();
+        assert!(e.starts_with("TOML parse error at line 7, column 7"), "{e}");
+        assert!(e.contains("7 | fov = \"wide\""), "{e}");
+        let text = "[goal]\ntolerance = 0.3\n\n[runtime]\nground_loss_action = 3\n";
+        let e = parse_config(text).unwrap_err();
+        assert!(
+            e.starts_with("in [runtime]: TOML parse error at line 5, column 22"),
+            "{e}"
+        );
+        // Dotted keys, and the runtime table before the navigator's, too.
+        let text = "runtime.ground_timeout_s = 2.0\n[robot]\nradius = \"big\"\n";
+        let e = parse_config(text).unwrap_err();
+        assert!(
+            e.starts_with("TOML parse error at line 3, column 10"),
+            "{e}"
+        );
+        let (_, rt) = parse_config("runtime.ground_timeout_s = 2.0\n").expect("parses");
+        assert_eq!(rt.ground_timeout_s, 2.0);
     }
 }

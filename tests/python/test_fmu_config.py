@@ -1,7 +1,7 @@
 """FMUs packaged for another robot (`cargo run --release -p fmu -- --config FILE`): a robot's
 configuration file with eight sonars gives FMUs with eight sonars and that configuration's start
 values, which fmpy validates and whose SSP closed loop still reaches the goal on the paper world;
-a bad configuration is refused naming the file and the key."""
+a bad configuration is refused naming the file, the key and its line."""
 
 import math
 import re
@@ -89,7 +89,12 @@ def test_the_closed_loop_of_eight_sonars_reaches_the_goal(eight):
     (lambda t: re.sub(r"(\[robot\]\nwheel_base = )[0-9.]+", r"\g<1>-1.0", t), "robot.wheel_base"),
 ])
 def test_a_bad_configuration_is_refused_naming_the_file_and_the_key(change, named):
-    r, out = package(change(eight_sonar_config()))
+    text = change(eight_sonar_config())
+    r, out = package(text)
     assert r.returncode != 0
     assert "robot.toml" in r.stderr and named in r.stderr, r.stderr
     assert not out.exists()
+    if named == "bogus":
+        # The line of the file itself, [runtime] table and all.
+        line = text.splitlines().index("bogus = 1") + 1
+        assert f"TOML parse error at line {line}, column 1" in r.stderr, r.stderr
