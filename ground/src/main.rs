@@ -12,7 +12,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use mavlink::dialects::common::*;
-use models::text::Num;
+use models::text::{excerpt, Num};
 use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
 use robot::conn::{Conn, Link};
 use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
@@ -819,11 +819,11 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 f.get(k)
                     .and_then(|s| s.parse::<f64>().ok())
                     .filter(|v| v.is_finite())
-                    .with_context(|| format!("field {} is not a number: {l:?}", k + 1))
+                    .with_context(|| format!("field {} is not a number: {:?}", k + 1, excerpt(l)))
             };
             let fxy = if wpl {
                 if f.len() < 12 {
-                    bail!("a QGC WPL line has 12 fields: {l:?}");
+                    bail!("a QGC WPL line has 12 fields: {:?}", excerpt(l));
                 }
                 match num(3)? {
                     c if c == NAV_RETURN_TO_LAUNCH as f64 => {
@@ -839,7 +839,7 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 frame_xy(num(2)? as u64, num(8)?, num(9)?)?
             } else {
                 if f.len() != 2 {
-                    bail!("expected `x y` (metres, world frame): {l:?}");
+                    bail!("expected `x y` (metres, world frame): {:?}", excerpt(l));
                 }
                 let (n, e) = enu_to_ned(num(0)?, num(1)?);
                 (
@@ -1121,8 +1121,17 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             let text =
                 robot::files::read_text(file, "mission file", robot::files::MAX_MISSION_BYTES)
                     .or_else(|e| fail(2, format!("{e:#}")))?;
-            let items =
-                parse_mission(&text).or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
+            // A file named .plan is QGroundControl's, whatever it starts with: when it is not
+            // JSON, that is what is wrong with it (not that its lines are no waypoints).
+            let plan = file
+                .extension()
+                .is_some_and(|x| x.eq_ignore_ascii_case("plan"));
+            let items = if plan {
+                parse_plan(&text)
+            } else {
+                parse_mission(&text)
+            };
+            let items = items.or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
             Some(items)
         }
         _ => None,

@@ -110,6 +110,49 @@ fn a_bad_mission_file_is_refused_before_connecting_with_its_line() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The wrong file given as a mission: a `.plan` that is not JSON says so (not that its lines
+/// are no waypoints), and a line of 200 000 characters is quoted in part, with its length.
+#[test]
+fn a_wrong_file_as_a_mission_gets_a_short_message_that_says_what_it_is_not() {
+    let long = "x".repeat(200_000);
+    let cases = [
+        (
+            "wrong.plan",
+            "waypoints\n1 2\n".to_string(),
+            "wrong.plan: not a JSON .plan file: expected value at line 1 column 1",
+        ),
+        (
+            "wrong.PLAN",
+            format!("{long}\n"),
+            "wrong.PLAN: not a JSON .plan file: expected value at line 1 column 1",
+        ),
+        (
+            "long.txt",
+            format!("{long}\n"),
+            "long.txt: line 1: expected `x y` (metres, world frame): \"xxxxxxxxxx",
+        ),
+        (
+            "long.waypoints",
+            format!("QGC WPL 110\n{long}\n"),
+            "long.waypoints: line 2: a QGC WPL line has 12 fields: \"xxxxxxxxxx",
+        ),
+    ];
+    for (name, text, why) in cases {
+        let (dir, file) = mission_file(name.split('.').next().unwrap(), &text);
+        let named = dir.join(name);
+        std::fs::rename(&file, &named).unwrap();
+        let o = unconnected(&["mission", named.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(why), "{name}: {err}");
+        assert!(err.len() < 300, "{name}: {} bytes: {err}", err.len());
+        if name.starts_with("long") {
+            assert!(err.contains("x… (200000 characters)"), "{name}: {err}");
+        }
+    }
+}
+
 /// `robot sim --ground` on a free port for at most 60 s; killed when dropped.
 struct SimulatedRobot(std::process::Child, u16);
 
