@@ -170,7 +170,8 @@ pub fn apply_barn_meta(world: &mut World, text: &str) -> Result<(), String> {
         success_radius_m: f64,
         time_limit_s: f64,
     }
-    let m: Meta = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let m: Meta =
+        serde_json::from_str(text).map_err(|e| crate::text::clip_lines(&e.to_string()))?;
     let finite = m
         .start_world
         .iter()
@@ -285,6 +286,11 @@ mod tests {
             (&META.replace("0.5", "-1") as &str, "finite and positive"),
             (&META.replace("60", "1e9"), "at most 86400 s"),
             (&META.replace("-1.5", "1e999"), ""),
+            // A string where a number goes: quoted by the JSON message, in part.
+            (
+                &META.replace("-1.5", &format!("\"{}\"", "x".repeat(100_000))),
+                "… (",
+            ),
         ] {
             let mut files = Memory::default()
                 .with("d/w.txt", arena().as_bytes())
@@ -295,6 +301,7 @@ mod tests {
                 e.starts_with(&format!("{meta}: ")) && e.contains(why),
                 "{e}"
             );
+            assert!(e.len() < 1200, "{} bytes", e.len());
         }
     }
 
