@@ -15,7 +15,9 @@
 //! ([`Stream::of_group`]).
 //!
 //! The intervals last until the robot restarts. Streams whose intervals are equal stay in step:
-//! each is sent when due and due again one interval later, in the order of [`Stream::ALL`].
+//! each is sent when due and due again one interval after it was due (not after it was sent, so
+//! that the robot's wake-up latency does not stretch every period: at 10 Hz it did, to about
+//! 101 ms), in the order of [`Stream::ALL`].
 
 use crate::args::{MAX_RATE_HZ, MAX_SECONDS};
 
@@ -204,18 +206,31 @@ impl Streams {
     }
 
     /// The streams due at `now`, in the order of [`Stream::ALL`], each due again one period
-    /// later (with the telemetry rate `rate_hz`).
+    /// after it was due (with the telemetry rate `rate_hz`; see [`due_again`]).
     pub fn take_due(&mut self, now: f64, rate_hz: f64) -> Vec<Stream> {
         let mut due = Vec::new();
         for s in Stream::ALL {
             if let Some(p) = self.period(s, rate_hz) {
                 if now >= self.next[s.index()] {
-                    self.next[s.index()] = now + p;
+                    self.next[s.index()] = due_again(self.next[s.index()], now, p);
                     due.push(s);
                 }
             }
         }
         due
+    }
+}
+
+/// When a message of period `period` that was due at `due` and sent at `now` is due next: one
+/// period after `due`, so that its rate keeps to the period however late each send; one period
+/// after `now` when it fell a whole period behind (the robot stalled, or the period shrank),
+/// rather than sending the missed ones in a burst.
+pub fn due_again(due: f64, now: f64, period: f64) -> f64 {
+    let next = due + period;
+    if next > now {
+        next
+    } else {
+        now + period
     }
 }
 
@@ -250,6 +265,29 @@ mod tests {
             ]
         );
         assert!(st.take_due(0.3, 4.0).is_empty());
+    }
+
+    #[test]
+    fn late_sends_keep_the_rate_and_a_stall_sends_no_burst() {
+        // Each poll comes 3 ms after the stream is due (the robot's wake-up latency), for 10 s
+        // at 10 Hz: 100 messages, not one in every 103 ms.
+        let mut st = Streams::new(0.0);
+        st.set(Stream::Attitude, Interval::Every(0.1), 0.0);
+        let mut sent = 0;
+        let mut now = 0.0;
+        while now < 10.0 {
+            now = st.next[Stream::Attitude.index()] + 0.003;
+            if now < 10.0 && st.take_due(now, 4.0).contains(&Stream::Attitude) {
+                sent += 1;
+            }
+        }
+        assert_eq!(sent, 100);
+        // Stalled for 1 s: one message, and the next a period later.
+        let due = st.next[Stream::Attitude.index()];
+        assert!(st.take_due(due + 1.0, 4.0).contains(&Stream::Attitude));
+        assert!((st.next[Stream::Attitude.index()] - (due + 1.1)).abs() < 1e-9);
+        assert_eq!(due_again(1.0, 1.05, 0.1), 1.1);
+        assert_eq!(due_again(1.0, 1.1, 0.1), 1.2000000000000002);
     }
 
     #[test]

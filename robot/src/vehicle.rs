@@ -867,7 +867,7 @@ impl Vehicle {
         self.check_ground(now);
         self.check_upload(now);
         if now >= self.next_heartbeat {
-            self.next_heartbeat = now + 1.0;
+            self.next_heartbeat = crate::streams::due_again(self.next_heartbeat, now, 1.0);
             self.send_heartbeat(Dest::Ground);
             self.send_heartbeat(Dest::Board);
         }
