@@ -87,9 +87,9 @@ enum Cmd {
     /// Download the robot's mission to FILE as QGC WPL 110 (`-` for standard output): the
     /// file `mission` uploads again.
     ///
-    /// Waypoints come in the local NED frame (1), x north and y east in metres, as the robot
-    /// holds them; returns to launch (20), changes of speed (178) and jumps (177) in the
-    /// mission frame (2).
+    /// Waypoints come as they were uploaded: in the local NED frame (1), x north and y east in
+    /// metres, or in a global frame, latitude and longitude in degrees; returns to launch (20),
+    /// changes of speed (178) and jumps (177) in the mission frame (2).
     /// The file is written only once the whole mission has come.
     Download {
         /// Where to write it; `-` for standard output.
@@ -696,7 +696,9 @@ fn scaled(v: f64, scale: f64, what: &str, max: f64) -> Result<i32> {
 const LOCAL_MAX_M: f64 = i32::MAX as f64 / 1e4;
 
 /// A waypoint's frame and scaled coordinates: frame 1 (local NED, metres north and east) or
-/// 0 and 3 (global, latitude and longitude in degrees), as QGC WPL and `.plan` files number them.
+/// 0, 3, 5 and 6 (global, latitude and longitude in degrees: 5 and 6 are the integer forms of
+/// 0 and 3, which a download gives back as a station uploaded them), as QGC WPL and `.plan`
+/// files number them.
 fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
     Ok(match frame {
         1 => (
@@ -704,12 +706,12 @@ fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
             scaled(a, 1e4, "x (north, m)", LOCAL_MAX_M)?,
             scaled(b, 1e4, "y (east, m)", LOCAL_MAX_M)?,
         ),
-        0 | 3 => (
+        0 | 3 | 5 | 6 => (
             MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
             scaled(a, 1e7, "latitude", 90.0)?,
             scaled(b, 1e7, "longitude", 180.0)?,
         ),
-        other => bail!("frame {other} is not supported (1 local NED, 0 or 3 global)"),
+        other => bail!("frame {other} is not supported (1 local NED; 0, 3, 5 or 6 global)"),
     })
 }
 
@@ -1776,6 +1778,24 @@ mod tests {
         assert!(text.contains("\t47.3977419\t8.5455939\t"), "{text}");
         assert!(text.contains("\t178\t1\t0.12\t"), "{text}");
         assert_eq!(wpl_text(&[]), "QGC WPL 110\n");
+        // The integer global frames a download gives back as another station uploaded them
+        // (5 and 6) read as 0 and 3 do.
+        for frame in ["5", "6"] {
+            let line = format!(
+                "QGC WPL 110\n0\t1\t{frame}\t16\t0\t0\t0\t0\t47.3977419\t8.5455939\t0\t1\n"
+            );
+            let items = parse_mission(&line).expect("the file parses");
+            assert_eq!(items[0].frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
+            assert_eq!((items[0].x, items[0].y), (473_977_419, 85_455_939));
+        }
+        let e = format!(
+            "{:#}",
+            parse_mission("QGC WPL 110\n0\t1\t4\t16\t0\t0\t0\t0\t1\t2\t0\t1\n").unwrap_err()
+        );
+        assert!(
+            e.contains("frame 4 is not supported (1 local NED; 0, 3, 5 or 6 global)"),
+            "{e}"
+        );
     }
 
     /// [`PLAN`] with `item` (JSON) after its two waypoints.

@@ -611,13 +611,15 @@ fn download_writes_the_robots_mission_as_a_file_mission_takes_again_and_clear_cl
     let (code, out, err) = robot.ground(&["download", "-"]);
     assert_eq!((code, out.trim()), (Some(0), "QGC WPL 110"), "{err}");
     assert!(err.contains("the robot holds no mission"), "{err}");
-    // A speed, two waypoints (north, east in metres) and a return home.
+    // A speed, two waypoints (north, east in metres), a return home and a waypoint by latitude
+    // and longitude (frame 3), which comes back in degrees as it went.
     let (dir, file) = mission_file(
         "download",
         "QGC WPL 110\n0\t1\t2\t178\t1\t0.25\t-1\t0\t0\t0\t0\t1\n\
          1\t0\t1\t16\t0\t0\t0\t0\t0.9\t2.1\t0\t1\n\
          2\t0\t1\t16\t0\t0\t0\t0\t1.6\t2.5\t0\t1\n\
-         3\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n",
+         3\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1\n\
+         4\t0\t3\t16\t0\t0\t0\t0\t0.0000081\t0.0000171\t0\t1\n",
     );
     let (code, _, err) = robot.ground(&["mission", file.to_str().unwrap(), "--no-wait"]);
     assert_eq!(code, Some(0), "{err}");
@@ -628,7 +630,7 @@ fn download_writes_the_robots_mission_as_a_file_mission_takes_again_and_clear_cl
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(
         out.trim(),
-        format!("4 mission items written to {}", got.display())
+        format!("5 mission items written to {}", got.display())
     );
     let text = std::fs::read_to_string(&got).unwrap();
     let rows: Vec<Vec<&str>> = text
@@ -646,6 +648,7 @@ fn download_writes_the_robots_mission_as_a_file_mission_takes_again_and_clear_cl
             ["1", "1", "16", "0", "0", "0.9", "2.1"],
             ["2", "1", "16", "0", "0", "1.6", "2.5"],
             ["3", "2", "20", "0", "0", "0", "0"],
+            ["4", "3", "16", "0", "0", "0.0000081", "0.0000171"],
         ]
         .map(|r| r.map(String::from)),
         "{text}"

@@ -170,8 +170,50 @@ struct Upload {
     from: (u8, u8),
     count: u16,
     items: Vec<MissionItem>,
+    /// Each item's position as sent, when in a global frame (see [`AsSent`]).
+    as_sent: Vec<Option<AsSent>>,
     deadline: f64,
     tries_left: u32,
+}
+
+/// A waypoint in a global frame as the station sent it: its frame, latitude and longitude,
+/// and altitude (m). The robot drives to it in its own frame, and gives it back as it came when
+/// a station downloads the mission: a station that placed it on its map by latitude and
+/// longitude reads it back there, not as metres of a local frame it may not show.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AsSent {
+    frame: MavFrame,
+    at: SentAt,
+    z: f32,
+}
+
+/// Latitude and longitude in the form they came in, given back exactly in that form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum SentAt {
+    /// MISSION_ITEM_INT: 1e-7 degrees.
+    E7(i32, i32),
+    /// MISSION_ITEM: degrees.
+    Degrees(f32, f32),
+}
+
+impl SentAt {
+    /// In 1e-7 degrees, for MISSION_ITEM_INT.
+    fn e7(self) -> (i32, i32) {
+        let e7 = |deg: f32| (f64::from(deg) * 1e7).round() as i32;
+        match self {
+            SentAt::E7(lat, lon) => (lat, lon),
+            SentAt::Degrees(lat, lon) => (e7(lat), e7(lon)),
+        }
+    }
+
+    /// In degrees, for MISSION_ITEM.
+    fn degrees(self) -> (f32, f32) {
+        let deg = |e7: i32| (f64::from(e7) / 1e7) as f32;
+        match self {
+            SentAt::E7(lat, lon) => (deg(lat), deg(lon)),
+            SentAt::Degrees(lat, lon) => (lat, lon),
+        }
+    }
 }
 
 /// The vehicle core.
@@ -211,6 +253,8 @@ pub struct Vehicle {
     armed: bool,
     guided_goal: Option<(f64, f64)>,
     mission: Vec<MissionItem>,
+    /// The global waypoints of the mission as sent (`None` for the other items).
+    mission_as_sent: Vec<Option<AsSent>>,
     /// How often each DO_JUMP of the mission has jumped (0 for the other items).
     jumps_done: Vec<u32>,
     mission_seq: usize,
@@ -328,6 +372,7 @@ impl Vehicle {
             armed: false,
             guided_goal: None,
             mission: Vec::new(),
+            mission_as_sent: Vec::new(),
             jumps_done: Vec::new(),
             mission_seq: 0,
             upload: None,
@@ -1403,7 +1448,12 @@ impl Vehicle {
                 };
                 let xy = xy.map(|xy| self.item_position(xy));
                 let params = (i.param1, i.param2);
-                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy);
+                let sent = is_global(i.frame).then_some(AsSent {
+                    frame: i.frame,
+                    at: SentAt::E7(i.x, i.y),
+                    z: i.z,
+                });
+                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy, sent);
             }
             MavMessage::MISSION_ITEM(i) => {
                 let xy = match i.frame {
@@ -1413,7 +1463,12 @@ impl Vehicle {
                 };
                 let xy = xy.map(|xy| self.item_position(xy));
                 let params = (i.param1, i.param2);
-                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy);
+                let sent = is_global(i.frame).then_some(AsSent {
+                    frame: i.frame,
+                    at: SentAt::Degrees(i.x, i.y),
+                    z: i.z,
+                });
+                self.mission_item(now, (sys, comp), i.seq, i.command, params, xy, sent);
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
                 let n = self.mission.len() as u16;
@@ -2022,6 +2077,7 @@ impl Vehicle {
         }
         // After leaving AUTO, which would have marked the mission paused.
         self.mission.clear();
+        self.mission_as_sent.clear();
         self.jumps_done.clear();
         self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
         self.mission_seq = 0;
@@ -2042,6 +2098,7 @@ impl Vehicle {
             from: (sys, comp),
             count,
             items: Vec::with_capacity(count as usize),
+            as_sent: Vec::with_capacity(count as usize),
             deadline: now + self.rt.mission_item_timeout_s,
             tries_left: self.rt.mission_retries - 1,
         });
@@ -2072,7 +2129,9 @@ impl Vehicle {
     }
 
     /// A mission item arriving from `from`, with its first two params: `xy` is `None` for a
-    /// frame not taken, else its position or why that is refused.
+    /// frame not taken, else its position or why that is refused; `sent`, its position as sent
+    /// when in a global frame.
+    #[allow(clippy::too_many_arguments)]
     fn mission_item(
         &mut self,
         now: f64,
@@ -2081,6 +2140,7 @@ impl Vehicle {
         command: MavCmd,
         (param1, param2): (f32, f32),
         xy: Option<Result<(f64, f64), MavMissionResult>>,
+        sent: Option<AsSent>,
     ) {
         let Some(u) = &mut self.upload else {
             return;
@@ -2159,11 +2219,15 @@ impl Vehicle {
             }
         };
         let Some(u) = &mut self.upload else { return };
+        // Only a waypoint has a position to give back.
+        let sent = sent.filter(|_| matches!(item, MissionItem::Waypoint(..)));
         u.items.push(item);
+        u.as_sent.push(sent);
         u.deadline = now + self.rt.mission_item_timeout_s;
         u.tries_left = self.rt.mission_retries - 1;
         if u.items.len() == u.count as usize {
             let items = std::mem::take(&mut u.items);
+            self.mission_as_sent = std::mem::take(&mut u.as_sent);
             self.upload = None;
             let n = items.len();
             self.jumps_done = vec![0; n];
@@ -2217,15 +2281,26 @@ impl Vehicle {
             _ => (0.0, 0.0),
         };
         let current = (seq as usize == self.mission_seq) as u8;
+        // A global waypoint goes back as it came; the others in local NED metres.
+        let sent = self.mission_as_sent.get(seq as usize).copied().flatten();
+        let frame = sent.map_or(frame, |a| a.frame);
+        let ((x_int, y_int), (x, y), z) = match sent {
+            Some(a) => (a.at.e7(), a.at.degrees(), a.z),
+            None => (
+                ((n * 1e4).round() as i32, (e * 1e4).round() as i32),
+                (n as f32, e as f32),
+                0.0,
+            ),
+        };
         let msg = if int {
             MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
                 param1,
                 param2,
                 param3: 0.0,
                 param4: 0.0,
-                x: (n * 1e4).round() as i32,
-                y: (e * 1e4).round() as i32,
-                z: 0.0,
+                x: x_int,
+                y: y_int,
+                z,
                 seq,
                 command,
                 target_system: sys,
@@ -2241,9 +2316,9 @@ impl Vehicle {
                 param2,
                 param3: 0.0,
                 param4: 0.0,
-                x: n as f32,
-                y: e as f32,
-                z: 0.0,
+                x,
+                y,
+                z,
                 seq,
                 command,
                 target_system: sys,

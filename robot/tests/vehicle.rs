@@ -1154,6 +1154,111 @@ fn downloaded_item(lb: &mut Loopback, seq: u16) -> MISSION_ITEM_INT_DATA {
     item.expect("the item")
 }
 
+/// A station that placed its waypoints by latitude and longitude reads them back as it sent
+/// them: the frame, the position to the 1e-7 degree and the altitude (the robot keeps them in
+/// its own frame, and gave them back in local NED metres); a local waypoint in local NED; and
+/// by MISSION_REQUEST the same in degrees. The robot drives to the global waypoint all the same.
+#[test]
+#[allow(deprecated)] // MISSION_REQUEST and MISSION_ITEM, which older ground stations still use
+fn a_mission_in_latitude_and_longitude_downloads_as_it_was_sent() {
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let origin = robot::frames::GeoOrigin {
+        lat_deg: 0.0,
+        lon_deg: 0.0,
+    };
+    let there = (w.start.x + 1.0, w.start.y);
+    let (lat, lon) = origin.to_geo(there.0, there.1);
+    let (lat_e7, lon_e7) = ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32);
+    let mut global = waypoint(
+        0,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        lat_e7,
+        lon_e7,
+    );
+    global.z = 12.5;
+    let (n, e) = enu_to_ned(w.start.x + 1.0, w.start.y + 1.0);
+    let local = waypoint(
+        1,
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        (n * 1e4).round() as i32,
+        (e * 1e4).round() as i32,
+    );
+    lb.send_ground(&mission_count(2, MavMissionType::MAV_MISSION_TYPE_MISSION));
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(global.clone()));
+    lb.send_ground(&MavMessage::MISSION_ITEM_INT(local.clone()));
+    assert_eq!(lb.vehicle.mission().len(), 2);
+    let back = downloaded_item(&mut lb, 0);
+    assert_eq!(
+        (back.frame, back.x, back.y, back.z),
+        (global.frame, lat_e7, lon_e7, 12.5)
+    );
+    let back = downloaded_item(&mut lb, 1);
+    assert_eq!(
+        (back.frame, back.x, back.y, back.z),
+        (local.frame, local.x, local.y, 0.0)
+    );
+    // The float form: degrees, and metres.
+    lb.send_ground(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+        seq: 0,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM(i) => Some(i.clone()),
+        _ => None,
+    });
+    let item = item.expect("the item");
+    assert_eq!(item.frame, global.frame);
+    assert_eq!(
+        (item.x, item.y),
+        ((lat_e7 as f64 / 1e7) as f32, (lon_e7 as f64 / 1e7) as f32)
+    );
+    arm_and_auto(&mut lb);
+    run_with_heartbeats(&mut lb, 60.0, |lb| items_reached(lb).contains(&0));
+    assert_eq!(items_reached(&lb), vec![0]);
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(there.0, there.1) < 0.5, "{p:?}");
+    // A float upload in degrees comes back as the same f32s.
+    lb.send_ground(&mission_count(1, MavMissionType::MAV_MISSION_TYPE_MISSION));
+    let (lat_f, lon_f) = (lat as f32, lon as f32);
+    lb.send_ground(&MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+        x: lat_f,
+        y: lon_f,
+        z: 3.0,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    assert_eq!(lb.vehicle.mission().len(), 1);
+    lb.send_ground(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+        seq: 0,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM(i) => Some(i.clone()),
+        _ => None,
+    });
+    let item = item.expect("the item");
+    assert_eq!(
+        (item.frame, item.x, item.y, item.z),
+        (MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT, lat_f, lon_f, 3.0)
+    );
+    // Cleared, nothing is left to give back.
+    lb.send_ground(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    assert!(lb.vehicle.mission().is_empty());
+}
+
 /// Item `seq` of the robot's mission as downloaded: its command, frame and params 1 and 2.
 fn downloaded_command(lb: &mut Loopback, seq: u16) -> (MavCmd, MavFrame, f32, f32) {
     let item = downloaded_item(lb, seq);

@@ -99,18 +99,15 @@ def test_mavproxy_uploads_a_waypoint_and_the_robot_reaches_it(tmp_path):
         st = Station(port)
         try:
             st.wait_heartbeat()
-            # The mission as the robot holds it, downloaded with pymavlink: LOCAL_NED in
-            # metres × 1e4 (MAVProxy's `wp list` prints those scaled as if they were degrees).
+            # The mission downloaded with pymavlink: the waypoint as MAVProxy sent it, in its
+            # global frame (3) and degrees × 1e7 (MAVProxy truncates the file's to 1e-7).
             st.mav.mav.mission_request_list_send(1, 1)
             count = st.recv({"MISSION_COUNT"}, 5)
             assert count is not None and count.count == 1
             st.mav.mav.mission_request_int_send(1, 1, 0)
             item = st.recv({"MISSION_ITEM_INT"}, 5)
-            assert item is not None and item.frame == mavutil.mavlink.MAV_FRAME_LOCAL_NED
-            x, y = item.y / 1e4, item.x / 1e4
-            # HOME_POSITION rounds to 1e-7 degrees and MAVProxy truncates to 1e-7 degrees:
-            # about 1.1 cm each, per axis.
-            assert math.hypot(x - WAYPOINT[0], y - WAYPOINT[1]) < 0.035, (x, y)
+            assert item is not None and item.frame == mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+            assert abs(item.x - lat * 1e7) <= 1 and abs(item.y - lon * 1e7) <= 1, (item.x, item.y)
             st.mav.mav.mission_ack_send(1, 1, mavutil.mavlink.MAV_MISSION_ACCEPTED)
             accepted = mavutil.mavlink.MAV_RESULT_ACCEPTED
             assert st.arm() == accepted
