@@ -2,7 +2,7 @@
 outputs over FMU2Slave) against the same loop on the agvpass FMU, which has the navigator's
 variables and does nothing, as a ratio measured in one run; and the closed loop's simulated
 seconds per wall second, stepped from Python (with the share of its wall time spent inside each
-FMU's doStep) and by fmpy's simulate_ssp.
+FMU's doStep), by fmpy's simulate_ssp and by libcosim's master.
 
 Run: .venv/bin/python tests/python/bench_fmu.py (after cargo build --release --bins and cargo
 run --release -p fmu: the release build, as users run it).
@@ -96,6 +96,37 @@ def main():
     simulate_ssp(str(SSP), stop_time=80.0, step_size=0.02)
     wall = time.perf_counter() - t0
     print(f"closed loop by simulate_ssp: 80 s simulated in {wall:.2f} s wall, {80.0 / wall:.0f} simulated s per wall s")
+    libcosim_closed_loop()
+
+
+def libcosim_closed_loop():
+    """The SSP under libcosim's fixed-step master (worker threads; where libcosimpy is installed:
+    the venv on x86-64) until the goal is reached, checked every simulated second. Its coupling
+    (both FMUs on each other's previous outputs) drives another path than the loop over
+    FMU2Slave, so it is timed to its own goal, loading included."""
+    try:
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimObserver import CosimObserver
+    except ImportError:
+        print("closed loop by libcosim: libcosimpy is not installed here")
+        return
+    log_output_level(CosimLogLevel.WARNING)
+    t0 = time.perf_counter()
+    ex = CosimExecution.from_ssp_file(ssp_path=str(SSP))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    nav = ex.slave_index_from_instance_name("navigator")
+    reached = [v.reference for v in ex.slave_variables(slave_index=nav) if v.name == b"reached"]
+    while ex.status().current_time < 120_000_000_000:
+        ex.step(step_count=50)
+        if ex.status().current_time > 1_000_000_000 and \
+                obs.last_boolean_values(slave_index=nav, variable_references=reached)[0]:
+            break
+    wall = time.perf_counter() - t0
+    t = ex.status().current_time / 1e9
+    print(f"closed loop by libcosim: goal reached by {t:.0f} s simulated, in {wall:.2f} s wall "
+          f"(loading included), {t / wall:.0f} simulated s per wall s")
 
 
 def best_and_median(path, times):
