@@ -1200,17 +1200,7 @@ fn a_mission_in_latitude_and_longitude_downloads_as_it_was_sent() {
         (local.frame, local.x, local.y, 0.0)
     );
     // The float form: degrees, and metres.
-    lb.send_ground(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-        seq: 0,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    }));
-    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
-        MavMessage::MISSION_ITEM(i) => Some(i.clone()),
-        _ => None,
-    });
-    let item = item.expect("the item");
+    let item = downloaded_float_item(&mut lb, 0);
     assert_eq!(item.frame, global.frame);
     assert_eq!(
         (item.x, item.y),
@@ -1235,17 +1225,7 @@ fn a_mission_in_latitude_and_longitude_downloads_as_it_was_sent() {
         ..Default::default()
     }));
     assert_eq!(lb.vehicle.mission().len(), 1);
-    lb.send_ground(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-        seq: 0,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    }));
-    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
-        MavMessage::MISSION_ITEM(i) => Some(i.clone()),
-        _ => None,
-    });
-    let item = item.expect("the item");
+    let item = downloaded_float_item(&mut lb, 0);
     assert_eq!(
         (item.frame, item.x, item.y, item.z),
         (MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT, lat_f, lon_f, 3.0)
@@ -1257,6 +1237,22 @@ fn a_mission_in_latitude_and_longitude_downloads_as_it_was_sent() {
         mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     }));
     assert!(lb.vehicle.mission().is_empty());
+}
+
+/// The mission's item `seq` as the robot sends it back on MISSION_REQUEST (the float form).
+#[allow(deprecated)] // MISSION_REQUEST and MISSION_ITEM, which older ground stations still use
+fn downloaded_float_item(lb: &mut Loopback, seq: u16) -> MISSION_ITEM_DATA {
+    lb.send_ground(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+        seq,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }));
+    let item = lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::MISSION_ITEM(i) => Some(i.clone()),
+        _ => None,
+    });
+    item.expect("the item")
 }
 
 /// Item `seq` of the robot's mission as downloaded: its command, frame and params 1 and 2.
