@@ -15,7 +15,7 @@ use mavlink::dialects::common::*;
 use models::text::{excerpt, Num};
 use robot::codec::{signing_timestamp, Decoder, Encoder, Verifier};
 use robot::conn::{Conn, Link};
-use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta};
+use robot::frames::{enu_to_ned, ned_to_enu, yaw_to_theta, GLOBAL_SCALE, LOCAL_SCALE};
 use robot::signals::{stop_requested, StopSignal};
 use robot::vehicle::{Mode, ROBOT_COMPONENT, SYSTEM_ID};
 use robot::{errln, outln};
@@ -693,7 +693,7 @@ fn scaled(v: f64, scale: f64, what: &str, max: f64) -> Result<i32> {
 }
 
 /// Metres as i32 × 1e4 reach about 214 km.
-const LOCAL_MAX_M: f64 = i32::MAX as f64 / 1e4;
+const LOCAL_MAX_M: f64 = i32::MAX as f64 / LOCAL_SCALE;
 
 /// A waypoint's frame and scaled coordinates: frame 1 (local NED, metres north and east) or
 /// 0, 3, 5 and 6 (global, latitude and longitude in degrees: 5 and 6 are the integer forms of
@@ -703,13 +703,13 @@ fn frame_xy(frame: u64, a: f64, b: f64) -> Result<(MavFrame, i32, i32)> {
     Ok(match frame {
         1 => (
             MavFrame::MAV_FRAME_LOCAL_NED,
-            scaled(a, 1e4, "x (north, m)", LOCAL_MAX_M)?,
-            scaled(b, 1e4, "y (east, m)", LOCAL_MAX_M)?,
+            scaled(a, LOCAL_SCALE, "x (north, m)", LOCAL_MAX_M)?,
+            scaled(b, LOCAL_SCALE, "y (east, m)", LOCAL_MAX_M)?,
         ),
         0 | 3 | 5 | 6 => (
             MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            scaled(a, 1e7, "latitude", 90.0)?,
-            scaled(b, 1e7, "longitude", 180.0)?,
+            scaled(a, GLOBAL_SCALE, "latitude", 90.0)?,
+            scaled(b, GLOBAL_SCALE, "longitude", 180.0)?,
         ),
         other => bail!("frame {other} is not supported (1 local NED; 0, 3, 5 or 6 global)"),
     })
@@ -846,8 +846,8 @@ fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
                 let (n, e) = enu_to_ned(num(0)?, num(1)?);
                 (
                     MavFrame::MAV_FRAME_LOCAL_NED,
-                    scaled(n, 1e4, "y (north, m)", LOCAL_MAX_M)?,
-                    scaled(e, 1e4, "x (east, m)", LOCAL_MAX_M)?,
+                    scaled(n, LOCAL_SCALE, "y (north, m)", LOCAL_MAX_M)?,
+                    scaled(e, LOCAL_SCALE, "x (east, m)", LOCAL_MAX_M)?,
                 )
             };
             waypoint(items.len(), fxy)
@@ -944,9 +944,9 @@ fn wpl_text(items: &[MISSION_ITEM_INT_DATA]) -> String {
         // Divided, not multiplied by 1e-4: the quotient is the double nearest the decimal, so
         // it prints as typed.
         let xy = |v: i32| match it.frame {
-            MavFrame::MAV_FRAME_LOCAL_NED => f64::from(v) / 1e4,
+            MavFrame::MAV_FRAME_LOCAL_NED => f64::from(v) / LOCAL_SCALE,
             MavFrame::MAV_FRAME_MISSION => 0.0,
-            _ => f64::from(v) / 1e7,
+            _ => f64::from(v) / GLOBAL_SCALE,
         };
         out += &format!(
             "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\n",
@@ -1298,8 +1298,9 @@ async fn perform(
             let places: Vec<_> = items
                 .iter()
                 .map(|i| {
-                    (i.frame == MavFrame::MAV_FRAME_LOCAL_NED)
-                        .then(|| ned_to_enu(f64::from(i.x) / 1e4, f64::from(i.y) / 1e4))
+                    (i.frame == MavFrame::MAV_FRAME_LOCAL_NED).then(|| {
+                        ned_to_enu(f64::from(i.x) / LOCAL_SCALE, f64::from(i.y) / LOCAL_SCALE)
+                    })
                 })
                 .collect();
             follow(st, timeout, None, &places, Mode::Auto, |m, text| match m {
@@ -1644,8 +1645,8 @@ fn telemetry(m: &MavMessage, text: Option<String>) -> Option<Vec<(&'static str, 
         }
         MavMessage::ATTITUDE(a) => vec![("theta", Num(yaw_to_theta(a.yaw as f64)))],
         MavMessage::GLOBAL_POSITION_INT(g) => vec![
-            ("lat", Deg(f64::from(g.lat) * 1e-7)),
-            ("lon", Deg(f64::from(g.lon) * 1e-7)),
+            ("lat", Deg(f64::from(g.lat) / GLOBAL_SCALE)),
+            ("lon", Deg(f64::from(g.lon) / GLOBAL_SCALE)),
         ],
         MavMessage::NAV_CONTROLLER_OUTPUT(n) => vec![
             ("wp_dist", Int(n.wp_dist.into())),

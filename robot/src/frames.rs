@@ -14,6 +14,13 @@ pub fn wrap(a: f64) -> f64 {
     w
 }
 
+/// MISSION_ITEM_INT's scale of positions in a local frame: metres × 1e4 (the integer x and y).
+/// Scaled back by dividing, so that the metres come out as typed.
+pub const LOCAL_SCALE: f64 = 1e4;
+
+/// MISSION_ITEM_INT's (and COMMAND_INT's) scale of latitudes and longitudes: degrees × 1e7.
+pub const GLOBAL_SCALE: f64 = 1e7;
+
 /// World (x east, y north) to NED (north, east).
 pub fn enu_to_ned(x: f64, y: f64) -> (f64, f64) {
     (y, x)

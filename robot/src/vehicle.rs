@@ -16,7 +16,9 @@
 // older commands: the robot answers them, deprecated or not.
 #![allow(deprecated)]
 
-use crate::frames::{enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin};
+use crate::frames::{
+    enu_to_ned, ned_to_enu, theta_to_yaw, wrap, GeoOrigin, GLOBAL_SCALE, LOCAL_SCALE,
+};
 use crate::gcs::{jump_repeat_taken, jump_target_taken, speed_taken, speed_type_taken};
 use crate::mavparams::{self, PARAMS};
 use crate::params::{GroundLossAction, RuntimeParams};
@@ -199,7 +201,7 @@ enum SentAt {
 impl SentAt {
     /// In 1e-7 degrees, for MISSION_ITEM_INT.
     fn e7(self) -> (i32, i32) {
-        let e7 = |deg: f32| (f64::from(deg) * 1e7).round() as i32;
+        let e7 = |deg: f32| (f64::from(deg) * GLOBAL_SCALE).round() as i32;
         match self {
             SentAt::E7(lat, lon) => (lat, lon),
             SentAt::Degrees(lat, lon) => (e7(lat), e7(lon)),
@@ -208,7 +210,7 @@ impl SentAt {
 
     /// In degrees, for MISSION_ITEM.
     fn degrees(self) -> (f32, f32) {
-        let deg = |e7: i32| (f64::from(e7) / 1e7) as f32;
+        let deg = |e7: i32| (f64::from(e7) / GLOBAL_SCALE) as f32;
         match self {
             SentAt::E7(lat, lon) => (deg(lat), deg(lon)),
             SentAt::Degrees(lat, lon) => (lat, lon),
@@ -1110,8 +1112,8 @@ impl Vehicle {
             Dest::Ground,
             MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
                 time_boot_ms: ms,
-                lat: finite_or((lat * 1e7).round(), 0.0) as i32,
-                lon: finite_or((lon * 1e7).round(), 0.0) as i32,
+                lat: finite_or((lat * GLOBAL_SCALE).round(), 0.0) as i32,
+                lon: finite_or((lon * GLOBAL_SCALE).round(), 0.0) as i32,
                 alt: 0,
                 relative_alt: 0,
                 vx: cm_s(vn),
@@ -1327,8 +1329,8 @@ impl Vehicle {
         self.send(
             Dest::Ground,
             MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                latitude: (lat * 1e7).round() as i32,
-                longitude: (lon * 1e7).round() as i32,
+                latitude: (lat * GLOBAL_SCALE).round() as i32,
+                longitude: (lon * GLOBAL_SCALE).round() as i32,
                 altitude: 0,
                 x: n as f32,
                 y: e as f32,
@@ -1391,7 +1393,7 @@ impl Vehicle {
                     MavCmd::MAV_CMD_DO_REPOSITION | MavCmd::MAV_CMD_DO_SET_HOME
                 ) =>
             {
-                let (lat, lon) = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
+                let (lat, lon) = (f64::from(c.x) / GLOBAL_SCALE, f64::from(c.y) / GLOBAL_SCALE);
                 if c.command == MavCmd::MAV_CMD_DO_REPOSITION {
                     self.reposition(now, sys, comp, c.param2, lat, lon);
                 } else {
@@ -1426,11 +1428,11 @@ impl Vehicle {
             // A "guided" goal as a mission item with current 2 (outside an upload).
             MavMessage::MISSION_ITEM_INT(i) if i.current == 2 && self.upload.is_none() => {
                 let scale = if i.frame == MavFrame::MAV_FRAME_LOCAL_NED {
-                    1e-4
+                    LOCAL_SCALE
                 } else {
-                    1e-7
+                    GLOBAL_SCALE
                 };
-                let (x, y) = (f64::from(i.x) * scale, f64::from(i.y) * scale);
+                let (x, y) = (f64::from(i.x) / scale, f64::from(i.y) / scale);
                 self.guided_item((sys, comp), i.frame, x, y);
             }
             MavMessage::MISSION_ITEM(i) if i.current == 2 && self.upload.is_none() => {
@@ -1442,8 +1444,12 @@ impl Vehicle {
             MavMessage::MISSION_COUNT(c) => self.mission_count(now, sys, comp, c.count),
             MavMessage::MISSION_ITEM_INT(i) => {
                 let xy = match i.frame {
-                    MavFrame::MAV_FRAME_LOCAL_NED => Some(Ok((i.x as f64 / 1e4, i.y as f64 / 1e4))),
-                    f if is_global(f) => Some(Err((i.x as f64 / 1e7, i.y as f64 / 1e7))),
+                    MavFrame::MAV_FRAME_LOCAL_NED => {
+                        Some(Ok((i.x as f64 / LOCAL_SCALE, i.y as f64 / LOCAL_SCALE)))
+                    }
+                    f if is_global(f) => {
+                        Some(Err((i.x as f64 / GLOBAL_SCALE, i.y as f64 / GLOBAL_SCALE)))
+                    }
                     _ => None,
                 };
                 let xy = xy.map(|xy| self.item_position(xy));
@@ -1952,7 +1958,10 @@ impl Vehicle {
             );
             return;
         }
-        let (lat, lon) = (f64::from(t.lat_int) * 1e-7, f64::from(t.lon_int) * 1e-7);
+        let (lat, lon) = (
+            f64::from(t.lat_int) / GLOBAL_SCALE,
+            f64::from(t.lon_int) / GLOBAL_SCALE,
+        );
         if !self.global_goal(lat, lon) {
             return;
         }
@@ -2287,7 +2296,10 @@ impl Vehicle {
         let ((x_int, y_int), (x, y), z) = match sent {
             Some(a) => (a.at.e7(), a.at.degrees(), a.z),
             None => (
-                ((n * 1e4).round() as i32, (e * 1e4).round() as i32),
+                (
+                    (n * LOCAL_SCALE).round() as i32,
+                    (e * LOCAL_SCALE).round() as i32,
+                ),
                 (n as f32, e as f32),
                 0.0,
             ),
