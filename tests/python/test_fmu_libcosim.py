@@ -2,8 +2,8 @@
 Simulation Platform, whose FMI layer is the FMI Library that other tools (PyFMI, OMSimulator)
 load FMUs with too. It runs the shipped SSP as it is (its step from the file's annotation), with
 a fixed-step master that steps both FMUs at once on each other's previous outputs, on worker
-threads; fed the recorded inputs, the navigator gives the core's outputs bit for bit, and the
-plant its poses to rounding."""
+threads; three closed loops in one execution each run as they run alone; fed the recorded
+inputs, the navigator gives the core's outputs bit for bit, and the plant its poses to rounding."""
 
 import csv
 import platform
@@ -18,6 +18,7 @@ if platform.machine().lower() in ("x86_64", "amd64"):
 else:
     pytest.importorskip("libcosimpy", reason="libcosimpy ships wheels for x86-64 only")
 
+from libcosimpy import CosimConstants  # noqa: E402
 from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
 from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
@@ -94,6 +95,47 @@ def test_libcosim_runs_the_shipped_ssp_to_the_goal_and_again_the_same():
     assert first["wheels"] == [0.0, 0.0]
     # The worker threads step the two FMUs at once: the run is the same to the bit all the same.
     assert run_ssp_to_the_goal() == first
+
+
+def closed_loops(worlds, seconds):
+    """One navigator and one plant for each world, coupled as the SSP couples them, all in one
+    execution (the same two FMUs' libraries, instances stepped on libcosim's worker threads);
+    each loop's true pose and flags every simulated second."""
+    ex = CosimExecution.from_step_size(step_size=STEP_NS)
+    for k in range(len(worlds)):
+        ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(NAV_FMU), instance_name=f"navigator{k}"))
+        ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(PLANT_FMU), instance_name=f"plant{k}"))
+    run = Observed(ex)
+    for k, world in enumerate(worlds):
+        nav, plant = f"navigator{k}", f"plant{k}"
+        assert ex.string_initial_value(slave_index=run.index[plant], variable_reference=run.refs[plant]["world"],
+                                       value=world)
+        links = [(plant, nav, n) for n in NAV_INPUTS] + \
+                [(nav, plant, n) for n in ("wheel_speed_left", "wheel_speed_right")]
+        for a, b, name in links:
+            status = ex.connect_real_variables(run.index[a], run.refs[a][name], run.index[b], run.refs[b][name])
+            assert status == CosimConstants.success, (a, b, name)
+    samples = [[] for _ in worlds]
+    for _ in range(seconds):
+        assert ex.step(step_count=50)
+        for k in range(len(worlds)):
+            samples[k].append(run.reals(f"plant{k}", "true_x", "true_y", "true_theta")
+                              + run.booleans(f"navigator{k}", "reached", "trapped")
+                              + run.booleans(f"plant{k}", "collided"))
+    return samples
+
+
+def test_closed_loops_side_by_side_on_worker_threads_each_run_as_alone():
+    """Three closed loops on different worlds in one execution: each gives, to the bit, the run
+    it gives alone, and reaches its goal without collision."""
+    worlds = ["paper", "corridor", "u-trap"]
+    together = closed_loops(worlds, 60)
+    assert together[0] != together[1] != together[2]
+    for world, run in zip(worlds, together):
+        assert closed_loops([world], 60)[0] == run, world
+        reached_at = next((t for t, row in enumerate(run) if row[3]), None)
+        assert reached_at is not None, f"{world}: the goal is not reached in 60 s"
+        assert not any(row[4] or row[5] for row in run), f"{world}: trapped or collided"
 
 
 def test_navigator_under_libcosim_matches_the_core_bit_for_bit():
