@@ -12,11 +12,12 @@ import pytest
 
 from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, REFERENCE, SSP
 
-if platform.machine().lower() in ("x86_64", "amd64"):
-    # Pinned in requirements.txt for the platforms it ships wheels for: a missing one fails here.
+if platform.machine() == "x86_64":
+    # Pinned in requirements.txt for this machine kind (platform_machine "x86_64", as there):
+    # a missing install fails here.
     import libcosimpy  # noqa: F401
 else:
-    pytest.importorskip("libcosimpy", reason="libcosimpy ships wheels for x86-64 only")
+    pytest.importorskip("libcosimpy", reason="requirements.txt installs libcosimpy on x86-64 Linux only")
 
 from libcosimpy import CosimConstants  # noqa: E402
 from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
