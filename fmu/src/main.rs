@@ -434,13 +434,13 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
 /// The navigator's configuration in the robot's configuration file `text`: all of it but the
 /// `[runtime]` table, which is the robot binary's (its links, rates and failsafes).
 fn navigator_config(text: &str) -> Result<Config> {
-    // Parsed from the text itself either way, so that an error names its line.
-    let cfg = Config::from_toml_except(text, &["runtime"])?;
-    let table: toml::Table = toml::from_str(text)?;
-    if table.contains_key("runtime") {
+    // The document itself, so that an error names the line of the file.
+    let mut root = toml::de::DeTable::parse(text)
+        .map_err(|e| anyhow::anyhow!(models::config::toml_error(e, text)))?;
+    if root.get_mut().remove("runtime").is_some() {
         say!("the configuration's [runtime] table is the robot binary's: left out of the FMUs");
     }
-    Ok(cfg)
+    Ok(Config::from_document(root, text)?)
 }
 
 /// The value after a flag: the next argument, unless it is missing, empty or another flag

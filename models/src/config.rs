@@ -255,20 +255,21 @@ pub fn toml_error(mut e: toml::de::Error, text: &str) -> String {
 impl Config {
     /// Parses a TOML document; keys not given keep their defaults.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
-        Self::from_toml_except(text, &[])
+        let root =
+            toml::de::DeTable::parse(text).map_err(|e| ConfigError::Parse(toml_error(e, text)))?;
+        Self::from_document(root, text)
     }
 
-    /// [`Config::from_toml`] of a document that also holds tables of another program's (the
-    /// robot binary's `[runtime]`): the top-level keys `others` are left out. An error still
+    /// [`Config::from_toml`] of `root`, the parsed document `text`, from which the caller may
+    /// have taken another program's tables (the robot binary's `[runtime]`). An error still
     /// names the line of `text` it is on. (The document with them taken out and written again
     /// would number its lines otherwise.)
-    pub fn from_toml_except(text: &str, others: &[&str]) -> Result<Config, ConfigError> {
-        let parse = |e| ConfigError::Parse(toml_error(e, text));
-        let mut root = toml::de::DeTable::parse(text).map_err(parse)?;
-        for key in others {
-            root.get_mut().remove(*key);
-        }
-        let cfg = Config::deserialize(toml::de::Deserializer::from(root)).map_err(parse)?;
+    pub fn from_document(
+        root: toml::Spanned<toml::de::DeTable<'_>>,
+        text: &str,
+    ) -> Result<Config, ConfigError> {
+        let cfg = Config::deserialize(toml::de::Deserializer::from(root))
+            .map_err(|e| ConfigError::Parse(toml_error(e, text)))?;
         cfg.validate()?;
         Ok(cfg)
     }

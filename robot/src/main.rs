@@ -60,17 +60,11 @@ pub fn load_all(path: Option<&Path>) -> Result<(Config, robot::params::RuntimePa
         return Ok((Config::default(), robot::params::RuntimeParams::default()));
     };
     let text = maps::read_text(path, "configuration file", maps::MAX_CONFIG_BYTES)?;
-    let has_runtime = toml::from_str::<toml::Table>(&text).is_ok_and(|t| t.contains_key("runtime"));
-    if has_runtime {
-        // The [runtime] table belongs to the robot runtime; the navigator takes the rest.
-        return robot::params::parse_config(&text)
-            .map_err(anyhow::Error::msg)
-            .with_context(|| format!("in configuration file {}", path.display()));
-    }
-    // Without one, the navigator parses the text itself, so its errors name the line.
-    let cfg = Config::from_toml(&text)
-        .with_context(|| format!("in configuration file {}", path.display()))?;
-    Ok((cfg, robot::params::RuntimeParams::default()))
+    // The [runtime] table belongs to the robot runtime; the navigator takes the rest. Either
+    // part's errors name the line of the file.
+    robot::params::parse_config(&text)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("in configuration file {}", path.display()))
 }
 
 /// The navigator's configuration from a file, or the defaults (see [`load_all`]).

@@ -137,8 +137,7 @@ pub fn parse_config(text: &str) -> Result<(models::config::Config, RuntimeParams
         }
         None => RuntimeParams::default(),
     };
-    let cfg =
-        models::config::Config::from_toml_except(text, &["runtime"]).map_err(|e| e.to_string())?;
+    let cfg = models::config::Config::from_document(root, text).map_err(|e| e.to_string())?;
     Ok((cfg, runtime))
 }
 
