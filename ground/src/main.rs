@@ -55,10 +55,12 @@ enum Cmd {
     /// robot to HOLD, then exits with 130 (143, 129).
     Goto {
         /// Goal x (east), m.
-        #[arg(allow_negative_numbers = true)]
+        // Any value may start with a minus sign: `-.5` too, which is no number to the
+        // parser's check for negative numbers, and `-inf`, which is refused as not finite.
+        #[arg(allow_hyphen_values = true)]
         x: f64,
         /// Goal y (north), m.
-        #[arg(allow_negative_numbers = true)]
+        #[arg(allow_hyphen_values = true)]
         y: f64,
         /// Exit once the robot accepted the goal.
         #[arg(long)]
@@ -160,7 +162,7 @@ enum Cmd {
         /// The parameter's id, as the list prints it.
         name: Option<String>,
         /// The value to set.
-        #[arg(allow_negative_numbers = true, value_parser = param_value)]
+        #[arg(allow_hyphen_values = true, value_parser = param_value)]
         value: Option<f32>,
     },
 }

@@ -46,6 +46,41 @@ fn unconnected(args: &[&str]) -> Output {
 }
 
 #[test]
+fn numbers_with_a_minus_sign_are_values_however_they_are_written() {
+    // Taken as values, they get as far as the link, where no robot answers (status 4).
+    for args in [
+        vec!["goto", "-.5", "-2"],
+        vec!["goto", "--no-wait", "-.5", "1"],
+        vec!["goto", "-1e1", "--timeout=5", "-.25"],
+        vec!["param", "GCS_TIMEOUT", "-.5"],
+    ] {
+        let mut all = vec!["--link", "udpin:127.0.0.1:0", "--connect-timeout", "0.5"];
+        all.extend_from_slice(&args);
+        let o = ground(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{args:?}: {err}");
+        assert!(
+            err.contains("no heartbeat from the robot"),
+            "{args:?}: {err}"
+        );
+    }
+    // Infinities are numbers, refused as such, not taken for flags.
+    let o = unconnected(&["goto", "-inf", "0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the goal (-inf, 0) must be finite"), "{err}");
+    let o = unconnected(&["param", "GCS_TIMEOUT", "-inf"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("-inf must be a finite number"), "{err}");
+    // A word is still no number.
+    let o = unconnected(&["goto", "-x", "1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("'-x' for '<X>'"), "{err}");
+}
+
+#[test]
 fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
     let o = unconnected(&["goto", "1e39", "2"]);
     let err = String::from_utf8_lossy(&o.stderr);
