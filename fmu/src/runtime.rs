@@ -357,17 +357,20 @@ impl RuntimeState {
 /// configuration, far below what would strain an importer's memory.
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 
-/// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`]; `what` names it in
-/// the error. A device, a pipe or a directory is refused before anything is read from it.
+/// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`], without the byte
+/// order mark an editor may have begun it with; `what` names it in the error. A device, a pipe
+/// or a directory is refused before anything is read from it.
 pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
     let bytes = read_file(path, what)?;
-    String::from_utf8(bytes).map_err(|e| {
-        format!(
-            "cannot read {what} {}: not text (byte {} is not UTF-8)",
-            path.display(),
-            e.utf8_error().valid_up_to()
-        )
-    })
+    String::from_utf8(bytes)
+        .map(models::text::strip_bom)
+        .map_err(|e| {
+            format!(
+                "cannot read {what} {}: not text (byte {} is not UTF-8)",
+                path.display(),
+                e.utf8_error().valid_up_to()
+            )
+        })
 }
 
 /// The bytes of the regular file at `path`, as [`read_text_file`] reads its text.
@@ -918,6 +921,8 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let small = dir.join("small.txt");
         std::fs::write(&small, "a world").unwrap();
+        assert_eq!(read_text_file(&small, "world file"), Ok("a world".into()));
+        std::fs::write(&small, "\u{feff}a world").unwrap();
         assert_eq!(read_text_file(&small, "world file"), Ok("a world".into()));
         let e = read_text_file(&dir, "world file").unwrap_err();
         assert!(e.contains("is not a regular file"), "{e}");

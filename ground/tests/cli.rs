@@ -188,6 +188,34 @@ fn a_wrong_file_as_a_mission_gets_a_short_message_that_says_what_it_is_not() {
     }
 }
 
+/// Mission files an editor began with a byte order mark (U+FEFF) are read as without it, in
+/// each of the three forms: taken, they get as far as the link (status 4, not 2).
+#[test]
+fn mission_files_begun_with_a_byte_order_mark_are_read_as_without_it() {
+    let plan = r#"{"fileType": "Plan", "version": 1, "mission": {"version": 2, "items": [
+        {"type": "SimpleItem", "command": 16, "frame": 1, "doJumpId": 1, "autoContinue": true,
+         "params": [0, 0, 0, null, 1.5, 2.5, 0]}]}}"#;
+    let cases = [
+        ("bom.txt", "1 2\n3 4\n".to_string()),
+        (
+            "bom.waypoints",
+            "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t1.5\t2.5\t0\t1\n".to_string(),
+        ),
+        ("bom.plan", plan.to_string()),
+    ];
+    for (name, text) in cases {
+        let (dir, file) = mission_file("bom", &format!("\u{feff}{text}"));
+        let named = dir.join(name);
+        std::fs::rename(&file, &named).unwrap();
+        let args = ["--link", "udpin:127.0.0.1:0", "--connect-timeout", "0.5"];
+        let o = ground(&[&args[..], &["mission", named.to_str().unwrap()]].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(err.contains("no heartbeat from the robot"), "{name}: {err}");
+    }
+}
+
 /// `robot sim --ground` on a free port for at most 60 s; killed when dropped.
 struct SimulatedRobot(std::process::Child, u16);
 

@@ -10,6 +10,10 @@
 //! wrong file, or a binary one) filled the terminal with 100 MB. [`excerpt`] quotes a line's
 //! first [`QUOTE_CHARS`] characters and says how long it is; [`clip_lines`] cuts each line of a
 //! parser's message (TOML's quote the input's line, and mark the column under it).
+//!
+//! Some editors begin a UTF-8 file with a byte order mark (U+FEFF), which no one sees: a map
+//! file saved so was refused for a first line of "\u{feff}type octile". [`strip_bom`] takes it
+//! off as a file is read, so every file a user gives is read from its first visible character.
 
 use std::fmt;
 
@@ -69,9 +73,29 @@ fn cut(s: &str, max: usize) -> String {
     }
 }
 
+/// The byte order mark some editors write at the start of a UTF-8 file.
+const BOM: char = '\u{feff}';
+
+/// `text` without the byte order mark it may start with (one; a second one is text).
+pub fn strip_bom(mut text: String) -> String {
+    if text.starts_with(BOM) {
+        text.drain(..BOM.len_utf8());
+    }
+    text
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{clip_lines, excerpt, Num, MESSAGE_LINE_CHARS, QUOTE_CHARS};
+    use super::{clip_lines, excerpt, strip_bom, Num, MESSAGE_LINE_CHARS, QUOTE_CHARS};
+
+    #[test]
+    fn a_leading_byte_order_mark_is_taken_off_and_nothing_else() {
+        assert_eq!(strip_bom("\u{feff}type octile\n".into()), "type octile\n");
+        assert_eq!(strip_bom("\u{feff}\u{feff}x".into()), "\u{feff}x");
+        assert_eq!(strip_bom("x\u{feff}".into()), "x\u{feff}");
+        assert_eq!(strip_bom(String::new()), "");
+        assert_eq!(strip_bom("\u{feff}".into()), "");
+    }
 
     #[test]
     fn short_text_is_quoted_whole_and_long_text_cut_with_its_length() {

@@ -888,3 +888,49 @@ fn sim_speed_limit_slows_the_run_in_both_loops() {
     ]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn files_an_editor_began_with_a_byte_order_mark_read_as_without_it() {
+    const BOM: &str = "\u{feff}";
+    let tmp = scratch("bom");
+    let dir = tmp.path();
+    let with_bom = |name: &str, from: &str| {
+        let text = std::fs::read_to_string(repo().join(from)).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, format!("{BOM}{text}")).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    // A MovingAI map and its scenarios: the same paths as the files without the mark.
+    let map = with_bom("arena.map", "tests/data/movingai/arena.map");
+    let scen = with_bom("arena.map.scen", "tests/data/movingai/arena.map.scen");
+    let plan = |map: &str, scen: &str| {
+        let o = robot(&["plan", "--map", map, "--scen", scen, "--octile"]);
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{err}");
+        out
+    };
+    assert_eq!(
+        plan(&map, &scen),
+        plan(
+            "tests/data/movingai/arena.map",
+            "tests/data/movingai/arena.map.scen"
+        )
+    );
+    // A BARN arena, by its own start and goal.
+    let arena = with_bom("world_0_arena.txt", "tests/data/barn/world_0_arena.txt");
+    let o = robot(&["sim", "--direct", "--time-limit", "0.1", "--world", &arena]);
+    assert!(o.status.code().is_some(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("world world_0_arena"), "{:?}", text(&o));
+    // A configuration: read, and its errors at the line and column the user sees.
+    let cfg = dir.join("bom.toml");
+    std::fs::write(&cfg, format!("{BOM}[window]\nwidht = 13\n")).unwrap();
+    let o = robot(&["config", "--config", cfg.to_str().unwrap()]);
+    let (_, err) = text(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("line 2, column 1"), "{err}");
+    std::fs::write(&cfg, format!("{BOM}[window]\nwidth = 11\n")).unwrap();
+    let o = robot(&["config", "--config", cfg.to_str().unwrap()]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("\nwidth = 11\n"), "{out}");
+}
