@@ -358,19 +358,12 @@ impl RuntimeState {
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 
 /// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`], without the byte
-/// order mark an editor may have begun it with; `what` names it in the error. A device, a pipe
+/// order mark an editor may have begun it with (see [`models::text::file_text`]); `what`
+/// names it in the error. A device, a pipe
 /// or a directory is refused before anything is read from it.
 pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
-    let bytes = read_file(path, what)?;
-    String::from_utf8(bytes)
-        .map(models::text::strip_bom)
-        .map_err(|e| {
-            format!(
-                "cannot read {what} {}: not text (byte {} is not UTF-8)",
-                path.display(),
-                e.utf8_error().valid_up_to()
-            )
-        })
+    models::text::file_text(read_file(path, what)?)
+        .map_err(|e| format!("cannot read {what} {}: {e}", path.display()))
 }
 
 /// The bytes of the regular file at `path`, as [`read_text_file`] reads its text.
@@ -924,6 +917,9 @@ mod tests {
         assert_eq!(read_text_file(&small, "world file"), Ok("a world".into()));
         std::fs::write(&small, "\u{feff}a world").unwrap();
         assert_eq!(read_text_file(&small, "world file"), Ok("a world".into()));
+        std::fs::write(&small, [0xff, 0xfe, b'a', 0]).unwrap();
+        let e = read_text_file(&small, "world file").unwrap_err();
+        assert!(e.contains("small.txt: UTF-16 text"), "{e}");
         let e = read_text_file(&dir, "world file").unwrap_err();
         assert!(e.contains("is not a regular file"), "{e}");
         let e = read_text_file(&dir.join("none.txt"), "world file").unwrap_err();

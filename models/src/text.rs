@@ -84,9 +84,58 @@ pub fn strip_bom(mut text: String) -> String {
     text
 }
 
+/// A file's bytes as its UTF-8 text, without the byte order mark it may start with; or why
+/// they are no UTF-8 text, for a message that names the file: UTF-16 (which some editors and
+/// shells write) said as such, else the first byte that is not UTF-8.
+pub fn file_text(bytes: Vec<u8>) -> Result<String, String> {
+    match String::from_utf8(bytes) {
+        Ok(text) => Ok(strip_bom(text)),
+        Err(e) => {
+            let b = e.as_bytes();
+            Err(
+                if b.starts_with(&[0xff, 0xfe]) || b.starts_with(&[0xfe, 0xff]) {
+                    "UTF-16 text (it starts with a UTF-16 byte order mark): save it as UTF-8".into()
+                } else {
+                    format!(
+                        "not UTF-8 text (byte {} is not UTF-8)",
+                        e.utf8_error().valid_up_to()
+                    )
+                },
+            )
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{clip_lines, excerpt, strip_bom, Num, MESSAGE_LINE_CHARS, QUOTE_CHARS};
+    use super::{clip_lines, excerpt, file_text, strip_bom, Num, MESSAGE_LINE_CHARS, QUOTE_CHARS};
+
+    #[test]
+    fn file_bytes_are_text_without_their_mark_or_say_what_they_are() {
+        assert_eq!(file_text(b"\xef\xbb\xbfa b\n".to_vec()), Ok("a b\n".into()));
+        assert_eq!(file_text(b"a b\n".to_vec()), Ok("a b\n".into()));
+        for utf16 in ["a b".encode_utf16().collect::<Vec<_>>()] {
+            let le: Vec<u8> = [0xfeff]
+                .iter()
+                .chain(&utf16)
+                .flat_map(|u| u.to_le_bytes())
+                .collect();
+            let be: Vec<u8> = [0xfeff]
+                .iter()
+                .chain(&utf16)
+                .flat_map(|u| u.to_be_bytes())
+                .collect();
+            for bytes in [le, be] {
+                let e = file_text(bytes).unwrap_err();
+                assert!(
+                    e.starts_with("UTF-16 text") && e.ends_with("save it as UTF-8"),
+                    "{e}"
+                );
+            }
+        }
+        let e = file_text(b"type octile\nheight \xff\n".to_vec()).unwrap_err();
+        assert_eq!(e, "not UTF-8 text (byte 19 is not UTF-8)");
+    }
 
     #[test]
     fn a_leading_byte_order_mark_is_taken_off_and_nothing_else() {

@@ -37,9 +37,9 @@ pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-/// [`read_file`] as UTF-8 text, without the byte order mark an editor may have begun it with.
+/// [`read_file`] as UTF-8 text, without the byte order mark an editor may have begun it with
+/// (see [`models::text::file_text`]).
 pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
-    String::from_utf8(read_file(path, what, max)?)
-        .map(models::text::strip_bom)
+    models::text::file_text(read_file(path, what, max)?)
         .map_err(|e| anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))
 }

@@ -933,4 +933,17 @@ fn files_an_editor_began_with_a_byte_order_mark_read_as_without_it() {
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
     assert!(out.contains("\nwidth = 11\n"), "{out}");
+    // Saved as UTF-16 (as some shells write a redirection): said so, with what to do.
+    let utf16: Vec<u8> = "\u{feff}[window]\nwidth = 11\n"
+        .encode_utf16()
+        .flat_map(u16::to_le_bytes)
+        .collect();
+    std::fs::write(&cfg, utf16).unwrap();
+    let o = robot(&["config", "--config", cfg.to_str().unwrap()]);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bom.toml: UTF-16 text") && err.contains("save it as UTF-8"),
+        "{err}"
+    );
 }
