@@ -149,7 +149,8 @@ pub fn parse_movingai_map(text: &str, cell_size: f64) -> Result<KnownMap, MapErr
             })
     };
     let (n, l) = next("`type octile`")?;
-    if l.trim() != "type octile" {
+    // Words apart by any white space, as the format's own readers take them.
+    if !l.split_whitespace().eq(["type", "octile"]) {
         return Err(header(n, "`type octile`", l));
     }
     let height = header_number(next("`height H`")?, "height", "`height H`")?;
@@ -169,7 +170,8 @@ pub fn parse_movingai_map(text: &str, cell_size: f64) -> Result<KnownMap, MapErr
     let mut last_line = n;
     for (n, l) in lines.by_ref().take(height) {
         last_line = n;
-        let l = l.trim_end_matches('\r');
+        // White space after a row is no cell (an editor may leave it there).
+        let l = l.trim_end();
         let mut cells = 0;
         for (c, ch) in l.chars().enumerate() {
             let b = match ch {

@@ -81,6 +81,14 @@ fn movingai_map_errors() {
     // Blank lines may end the file.
     let map = parse_movingai_map(&format!("{ok_head}.GS\r\n@OT\r\n\r\n\n"), 1.0).unwrap();
     assert_eq!(map.blocked.data(), &[false, false, false, true, true, true]);
+    // White space between the header's words and after a row, as an editor may leave it.
+    let spaced = "type\toctile \nheight  2\nwidth\t3\nmap \n.GS  \n@OT\t\r\n";
+    assert_eq!(parse_movingai_map(spaced, 1.0).unwrap(), map);
+    // Before a row it is still a character of the row.
+    check(
+        parse_movingai_map(&format!("{ok_head} .GS\n@OT\n"), 1.0),
+        "line 5, column 1: unknown map character ' '",
+    );
 }
 
 /// The wrong file given as a map (a binary, or minified text): its line is quoted in part, with
