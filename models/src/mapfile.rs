@@ -426,7 +426,8 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
     let mut free_at = (0, String::new());
     let mut mode = None;
     let mut seen: Vec<String> = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
+    let mut lines = text.lines().enumerate().peekable();
+    while let Some((i, raw)) = lines.next() {
         let line = i + 1;
         let l = strip_comment(raw).trim();
         if l.is_empty() || l == "---" {
@@ -474,14 +475,34 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
                 )
             }
             "origin" => {
-                let inner = value
-                    .strip_prefix('[')
-                    .and_then(|v| v.strip_suffix(']'))
-                    .ok_or(bad("origin", "expected [x, y, yaw]"))?;
-                let parts: Option<Vec<f64>> = inner.split(',').map(number).collect();
+                let (items, shown) = if value.is_empty() {
+                    // A block sequence, as a YAML writer may lay it out: a `- v` line each,
+                    // shown in an error as the flow sequence it stands for.
+                    let mut items = Vec::new();
+                    while let Some(item) = lines.peek().and_then(|(_, r)| block_item(r)) {
+                        items.push(item);
+                        lines.next();
+                    }
+                    let shown = format!("[{}]", items.join(", "));
+                    (items, shown)
+                } else {
+                    let inner = value
+                        .strip_prefix('[')
+                        .and_then(|v| v.strip_suffix(']'))
+                        .ok_or(bad("origin", "expected [x, y, yaw]"))?;
+                    (inner.split(',').collect(), value.to_string())
+                };
+                let parts: Option<Vec<f64>> = items.into_iter().map(number).collect();
                 match parts.as_deref() {
                     Some(&[x, y, yaw]) => origin = Some([x, y, yaw]),
-                    _ => return Err(bad("origin", "expected [x, y, yaw]")),
+                    _ => {
+                        return Err(MapError::BadValue {
+                            line,
+                            key: "origin",
+                            value: excerpt(&shown),
+                            reason: "expected [x, y, yaw]",
+                        })
+                    }
                 }
             }
             "negate" => {
@@ -539,6 +560,12 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
         free_thresh: free.ok_or(MapError::MissingKey { key: "free_thresh" })?,
         mode: mode.unwrap_or_default(),
     })
+}
+
+/// The value of a block sequence's item line (`- v`, indented or not), if `raw` is one.
+fn block_item(raw: &str) -> Option<&str> {
+    let rest = strip_comment(raw).trim().strip_prefix('-')?;
+    (rest.is_empty() || rest.starts_with([' ', '\t'])).then(|| rest.trim())
 }
 
 fn strip_comment(l: &str) -> &str {

@@ -172,6 +172,10 @@ fn scen_reads_and_rejects() {
 const YAML: &str = "image: map.pgm  # the image\nresolution: 0.05\norigin: [-1.5, 2.0, 0.0]\n\
 negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
 
+fn y_plain() -> models::mapfile::MapYaml {
+    parse_map_yaml(YAML).unwrap()
+}
+
 #[test]
 fn yaml_reads_and_rejects() {
     let y = parse_map_yaml(&format!("{YAML}mode: trinary\nunknown_key: whatever\n")).unwrap();
@@ -183,6 +187,12 @@ fn yaml_reads_and_rejects() {
         (y.occupied_thresh, y.free_thresh, y.mode),
         (0.65, 0.196, MapMode::Trinary)
     );
+    // The origin as a block sequence, as a YAML writer may lay it out, comments and all.
+    let block = YAML.replace(
+        "[-1.5, 2.0, 0.0]",
+        "# x, y, yaw\n  - -1.5\n  -   2.0 # m\n  -\t0.0\nnegate_unused: 1",
+    );
+    assert_eq!(parse_map_yaml(&block).unwrap(), y_plain());
     let nav2 =
         parse_map_yaml(&String::from_utf8(data("nav2_bench/100by100_10.yaml")).unwrap()).unwrap();
     assert!(nav2.negate);
@@ -194,6 +204,14 @@ fn yaml_reads_and_rejects() {
         (
             YAML.replace("[-1.5, 2.0, 0.0]", "[1, 2]"),
             "line 3: bad value `[1, 2]` for origin: expected [x, y, yaw]",
+        ),
+        (
+            YAML.replace("[-1.5, 2.0, 0.0]", "\n  - 1\n  - two\n  - 0"),
+            "line 3: bad value `[1, two, 0]` for origin: expected [x, y, yaw]",
+        ),
+        (
+            YAML.replace("[-1.5, 2.0, 0.0]", ""),
+            "line 3: bad value `[]` for origin: expected [x, y, yaw]",
         ),
         (
             YAML.replace("negate: 0", "negate: maybe"),
