@@ -54,7 +54,7 @@ class Slave:
 
     def __init__(self, fmu_path, name="instance", logging_on=False, guid=None, unzipdir=None):
         self.md = read_model_description(str(fmu_path))
-        self.unzipdir = unzipdir or extract(str(fmu_path))
+        self.unzipdir = unzipdir or unzipped(fmu_path)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages = []
         self._keep = []
@@ -166,6 +166,12 @@ def scratch_dir():
     d = Path(tempfile.mkdtemp(prefix="agvfmu-"))
     atexit.register(shutil.rmtree, d, ignore_errors=True)
     return d
+
+
+def unzipped(fmu_path):
+    """The FMU at `fmu_path` unpacked into a scratch_dir(): gone when the process ends, also when
+    a test fails before it frees what it unpacked (fmpy's `extract` leaves its folder behind)."""
+    return extract(str(fmu_path), unzipdir=str(scratch_dir()))
 
 
 def elf_header(data):

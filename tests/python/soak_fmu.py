@@ -9,10 +9,9 @@ Run: .venv/bin/python tests/python/soak_fmu.py [ROUNDS] (default 1200; after car
 import shutil
 import sys
 
-from fmpy import extract
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_INPUTS, REFERENCE, Slave
+from fmuhelp import NAV_INPUTS, REFERENCE, Slave, unzipped
 from paths import RELEASE_FMU_DIR, fmu_files
 
 NAV_FMU, PLANT_FMU, _, _ = fmu_files(RELEASE_FMU_DIR)
@@ -46,14 +45,14 @@ def one_round(path, unzipdir, rows):
 def main():
     rounds = int(sys.argv[1]) if sys.argv[1:] else 1200
     rows = read_csv(str(REFERENCE / "agvnav_in.csv"))
-    unzipped = {path: extract(str(path)) for path in (NAV_FMU, PLANT_FMU)}
+    unpacked = {path: unzipped(path) for path in (NAV_FMU, PLANT_FMU)}
     marks = {rounds // 12, rounds // 4, rounds // 2, rounds}
     for r in range(1, rounds + 1):
-        for path, unzipdir in unzipped.items():
+        for path, unzipdir in unpacked.items():
             one_round(path, unzipdir, rows)
         if r in marks:
             print(f"after {r} rounds: {resident_kib()} KiB resident", flush=True)
-    for d in unzipped.values():
+    for d in unpacked.values():
         shutil.rmtree(d, ignore_errors=True)
 
 

@@ -7,11 +7,11 @@ import math
 import shutil
 
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException  # where every fmpy release defines it
 from fmpy.fmi2 import fmi2CallbackFunctions
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, Slave
+from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, Slave, unzipped
 
 ERROR = 3
 
@@ -180,7 +180,7 @@ def test_bad_world_and_negative_seed_are_errors():
 
 @pytest.fixture
 def lib():
-    unzip = extract(str(NAV_FMU))
+    unzip = unzipped(NAV_FMU)
     md = read_model_description(str(NAV_FMU))
     dll = ctypes.CDLL(f"{unzip}/binaries/linux64/agvnav.so")
     dll.fmi2Instantiate.restype = ctypes.c_void_p
@@ -238,7 +238,7 @@ def test_null_pointers_are_refused(lib):
 def test_resource_uri_forms_and_the_configuration_they_point_to(tmp_path):
     """The configuration in resources/ is read (here one with another wheel base, in a directory
     whose name needs percent escapes), for file:/, file:/// and file://localhost/ URIs."""
-    unzip = extract(str(NAV_FMU))
+    unzip = unzipped(NAV_FMU)
     res = tmp_path / "my resources é"
     shutil.copytree(f"{unzip}/resources", res)
     cfg = (res / "config.toml").read_text()
@@ -277,7 +277,7 @@ def test_each_slave_hears_only_its_own_fmu_and_a_collected_one_leaves_no_logger_
     assert any("illegal call sequence" in m for m in b.errors())
     # An FMU on fmpy's own default callbacks logs through the same proxy: to fmpy's printer.
     md = read_model_description(str(NAV_FMU))
-    unzipdir = extract(str(NAV_FMU))
+    unzipdir = unzipped(NAV_FMU)
     try:
         c = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")

@@ -8,10 +8,9 @@ import sys
 import threading
 from pathlib import Path
 
-from fmpy import extract
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, REFERENCE, ClosedLoop, Slave, scratch_dir
+from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, REFERENCE, ClosedLoop, Slave, scratch_dir, unzipped
 
 OUTPUTS = ["wheel_speed_left", "wheel_speed_right", "phi"]
 
@@ -137,7 +136,7 @@ def shared_library_instances(names):
     """Navigator instances from one unzipped copy of the FMU, so one loaded library, as an
     importer that instantiates a model several times has them (instances unzipped apart would
     each load a library of their own, and share nothing a bug could share)."""
-    unzipdir = extract(str(NAV_FMU))
+    unzipdir = unzipped(NAV_FMU)
     slaves = [Slave(NAV_FMU, name, unzipdir=unzipdir) for name in names]
     for s in slaves:
         s.init()
@@ -184,7 +183,7 @@ def test_instances_stepped_at_once_on_threads_match_separate_runs():
             + [(PLANT_FMU, lambda s, k, turn=turn: drive(s, k, turn)) for turn in (0.1, 0.25)])
     separate = separate_runs(jobs, n)
     assert len({tuple(r) for r in separate}) == len(jobs), "the runs differ from each other"
-    unzipped = {path: extract(str(path)) for path in (NAV_FMU, PLANT_FMU)}
+    unpacked = {path: unzipped(path) for path in (NAV_FMU, PLANT_FMU)}
     together = [[] for _ in jobs]
     failures = []
     start = threading.Barrier(len(jobs))
@@ -193,7 +192,7 @@ def test_instances_stepped_at_once_on_threads_match_separate_runs():
         path, step = jobs[i]
         try:
             start.wait()
-            s = Slave(path, f"thread{i}", unzipdir=unzipped[path])
+            s = Slave(path, f"thread{i}", unzipdir=unpacked[path])
             start.wait()
             s.init()
             for k in range(n):
@@ -210,7 +209,7 @@ def test_instances_stepped_at_once_on_threads_match_separate_runs():
         t.start()
     for t in threads:
         t.join()
-    for d in unzipped.values():
+    for d in unpacked.values():
         shutil.rmtree(d, ignore_errors=True)
     assert not failures, failures
     for i, (path, _) in enumerate(jobs):
