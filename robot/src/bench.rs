@@ -787,9 +787,8 @@ fn csv_opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
 
-fn write_results(path: &Path, results: &[RunResult]) -> Result<()> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+/// Writes the results to `file`, made at `path` (whose extension says the format).
+fn write_results(path: &Path, file: std::fs::File, results: &[RunResult]) -> Result<()> {
     let mut w = std::io::BufWriter::new(file);
     if path.extension().is_some_and(|e| e == "csv") {
         writeln!(w, "suite,world,planner,reached,collided,trapped,timed_out,time_s,path_length_m,optimal_length_m,path_ratio,min_clearance_m,total_turn_rad,mean_abs_curvature,mean_abs_jerk,steps,step_time_us,barn_ref_m,barn_metric,final_goal_distance_m")?;
@@ -970,11 +969,23 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         ProgressStyle::with_template("{spinner} runs {pos}/{len} [{bar:30}] {elapsed} (eta {eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    // The output file and the figure folder before the runs: a path that cannot be written is
+    // said at once, not after the runs, whose results it would lose.
+    let out = match &args.out {
+        Some(p) => Some((
+            p,
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None => None,
+    };
+    if let Some(dir) = &args.plot {
+        crate::plot::make_dir(dir)?;
+    }
     let started = Instant::now();
     let results = run_all(&scns, &planners, &cfg, args.rate, jobs, &bar)?;
     bar.finish_and_clear();
-    if let Some(p) = &args.out {
-        write_results(p, &results)?;
+    if let Some((p, file)) = out {
+        write_results(p, file, &results)?;
     }
     outln!("{}", tables(&results, &planners).trim_end());
     outln!(

@@ -121,6 +121,9 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     };
     let si = cell(&start, "start")?;
     let gi = cell(&goal, "goal")?;
+    if let Some(dir) = &args.plot {
+        crate::plot::make_dir(dir)?;
+    }
     let mut dij = Dijkstra::new();
     let (mut va, mut vb) = (Vec::new(), Vec::new());
     dij.potential(&grid, si, &mut va)?;

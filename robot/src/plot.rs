@@ -285,11 +285,24 @@ fn legend_corner(fig: &Figure<'_>) -> SeriesLabelPosition {
     best.1
 }
 
+/// Makes the figure folder `dir` and its parents, or says why it cannot. The commands that
+/// draw figures call it before their runs too, so that a folder that cannot be made is said at
+/// once, not after the run.
+pub fn make_dir(dir: &Path) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        anyhow::bail!(
+            "cannot create figure directory {}: a file of that name is there",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create figure directory {}", dir.display()))
+}
+
 /// Writes `fig` to `dir/name.png` and `dir/name.svg`.
 pub fn write(dir: &Path, name: &str, fig: &Figure<'_>) -> Result<()> {
     register_font();
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("cannot create figure directory {}", dir.display()))?;
+    make_dir(dir)?;
     let (x0, y0, x1, y1) = fig.extent;
     let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
     let extra = if fig.raster.is_some() { 110 } else { 0 };
@@ -436,8 +449,7 @@ pub fn write_histogram(
     groups: &[HistGroup],
 ) -> Result<()> {
     register_font();
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("cannot create figure directory {}", dir.display()))?;
+    make_dir(dir)?;
     let n_bins = n_bins.max(1);
     let width = (hi - lo) / n_bins as f64;
     let counts: Vec<Vec<u32>> = groups

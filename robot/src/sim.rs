@@ -160,6 +160,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             json: args.json,
         });
     }
+    // The figure folder before the run, so that one that cannot be made is said at once.
+    if let Some(dir) = &args.plot {
+        crate::plot::make_dir(dir)?;
+    }
     let plant = plant_for(&cfg, args.noise, args.seed);
     let params = SimParams {
         control_rate_hz: args.rate,

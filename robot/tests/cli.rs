@@ -947,3 +947,42 @@ fn files_an_editor_began_with_a_byte_order_mark_read_as_without_it() {
         "{err}"
     );
 }
+
+/// An output that cannot be written is said before the run, which it would otherwise lose
+/// after the run: the figure folder of `sim`, `plan` and `bench`, and `bench`'s results file.
+#[test]
+fn outputs_that_cannot_be_written_are_refused_before_the_run() {
+    let tmp = scratch("outputs");
+    let dir = tmp.path();
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let file = file.to_str().unwrap();
+    let missing = dir.join("no/such/folder/runs.csv");
+    let missing = missing.to_str().unwrap();
+    let bench = ["bench", "--suites", "traps", "--planners", "vff"];
+    for (args, why) in [
+        (
+            vec!["sim", "--plot", file],
+            format!("cannot create figure directory {file}: a file of that name is there"),
+        ),
+        (
+            vec!["plan", "--map", "paper", "--plot", file],
+            format!("cannot create figure directory {file}: a file of that name is there"),
+        ),
+        (
+            [&bench[..], &["--plot", file]].concat(),
+            format!("cannot create figure directory {file}: a file of that name is there"),
+        ),
+        (
+            [&bench[..], &["--out", missing]].concat(),
+            format!("cannot create {missing}"),
+        ),
+    ] {
+        let o = robot(&args);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&why), "{args:?}: {err}");
+        // Nothing ran: no outcome, no table.
+        assert!(out.is_empty(), "{args:?}: {out}");
+    }
+}
