@@ -130,7 +130,11 @@ enum Cmd {
     /// change; or, with --lift, lift the cap: the robot's own top speed again.
     Speed {
         /// The speed, m/s: positive.
-        #[arg(value_parser = speed_value, required_unless_present = "lift")]
+        #[arg(
+            value_parser = speed_value,
+            required_unless_present = "lift",
+            allow_hyphen_values = true
+        )]
         speed: Option<f32>,
         /// Lift the cap instead.
         #[arg(long, conflicts_with = "speed")]
@@ -148,7 +152,11 @@ enum Cmd {
         #[arg(value_parser = message_of)]
         message: (u16, &'static str),
         /// Messages a second: in [1e-9, 10000].
-        #[arg(value_parser = rate_value, conflicts_with_all = ["off", "default"])]
+        #[arg(
+            value_parser = rate_value,
+            conflicts_with_all = ["off", "default"],
+            allow_hyphen_values = true
+        )]
         hz: Option<f64>,
         /// Stop sending it.
         #[arg(long, conflicts_with = "default")]
@@ -217,7 +225,7 @@ fn rate_value(s: &str) -> std::result::Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if (lo..=hi).contains(&v) => Ok(v),
         Ok(_) => Err(format!(
-            "{s} must be a rate in [{}, {}] Hz",
+            "{s} must be a rate in [{}, {}] Hz (--off stops the message)",
             Num(lo),
             Num(hi)
         )),

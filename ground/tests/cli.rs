@@ -73,6 +73,16 @@ fn numbers_with_a_minus_sign_are_values_however_they_are_written() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("-inf must be a finite number"), "{err}");
+    // A negative speed or rate is refused by its own rule, not taken for a flag.
+    for (args, why) in [
+        (&["speed", "-1"][..], "-1 must be a positive speed in m/s"),
+        (&["rate", "ATTITUDE", "-1"], "(--off stops the message)"),
+    ] {
+        let o = unconnected(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(why), "{args:?}: {err}");
+    }
     // A word is still no number.
     let o = unconnected(&["goto", "-x", "1"]);
     let err = String::from_utf8_lossy(&o.stderr);
