@@ -8,7 +8,7 @@ pub enum UriError {
     /// Not a `file:` URI.
     #[error("resource location {0:?} is not a file: URI")]
     NotFile(String),
-    /// A host other than empty or `localhost`.
+    /// A host other than empty or `localhost`, where a path cannot name a file server.
     #[error("resource location {0:?} names a remote host")]
     RemoteHost(String),
     /// A `%` not followed by two hex digits, or bytes that are not UTF-8.
@@ -18,7 +18,9 @@ pub enum UriError {
 
 /// The directory named by `uri`: `file:/p`, `file:///p` and `file://localhost/p`, with
 /// percent escapes decoded. On Windows a drive letter's path loses the slash before it, as
-/// importers there write `file:///C:/dir` for `C:/dir`.
+/// importers there write `file:///C:/dir` for `C:/dir`, and a host is a file server:
+/// `file://server/share/dir` is the UNC path `//server/share/dir` (RFC 8089, as Python's
+/// `as_uri()` writes a path on a network share).
 pub fn resource_dir(uri: &str) -> Result<PathBuf, UriError> {
     resource_path(uri, cfg!(windows)).map(PathBuf::from)
 }
@@ -28,22 +30,31 @@ fn resource_path(uri: &str, windows: bool) -> Result<String, UriError> {
     let rest = uri
         .strip_prefix("file:")
         .ok_or_else(|| UriError::NotFile(uri.to_string()))?;
+    let mut server = None;
     let path = if let Some(auth) = rest.strip_prefix("//") {
         let (host, path) = match auth.find('/') {
             Some(i) => auth.split_at(i),
             None => (auth, ""),
         };
         if !(host.is_empty() || host.eq_ignore_ascii_case("localhost")) {
-            return Err(UriError::RemoteHost(uri.to_string()));
+            if !windows {
+                return Err(UriError::RemoteHost(uri.to_string()));
+            }
+            server = Some(host);
         }
         path
     } else {
         rest
     };
-    if !path.starts_with('/') {
+    // A server's path starts with its share: `file://server` names no folder.
+    if !path.starts_with('/') || server.is_some() && path.len() < 2 {
         return Err(UriError::NotFile(uri.to_string()));
     }
-    let path = percent_decode(path).ok_or_else(|| UriError::BadEscape(uri.to_string()))?;
+    let bad = || UriError::BadEscape(uri.to_string());
+    let path = percent_decode(path).ok_or_else(bad)?;
+    if let Some(host) = server {
+        return Ok(format!("//{}{path}", percent_decode(host).ok_or_else(bad)?));
+    }
     Ok(match path.as_bytes() {
         // `/C:/dir` or `/C:` (RFC 8089's form of a drive letter), also as `/C|/dir`.
         [b'/', d, b':' | b'|', rest @ ..]
@@ -106,6 +117,16 @@ mod tests {
         check_on("file:///tmp/fmu", true, Ok("/tmp/fmu"));
         // A POSIX path that looks like one stays what it is.
         check_on("file:///C:/fmu", false, Ok("/C:/fmu"));
+        // A file server's share, as Python's as_uri() writes \\server\share\fmu.
+        check_on(
+            "file://server/share/a%20b/resources",
+            true,
+            Ok("//server/share/a b/resources"),
+        );
+        check_on("file:////server/share/fmu", true, Ok("//server/share/fmu"));
+        check_on("file://server", true, Err(()));
+        check_on("file://server/", true, Err(()));
+        check_on("file://ser%zzver/share", true, Err(()));
         assert_eq!(
             resource_dir("file:///C:/fmu").unwrap(),
             PathBuf::from(if cfg!(windows) { "C:/fmu" } else { "/C:/fmu" })
