@@ -4,6 +4,10 @@
 //! The decoder resynchronises byte by byte: a start byte whose frame fails its checksum, names a
 //! message outside the common dialect or carries unknown flags costs only that byte, so a valid
 //! frame right after garbage is never lost.
+//!
+//! MAVLink 1 frames are not taken; a decoder made by [`Decoder::noting_v1`] (the ground link's)
+//! counts the whole, checked ones it passes over and remembers their sender, so that the robot
+//! can say why a station that speaks MAVLink 1 (pymavlink without `MAVLINK20`) is not heard.
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavlinkVersion, Message};
@@ -12,6 +16,10 @@ use std::collections::BTreeMap;
 
 /// MAVLink 2 start byte.
 pub const STX_V2: u8 = 0xFD;
+/// MAVLink 1 start byte.
+pub const STX_V1: u8 = 0xFE;
+/// A MAVLink 1 frame's header: start byte, length, sequence, system, component, message id.
+const HEADER_LEN_V1: usize = 6;
 const HEADER_LEN: usize = 10;
 const CRC_LEN: usize = 2;
 const SIGNATURE_LEN: usize = 13;
@@ -79,6 +87,11 @@ pub struct DecodeStats {
     pub bytes_skipped: u64,
     /// Start bytes whose frame failed (bad checksum, unknown message, unknown flags).
     pub bad_frames: u64,
+    /// Whole, checked MAVLink 1 frames passed over (by a decoder [`Decoder::noting_v1`]);
+    /// their bytes are not counted as skipped.
+    pub v1_frames: u64,
+    /// The (system, component) of the last of them.
+    pub v1_sender: Option<(u8, u8)>,
 }
 
 /// A MAVLink 2 stream decoder fed with arbitrary chunks.
@@ -87,12 +100,35 @@ pub struct Decoder {
     buf: Vec<u8>,
     start: usize,
     stats: DecodeStats,
+    note_v1: bool,
 }
 
 impl Decoder {
     /// An empty decoder.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty decoder that also counts the MAVLink 1 frames it passes over (see
+    /// [`DecodeStats::v1_frames`]). Only a frame already whole in the buffer counts: a MAVLink 1
+    /// start byte never makes the decoder wait for more bytes, so the MAVLink 2 frames behind it
+    /// come out as from [`Decoder::new`]'s.
+    pub fn noting_v1() -> Self {
+        Decoder {
+            note_v1: true,
+            ..Self::default()
+        }
+    }
+
+    /// The length of the whole, checked MAVLink 1 frame of the common dialect at the start of
+    /// `rest`, if there is one.
+    fn v1_frame_len(rest: &[u8]) -> Option<usize> {
+        let len = HEADER_LEN_V1 + usize::from(*rest.get(1)?) + CRC_LEN;
+        let frame = rest.get(..len)?;
+        let extra = extra_crc(u32::from(frame[5]))?;
+        let end = len - CRC_LEN;
+        let crc = mavlink::calculate_crc(&frame[1..end], extra);
+        (crc.to_le_bytes() == [frame[end], frame[end + 1]]).then_some(len)
     }
 
     /// Appends received bytes.
@@ -137,7 +173,11 @@ impl Decoder {
     pub fn next_frame(&mut self) -> Option<Frame> {
         loop {
             let rest = &self.buf[self.start..];
-            let Some(pos) = rest.iter().position(|&b| b == STX_V2) else {
+            let note_v1 = self.note_v1;
+            let Some(pos) = rest
+                .iter()
+                .position(|&b| b == STX_V2 || note_v1 && b == STX_V1)
+            else {
                 let n = rest.len();
                 self.skip(n);
                 return None;
@@ -146,6 +186,17 @@ impl Decoder {
                 self.skip(pos);
             }
             let rest = &self.buf[self.start..];
+            if rest[0] == STX_V1 {
+                match Self::v1_frame_len(rest) {
+                    Some(len) => {
+                        self.stats.v1_frames += 1;
+                        self.stats.v1_sender = Some((rest[3], rest[4]));
+                        self.start += len;
+                    }
+                    None => self.skip(1),
+                }
+                continue;
+            }
             if rest.len() < 3 {
                 return None;
             }
@@ -463,6 +514,56 @@ mod tests {
             assert_eq!(msgs, vec![wheel(2.0)], "split {split}");
             assert!(stats.bad_frames >= 4, "split {split}: {stats:?}");
         }
+    }
+
+    #[test]
+    fn mavlink_1_frames_are_passed_over_and_counted_by_the_ground_links_decoder() {
+        let mut v1 = Vec::new();
+        let header = mavlink::MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        mavlink::write_v1_msg(&mut v1, header, &heartbeat()).expect("a MAVLink 1 frame");
+        assert_eq!(v1[0], STX_V1);
+        let mut e = Encoder::new(1, 158);
+        let mut stream = v1.clone();
+        stream.extend(e.encode(&wheel(1.0), 0));
+        stream.extend(&v1);
+        stream.extend(e.encode(&heartbeat(), 0));
+        // Split anywhere: the MAVLink 2 frames come out, from either decoder.
+        for split in 0..=stream.len() {
+            let (a, b) = stream.split_at(split);
+            for mut d in [Decoder::new(), Decoder::noting_v1()] {
+                let mut out = Vec::new();
+                for c in [a, b] {
+                    d.push(c);
+                    while let Some(f) = d.next_frame() {
+                        out.push(f.message().expect("frames decode"));
+                    }
+                }
+                assert_eq!(out, vec![wheel(1.0), heartbeat()], "split {split}");
+                assert_eq!(d.stats().bad_frames, 0, "split {split}");
+            }
+        }
+        // Whole, both are counted, with their sender; a new decoder counts none.
+        let mut d = Decoder::noting_v1();
+        d.push(&stream);
+        while d.next_frame().is_some() {}
+        let st = d.stats();
+        assert_eq!((st.v1_frames, st.v1_sender), (2, Some((255, 190))));
+        assert_eq!(st.bytes_skipped, 0);
+        let mut d = Decoder::new();
+        d.push(&stream);
+        while d.next_frame().is_some() {}
+        assert_eq!((d.stats().v1_frames, d.stats().v1_sender), (0, None));
+        // A MAVLink 1 frame with a bad checksum is garbage, byte by byte.
+        let mut bad = v1.clone();
+        bad[7] ^= 1;
+        let mut d = Decoder::noting_v1();
+        d.push(&bad);
+        assert!(d.next_frame().is_none());
+        assert_eq!((d.stats().v1_frames, d.pending()), (0, 0));
     }
 
     #[test]

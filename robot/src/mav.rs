@@ -103,8 +103,13 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         tlog: args.tlog.clone(),
         duration: args.duration,
     }))?;
+    let v1 = if s.v1_frames > 0 {
+        format!(", {} MAVLink 1 frames not taken", s.v1_frames)
+    } else {
+        String::new()
+    };
     errln!(
-        "robot: {} control steps, {} bad frames, {} refused ground frames, board reopened {} times",
+        "robot: {} control steps, {} bad frames, {} refused ground frames, board reopened {} times{v1}",
         s.steps,
         s.bad_frames,
         s.refused,

@@ -5,7 +5,7 @@
 //! every frame both ways to a .tlog when asked.
 
 use crate::board::VirtualBoard;
-use crate::codec::{signing_timestamp, Decoder, Encoder, Frame, SigningKey, Verifier};
+use crate::codec::{signing_timestamp, DecodeStats, Decoder, Encoder, Frame, SigningKey, Verifier};
 use crate::conn::{Conn, Link, SEND_TIMEOUT};
 use crate::params::RuntimeParams;
 use crate::vehicle::{Body, Dest, Vehicle, BOARD_COMPONENT, ROBOT_COMPONENT, SYSTEM_ID};
@@ -63,6 +63,9 @@ pub struct RunSummary {
     pub bad_frames: u64,
     /// Ground frames refused by the signature check.
     pub refused: u64,
+    /// MAVLink 1 frames on the ground link, not taken (the robot speaks MAVLink 2); the first
+    /// one is said on standard error, with its sender.
+    pub v1_frames: u64,
     /// Times the board port was reopened.
     pub reopens: u64,
     /// Control steps.
@@ -281,7 +284,10 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
         board_dropped: 0,
     };
     let mut board_dec = Decoder::new();
-    let mut ground_dec = Decoder::new();
+    let mut ground_dec = Decoder::noting_v1();
+    // What of each decoder's counters the summary holds already: a decoder made anew when its
+    // link opens again starts from zero.
+    let (mut board_counted, mut ground_counted) = (DecodeStats::default(), DecodeStats::default());
     let mut summary = RunSummary::default();
     let mut bbuf = vec![0u8; 4096];
     let mut gbuf = vec![0u8; 65536];
@@ -329,6 +335,7 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                         out.board = Some(b);
                         summary.reopens += 1;
                         board_dec = Decoder::new();
+                        board_counted = DecodeStats::default();
                         errln!("robot: board port open");
                     }
                 }
@@ -341,7 +348,8 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 match r {
                     Ok(g) => {
                         out.ground = Some(g);
-                        ground_dec = Decoder::new();
+                        ground_dec = Decoder::noting_v1();
+                        ground_counted = DecodeStats::default();
                         if ground_was_open {
                             summary.ground_reopens += 1;
                             errln!("robot: ground link open again");
@@ -418,11 +426,25 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
                 out.tlog.flush();
             }
         }
-        let bad = board_dec.stats().bad_frames + ground_dec.stats().bad_frames;
-        if bad > summary.bad_frames {
-            vehicle.add_link_errors(bad - summary.bad_frames);
-            summary.bad_frames = bad;
+        let (b, g) = (board_dec.stats(), ground_dec.stats());
+        let bad =
+            (b.bad_frames - board_counted.bad_frames) + (g.bad_frames - ground_counted.bad_frames);
+        if bad > 0 {
+            vehicle.add_link_errors(bad);
+            summary.bad_frames += bad;
         }
+        let v1 = g.v1_frames - ground_counted.v1_frames;
+        if v1 > 0 {
+            if summary.v1_frames == 0 {
+                if let Some((sys, comp)) = g.v1_sender {
+                    errln!(
+                        "robot: ground link: MAVLink 1 frames from system {sys}, component {comp}, not taken: the robot speaks MAVLink 2 (pymavlink: set MAVLINK20=1 before importing it)"
+                    );
+                }
+            }
+            summary.v1_frames += v1;
+        }
+        (board_counted, ground_counted) = (b, g);
         out.flush(&mut vehicle).await;
     }
     // Stopped (Ctrl-C, SIGTERM or the duration): the wheels are commanded to zero on the way

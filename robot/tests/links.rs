@@ -270,3 +270,43 @@ fn a_frame_cut_short_in_a_datagram_does_not_hold_back_the_frames_after_it() {
         assert!(summary.bad_frames >= 1, "{summary:?}");
     });
 }
+
+#[test]
+fn a_station_speaking_mavlink_1_is_counted_and_not_served_and_a_mavlink_2_one_is() {
+    runtime().block_on(async {
+        let (robot, port) = udpin_robot(3.0).await;
+        let old = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let to = format!("127.0.0.1:{port}");
+        // pymavlink without MAVLINK20: MAVLink 1 heartbeats from 255/190.
+        let header = mavlink::MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let mut v1 = Vec::new();
+        mavlink::write_v1_msg(&mut v1, header, &heartbeat()).expect("a MAVLink 1 frame");
+        for _ in 0..3 {
+            old.send_to(&v1, &to).await.expect("send");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        assert_eq!(
+            udp_heartbeats(&old, 1.2).await,
+            0,
+            "the MAVLink 1 station was taken for the ground station"
+        );
+        let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
+        let hb = Encoder::new(255, 190).encode(&heartbeat(), 0);
+        ground.send_to(&hb, &to).await.expect("send");
+        assert!(
+            udp_heartbeats(&ground, 1.2).await >= 1,
+            "no heartbeat for the MAVLink 2 station"
+        );
+        let summary = tokio::time::timeout(Duration::from_secs(5), robot)
+            .await
+            .expect("the robot stopped at its duration")
+            .expect("join")
+            .expect("run");
+        assert_eq!(summary.v1_frames, 3, "{summary:?}");
+        assert_eq!(summary.bad_frames, 0, "{summary:?}");
+    });
+}
