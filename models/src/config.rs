@@ -246,10 +246,60 @@ fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
 
 /// A TOML error as the project's messages show it: at its line and column of `text` (the whole
 /// document, whatever part of it was being read), each line cut to a readable length
-/// ([`crate::text::clip_lines`]: TOML's messages quote the document's line).
+/// ([`crate::text::clip_lines`]: TOML's messages quote the document's line), and in words a
+/// user reads ([`plain_types`]).
 pub fn toml_error(mut e: toml::de::Error, text: &str) -> String {
     e.set_input(Some(text));
-    crate::text::clip_lines(&e.to_string())
+    crate::text::clip_lines(&plain_types(&e.to_string()))
+}
+
+/// The Rust types a deserializer's message names, and what a configuration's reader calls them.
+const TYPE_WORDS: [(&str, &str); 9] = [
+    ("usize", "a whole number, 0 or more"),
+    ("u64", "a whole number, 0 or more"),
+    ("u32", "a whole number, 0 or more"),
+    ("u16", "a whole number, 0 or more"),
+    ("u8", "a whole number, 0 or more"),
+    ("i64", "a whole number"),
+    ("i32", "a whole number"),
+    ("f64", "a number"),
+    ("f32", "a number"),
+];
+
+/// `msg` with "expected usize" and the like said in words ("expected a whole number, 0 or
+/// more"), and a number it quotes in backticks that runs to more than 24 characters (`1e99` as
+/// the deserializer writes it out: 100 digits) shown as [`Num`] shows it.
+fn plain_types(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find("expected ") {
+        let (head, tail) = rest.split_at(i + "expected ".len());
+        out.push_str(head);
+        let word_end = tail
+            .find(|c: char| !c.is_ascii_alphanumeric())
+            .unwrap_or(tail.len());
+        match TYPE_WORDS.iter().find(|(t, _)| *t == &tail[..word_end]) {
+            Some((_, words)) => out.push_str(words),
+            None => out.push_str(&tail[..word_end]),
+        }
+        rest = &tail[word_end..];
+    }
+    out.push_str(rest);
+    // Long numbers in backticks.
+    let mut shown = String::with_capacity(out.len());
+    let mut parts = out.split('`');
+    if let Some(first) = parts.next() {
+        shown.push_str(first);
+    }
+    for (k, part) in parts.enumerate() {
+        shown.push('`');
+        // Every other part lies between two backticks.
+        match part.parse::<f64>() {
+            Ok(v) if k % 2 == 0 && part.len() > 24 => shown.push_str(&Num(v).to_string()),
+            _ => shown.push_str(part),
+        }
+    }
+    shown
 }
 
 impl Config {

@@ -196,4 +196,36 @@ mod tests {
         let (_, rt) = parse_config("runtime.ground_timeout_s = 2.0\n").expect("parses");
         assert_eq!(rt.ground_timeout_s, 2.0);
     }
+
+    /// A value of the wrong type is told in words, not by the Rust type it is read into, and a
+    /// huge number as it was typed, in either part of the file.
+    #[test]
+    fn a_wrong_type_is_told_in_words() {
+        for (text, said) in [
+            (
+                "[window]\nwidth = 13.0\n",
+                "floating point `13.0`, expected a whole number, 0 or more",
+            ),
+            (
+                "[window]\nwidth = -1\n",
+                "integer `-1`, expected a whole number, 0 or more",
+            ),
+            (
+                "[grid]\ncell_size = \"a\"\n",
+                "string \"a\", expected a number",
+            ),
+            (
+                "[window]\nwidth = 1e99\n",
+                "floating point `1e99`, expected a whole number, 0 or more",
+            ),
+            (
+                "[runtime]\ncontrol_rate_hz = \"fast\"\n",
+                "string \"fast\", expected a number",
+            ),
+        ] {
+            let e = parse_config(text).unwrap_err();
+            assert!(e.contains(said), "{text}: {e}");
+            assert!(!e.contains("usize") && !e.contains("f64"), "{text}: {e}");
+        }
+    }
 }
