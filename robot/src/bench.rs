@@ -787,8 +787,11 @@ fn csv_opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
 
-/// Writes the results to `file`, made at `path` (whose extension says the format).
+/// Writes the results to `file`, opened at `path` (whose extension says the format), in place
+/// of what it held.
 fn write_results(path: &Path, file: std::fs::File, results: &[RunResult]) -> Result<()> {
+    file.set_len(0)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     if path.extension().is_some_and(|e| e == "csv") {
         writeln!(w, "suite,world,planner,reached,collided,trapped,timed_out,time_s,path_length_m,optimal_length_m,path_ratio,min_clearance_m,total_turn_rad,mean_abs_curvature,mean_abs_jerk,steps,step_time_us,barn_ref_m,barn_metric,final_goal_distance_m")?;
@@ -970,11 +973,17 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     // The output file and the figure folder before the runs: a path that cannot be written is
-    // said at once, not after the runs, whose results it would lose.
+    // said at once, not after the runs, whose results it would lose. The file is opened, not
+    // emptied: results of an earlier bench there stay until these replace them.
     let out = match &args.out {
         Some(p) => Some((
             p,
-            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(p)
+                .with_context(|| format!("cannot create {}", p.display()))?,
         )),
         None => None,
     };

@@ -985,4 +985,17 @@ fn outputs_that_cannot_be_written_are_refused_before_the_run() {
         // Nothing ran: no outcome, no table.
         assert!(out.is_empty(), "{args:?}: {out}");
     }
+    // An earlier bench's results stay until a run replaces them, whole.
+    let runs = dir.join("runs.csv");
+    let earlier = format!("earlier results\n{}\n", "x".repeat(100_000));
+    std::fs::write(&runs, &earlier).unwrap();
+    let runs = runs.to_str().unwrap();
+    let o = robot(&[&bench[..], &["--out", runs, "--plot", file]].concat());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert_eq!(std::fs::read_to_string(runs).unwrap(), earlier);
+    let o = robot(&[&bench[..], &["--out", runs]].concat());
+    assert!(o.status.success(), "{}", text(&o).1);
+    let csv = std::fs::read_to_string(runs).unwrap();
+    assert!(csv.starts_with("suite,world,planner,"), "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
 }
