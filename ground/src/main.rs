@@ -806,6 +806,20 @@ fn drives(item: &MISSION_ITEM_INT_DATA) -> bool {
     )
 }
 
+/// The mission file at `path`, whose text is `text`: [`parse_mission`], except that a file
+/// named `.plan` is QGroundControl's whatever it starts with (when it is not JSON, that is what
+/// is wrong with it, not that its lines are no waypoints).
+fn parse_mission_file(path: &std::path::Path, text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
+    if path
+        .extension()
+        .is_some_and(|x| x.eq_ignore_ascii_case("plan"))
+    {
+        parse_plan(text)
+    } else {
+        parse_mission(text)
+    }
+}
+
 /// A mission file: a QGroundControl `.plan` (JSON), a QGC WPL 110 file, or lines of `x y`
 /// (metres, world frame); `#` starts a comment line.
 fn parse_mission(text: &str) -> Result<Vec<MISSION_ITEM_INT_DATA>> {
@@ -1133,17 +1147,8 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
             let text =
                 robot::files::read_text(file, "mission file", robot::files::MAX_MISSION_BYTES)
                     .or_else(|e| fail(2, format!("{e:#}")))?;
-            // A file named .plan is QGroundControl's, whatever it starts with: when it is not
-            // JSON, that is what is wrong with it (not that its lines are no waypoints).
-            let plan = file
-                .extension()
-                .is_some_and(|x| x.eq_ignore_ascii_case("plan"));
-            let items = if plan {
-                parse_plan(&text)
-            } else {
-                parse_mission(&text)
-            };
-            let items = items.or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
+            let items = parse_mission_file(file, &text)
+                .or_else(|e| fail(2, format!("{}: {e:#}", file.display())))?;
             Some(items)
         }
         _ => None,
