@@ -359,8 +359,8 @@ pub const MAX_FILE_BYTES: u64 = 64 << 20;
 
 /// The text of the regular file at `path`, of at most [`MAX_FILE_BYTES`], without the byte
 /// order mark an editor may have begun it with (see [`models::text::file_text`]); `what`
-/// names it in the error. A device, a pipe
-/// or a directory is refused before anything is read from it.
+/// names it in the error. A device, a pipe or a directory is refused before anything is read
+/// from it.
 pub fn read_text_file(path: &Path, what: &str) -> Result<String, String> {
     models::text::file_text(read_file(path, what)?)
         .map_err(|e| format!("cannot read {what} {}: {e}", path.display()))
