@@ -1,4 +1,5 @@
-//! Parsers for map files: MovingAI `.map` and `.scen`, and ROS map_server PGM + YAML.
+//! Parsers for map files: MovingAI `.map` and `.scen`, and ROS map_server PGM + YAML; and the
+//! writer of a map_server map from what the robot's sonar has seen ([`map_files`]).
 //!
 //! They take text or bytes the caller has read; errors name the line (1-based), column, key or
 //! value that was wrong, and quote what they found cut to a readable length (`text::excerpt`).
@@ -6,6 +7,7 @@
 use thiserror::Error;
 
 use crate::grid::{Grid, KnownMap, Placement};
+use crate::occupancy::OccupancyGrid;
 use crate::text::excerpt;
 
 /// What was wrong with a map, scenario, YAML or PGM file.
@@ -896,4 +898,93 @@ pub fn known_map_from_shades(
             origin_y: yaml.origin[1],
         },
     })
+}
+
+/// A map_server map (an image and its YAML) of what an occupancy grid has seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapFiles {
+    /// The image: a binary 8-bit PGM (`P5`), row 0 at the top, one pixel a cell.
+    pub pgm: Vec<u8>,
+    /// The YAML that goes with it, naming the image as [`map_files`] was given it.
+    pub yaml: String,
+    /// The image's size in cells: width, height.
+    pub size: (usize, usize),
+}
+
+/// The pixel of an obstacle cell in a written map (black).
+pub const MAP_OCCUPIED: u8 = 0;
+/// The pixel of a free cell in a written map (white, as map_server's map saver writes it).
+pub const MAP_FREE: u8 = 254;
+/// The pixel of an unknown cell in a written map (grey, as map_server's map saver writes it).
+pub const MAP_UNKNOWN: u8 = 205;
+
+/// The occupancy that a written map's YAML says a cell is occupied above.
+pub const MAP_OCCUPIED_THRESH: f64 = 0.65;
+/// The occupancy that a written map's YAML says a cell is free below: map_server's map
+/// saver's, under the grey's (255 − 205) / 255 = 0.19608, so grey reads as unknown.
+pub const MAP_FREE_THRESH: f64 = 0.196;
+
+/// Whether a written map's YAML can name its image `image`: not empty, no quote mark `'` (the
+/// YAML holds the name in single quotes) and no control character; the error says which.
+pub fn check_image_name(image: &str) -> Result<(), String> {
+    if image.is_empty() {
+        return Err("the map's image has no name".to_string());
+    }
+    match image.chars().find(|&c| c == '\'' || c.is_control()) {
+        Some(c) => Err(format!(
+            "the map's image name {image:?} holds {c:?}, which its YAML cannot hold: name it otherwise"
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The map that `grid` has learnt, as map_server files: the YAML names the image `image` (a
+/// file name beside the YAML).
+///
+/// The image covers the cells any reading has changed ([`OccupancyGrid::bounds`]), a pixel
+/// each, the top row the northernmost: an obstacle (log-odds above the grid's
+/// `occupied_threshold`, as the navigator sees it) is [`MAP_OCCUPIED`]; a cell seen through more
+/// than seen occupied (log-odds below 0) is [`MAP_FREE`]; any other cell (never seen, or with
+/// evidence short of an obstacle) is [`MAP_UNKNOWN`]. The YAML says `mode: trinary`, the cell
+/// size as the resolution, the lower-left cell's corner as the origin (yaw 0), `negate: 0` and
+/// the thresholds [`MAP_OCCUPIED_THRESH`] and [`MAP_FREE_THRESH`]. Read back by
+/// [`parse_map_yaml`] and [`known_map_from_pgm`] (or by map_server), its blocked cells are the
+/// grid's obstacles, in the same places.
+///
+/// `Ok(None)` when no reading has changed the grid (nothing to draw). An image name that the
+/// YAML could not hold ([`check_image_name`]) is an error that says so.
+pub fn map_files(grid: &OccupancyGrid, image: &str) -> Result<Option<MapFiles>, String> {
+    check_image_name(image)?;
+    let Some(b) = grid.bounds() else {
+        return Ok(None);
+    };
+    let (w, h) = (
+        (b.ix_max - b.ix_min + 1) as usize,
+        (b.iy_max - b.iy_min + 1) as usize,
+    );
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    pgm.reserve(w * h);
+    for iy in (b.iy_min..=b.iy_max).rev() {
+        for ix in b.ix_min..=b.ix_max {
+            pgm.push(if grid.is_obstacle(ix, iy) {
+                MAP_OCCUPIED
+            } else if grid.log_odds(ix, iy) < 0.0 {
+                MAP_FREE
+            } else {
+                MAP_UNKNOWN
+            });
+        }
+    }
+    let s = grid.params().cell_size;
+    // Shortest round-trip decimals: read back, the numbers are these doubles.
+    let yaml = format!(
+        "image: '{image}'\nmode: trinary\nresolution: {s}\norigin: [{}, {}, 0]\nnegate: 0\noccupied_thresh: {MAP_OCCUPIED_THRESH}\nfree_thresh: {MAP_FREE_THRESH}\n",
+        b.ix_min as f64 * s,
+        b.iy_min as f64 * s,
+    );
+    Ok(Some(MapFiles {
+        pgm,
+        yaml,
+        size: (w, h),
+    }))
 }

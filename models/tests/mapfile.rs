@@ -1,8 +1,10 @@
 //! Map file parsers: good files give the expected maps, malformed ones say what and where.
 
 use models::mapfile::{
-    known_map_from_pgm, parse_map_yaml, parse_movingai_map, parse_pgm, parse_scen, MapMode,
+    known_map_from_pgm, map_files, parse_map_yaml, parse_movingai_map, parse_pgm, parse_scen,
+    MapMode, MAP_FREE, MAP_OCCUPIED, MAP_UNKNOWN,
 };
+use models::occupancy::{OccupancyGrid, OccupancyParams, SonarReading};
 
 fn data(name: &str) -> Vec<u8> {
     let path = format!("{}/../tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -331,4 +333,139 @@ fn nav2_bench_map() {
     assert_eq!(map.placement.cell_size, 0.05);
     // The image holds 413 060 pixels of 255 (occupied with negate: 1) and the rest 0.
     assert_eq!(map.blocked.data().iter().filter(|&&b| b).count(), 413_060);
+}
+
+/// A grid that has seen a wall along y = −1.3 m from x = −2 to 1 m, from a robot driving along
+/// y = −0.2 m with a sonar looking south (echoes) and one looking north (no echo): obstacles,
+/// free and unknown cells, at negative cell coordinates too.
+fn seen_grid() -> OccupancyGrid {
+    let mut g = OccupancyGrid::new(OccupancyParams::default()).unwrap();
+    for k in 0..60 {
+        let x = -2.0 + 0.05 * k as f64;
+        for (direction, range) in [(-std::f64::consts::FRAC_PI_2, 1.1), (1.4, 3.0)] {
+            g.integrate(&SonarReading {
+                origin_x: x,
+                origin_y: -0.2,
+                direction,
+                fov: 0.26,
+                range,
+                min_range: 0.05,
+                max_range: 3.0,
+            })
+            .unwrap();
+        }
+    }
+    g
+}
+
+#[test]
+fn a_learnt_map_reads_back_with_its_obstacles_in_place() {
+    let g = seen_grid();
+    let files = map_files(&g, "learnt.pgm").unwrap().expect("a map");
+    let yaml = parse_map_yaml(&files.yaml).unwrap();
+    assert_eq!(yaml.image, "learnt.pgm");
+    assert_eq!(yaml.mode, MapMode::Trinary);
+    let map = known_map_from_pgm(&files.pgm, &yaml).unwrap();
+    let b = g.bounds().unwrap();
+    let (w, h) = (
+        (b.ix_max - b.ix_min + 1) as usize,
+        (b.iy_max - b.iy_min + 1) as usize,
+    );
+    assert_eq!(files.size, (w, h));
+    assert_eq!((map.blocked.width(), map.blocked.height()), (w, h));
+    let mut obstacles = 0;
+    for iy in b.iy_min..=b.iy_max {
+        for ix in b.ix_min..=b.ix_max {
+            // The cell's centre, in the world, falls in a cell of the map read back that is
+            // blocked exactly when the grid's cell is an obstacle.
+            let (x, y) = g.cell_center(ix, iy);
+            let (row, col) = map.cell_of(x, y).expect("inside the map");
+            assert_eq!((col as i64, row as i64), (ix - b.ix_min, b.iy_max - iy));
+            assert_eq!(
+                map.is_blocked_at(x, y),
+                g.is_obstacle(ix, iy),
+                "cell ({ix}, {iy})"
+            );
+            obstacles += g.is_obstacle(ix, iy) as usize;
+        }
+    }
+    // The wall, and nothing else, is the obstacle: about 3 m of it, at y in [−1.4, −1.2).
+    assert!(obstacles >= 10, "{obstacles} obstacle cells");
+    for iy in b.iy_min..=b.iy_max {
+        for ix in b.ix_min..=b.ix_max {
+            if g.is_obstacle(ix, iy) {
+                assert!((-8..=-6).contains(&iy), "obstacle at ({ix}, {iy})");
+            }
+        }
+    }
+    // All three kinds of pixel are there, each as the saver writes it.
+    let pixels = &files.pgm[files.pgm.len() - w * h..];
+    for kind in [MAP_OCCUPIED, MAP_FREE, MAP_UNKNOWN] {
+        assert!(pixels.contains(&kind), "no pixel {kind}");
+    }
+    assert!(pixels
+        .iter()
+        .all(|p| [MAP_OCCUPIED, MAP_FREE, MAP_UNKNOWN].contains(p)));
+}
+
+#[test]
+fn a_learnt_map_is_written_as_map_server_writes_one() {
+    let mut g = OccupancyGrid::new(OccupancyParams::default()).unwrap();
+    // One echo straight ahead, east, from (0.1, 0.1): the beam clears the cells before the
+    // range and marks the echo's cell (1 m on, in cell (5, 0)).
+    g.integrate(&SonarReading {
+        origin_x: 0.1,
+        origin_y: 0.1,
+        direction: 0.0,
+        fov: 0.05,
+        range: 1.0,
+        min_range: 0.05,
+        max_range: 3.0,
+    })
+    .unwrap();
+    let b = g.bounds().unwrap();
+    let files = map_files(&g, "a map #1: east.pgm").unwrap().unwrap();
+    let s = 0.2;
+    assert_eq!(
+        files.yaml,
+        format!(
+            "image: 'a map #1: east.pgm'\nmode: trinary\nresolution: 0.2\norigin: [{}, {}, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+            b.ix_min as f64 * s,
+            b.iy_min as f64 * s
+        )
+    );
+    // The name with its `#` and `:` reads back whole.
+    assert_eq!(
+        parse_map_yaml(&files.yaml).unwrap().image,
+        "a map #1: east.pgm"
+    );
+    let (w, h) = files.size;
+    let header = format!("P5\n{w} {h}\n255\n");
+    assert!(files.pgm.starts_with(header.as_bytes()));
+    assert_eq!(files.pgm.len(), header.len() + w * h);
+    let pgm = parse_pgm(&files.pgm).unwrap();
+    assert_eq!(pgm.maxval, 255);
+    // Row 0 is the top (the largest y); the echo's cell is black.
+    let (ix, iy) = (5, 0);
+    let (row, col) = ((b.iy_max - iy) as usize, (ix - b.ix_min) as usize);
+    assert_eq!(pgm.pixels.get(row, col), Some(&u16::from(MAP_OCCUPIED)));
+    assert!(g.is_obstacle(ix, iy));
+}
+
+#[test]
+fn a_grid_that_saw_nothing_has_no_map_and_bad_image_names_are_refused() {
+    let g = OccupancyGrid::new(OccupancyParams::default()).unwrap();
+    assert_eq!(map_files(&g, "m.pgm"), Ok(None));
+    let g = seen_grid();
+    assert_eq!(
+        map_files(&g, ""),
+        Err("the map's image has no name".to_string())
+    );
+    assert_eq!(
+        map_files(&g, "o'brien.pgm"),
+        Err("the map's image name \"o'brien.pgm\" holds '\\'', which its YAML cannot hold: name it otherwise".to_string())
+    );
+    assert!(map_files(&g, "two\nlines.pgm")
+        .unwrap_err()
+        .contains("holds '\\n'"));
 }
