@@ -1,10 +1,13 @@
-//! Reading map and world files from disk, with errors that name the file.
+//! Reading map and world files from disk, with errors that name the file; and writing the map
+//! the sonar built (`--save-map`).
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use models::grid::KnownMap;
+use models::occupancy::OccupancyGrid;
 use models::plant::world::World;
 use models::text::Num;
-use std::path::Path;
+use std::io::{Seek, Write};
+use std::path::{Path, PathBuf};
 
 pub use robot::files::{read_file, read_text, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
 
@@ -104,6 +107,145 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
         Ok(v) if v.iter().all(|x| x.is_finite()) => Ok(v),
         _ => bail!("{what} {s:?} is not a list of numbers like 1.5,2.0"),
     }
+}
+
+/// Where `--save-map FILE.yaml` writes the map the sonar built: the map_server YAML at `FILE.yaml`
+/// and its image beside it, `FILE.pgm` ([`models::mapfile::map_files`]).
+///
+/// Both files are opened before the run, so that a path that cannot be written is said at once
+/// rather than after it; they are not emptied until the map is written, so a run that ends
+/// without one leaves an earlier map as it was, and a file that was not there before is taken
+/// away again.
+pub struct MapOutput {
+    yaml_path: PathBuf,
+    pgm_path: PathBuf,
+    image: String,
+    /// The YAML's and the image's files, each with whether this opening created it.
+    files: Vec<(std::fs::File, bool)>,
+    written: bool,
+}
+
+impl MapOutput {
+    /// Opens `path` (which must end in `.yaml` or `.yml`) and the image beside it.
+    pub fn open(path: &Path) -> Result<MapOutput> {
+        let yaml_ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("yaml") || e.eq_ignore_ascii_case("yml"));
+        if !yaml_ext {
+            bail!(
+                "--save-map takes the map's YAML file, NAME.yaml, and writes its image beside it, NAME.pgm (got {})",
+                path.display()
+            );
+        }
+        let pgm_path = path.with_extension("pgm");
+        let image = pgm_path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .with_context(|| format!("--save-map {}: the name is not UTF-8", path.display()))?
+            .to_string();
+        models::mapfile::check_image_name(&image)
+            .map_err(|e| anyhow::anyhow!("--save-map {}: {e}", path.display()))?;
+        let mut out = MapOutput {
+            yaml_path: path.to_path_buf(),
+            pgm_path,
+            image,
+            files: Vec::new(),
+            written: false,
+        };
+        for p in [out.yaml_path.clone(), out.pgm_path.clone()] {
+            if p.is_dir() {
+                bail!(
+                    "cannot write the map to {}: a directory is there",
+                    p.display()
+                );
+            }
+            let existed = p.exists();
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&p)
+                .with_context(|| format!("cannot write the map to {}", p.display()))?;
+            out.files.push((f, !existed));
+        }
+        Ok(out)
+    }
+
+    /// Writes the map `grid` holds, in place of what the files held: its size in cells, or
+    /// `None` when no reading changed the grid (then nothing is written).
+    pub fn write(mut self, grid: &OccupancyGrid) -> Result<Option<(usize, usize)>> {
+        let Some(map) =
+            models::mapfile::map_files(grid, &self.image).map_err(anyhow::Error::msg)?
+        else {
+            return Ok(None);
+        };
+        // The image first: a YAML is only there once its image is.
+        let order = [
+            (1, &self.pgm_path, map.pgm.as_slice()),
+            (0, &self.yaml_path, map.yaml.as_bytes()),
+        ];
+        for (i, path, bytes) in order {
+            let f = &mut self.files[i].0;
+            f.set_len(0)
+                .and_then(|()| f.rewind())
+                .and_then(|()| f.write_all(bytes))
+                .and_then(|()| f.flush())
+                .with_context(|| format!("cannot write the map to {}", path.display()))?;
+            self.files[i].1 = false;
+        }
+        self.written = true;
+        Ok(Some(map.size))
+    }
+
+    /// The YAML's path.
+    pub fn yaml_path(&self) -> &Path {
+        &self.yaml_path
+    }
+
+    /// The image's path.
+    pub fn pgm_path(&self) -> &Path {
+        &self.pgm_path
+    }
+}
+
+impl Drop for MapOutput {
+    fn drop(&mut self) {
+        // A file this opening made, and no map went into: taken away again (an empty YAML
+        // would read as a broken map).
+        for (i, path) in [&self.yaml_path, &self.pgm_path].into_iter().enumerate() {
+            if self.files.get(i).is_some_and(|f| f.1) {
+                let _ = std::fs::remove_file(path);
+            }
+        }
+    }
+}
+
+/// Opens `--save-map PATH` for a navigator of configuration `cfg` ([`MapOutput::open`]); the
+/// VFF baseline, which keeps no map, is refused.
+pub fn map_output(path: &Path, cfg: &models::config::Config) -> Result<MapOutput> {
+    if cfg.planner == models::config::PlannerKind::Vff {
+        bail!("--save-map: the vff planner keeps no map of what the sonar saw (use fallback or paper)");
+    }
+    MapOutput::open(path)
+}
+
+/// Writes the map `grid` holds to `out` and says where on standard output (not with `json`),
+/// or says on standard error that the sonar saw nothing and writes nothing.
+pub fn save_map(out: MapOutput, grid: &OccupancyGrid, json: bool) -> Result<()> {
+    let (yaml, pgm) = (
+        out.yaml_path().display().to_string(),
+        out.pgm_path().display().to_string(),
+    );
+    let s = grid.params().cell_size;
+    match out.write(grid)? {
+        Some((w, h)) if !json => {
+            outln!("map: {yaml} and {pgm} ({w} × {h} cells of {} m)", Num(s));
+        }
+        Some(_) => {}
+        None => errln!("robot: the sonar changed no cell of the map: no map written to {yaml}"),
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -31,6 +31,10 @@ pub struct RunArgs {
     /// Stop after this many seconds (default: run until interrupted).
     #[arg(long, value_parser = robot::args::seconds)]
     duration: Option<f64>,
+    /// When the run ends (Ctrl-C, SIGTERM, --duration), write the map the sonar built as a
+    /// map_server map: its YAML here (NAME.yaml) and its image beside it (NAME.pgm).
+    #[arg(long)]
+    save_map: Option<PathBuf>,
 }
 
 /// Arguments of `robot board`.
@@ -94,6 +98,11 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     let ground: Conn = args.ground.parse().map_err(anyhow::Error::msg)?;
     let key = args.signing_key.as_deref().map(load_key).transpose()?;
+    // The map's files before the run, so that a path that cannot be written is said at once.
+    let map_out = match &args.save_map {
+        Some(p) => Some(crate::maps::map_output(p, &cfg)?),
+        None => None,
+    };
     let s = runtime()?.block_on(robot::runtime::run(RunOptions {
         cfg,
         rt,
@@ -102,6 +111,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         key,
         tlog: args.tlog.clone(),
         duration: args.duration,
+        keep_map: map_out.is_some(),
     }))?;
     let v1 = if s.v1_frames > 0 {
         format!(", {} MAVLink 1 frames not taken", s.v1_frames)
@@ -115,6 +125,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         s.refused,
         s.reopens
     );
+    if let (Some(out), Some(map)) = (map_out, &s.map) {
+        crate::maps::save_map(out, map, false)?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -177,6 +190,8 @@ pub struct SimGround<'a> {
     pub duration: Option<f64>,
     /// Print JSON instead of a summary.
     pub json: bool,
+    /// Where to write the map the sonar built, when the run ends.
+    pub map_out: Option<crate::maps::MapOutput>,
 }
 
 /// Runs `robot sim --ground`.
@@ -199,6 +214,7 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
             key,
             tlog: None,
             duration: s.duration,
+            keep_map: s.map_out.is_some(),
         })
         .await;
         // Dropping the robot's end closes the stream and ends the board.
@@ -280,6 +296,9 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
             p.y
         );
         outln!("{}", crate::sim::measures(&outcome));
+    }
+    if let (Some(out), Some(map)) = (s.map_out, &summary.map) {
+        crate::maps::save_map(out, map, s.json)?;
     }
     // As `robot sim`: 0 when the goal (here the ground's last) was reached.
     Ok(if outcome.reached {

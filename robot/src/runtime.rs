@@ -43,6 +43,8 @@ pub struct RunOptions {
     pub tlog: Option<PathBuf>,
     /// Stop after this many seconds (for tests and simulations).
     pub duration: Option<f64>,
+    /// Hand back the navigator's map at the end ([`RunSummary::map`]).
+    pub keep_map: bool,
 }
 
 /// Counters at the end of a run, and where it left the robot.
@@ -70,6 +72,8 @@ pub struct RunSummary {
     pub reopens: u64,
     /// Control steps.
     pub steps: u64,
+    /// The navigator's map at the end, when [`RunOptions::keep_map`] asked for it.
+    pub map: Option<models::occupancy::OccupancyGrid>,
 }
 
 enum Event {
@@ -457,6 +461,9 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     summary.nav_state = vehicle.last_nav().map(|n| n.state);
     summary.goal = vehicle.last_goal();
     summary.believed = vehicle.pose();
+    if opts.keep_map {
+        summary.map = Some(vehicle.navigator().map().clone());
+    }
     Ok(summary)
 }
 

@@ -71,6 +71,11 @@ pub struct SimArgs {
     /// Write a CSV log of every control step here (not with --ground).
     #[arg(long, conflicts_with = "ground")]
     log: Option<PathBuf>,
+    /// Write the map the sonar built, when the run ends, as a map_server map: its YAML here
+    /// (NAME.yaml) and its image beside it (NAME.pgm), which `robot plan --map` and `robot sim
+    /// --world` read back.
+    #[arg(long)]
+    save_map: Option<PathBuf>,
     /// Run the navigator and the plant directly, without the robot's runtime and the MAVLink
     /// codec between them (the core loop that the FMU and the scenario benchmark run).
     #[arg(long, conflicts_with = "ground")]
@@ -147,6 +152,11 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // A world's success radius widens the navigator's goal tolerance, as in `robot bench`
     // (1 m on BARN arenas, BARN's rule; the others say 0.2 m, the default tolerance).
     cfg.goal.tolerance = cfg.goal.tolerance.max(world.goal_radius);
+    // The map's files before the run, so that a path that cannot be written is said at once.
+    let map_out = match &args.save_map {
+        Some(p) => Some(crate::maps::map_output(p, &cfg)?),
+        None => None,
+    };
     if let Some(ground) = &args.ground {
         return crate::mav::sim_ground(crate::mav::SimGround {
             world: &world,
@@ -158,6 +168,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             seed: args.seed,
             duration: args.time_limit,
             json: args.json,
+            map_out,
         });
     }
     // The figure folder before the run, so that one that cannot be made is said at once.
@@ -309,6 +320,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             outcome.steps
         );
         outln!("{}", measures(&outcome));
+    }
+    if let Some(out) = map_out {
+        crate::maps::save_map(out, nav.map(), args.json)?;
     }
     if let Some(dir) = &args.plot {
         sim_figures(

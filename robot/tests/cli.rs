@@ -999,3 +999,149 @@ fn outputs_that_cannot_be_written_are_refused_before_the_run() {
     assert!(csv.starts_with("suite,world,planner,"), "{csv}");
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
 }
+
+/// The map in `yaml` (and its image beside it), read as `robot plan --map` reads it.
+fn read_map(yaml: &std::path::Path) -> models::grid::KnownMap {
+    let y = models::mapfile::parse_map_yaml(&std::fs::read_to_string(yaml).unwrap()).unwrap();
+    let pgm = std::fs::read(yaml.with_file_name(&y.image)).unwrap();
+    models::mapfile::known_map_from_pgm(&pgm, &y).unwrap()
+}
+
+#[test]
+fn sim_saves_the_map_it_built_where_the_world_is_and_plan_reads_it_back() {
+    let tmp = scratch("save-map");
+    let yaml = tmp.path().join("learnt.yaml");
+    let y = yaml.to_str().unwrap();
+    let o = robot(&["sim", "--save-map", y]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    let pgm = tmp.path().join("learnt.pgm");
+    let said = format!("map: {y} and {} (", pgm.display());
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with(&said) && l.ends_with(" cells of 0.2 m)")),
+        "{out}"
+    );
+    // The learnt obstacles are the world's: each within a cell of a wall or a block of the
+    // paper world; the cells the sonar saw as free are free in it.
+    let learnt = read_map(&yaml);
+    let world = models::plant::world::World::paper();
+    let (mut obstacles, mut near_wall, mut free, mut truly_free) = (0, 0, 0, 0);
+    let image = std::fs::read(&pgm).unwrap();
+    let (w, h) = (learnt.blocked.width(), learnt.blocked.height());
+    let pixels = &image[image.len() - w * h..];
+    for row in 0..h {
+        for col in 0..w {
+            let (x, y) = learnt.cell_center(row, col);
+            let s = learnt.placement.cell_size;
+            if learnt.blocked.get(row, col) == Some(&true) {
+                obstacles += 1;
+                let near = (-1..=1).any(|i| {
+                    (-1..=1).any(|j| world.map.is_blocked_at(x + i as f64 * s, y + j as f64 * s))
+                });
+                near_wall += near as usize;
+            } else if pixels[row * w + col] == models::mapfile::MAP_FREE {
+                free += 1;
+                truly_free += !world.map.is_blocked_at(x, y) as usize;
+            }
+        }
+    }
+    assert!(obstacles >= 40, "{obstacles} obstacle cells");
+    assert!(free >= 400, "{free} free cells");
+    assert_eq!(
+        near_wall, obstacles,
+        "obstacles away from the world's walls"
+    );
+    assert!(
+        truly_free as f64 >= 0.99 * free as f64,
+        "{truly_free} of {free} free cells free in the world"
+    );
+    // It plans on: from the start to the goal the robot drove.
+    let o = robot(&[
+        "plan", "--map", y, "--start", "0.9,0.9", "--goal", "5.1,7.1",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
+    assert!(text(&o).0.contains("path length"), "{}", text(&o).0);
+    // With --json, standard output is the one JSON object still; the map is written the same.
+    let yaml2 = tmp.path().join("again.yml");
+    let o = robot(&["sim", "--json", "--save-map", yaml2.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
+    let v: serde_json::Value = serde_json::from_str(text(&o).0.trim()).expect("one JSON object");
+    assert_eq!(v["reached"], true);
+    assert_eq!(
+        std::fs::read(tmp.path().join("again.pgm")).unwrap(),
+        image,
+        "the same run, the same map"
+    );
+}
+
+#[test]
+fn a_map_that_cannot_be_saved_is_refused_before_the_run_and_a_run_without_one_keeps_the_old() {
+    let tmp = scratch("save-map-errors");
+    let dir = tmp.path();
+    let missing = dir.join("no/such/folder/m.yaml");
+    let as_dir = dir.join("taken.yaml");
+    std::fs::create_dir(&as_dir).unwrap();
+    let pgm = dir.join("m.pgm");
+    let quoted = dir.join("o'brien.yaml");
+    let (missing, as_dir, pgm, quoted) = (
+        missing.to_str().unwrap(),
+        as_dir.to_str().unwrap(),
+        pgm.to_str().unwrap(),
+        quoted.to_str().unwrap(),
+    );
+    for (args, why) in [
+        (
+            vec!["sim", "--save-map", pgm],
+            format!("--save-map takes the map's YAML file, NAME.yaml, and writes its image beside it, NAME.pgm (got {pgm})"),
+        ),
+        (
+            vec!["sim", "--save-map", missing],
+            format!("cannot write the map to {missing}"),
+        ),
+        (
+            vec!["sim", "--save-map", as_dir],
+            format!("cannot write the map to {as_dir}: a directory is there"),
+        ),
+        (
+            vec!["sim", "--save-map", quoted],
+            "holds '\\'', which its YAML cannot hold".to_string(),
+        ),
+        (
+            vec!["sim", "--planner", "vff", "--save-map", missing],
+            "--save-map: the vff planner keeps no map of what the sonar saw".to_string(),
+        ),
+    ] {
+        let o = robot(&args);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&why), "{args:?}: {err}");
+        assert!(out.is_empty(), "{args:?}: {out}");
+    }
+    assert!(!dir.join("o'brien.pgm").exists());
+    // A run in which no goal comes, so the navigator never steps: no map; no file is left
+    // behind where there was none, and an earlier map stays as it was.
+    let silent = ["sim", "--ground", "udpout:127.0.0.1:9", "--time-limit", "1"];
+    let new = dir.join("new.yaml");
+    let o = robot(&[&silent[..], &["--save-map", new.to_str().unwrap()]].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o).1);
+    assert!(
+        text(&o).1.contains(&format!(
+            "robot: the sonar changed no cell of the map: no map written to {}",
+            new.display()
+        )),
+        "{}",
+        text(&o).1
+    );
+    assert!(!new.exists() && !dir.join("new.pgm").exists());
+    let old = dir.join("old.yaml");
+    std::fs::write(&old, "an earlier map\n").unwrap();
+    std::fs::write(dir.join("old.pgm"), "its image\n").unwrap();
+    let o = robot(&[&silent[..], &["--save-map", old.to_str().unwrap()]].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o).1);
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "an earlier map\n");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("old.pgm")).unwrap(),
+        "its image\n"
+    );
+}

@@ -38,6 +38,7 @@ fn options(board: BoardSource, ground: &str, secs: f64) -> RunOptions {
         key: None,
         tlog: None,
         duration: Some(secs),
+        keep_map: false,
     }
 }
 

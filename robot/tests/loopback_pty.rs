@@ -106,7 +106,9 @@ fn ground_goto_over_udp_reaches_the_paper_goal_through_a_pty() {
 fn a_mission_of_three_waypoints_over_the_pty_reports_each_reached() {
     let (_board, pty) = start_board(100);
     let port = free_udp_port();
-    let _robot = start_robot(&pty, port, &[], 95);
+    let maps = scratch("run-map");
+    let yaml = maps.path().join("floor.yaml");
+    let mut robot = start_robot(&pty, port, &["--save-map", yaml.to_str().unwrap()], 95);
     let tmp = scratch("mission");
     let file = tmp.path().join("mission.txt");
     // East of the start, north, east again: open floor of the paper world.
@@ -134,6 +136,21 @@ fn a_mission_of_three_waypoints_over_the_pty_reports_each_reached() {
         ],
         "{err}"
     );
+    // Stopped as a service manager stops it: on the way out it writes the map it built, which
+    // reads back as a map_server map with the walls it saw.
+    assert!(Command::new("kill")
+        .args(["-TERM", &robot.0.id().to_string()])
+        .status()
+        .expect("kill")
+        .success());
+    assert!(robot.0.wait().expect("robot run").success());
+    let y = models::mapfile::parse_map_yaml(&std::fs::read_to_string(&yaml).expect("the map"))
+        .expect("its YAML");
+    assert_eq!(y.image, "floor.pgm");
+    let pgm = std::fs::read(maps.path().join("floor.pgm")).expect("its image");
+    let map = models::mapfile::known_map_from_pgm(&pgm, &y).expect("the map reads back");
+    let walls = map.blocked.data().iter().filter(|&&b| b).count();
+    assert!(walls >= 10, "{walls} obstacle cells");
 }
 
 #[test]

@@ -110,6 +110,7 @@ fn with_a_key_unsigned_goals_are_ignored_signed_ones_taken_and_replays_refused()
             key: Some(key.clone()),
             tlog: None,
             duration: Some(6.0),
+            keep_map: false,
         }));
         let mut g = Ground {
             sock,
