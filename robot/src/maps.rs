@@ -120,9 +120,9 @@ pub struct MapOutput {
     yaml_path: PathBuf,
     pgm_path: PathBuf,
     image: String,
-    /// The YAML's and the image's files, each with whether this opening created it.
+    /// The YAML's and the image's files, each with whether this opening created it and no map
+    /// has gone into it yet.
     files: Vec<(std::fs::File, bool)>,
-    written: bool,
 }
 
 impl MapOutput {
@@ -151,7 +151,6 @@ impl MapOutput {
             pgm_path,
             image,
             files: Vec::new(),
-            written: false,
         };
         for p in [out.yaml_path.clone(), out.pgm_path.clone()] {
             if p.is_dir() {
@@ -194,7 +193,6 @@ impl MapOutput {
                 .with_context(|| format!("cannot write the map to {}", path.display()))?;
             self.files[i].1 = false;
         }
-        self.written = true;
         Ok(Some(map.size))
     }
 
