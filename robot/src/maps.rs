@@ -126,7 +126,8 @@ pub struct MapOutput {
 }
 
 impl MapOutput {
-    /// Opens `path` (which must end in `.yaml` or `.yml`) and the image beside it.
+    /// Opens `path` (which must end in `.yaml` or `.yml`) and the image beside it, making their
+    /// folder if need be.
     pub fn open(path: &Path) -> Result<MapOutput> {
         let yaml_ext = path
             .extension()
@@ -152,6 +153,13 @@ impl MapOutput {
             image,
             files: Vec::new(),
         };
+        // The folder is made as `--plot` makes its own.
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            if !dir.is_dir() {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create the map's folder {}", dir.display()))?;
+            }
+        }
         for p in [out.yaml_path.clone(), out.pgm_path.clone()] {
             if p.is_dir() {
                 bail!(

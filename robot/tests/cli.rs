@@ -1010,12 +1010,13 @@ fn read_map(yaml: &std::path::Path) -> models::grid::KnownMap {
 #[test]
 fn sim_saves_the_map_it_built_where_the_world_is_and_plan_reads_it_back() {
     let tmp = scratch("save-map");
-    let yaml = tmp.path().join("learnt.yaml");
+    // In a folder that is not there yet, made as `--plot` makes its own.
+    let yaml = tmp.path().join("out/learnt.yaml");
     let y = yaml.to_str().unwrap();
     let o = robot(&["sim", "--save-map", y]);
     let (out, err) = text(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
-    let pgm = tmp.path().join("learnt.pgm");
+    let pgm = tmp.path().join("out/learnt.pgm");
     let said = format!("map: {y} and {} (", pgm.display());
     assert!(
         out.lines()
@@ -1079,7 +1080,9 @@ fn sim_saves_the_map_it_built_where_the_world_is_and_plan_reads_it_back() {
 fn a_map_that_cannot_be_saved_is_refused_before_the_run_and_a_run_without_one_keeps_the_old() {
     let tmp = scratch("save-map-errors");
     let dir = tmp.path();
-    let missing = dir.join("no/such/folder/m.yaml");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let missing = file.join("m.yaml");
     let as_dir = dir.join("taken.yaml");
     std::fs::create_dir(&as_dir).unwrap();
     let pgm = dir.join("m.pgm");
@@ -1097,7 +1100,7 @@ fn a_map_that_cannot_be_saved_is_refused_before_the_run_and_a_run_without_one_ke
         ),
         (
             vec!["sim", "--save-map", missing],
-            format!("cannot write the map to {missing}"),
+            format!("cannot create the map's folder {}", file.display()),
         ),
         (
             vec!["sim", "--save-map", as_dir],
