@@ -117,12 +117,60 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
 /// without one leaves an earlier map as it was, and a file that was not there before is taken
 /// away again.
 pub struct MapOutput {
-    yaml_path: PathBuf,
-    pgm_path: PathBuf,
+    yaml: MapFile,
+    pgm: MapFile,
+    /// The image's name, as the YAML gives it.
     image: String,
-    /// The YAML's and the image's files, each with whether this opening created it and no map
-    /// has gone into it yet.
-    files: Vec<(std::fs::File, bool)>,
+}
+
+/// One of a map's two files, open for writing.
+struct MapFile {
+    path: PathBuf,
+    file: std::fs::File,
+    /// This opening created it, and no map has gone into it yet.
+    fresh: bool,
+}
+
+impl MapFile {
+    /// Opens `path` for writing without emptying it.
+    fn open(path: PathBuf) -> Result<MapFile> {
+        if path.is_dir() {
+            bail!(
+                "cannot write the map to {}: a directory is there",
+                path.display()
+            );
+        }
+        let fresh = !path.exists();
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("cannot write the map to {}", path.display()))?;
+        Ok(MapFile { path, file, fresh })
+    }
+
+    /// Replaces what the file holds with `bytes`.
+    fn replace(&mut self, bytes: &[u8]) -> Result<()> {
+        let f = &mut self.file;
+        f.set_len(0)
+            .and_then(|()| f.rewind())
+            .and_then(|()| f.write_all(bytes))
+            .and_then(|()| f.flush())
+            .with_context(|| format!("cannot write the map to {}", self.path.display()))?;
+        self.fresh = false;
+        Ok(())
+    }
+}
+
+impl Drop for MapFile {
+    fn drop(&mut self) {
+        // Made by this opening and no map went into it: taken away again (an empty YAML
+        // would read as a broken map).
+        if self.fresh {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
 }
 
 impl MapOutput {
@@ -147,12 +195,6 @@ impl MapOutput {
             .to_string();
         models::mapfile::check_image_name(&image)
             .map_err(|e| anyhow::anyhow!("--save-map {}: {e}", path.display()))?;
-        let mut out = MapOutput {
-            yaml_path: path.to_path_buf(),
-            pgm_path,
-            image,
-            files: Vec::new(),
-        };
         // The folder is made as `--plot` makes its own.
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             if !dir.is_dir() {
@@ -160,23 +202,12 @@ impl MapOutput {
                     .with_context(|| format!("cannot create the map's folder {}", dir.display()))?;
             }
         }
-        for p in [out.yaml_path.clone(), out.pgm_path.clone()] {
-            if p.is_dir() {
-                bail!(
-                    "cannot write the map to {}: a directory is there",
-                    p.display()
-                );
-            }
-            let existed = p.exists();
-            let f = std::fs::OpenOptions::new()
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&p)
-                .with_context(|| format!("cannot write the map to {}", p.display()))?;
-            out.files.push((f, !existed));
-        }
-        Ok(out)
+        let yaml = MapFile::open(path.to_path_buf())?;
+        Ok(MapOutput {
+            yaml,
+            pgm: MapFile::open(pgm_path)?,
+            image,
+        })
     }
 
     /// Writes the map `grid` holds, in place of what the files held: its size in cells, or
@@ -188,42 +219,19 @@ impl MapOutput {
             return Ok(None);
         };
         // The image first: a YAML is only there once its image is.
-        let order = [
-            (1, &self.pgm_path, map.pgm.as_slice()),
-            (0, &self.yaml_path, map.yaml.as_bytes()),
-        ];
-        for (i, path, bytes) in order {
-            let f = &mut self.files[i].0;
-            f.set_len(0)
-                .and_then(|()| f.rewind())
-                .and_then(|()| f.write_all(bytes))
-                .and_then(|()| f.flush())
-                .with_context(|| format!("cannot write the map to {}", path.display()))?;
-            self.files[i].1 = false;
-        }
+        self.pgm.replace(&map.pgm)?;
+        self.yaml.replace(map.yaml.as_bytes())?;
         Ok(Some(map.size))
     }
 
     /// The YAML's path.
     pub fn yaml_path(&self) -> &Path {
-        &self.yaml_path
+        &self.yaml.path
     }
 
     /// The image's path.
     pub fn pgm_path(&self) -> &Path {
-        &self.pgm_path
-    }
-}
-
-impl Drop for MapOutput {
-    fn drop(&mut self) {
-        // A file this opening made, and no map went into: taken away again (an empty YAML
-        // would read as a broken map).
-        for (i, path) in [&self.yaml_path, &self.pgm_path].into_iter().enumerate() {
-            if self.files.get(i).is_some_and(|f| f.1) {
-                let _ = std::fs::remove_file(path);
-            }
-        }
+        &self.pgm.path
     }
 }
 
