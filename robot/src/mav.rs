@@ -99,10 +99,11 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let ground: Conn = args.ground.parse().map_err(anyhow::Error::msg)?;
     let key = args.signing_key.as_deref().map(load_key).transpose()?;
     // The map's files before the run, so that a path that cannot be written is said at once.
-    let map_out = match &args.save_map {
-        Some(p) => Some(crate::maps::map_output(p, &cfg)?),
-        None => None,
-    };
+    let map_out = args
+        .save_map
+        .as_deref()
+        .map(|p| crate::maps::map_output(p, &cfg))
+        .transpose()?;
     let s = runtime()?.block_on(robot::runtime::run(RunOptions {
         cfg,
         rt,

@@ -153,10 +153,11 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // (1 m on BARN arenas, BARN's rule; the others say 0.2 m, the default tolerance).
     cfg.goal.tolerance = cfg.goal.tolerance.max(world.goal_radius);
     // The map's files before the run, so that a path that cannot be written is said at once.
-    let map_out = match &args.save_map {
-        Some(p) => Some(crate::maps::map_output(p, &cfg)?),
-        None => None,
-    };
+    let map_out = args
+        .save_map
+        .as_deref()
+        .map(|p| crate::maps::map_output(p, &cfg))
+        .transpose()?;
     if let Some(ground) = &args.ground {
         return crate::mav::sim_ground(crate::mav::SimGround {
             world: &world,
