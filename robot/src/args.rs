@@ -13,6 +13,15 @@ pub fn seconds(s: &str) -> Result<f64, String> {
     bounded(s, MAX_SECONDS, "(0, 1e9] s")
 }
 
+/// A period in seconds that may be 0 (for "never"): a number in [0, [`MAX_SECONDS`]].
+pub fn seconds_or_zero(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        // Not -0: a period is written as 0.
+        Ok(v) if v == 0.0 && v.is_sign_positive() => Ok(0.0),
+        _ => bounded(s, MAX_SECONDS, "[0, 1e9] s"),
+    }
+}
+
 /// A speed cap in m/s: a number in (0, 1000].
 pub fn speed(s: &str) -> Result<f64, String> {
     bounded(s, 1000.0, "(0, 1000] m/s")
@@ -65,6 +74,12 @@ mod tests {
         for bad in ["nan", "inf", "-inf", "-1", "0", "-0", "1e300", "abc", ""] {
             let e = seconds(bad).expect_err(bad);
             assert!(e.contains("(0, 1e9] s"), "{bad}: {e}");
+        }
+        assert_eq!(seconds_or_zero("0"), Ok(0.0));
+        assert_eq!(seconds_or_zero("30"), Ok(30.0));
+        for bad in ["nan", "inf", "-1", "-0", "1e300", "abc", ""] {
+            let e = seconds_or_zero(bad).expect_err(bad);
+            assert!(e.contains("[0, 1e9] s"), "{bad}: {e}");
         }
         assert_eq!(rate_hz("5"), Ok(5.0));
         // Below 5 Hz the board's cycles come too seldom for its timeout; 1e-300 Hz made a

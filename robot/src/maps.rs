@@ -6,8 +6,9 @@ use models::grid::KnownMap;
 use models::occupancy::OccupancyGrid;
 use models::plant::world::World;
 use models::text::Num;
-use std::io::{Seek, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 pub use robot::files::{read_file, read_text, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
 
@@ -115,7 +116,9 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
 /// Both files are opened before the run, so that a path that cannot be written is said at once
 /// rather than after it; they are not emptied until the map is written, so a run that ends
 /// without one leaves an earlier map as it was, and a file that was not there before is taken
-/// away again.
+/// away again. Each write replaces a file whole (a new file beside it, renamed over it), so a
+/// robot that dies while writing leaves the last map it wrote, never half of one; `robot run`
+/// writes while it runs too, from another thread ([`robot::runtime::MapSink`]).
 pub struct MapOutput {
     yaml: MapFile,
     pgm: MapFile,
@@ -123,16 +126,18 @@ pub struct MapOutput {
     image: String,
 }
 
-/// One of a map's two files, open for writing.
+/// One of a map's two files.
 struct MapFile {
     path: PathBuf,
-    file: std::fs::File,
+    /// Where a new version is written before it is renamed over `path`.
+    part: PathBuf,
     /// This opening created it, and no map has gone into it yet.
-    fresh: bool,
+    fresh: AtomicBool,
 }
 
 impl MapFile {
-    /// Opens `path` for writing without emptying it.
+    /// Checks that `path` can be written, without emptying it, and that a file can be made
+    /// beside it.
     fn open(path: PathBuf) -> Result<MapFile> {
         if path.is_dir() {
             bail!(
@@ -141,24 +146,54 @@ impl MapFile {
             );
         }
         let fresh = !path.exists();
-        let file = std::fs::OpenOptions::new()
+        std::fs::OpenOptions::new()
             .write(true)
             .create(true)
             .truncate(false)
             .open(&path)
             .with_context(|| format!("cannot write the map to {}", path.display()))?;
-        Ok(MapFile { path, file, fresh })
+        let mut part = path.clone().into_os_string();
+        part.push(".part");
+        let file = MapFile {
+            path,
+            part: PathBuf::from(part),
+            fresh: AtomicBool::new(fresh),
+        };
+        std::fs::File::create(&file.part)
+            .and_then(|_| std::fs::remove_file(&file.part))
+            .with_context(|| {
+                format!(
+                    "cannot write the map to {}: no new file can be made beside it",
+                    file.path.display()
+                )
+            })?;
+        Ok(file)
     }
 
-    /// Replaces what the file holds with `bytes`.
-    fn replace(&mut self, bytes: &[u8]) -> Result<()> {
-        let f = &mut self.file;
-        f.set_len(0)
-            .and_then(|()| f.rewind())
-            .and_then(|()| f.write_all(bytes))
-            .and_then(|()| f.flush())
-            .with_context(|| format!("cannot write the map to {}", self.path.display()))?;
-        self.fresh = false;
+    /// Replaces what the file holds with `bytes`: written to the file beside it, flushed to the
+    /// disk, then renamed over it.
+    fn replace(&self, bytes: &[u8]) -> Result<()> {
+        let written = std::fs::File::create(&self.part).and_then(|mut f| {
+            f.write_all(bytes)?;
+            f.sync_all()
+        });
+        let done = written.and_then(|()| std::fs::rename(&self.part, &self.path));
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&self.part);
+            return Err(e)
+                .with_context(|| format!("cannot write the map to {}", self.path.display()));
+        }
+        // The rename itself on the disk too: the folder's entry.
+        #[cfg(unix)]
+        if let Some(dir) = self.path.parent() {
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
+        }
+        self.fresh.store(false, Ordering::SeqCst);
         Ok(())
     }
 }
@@ -167,7 +202,7 @@ impl Drop for MapFile {
     fn drop(&mut self) {
         // Made by this opening and no map went into it: taken away again (an empty YAML
         // would read as a broken map).
-        if self.fresh {
+        if *self.fresh.get_mut() {
             let _ = std::fs::remove_file(&self.path);
         }
     }
@@ -212,7 +247,7 @@ impl MapOutput {
 
     /// Writes the map `grid` holds, in place of what the files held: its size in cells, or
     /// `None` when no reading changed the grid (then nothing is written).
-    pub fn write(mut self, grid: &OccupancyGrid) -> Result<Option<(usize, usize)>> {
+    pub fn write(&self, grid: &OccupancyGrid) -> Result<Option<(usize, usize)>> {
         let Some(map) =
             models::mapfile::map_files(grid, &self.image).map_err(anyhow::Error::msg)?
         else {
@@ -235,6 +270,14 @@ impl MapOutput {
     }
 }
 
+impl robot::runtime::MapSink for MapOutput {
+    fn save(&self, grid: &OccupancyGrid) -> std::result::Result<bool, String> {
+        self.write(grid)
+            .map(|size| size.is_some())
+            .map_err(|e| format!("{e:#}"))
+    }
+}
+
 /// Opens `--save-map PATH` for a navigator of configuration `cfg` ([`MapOutput::open`]); the
 /// VFF baseline, which keeps no map, is refused.
 pub fn map_output(path: &Path, cfg: &models::config::Config) -> Result<MapOutput> {
@@ -246,7 +289,7 @@ pub fn map_output(path: &Path, cfg: &models::config::Config) -> Result<MapOutput
 
 /// Writes the map `grid` holds to `out` and says where on standard output (not with `json`),
 /// or says on standard error that the sonar saw nothing and writes nothing.
-pub fn save_map(out: MapOutput, grid: &OccupancyGrid, json: bool) -> Result<()> {
+pub fn save_map(out: &MapOutput, grid: &OccupancyGrid, json: bool) -> Result<()> {
     let (yaml, pgm) = (
         out.yaml_path().display().to_string(),
         out.pgm_path().display().to_string(),
@@ -382,6 +425,75 @@ mod tests {
         assert_eq!(m.blocked.data(), &[true, true, false]);
         let m = load_map(&yaml_for(dir, "a.png", "negate: 0\nmode: scale\n"), 0.2).unwrap();
         assert_eq!(m.blocked.data(), &[true, false, false]);
+    }
+
+    /// A grid that saw one echo 1 m ahead of (`x`, 0) looking along +x.
+    fn seen(x: f64) -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
+        g.integrate(&models::occupancy::SonarReading {
+            origin_x: x,
+            origin_y: 0.0,
+            direction: 0.0,
+            fov: 0.26,
+            range: 1.0,
+            min_range: 0.05,
+            max_range: 3.0,
+        })
+        .unwrap();
+        g
+    }
+
+    #[test]
+    fn a_map_written_again_replaces_the_last_whole_and_leaves_nothing_beside_it() {
+        let tmp = scratch("rewrite");
+        let dir = tmp.path();
+        let yaml = dir.join("m.yaml");
+        let out = MapOutput::open(&yaml).unwrap();
+        // Opened, not written: the files are there (the check that they can be written), and
+        // taken away again when nothing was written.
+        assert!(yaml.exists() && dir.join("m.pgm").exists());
+        drop(out);
+        assert!(std::fs::read_dir(dir).unwrap().next().is_none());
+        let out = MapOutput::open(&yaml).unwrap();
+        let empty = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
+        assert_eq!(out.write(&empty).unwrap(), None);
+        let first = out.write(&seen(0.0)).unwrap().expect("a map");
+        let one = (
+            std::fs::read(&yaml).unwrap(),
+            std::fs::read(dir.join("m.pgm")).unwrap(),
+        );
+        // A second write, of a grid that saw more: both files replaced, their new forms read
+        // back as a map, and only the two files in the folder.
+        let mut more = seen(0.0);
+        more.integrate(&models::occupancy::SonarReading {
+            origin_x: 2.0,
+            origin_y: 0.0,
+            direction: 0.0,
+            fov: 0.26,
+            range: 1.0,
+            min_range: 0.05,
+            max_range: 3.0,
+        })
+        .unwrap();
+        let second = out.write(&more).unwrap().expect("a map");
+        assert!(second.0 > first.0, "{first:?} {second:?}");
+        let two = (
+            std::fs::read(&yaml).unwrap(),
+            std::fs::read(dir.join("m.pgm")).unwrap(),
+        );
+        assert_ne!(one, two);
+        let y = models::mapfile::parse_map_yaml(std::str::from_utf8(&two.0).unwrap()).unwrap();
+        let map = models::mapfile::known_map_from_pgm(&two.1, &y).unwrap();
+        assert_eq!((map.blocked.width(), map.blocked.height()), second);
+        let mut names: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["m.pgm", "m.yaml"]);
+        // Written once: no longer taken away when dropped.
+        drop(out);
+        assert!(yaml.exists() && dir.join("m.pgm").exists());
     }
 
     /// The error, with its causes, of loading the map of image `name` in `dir`.

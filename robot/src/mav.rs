@@ -6,7 +6,7 @@ use robot::board::VirtualBoard;
 use robot::codec::SigningKey;
 use robot::conn::Conn;
 use robot::params::RuntimeParams;
-use robot::runtime::{run_board, BoardSource, RunOptions};
+use robot::runtime::{run_board, BoardSource, MapSaves, RunOptions};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -31,10 +31,15 @@ pub struct RunArgs {
     /// Stop after this many seconds (default: run until interrupted).
     #[arg(long, value_parser = robot::args::seconds)]
     duration: Option<f64>,
-    /// When the run ends (Ctrl-C, SIGTERM, --duration), write the map the sonar built as a
-    /// map_server map: its YAML here (NAME.yaml) and its image beside it (NAME.pgm).
+    /// Write the map the sonar built as a map_server map, when the run ends (Ctrl-C, SIGTERM,
+    /// --duration) and every --save-map-every seconds while it runs: its YAML here (NAME.yaml)
+    /// and its image beside it (NAME.pgm).
     #[arg(long)]
     save_map: Option<PathBuf>,
+    /// With --save-map, write the map every this many seconds while the robot runs too, so
+    /// that a power cut loses at most that much of it (0: only when the run ends).
+    #[arg(long, default_value_t = 30.0, value_parser = robot::args::seconds_or_zero, requires = "save_map")]
+    save_map_every: f64,
 }
 
 /// Arguments of `robot board`.
@@ -104,6 +109,14 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|p| crate::maps::map_output(p, &cfg))
         .transpose()?;
+    let map_out = map_out.map(std::sync::Arc::new);
+    let map_saves = map_out
+        .as_ref()
+        .filter(|_| args.save_map_every > 0.0)
+        .map(|out| MapSaves {
+            sink: out.clone(),
+            every_s: args.save_map_every,
+        });
     let s = runtime()?.block_on(robot::runtime::run(RunOptions {
         cfg,
         rt,
@@ -113,6 +126,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         tlog: args.tlog.clone(),
         duration: args.duration,
         keep_map: map_out.is_some(),
+        map_saves,
     }))?;
     let v1 = if s.v1_frames > 0 {
         format!(", {} MAVLink 1 frames not taken", s.v1_frames)
@@ -126,7 +140,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         s.refused,
         s.reopens
     );
-    if let (Some(out), Some(map)) = (map_out, &s.map) {
+    if let (Some(out), Some(map)) = (&map_out, &s.map) {
         crate::maps::save_map(out, map, false)?;
     }
     Ok(ExitCode::SUCCESS)
@@ -216,6 +230,7 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
             tlog: None,
             duration: s.duration,
             keep_map: s.map_out.is_some(),
+            map_saves: None,
         })
         .await;
         // Dropping the robot's end closes the stream and ends the board.
@@ -298,7 +313,7 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
         );
         outln!("{}", crate::sim::measures(&outcome));
     }
-    if let (Some(out), Some(map)) = (s.map_out, &summary.map) {
+    if let (Some(out), Some(map)) = (&s.map_out, &summary.map) {
         crate::maps::save_map(out, map, s.json)?;
     }
     // As `robot sim`: 0 when the goal (here the ground's last) was reached.

@@ -45,6 +45,69 @@ pub struct RunOptions {
     pub duration: Option<f64>,
     /// Hand back the navigator's map at the end ([`RunSummary::map`]).
     pub keep_map: bool,
+    /// Write the navigator's map while the robot runs (`robot run --save-map`).
+    pub map_saves: Option<MapSaves>,
+}
+
+/// Where the map goes while the robot runs: written every `every_s` seconds, on a thread of its
+/// own, so that a slow disk never holds the control loop; a power cut then loses at most that
+/// much of the map.
+pub struct MapSaves {
+    /// Writes the map; called on a blocking thread, one call at a time.
+    pub sink: std::sync::Arc<dyn MapSink>,
+    /// Seconds between two writes (positive).
+    pub every_s: f64,
+}
+
+/// Writes a navigator's map (the robot binary's `--save-map` files).
+pub trait MapSink: Send + Sync + 'static {
+    /// Writes `grid`'s map in place of the last one; `Ok(false)` when there was nothing to
+    /// write (the sonar changed no cell yet).
+    fn save(&self, grid: &models::occupancy::OccupancyGrid) -> std::result::Result<bool, String>;
+}
+
+/// The map writes of a run: the one on its way, when the next is due, and whether the last
+/// failed (said once, until one works again).
+struct MapSaving {
+    saves: MapSaves,
+    next: f64,
+    running: Option<tokio::task::JoinHandle<std::result::Result<bool, String>>>,
+    failing: bool,
+}
+
+impl MapSaving {
+    /// Hears the write on its way, if it has ended (or, with `wait`, once it ends).
+    async fn collect(&mut self, wait: bool) {
+        let Some(h) = self.running.take_if(|h| wait || h.is_finished()) else {
+            return;
+        };
+        match h.await {
+            Ok(Ok(_)) if self.failing => {
+                self.failing = false;
+                errln!("robot: the map is written again");
+            }
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) if !self.failing => {
+                self.failing = true;
+                errln!(
+                    "robot: {e}; the robot drives on, and tries again every {} s",
+                    models::text::Num(self.saves.every_s)
+                );
+            }
+            Ok(Err(_)) => {}
+            Err(e) => errln!("robot: the map's writer stopped: {e}"),
+        }
+    }
+
+    /// Starts a write of `grid`'s map when one is due at `t` and none is on its way.
+    fn tick(&mut self, t: f64, grid: &models::occupancy::OccupancyGrid) {
+        if t < self.next || self.running.is_some() {
+            return;
+        }
+        self.next = t + self.saves.every_s;
+        let (sink, grid) = (self.saves.sink.clone(), grid.clone());
+        self.running = Some(tokio::task::spawn_blocking(move || sink.save(&grid)));
+    }
 }
 
 /// Counters at the end of a run, and where it left the robot.
@@ -297,6 +360,12 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
     let mut gbuf = vec![0u8; 65536];
     let mut reopen = tokio::time::interval(Duration::from_millis(500));
     let end = opts.duration.map(|d| t0 + crate::args::duration(d));
+    let mut saving = opts.map_saves.map(|saves| MapSaving {
+        next: saves.every_s,
+        saves,
+        running: None,
+        failing: false,
+    });
     let stop = crate::signals::stop_requested();
     tokio::pin!(stop);
     loop {
@@ -450,6 +519,15 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
         }
         (board_counted, ground_counted) = (b, g);
         out.flush(&mut vehicle).await;
+        if let Some(m) = &mut saving {
+            m.collect(false).await;
+            m.tick(t, vehicle.navigator().map());
+        }
+    }
+    // The last write on its way ends before the run does (the caller writes the map at the
+    // end, to the same files).
+    if let Some(m) = &mut saving {
+        m.collect(true).await;
     }
     // Stopped (Ctrl-C, SIGTERM or the duration): the wheels are commanded to zero on the way
     // out.

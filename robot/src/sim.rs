@@ -323,7 +323,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         outln!("{}", measures(&outcome));
     }
     if let Some(out) = map_out {
-        crate::maps::save_map(out, nav.map(), args.json)?;
+        crate::maps::save_map(&out, nav.map(), args.json)?;
     }
     if let Some(dir) = &args.plot {
         sim_figures(

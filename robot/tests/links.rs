@@ -39,6 +39,7 @@ fn options(board: BoardSource, ground: &str, secs: f64) -> RunOptions {
         tlog: None,
         duration: Some(secs),
         keep_map: false,
+        map_saves: None,
     }
 }
 

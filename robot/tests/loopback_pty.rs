@@ -208,3 +208,44 @@ fn a_signed_robot_ignores_an_unsigned_ground_and_answers_a_signed_one() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("holding"));
 }
+
+#[test]
+fn a_robot_killed_while_driving_leaves_the_map_it_last_wrote() {
+    let (_board, pty) = start_board(70);
+    let port = free_udp_port();
+    let maps = scratch("run-map-every");
+    let yaml = maps.path().join("floor.yaml");
+    let y = yaml.to_str().unwrap();
+    let mut robot = start_robot(&pty, port, &["--save-map", y, "--save-map-every", "1"], 65);
+    let out = Command::new(ground_bin())
+        .args(["--link", &format!("udpin:127.0.0.1:{port}"), "goto"])
+        .args(["5.1", "7.1", "--no-wait"])
+        .output()
+        .expect("ground");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The files are there from the start (the check that they can be written) but empty until
+    // the first map goes in, a second or so into the drive.
+    let written = || std::fs::metadata(&yaml).is_ok_and(|m| m.len() > 0);
+    let t0 = std::time::Instant::now();
+    while !written() && t0.elapsed() < Duration::from_secs(40) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(written(), "no map written while the robot drives");
+    assert!(
+        robot.0.try_wait().expect("robot run").is_none(),
+        "still running"
+    );
+    // Then killed, with no chance to write on its way out: the map it last wrote stays whole.
+    std::thread::sleep(Duration::from_millis(1500));
+    robot.0.kill().expect("kill");
+    robot.0.wait().expect("robot run");
+    let y = models::mapfile::parse_map_yaml(&std::fs::read_to_string(&yaml).expect("the map"))
+        .expect("its YAML");
+    let pgm = std::fs::read(maps.path().join("floor.pgm")).expect("its image");
+    let map = models::mapfile::known_map_from_pgm(&pgm, &y).expect("the map reads back");
+    assert!(map.blocked.width() * map.blocked.height() > 0);
+}

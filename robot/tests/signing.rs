@@ -111,6 +111,7 @@ fn with_a_key_unsigned_goals_are_ignored_signed_ones_taken_and_replays_refused()
             tlog: None,
             duration: Some(6.0),
             keep_map: false,
+            map_saves: None,
         }));
         let mut g = Ground {
             sock,
