@@ -34,14 +34,15 @@ use std::time::{Duration, Instant, SystemTime};
                   129 hung up (SIGHUP): goto, mission and rtl switch the robot to HOLD first; 141 the output closed."
 )]
 struct Cli {
+    // These three go before the command or after it (`ground goto 5 7 --link ...`).
     /// Link to the robot: udpin:ADDR, udpout:ADDR, tcpin:ADDR, tcpout:ADDR, serial:PATH:BAUD.
-    #[arg(long, default_value = "udpin:0.0.0.0:14550")]
+    #[arg(long, global = true, default_value = "udpin:0.0.0.0:14550")]
     link: String,
     /// MAVLink 2 signing key file (64 hex digits, or a passphrase).
-    #[arg(long)]
+    #[arg(long, global = true)]
     signing_key: Option<PathBuf>,
     /// Seconds to wait for the robot's first heartbeat.
-    #[arg(long, default_value_t = 10.0, value_parser = robot::args::seconds)]
+    #[arg(long, global = true, default_value_t = 10.0, value_parser = robot::args::seconds)]
     connect_timeout: f64,
     #[command(subcommand)]
     command: Cmd,
@@ -57,10 +58,10 @@ enum Cmd {
         /// Goal x (east), m.
         // Any value may start with a minus sign: `-.5` too, which is no number to the
         // parser's check for negative numbers, and `-inf`, which is refused as not finite.
-        #[arg(allow_hyphen_values = true)]
+        #[arg(allow_hyphen_values = true, value_parser = coordinate)]
         x: f64,
         /// Goal y (north), m.
-        #[arg(allow_hyphen_values = true)]
+        #[arg(allow_hyphen_values = true, value_parser = coordinate)]
         y: f64,
         /// Exit once the robot accepted the goal.
         #[arg(long)]
@@ -186,8 +187,23 @@ fn param_value(s: &str) -> std::result::Result<f32, String> {
         Ok(_) => Err(format!(
             "{s} must be a finite number, within ±3.4e38 (MAVLink's f32)"
         )),
-        Err(e) => Err(format!("{s} is not a number: {e}")),
+        Err(e) => Err(not_a_number(s, e)),
     }
+}
+
+/// Why `s`, which is no number, was refused: an argument that takes a minus sign takes any
+/// word starting with one, so a mistyped option comes here and is named as such.
+fn not_a_number(s: &str, e: impl std::fmt::Display) -> String {
+    if s.starts_with("--") {
+        format!("{s} is not a number, nor an option of this command (see its --help)")
+    } else {
+        format!("{s} is not a number: {e}")
+    }
+}
+
+/// A goal's coordinate, m (its finiteness is checked with the goal).
+fn coordinate(s: &str) -> std::result::Result<f64, String> {
+    s.trim().parse::<f64>().map_err(|e| not_a_number(s, e))
 }
 
 /// A speed cap: a positive number of m/s, as MAVLink's f32 holds it, checked before connecting.
@@ -197,7 +213,7 @@ fn speed_value(s: &str) -> std::result::Result<f32, String> {
         Ok(_) => Err(format!(
             "{s} must be a positive speed in m/s (HOLD stops the robot)"
         )),
-        Err(e) => Err(format!("{s} is not a number: {e}")),
+        Err(e) => Err(not_a_number(s, e)),
     }
 }
 
@@ -229,7 +245,7 @@ fn rate_value(s: &str) -> std::result::Result<f64, String> {
             Num(lo),
             Num(hi)
         )),
-        Err(e) => Err(format!("{s} is not a number: {e}")),
+        Err(e) => Err(not_a_number(s, e)),
     }
 }
 

@@ -88,6 +88,51 @@ fn numbers_with_a_minus_sign_are_values_however_they_are_written() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("'-x' for '<X>'"), "{err}");
+    // A mistyped option where a number may stand is named as what it is not.
+    for (args, arg) in [
+        (&["goto", "--no-wiat", "1", "2"][..], "<X>"),
+        (&["goto", "1", "--bogus"], "<Y>"),
+        (&["speed", "--lfit"], "[SPEED]"),
+        (&["param", "GCS_TIMEOUT", "--set"], "[VALUE]"),
+    ] {
+        let o = unconnected(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(arg), "{args:?}: {err}");
+        assert!(
+            err.contains("is not a number, nor an option of this command (see its --help)"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_link_options_may_follow_the_command() {
+    // Given after the command, as operators often type them: the link is the one given (no
+    // robot there: status 4, the link named), and a bad connect timeout is still refused.
+    let o = ground(&[
+        "goto",
+        "5.1",
+        "7.1",
+        "--link",
+        "udpin:127.0.0.1:0",
+        "--connect-timeout",
+        "0.5",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("no heartbeat from the robot on udpin:127.0.0.1:0 within 0.5 s"),
+        "{err}"
+    );
+    let o = ground(&["stop", "--connect-timeout", "soon"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--connect-timeout"), "{err}");
+    let o = ground(&["watch", "--signing-key", "/nonexistent/key", "--json"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/nonexistent/key"), "{err}");
 }
 
 #[test]
