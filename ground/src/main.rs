@@ -93,7 +93,8 @@ enum Cmd {
     /// Waypoints come as they were uploaded: in the local NED frame (1), x north and y east in
     /// metres, or in a global frame, latitude and longitude in degrees; returns to launch (20),
     /// changes of speed (178) and jumps (177) in the mission frame (2).
-    /// The file is written only once the whole mission has come.
+    /// The file is checked before connecting, and written (replaced whole) only once the whole
+    /// mission has come: an earlier file there stays as it was until then.
     Download {
         /// Where to write it; `-` for standard output.
         file: PathBuf,
@@ -1169,6 +1170,15 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         }
         _ => None,
     };
+    // And the file a download goes to, so that one that cannot be written is said before the
+    // download rather than after it.
+    let download_to = match &cli.command {
+        Cmd::Download { file } if file.as_os_str() != "-" => Some(
+            robot::files::OutputFile::open(file, "the mission")
+                .or_else(|e| fail(2, format!("{e:#}")))?,
+        ),
+        _ => None,
+    };
     let conn: Conn = cli.link.parse().or_else(|e: String| fail(2, e))?;
     // A tcpout link is the robot's own listening socket: a refusal or no answer within the
     // connect timeout is the robot not answering (4), like a missing heartbeat.
@@ -1221,7 +1231,7 @@ async fn run(cli: Cli) -> std::result::Result<(), Failure> {
         Cmd::Goto { .. } | Cmd::Mission { .. } | Cmd::Rtl { .. }
     );
     let done = {
-        let work = perform(&mut st, cli.command, mission);
+        let work = perform(&mut st, cli.command, mission, download_to);
         tokio::pin!(work);
         if drives {
             tokio::select! {
@@ -1262,6 +1272,7 @@ async fn perform(
     st: &mut Station,
     command: Cmd,
     mission: Option<Vec<MISSION_ITEM_INT_DATA>>,
+    download_to: Option<robot::files::OutputFile>,
 ) -> std::result::Result<(), Failure> {
     match command {
         Cmd::Goto {
@@ -1375,23 +1386,19 @@ async fn perform(
             outln!("home reached");
             Ok(())
         }
-        Cmd::Download { file } => {
+        Cmd::Download { .. } => {
             let items = download(st).await?;
             let text = wpl_text(&items);
-            if file.as_os_str() == "-" {
-                outln!("{}", text.trim_end());
-            } else {
-                std::fs::write(&file, text).or_else(|e| {
-                    fail(
-                        2,
-                        format!("cannot write the mission to {}: {e}", file.display()),
-                    )
-                })?;
+            if let Some(out) = &download_to {
+                out.replace(text.as_bytes())
+                    .or_else(|e| fail(2, format!("{e:#}")))?;
                 outln!(
                     "{} mission items written to {}",
                     items.len(),
-                    file.display()
+                    out.path().display()
                 );
+            } else {
+                outln!("{}", text.trim_end());
             }
             if items.is_empty() {
                 errln!("the robot holds no mission");

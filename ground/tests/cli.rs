@@ -136,6 +136,43 @@ fn the_link_options_may_follow_the_command() {
 }
 
 #[test]
+fn a_download_s_file_is_checked_before_connecting_and_kept_when_no_mission_comes() {
+    let tmp = std::env::temp_dir().join(format!("agvnav-download-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let nowhere = tmp.join("no-such-folder").join("m.waypoints");
+    let o = unconnected(&["download", nowhere.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!(
+            "cannot write the mission to {}",
+            nowhere.display()
+        )),
+        "{err}"
+    );
+    // No robot answers: an earlier file stays as it was, and a new one is not left behind.
+    let old = tmp.join("old.waypoints");
+    std::fs::write(&old, "QGC WPL 110\n").unwrap();
+    let new = tmp.join("new.waypoints");
+    for file in [&old, &new] {
+        let mut args = vec!["--link", "udpin:127.0.0.1:0", "--connect-timeout", "0.3"];
+        args.extend(["download", file.to_str().unwrap()]);
+        let o = ground(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(4),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let kept = std::fs::read_to_string(&old);
+    let left = new.exists();
+    let _ = std::fs::remove_dir_all(&tmp);
+    assert_eq!(kept.unwrap(), "QGC WPL 110\n");
+    assert!(!left);
+}
+
+#[test]
 fn a_goal_beyond_mavlinks_f32_is_refused_before_connecting() {
     let o = unconnected(&["goto", "1e39", "2"]);
     let err = String::from_utf8_lossy(&o.stderr);

@@ -42,6 +42,7 @@ use models::plant::world::{disc_collides, is_reachable, World, DESIGN_ROBOT_RADI
 use models::rng::Rng;
 use models::sim::SimParams;
 use plotters::style::RGBColor;
+use robot::files::OutputFile;
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -789,10 +790,9 @@ fn csv_opt(x: Option<f64>) -> String {
 
 /// Writes the results to `file`, opened at `path` (whose extension says the format), in place
 /// of what it held.
-fn write_results(path: &Path, file: std::fs::File, results: &[RunResult]) -> Result<()> {
-    file.set_len(0)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(file);
+fn write_results(out: &OutputFile, results: &[RunResult]) -> Result<()> {
+    let path = out.path();
+    let mut w = Vec::new();
     if path.extension().is_some_and(|e| e == "csv") {
         writeln!(w, "suite,world,planner,reached,collided,trapped,timed_out,time_s,path_length_m,optimal_length_m,path_ratio,min_clearance_m,total_turn_rad,mean_abs_curvature,mean_abs_jerk,steps,step_time_us,barn_ref_m,barn_metric,final_goal_distance_m")?;
         for r in results {
@@ -826,8 +826,7 @@ fn write_results(path: &Path, file: std::fs::File, results: &[RunResult]) -> Res
             writeln!(w, "{}", serde_json::to_string(r)?)?;
         }
     }
-    w.flush()
-        .with_context(|| format!("writing {}", path.display()))
+    out.replace(&w)
 }
 
 const COLORS: [RGBColor; 4] = [
@@ -975,26 +974,19 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     // The output file and the figure folder before the runs: a path that cannot be written is
     // said at once, not after the runs, whose results it would lose. The file is opened, not
     // emptied: results of an earlier bench there stay until these replace them.
-    let out = match &args.out {
-        Some(p) => Some((
-            p,
-            std::fs::OpenOptions::new()
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(p)
-                .with_context(|| format!("cannot create {}", p.display()))?,
-        )),
-        None => None,
-    };
+    let out = args
+        .out
+        .as_deref()
+        .map(|p| OutputFile::open(p, "the results"))
+        .transpose()?;
     if let Some(dir) = &args.plot {
         crate::plot::make_dir(dir)?;
     }
     let started = Instant::now();
     let results = run_all(&scns, &planners, &cfg, args.rate, jobs, &bar)?;
     bar.finish_and_clear();
-    if let Some((p, file)) = out {
-        write_results(p, file, &results)?;
+    if let Some(out) = &out {
+        write_results(out, &results)?;
     }
     outln!("{}", tables(&results, &planners).trim_end());
     outln!(

@@ -6,11 +6,9 @@ use models::grid::KnownMap;
 use models::occupancy::OccupancyGrid;
 use models::plant::world::World;
 use models::text::Num;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::path::Path;
 
-pub use robot::files::{read_file, read_text, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
+pub use robot::files::{read_file, read_text, OutputFile, MAX_CONFIG_BYTES, MAX_MAP_BYTES};
 
 /// The cell size of a MovingAI map when `--cell-size` is not given, m.
 pub const DEFAULT_CELL_SIZE: f64 = 0.2;
@@ -120,92 +118,10 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
 /// robot that dies while writing leaves the last map it wrote, never half of one; `robot run`
 /// writes while it runs too, from another thread ([`robot::runtime::MapSink`]).
 pub struct MapOutput {
-    yaml: MapFile,
-    pgm: MapFile,
+    yaml: OutputFile,
+    pgm: OutputFile,
     /// The image's name, as the YAML gives it.
     image: String,
-}
-
-/// One of a map's two files.
-struct MapFile {
-    path: PathBuf,
-    /// Where a new version is written before it is renamed over `path`.
-    part: PathBuf,
-    /// This opening created it, and no map has gone into it yet.
-    fresh: AtomicBool,
-}
-
-impl MapFile {
-    /// Checks that `path` can be written, without emptying it, and that a file can be made
-    /// beside it.
-    fn open(path: PathBuf) -> Result<MapFile> {
-        if path.is_dir() {
-            bail!(
-                "cannot write the map to {}: a directory is there",
-                path.display()
-            );
-        }
-        let fresh = !path.exists();
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .with_context(|| format!("cannot write the map to {}", path.display()))?;
-        let mut part = path.clone().into_os_string();
-        part.push(".part");
-        let file = MapFile {
-            path,
-            part: PathBuf::from(part),
-            fresh: AtomicBool::new(fresh),
-        };
-        std::fs::File::create(&file.part)
-            .and_then(|_| std::fs::remove_file(&file.part))
-            .with_context(|| {
-                format!(
-                    "cannot write the map to {}: no new file can be made beside it",
-                    file.path.display()
-                )
-            })?;
-        Ok(file)
-    }
-
-    /// Replaces what the file holds with `bytes`: written to the file beside it, flushed to the
-    /// disk, then renamed over it.
-    fn replace(&self, bytes: &[u8]) -> Result<()> {
-        let written = std::fs::File::create(&self.part).and_then(|mut f| {
-            f.write_all(bytes)?;
-            f.sync_all()
-        });
-        let done = written.and_then(|()| std::fs::rename(&self.part, &self.path));
-        if let Err(e) = done {
-            let _ = std::fs::remove_file(&self.part);
-            return Err(e)
-                .with_context(|| format!("cannot write the map to {}", self.path.display()));
-        }
-        // The rename itself on the disk too: the folder's entry.
-        #[cfg(unix)]
-        if let Some(dir) = self.path.parent() {
-            let dir = if dir.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                dir
-            };
-            let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
-        }
-        self.fresh.store(false, Ordering::SeqCst);
-        Ok(())
-    }
-}
-
-impl Drop for MapFile {
-    fn drop(&mut self) {
-        // Made by this opening and no map went into it: taken away again (an empty YAML
-        // would read as a broken map).
-        if *self.fresh.get_mut() {
-            let _ = std::fs::remove_file(&self.path);
-        }
-    }
 }
 
 impl MapOutput {
@@ -237,10 +153,10 @@ impl MapOutput {
                     .with_context(|| format!("cannot create the map's folder {}", dir.display()))?;
             }
         }
-        let yaml = MapFile::open(path.to_path_buf())?;
+        let yaml = OutputFile::open(path, "the map")?;
         Ok(MapOutput {
             yaml,
-            pgm: MapFile::open(pgm_path)?,
+            pgm: OutputFile::open(&pgm_path, "the map")?,
             image,
         })
     }
@@ -261,12 +177,12 @@ impl MapOutput {
 
     /// The YAML's path.
     pub fn yaml_path(&self) -> &Path {
-        &self.yaml.path
+        self.yaml.path()
     }
 
     /// The image's path.
     pub fn pgm_path(&self) -> &Path {
-        &self.pgm.path
+        self.pgm.path()
     }
 }
 

@@ -975,7 +975,7 @@ fn outputs_that_cannot_be_written_are_refused_before_the_run() {
         ),
         (
             [&bench[..], &["--out", missing]].concat(),
-            format!("cannot create {missing}"),
+            format!("cannot write the results to {missing}"),
         ),
     ] {
         let o = robot(&args);
@@ -993,6 +993,17 @@ fn outputs_that_cannot_be_written_are_refused_before_the_run() {
     let o = robot(&[&bench[..], &["--out", runs, "--plot", file]].concat());
     assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
     assert_eq!(std::fs::read_to_string(runs).unwrap(), earlier);
+    // A results file that was not there is not left behind, empty, by a bench that failed.
+    let new = dir.join("new.csv");
+    let o = robot(
+        &[
+            &bench[..],
+            &["--out", new.to_str().unwrap(), "--plot", file],
+        ]
+        .concat(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert!(!new.exists());
     let o = robot(&[&bench[..], &["--out", runs]].concat());
     assert!(o.status.success(), "{}", text(&o).1);
     let csv = std::fs::read_to_string(runs).unwrap();
