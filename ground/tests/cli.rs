@@ -511,6 +511,42 @@ fn a_mission_s_speed_items_go_to_the_robot_and_one_may_end_it() {
 }
 
 #[test]
+fn a_patrol_mission_drives_its_route_again_after_the_jump_and_then_completes() {
+    let robot = SimulatedRobot::start();
+    // Two waypoints on the open floor east of the start (north, east in metres), then a jump
+    // back to the first (MAV_CMD_DO_JUMP 177: item 0, once more): the route twice, then done.
+    let (dir, file) = mission_file(
+        "patrol",
+        "QGC WPL 110\n0\t1\t1\t16\t0\t0\t0\t0\t0.9\t1.9\t0\t1\n\
+         1\t0\t1\t16\t0\t0\t0\t0\t1.9\t1.9\t0\t1\n\
+         2\t0\t2\t177\t0\t1\t0\t0\t0\t0\t0\t1\n",
+    );
+    let (code, out, err) = robot.ground(&["mission", file.to_str().unwrap(), "--timeout", "55"]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(out.trim(), "mission complete");
+    let reached: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("reached waypoint "))
+        .collect();
+    assert_eq!(
+        reached,
+        [
+            "reached waypoint 0",
+            "reached waypoint 1",
+            "reached waypoint 0",
+            "reached waypoint 1"
+        ],
+        "{err}"
+    );
+    // It ends at the second waypoint, holding.
+    let p = next_message(&robot, "LOCAL_POSITION_NED");
+    let (n, e) = (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+    let off = ((n - 1.9).powi(2) + (e - 1.9).powi(2)).sqrt();
+    assert!(off < 0.5, "{off} m from the last waypoint");
+}
+
+#[test]
 fn disarm_stops_a_robot_that_a_goto_armed() {
     let robot = SimulatedRobot::start();
     let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
