@@ -187,10 +187,8 @@ impl MapOutput {
 }
 
 impl robot::runtime::MapSink for MapOutput {
-    fn save(&self, grid: &OccupancyGrid) -> std::result::Result<bool, String> {
-        self.write(grid)
-            .map(|size| size.is_some())
-            .map_err(|e| format!("{e:#}"))
+    fn save(&self, grid: &OccupancyGrid) -> std::result::Result<(), String> {
+        self.write(grid).map(|_| ()).map_err(|e| format!("{e:#}"))
     }
 }
 

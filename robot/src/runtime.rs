@@ -61,9 +61,8 @@ pub struct MapSaves {
 
 /// Writes a navigator's map (the robot binary's `--save-map` files).
 pub trait MapSink: Send + Sync + 'static {
-    /// Writes `grid`'s map in place of the last one; `Ok(false)` when there was nothing to
-    /// write (the sonar changed no cell yet).
-    fn save(&self, grid: &models::occupancy::OccupancyGrid) -> std::result::Result<bool, String>;
+    /// Writes `grid`'s map in place of the last one (nothing while the sonar changed no cell).
+    fn save(&self, grid: &models::occupancy::OccupancyGrid) -> std::result::Result<(), String>;
 }
 
 /// The map writes of a run: the one on its way, when the next is due, and whether the last
@@ -71,7 +70,7 @@ pub trait MapSink: Send + Sync + 'static {
 struct MapSaving {
     saves: MapSaves,
     next: f64,
-    running: Option<tokio::task::JoinHandle<std::result::Result<bool, String>>>,
+    running: Option<tokio::task::JoinHandle<std::result::Result<(), String>>>,
     failing: bool,
 }
 
@@ -82,11 +81,11 @@ impl MapSaving {
             return;
         };
         match h.await {
-            Ok(Ok(_)) if self.failing => {
+            Ok(Ok(())) if self.failing => {
                 self.failing = false;
                 errln!("robot: the map is written again");
             }
-            Ok(Ok(_)) => {}
+            Ok(Ok(())) => {}
             Ok(Err(e)) if !self.failing => {
                 self.failing = true;
                 errln!(
@@ -524,15 +523,15 @@ pub async fn run(opts: RunOptions) -> Result<RunSummary> {
             m.tick(t, vehicle.navigator().map());
         }
     }
-    // The last write on its way ends before the run does (the caller writes the map at the
-    // end, to the same files).
-    if let Some(m) = &mut saving {
-        m.collect(true).await;
-    }
     // Stopped (Ctrl-C, SIGTERM or the duration): the wheels are commanded to zero on the way
     // out.
     vehicle.shutdown(now());
     out.flush(&mut vehicle).await;
+    // Then (a slow disk must not hold the stop) the last map write on its way ends before the
+    // run does: the caller writes the map at the end, to the same files.
+    if let Some(m) = &mut saving {
+        m.collect(true).await;
+    }
     out.tlog.flush();
     summary.board_frames_dropped = out.board_dropped;
     summary.steps = vehicle.stats().steps;
