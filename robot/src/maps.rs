@@ -341,9 +341,8 @@ mod tests {
         assert_eq!(m.blocked.data(), &[true, false, false]);
     }
 
-    /// A grid that saw one echo 1 m ahead of (`x`, 0) looking along +x.
-    fn seen(x: f64) -> OccupancyGrid {
-        let mut g = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
+    /// `g` after one echo 1 m ahead of (`x`, 0) looking along +x.
+    fn seen(mut g: OccupancyGrid, x: f64) -> OccupancyGrid {
         g.integrate(&models::occupancy::SonarReading {
             origin_x: x,
             origin_y: 0.0,
@@ -371,24 +370,17 @@ mod tests {
         let out = MapOutput::open(&yaml).unwrap();
         let empty = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
         assert_eq!(out.write(&empty).unwrap(), None);
-        let first = out.write(&seen(0.0)).unwrap().expect("a map");
+        let first = out
+            .write(&seen(empty.clone(), 0.0))
+            .unwrap()
+            .expect("a map");
         let one = (
             std::fs::read(&yaml).unwrap(),
             std::fs::read(dir.join("m.pgm")).unwrap(),
         );
         // A second write, of a grid that saw more: both files replaced, their new forms read
         // back as a map, and only the two files in the folder.
-        let mut more = seen(0.0);
-        more.integrate(&models::occupancy::SonarReading {
-            origin_x: 2.0,
-            origin_y: 0.0,
-            direction: 0.0,
-            fov: 0.26,
-            range: 1.0,
-            min_range: 0.05,
-            max_range: 3.0,
-        })
-        .unwrap();
+        let more = seen(seen(empty, 0.0), 2.0);
         let second = out.write(&more).unwrap().expect("a map");
         assert!(second.0 > first.0, "{first:?} {second:?}");
         let two = (
