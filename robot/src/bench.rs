@@ -788,8 +788,8 @@ fn csv_opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
 
-/// Writes the results to `file`, opened at `path` (whose extension says the format), in place
-/// of what it held.
+/// Writes the results to `out` (whose extension says the format: `.csv`, else JSON lines), in
+/// place of what it held.
 fn write_results(out: &OutputFile, results: &[RunResult]) -> Result<()> {
     let path = out.path();
     let mut w = Vec::new();
