@@ -325,7 +325,7 @@ pub struct CellBounds {
 }
 
 /// A growing log-odds occupancy grid over global cell coordinates.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
 pub struct OccupancyGrid {
     params: OccupancyParams,
     /// Global coordinates of local cell (0, 0).
@@ -336,6 +336,33 @@ pub struct OccupancyGrid {
     /// Log-odds, row-major from the bottom row: local (x, y) at `y · width + x`.
     cells: Vec<f32>,
     touched: Option<CellBounds>,
+}
+
+impl Clone for OccupancyGrid {
+    fn clone(&self) -> Self {
+        OccupancyGrid {
+            params: self.params.clone(),
+            ix0: self.ix0,
+            iy0: self.iy0,
+            width: self.width,
+            height: self.height,
+            cells: self.cells.clone(),
+            touched: self.touched,
+        }
+    }
+
+    /// A copy into `self`'s own cell array where it is large enough: no new memory to map, which
+    /// for a large grid costs more than the copy (`robot run` copies its map this way for each
+    /// write while it drives).
+    fn clone_from(&mut self, source: &Self) {
+        self.params.clone_from(&source.params);
+        self.ix0 = source.ix0;
+        self.iy0 = source.iy0;
+        self.width = source.width;
+        self.height = source.height;
+        self.cells.clone_from(&source.cells);
+        self.touched = source.touched;
+    }
 }
 
 impl OccupancyGrid {
@@ -1451,6 +1478,28 @@ mod tests {
         let obstacles: Vec<_> = g.obstacles_in(rect).collect();
         assert!(obstacles.contains(&(10, 5)));
         assert!(obstacles.iter().all(|&(ix, _)| ix == 10 || ix == 9));
+    }
+
+    #[test]
+    fn a_copy_into_another_grid_is_the_grid_whatever_that_one_held() {
+        let mut small = grid();
+        small.integrate(&reading(0.1, 1.1, 0.0, 1.0)).unwrap();
+        let mut large = grid();
+        for k in 0..20 {
+            let d = f64::from(k);
+            large.integrate(&reading(d, -d, 0.7, 2.0)).unwrap();
+        }
+        // Into a grid of another size and place, both ways, and into itself as it was.
+        for (mut into, from) in [
+            (small.clone(), large.clone()),
+            (large.clone(), small.clone()),
+            (grid(), large.clone()),
+        ] {
+            into.clone_from(&from);
+            assert_eq!(into, from);
+            assert_eq!(into.bounds(), from.bounds());
+            assert_eq!(all_cells(&into), all_cells(&from));
+        }
     }
 
     #[test]
