@@ -642,6 +642,15 @@ impl Runtime {
     }
 }
 
+/// The navigator FMU's `local_goal_x` and `local_goal_y` outputs after a step of `out` at
+/// `pose`: the local goal, or the robot's position when there is none, or 0 where that is not
+/// finite either (the outputs stay finite whatever the inputs).
+pub fn local_goal_output(out: &NavOutputs, pose: &Pose) -> (f64, f64) {
+    let (x, y) = out.local_goal.unwrap_or((pose.x, pose.y));
+    let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+    (finite(x), finite(y))
+}
+
 /// The navigator FMU's `trap_reason` output for `reason` (its description says which is which).
 pub fn trap_code(reason: TrapReason) -> i32 {
     match reason {
@@ -722,6 +731,8 @@ impl NavRuntime {
             (r.wheels[0], out.left, "wheel_speed_left"),
             (r.wheels[1], out.right, "wheel_speed_right"),
             (r.phi, out.phi, "phi"),
+            (r.speed, out.speed, "speed"),
+            (r.delta_omega, out.delta_omega, "delta_omega"),
         ] {
             v.real[vr as usize] = if value.is_finite() {
                 value
@@ -738,6 +749,10 @@ impl NavRuntime {
         };
         v.int[r.invalid_readings as usize] =
             i32::try_from(out.invalid_readings).unwrap_or(i32::MAX);
+        let (lx, ly) = local_goal_output(&out, &pose);
+        v.real[r.local_goal[0] as usize] = lx;
+        v.real[r.local_goal[1] as usize] = ly;
+        v.boolean[r.fallback as usize] = out.fallback;
         Ok(())
     }
 

@@ -174,6 +174,14 @@ pub struct NavRefs {
     /// Input `speed_limit`: the cap on the average wheel speed (a ground station's change of
     /// speed on the robot).
     pub speed_limit: u32,
+    /// Output `speed`: the speed controller's average wheel speed, after the caps.
+    pub speed: u32,
+    /// Output `delta_omega`: the heading controller's turn.
+    pub delta_omega: u32,
+    /// Outputs `local_goal_x`, `local_goal_y`.
+    pub local_goal: [u32; 2],
+    /// Output `fallback` (Boolean): the local goal comes from the whole-map plan.
+    pub fallback: u32,
 }
 
 /// Value references of the plant's variables.
@@ -862,6 +870,54 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
          robot; the start value, the top speed, caps nothing, and neither does +inf; NaN or \
          <= 0 = invalid (no cap, logged once)",
     );
+    // The controllers' command and the local goal, as `robot sim --log` has them for each
+    // step: after speed_limit, for the same reason.
+    let speed = b.real(
+        "speed",
+        Output,
+        0.0,
+        "m/s",
+        "average wheel rim speed of the command (the speed controller's, after the sonar's and \
+         speed_limit's caps): the wheels are speed - delta_omega and speed + delta_omega, limited \
+         to max_wheel_speed (the speed giving way first)",
+    );
+    let delta_omega = b.real(
+        "delta_omega",
+        Output,
+        0.0,
+        "m/s",
+        "turn of the command (the heading controller's output): half the difference of the \
+         right and left wheel rim speeds, positive to the left",
+    );
+    let local_goal = [
+        b.real(
+            "local_goal_x",
+            Output,
+            0.0,
+            "m",
+            "x of the local goal VB is computed from (a cell centre on the window's border, or \
+             on the whole-map plan), world frame; the robot's x when it has none (stopped: no \
+             goal, reached, trapped, or the vff planner), 0 before the first step",
+        ),
+        b.real(
+            "local_goal_y",
+            Output,
+            0.0,
+            "m",
+            "y of the local goal, as local_goal_x",
+        ),
+    ];
+    for vr in [speed, delta_omega, local_goal[0], local_goal[1]] {
+        b.vars[vr as usize].discrete = true;
+    }
+    let fallback = b.add(
+        "fallback",
+        Output,
+        Start::Boolean(Some(false)),
+        None,
+        "the local goal comes from the plan over the whole known map (the fallback planner \
+         getting out of a cul-de-sac), not from the window alone",
+    );
     let refs = Refs::Nav(NavRefs {
         pose,
         goal,
@@ -879,6 +935,10 @@ fn nav_like(cfg: &Config, kind: ModelKind) -> ModelSpec {
         planner,
         trap_reason,
         speed_limit,
+        speed,
+        delta_omega,
+        local_goal,
+        fallback,
     });
     let (id, description) = match kind {
         ModelKind::Passthrough => (

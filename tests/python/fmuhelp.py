@@ -120,6 +120,10 @@ class Slave:
 
 N_SONARS = 16
 NAV_INPUTS = ["x", "y", "theta", "goal_x", "goal_y"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
+# The navigator's outputs in its reference results (fmu/reference/agvnav_ref.csv): numbers, then
+# flags.
+NAV_REALS = ["wheel_speed_left", "wheel_speed_right", "phi", "speed", "delta_omega", "local_goal_x", "local_goal_y"]
+NAV_FLAGS = ["reached", "trapped", "fallback"]
 
 
 class ClosedLoop:

@@ -10,7 +10,7 @@ import platform
 
 import pytest
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, REFERENCE, SSP
+from fmuhelp import NAV_FLAGS, NAV_FMU, NAV_INPUTS, NAV_REALS, PLANT_FMU, REFERENCE, SSP
 
 if platform.machine() == "x86_64":
     # Pinned in requirements.txt for this machine kind (platform_machine "x86_64", as there):
@@ -143,6 +143,7 @@ def test_navigator_under_libcosim_matches_the_core_bit_for_bit():
     in_names, inputs = read_rows(REFERENCE / "agvnav_in.csv")
     assert in_names[1:] == NAV_INPUTS
     out_names, ref = read_rows(REFERENCE / "agvnav_ref.csv")
+    assert sorted(out_names[1:]) == sorted(NAV_REALS + NAV_FLAGS)
     ex = CosimExecution.from_step_size(step_size=STEP_NS)
     ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(NAV_FMU), instance_name="navigator"))
     run = Observed(ex)
@@ -156,8 +157,9 @@ def test_navigator_under_libcosim_matches_the_core_bit_for_bit():
         assert ex.step()
         # libcosim counts whole nanoseconds; the reference adds up 20 ms steps in doubles.
         assert abs(run.time() / NS - want[0]) < 1e-9
-        got = run.reals("navigator", *out_names[1:4]) + [float(b) for b in run.booleans("navigator", *out_names[4:])]
-        assert got == want[1:], f"row {k}"
+        got = dict(zip(NAV_REALS, run.reals("navigator", *NAV_REALS)))
+        got.update((n, float(b)) for n, b in zip(NAV_FLAGS, run.booleans("navigator", *NAV_FLAGS)))
+        assert [got[n] for n in out_names[1:]] == want[1:], f"row {k}"
     assert max(abs(row[1]) for row in ref) > 0.1, "the reference run drives"
 
 

@@ -25,7 +25,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, TARGET, N_SONARS, elf_header
+from fmuhelp import NAV_FLAGS, NAV_FMU, NAV_INPUTS, NAV_REALS, PASS_FMU, PLANT_FMU, REFERENCE, ROOT, TARGET, N_SONARS, elf_header
 
 HOST_SRC = ROOT / "tests" / "fmi_host" / "fmi_host.c"
 WINE_RUN = ROOT / "scripts" / "wine-run"
@@ -33,8 +33,6 @@ OLD_ROOT = TARGET / "cross-tools" / "debian11"
 ZIG = TARGET / "cross-tools" / "venv" / "bin" / "python-zig"
 MINGW = "x86_64-w64-mingw32-gcc"
 ARM_SYSROOT = "/usr/aarch64-linux-gnu"
-NAV_OUT = ["wheel_speed_left", "wheel_speed_right", "phi"]
-NAV_FLAGS = ["reached", "trapped"]
 PLANT_OUT = ["x", "y", "theta", "true_x", "true_y", "true_theta"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
 
 
@@ -335,11 +333,11 @@ def test_the_navigator_replays_the_core_bit_for_bit(host):
     assert header[1:] == NAV_INPUTS
     ref = read_csv(str(REFERENCE / "agvnav_ref.csv"))
     # The reference steps on every input row but the last, at the stop time.
-    out, _ = host.replay(NAV_FMU, [r[1:] for r in rows[:len(ref)]], NAV_INPUTS, NAV_OUT, NAV_FLAGS)
+    out, _ = host.replay(NAV_FMU, [r[1:] for r in rows[:len(ref)]], NAV_INPUTS, NAV_REALS, NAV_FLAGS)
     # Row 0 is the state after initialization; row k + 1 that after the step on input row k.
     assert len(out) == len(ref) + 1
     for k, got in enumerate(out[1:]):
-        want = [ref["time"][k]] + [ref[n][k] for n in NAV_OUT] + [int(ref[n][k]) for n in NAV_FLAGS]
+        want = [ref["time"][k]] + [ref[n][k] for n in NAV_REALS] + [int(ref[n][k]) for n in NAV_FLAGS]
         assert got == want, f"{host.platform}, step {k}: {got} against {want}"
     assert max(abs(r[1]) for r in out) > 0.1, "the run drives"
 

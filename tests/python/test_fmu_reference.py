@@ -11,7 +11,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv
 
-from fmuhelp import NAV_FMU, NAV_REPLAY, PLANT_FMU, REFERENCE, N_SONARS
+from fmuhelp import NAV_FLAGS, NAV_FMU, NAV_REALS, NAV_REPLAY, PLANT_FMU, REFERENCE, N_SONARS
 
 
 def run_replay(*args):
@@ -44,17 +44,24 @@ def test_navigator_fmu_matches_the_core_bit_for_bit(loaded, tmp_path):
     fmu, instance = (str(NAV_FMU), None) if loaded == "by fmpy" else by_library_path(tmp_path)
     result = simulate_fmu(fmu, fmu_instance=instance, input=inputs, stop_time=float(inputs["time"][-1]),
                           output_interval=0.02,
-                          output=["wheel_speed_left", "wheel_speed_right", "phi", "reached", "trapped"])
+                          output=NAV_REALS + NAV_FLAGS)
     if instance is not None:
         instance.freeInstance()
     # Row 0 holds the outputs before the first step; row k + 1 those of the step on input row k.
     assert len(result) == len(ref) + 1
     assert np.array_equal(result["time"][1:], ref["time"])
-    for name in ["wheel_speed_left", "wheel_speed_right", "phi"]:
+    for name in NAV_REALS:
         assert np.array_equal(result[name][1:], ref[name]), name
-    for name in ["reached", "trapped"]:
+    for name in NAV_FLAGS:
         assert np.array_equal(result[name][1:].astype(int), ref[name].astype(int)), name
     assert np.abs(ref["wheel_speed_left"]).max() > 0.1, "the reference run drives"
+    # The controllers' command is what the wheels are where neither wheel is at the top speed
+    # (0.5 m/s by default; there the speed gives way), and the local goal moves with the robot.
+    free = np.maximum(np.abs(ref["wheel_speed_left"]), np.abs(ref["wheel_speed_right"])) < 0.5
+    assert free.sum() > len(ref) / 2
+    assert np.array_equal((ref["speed"] - ref["delta_omega"])[free], ref["wheel_speed_left"][free])
+    assert np.array_equal((ref["speed"] + ref["delta_omega"])[free], ref["wheel_speed_right"][free])
+    assert len(set(zip(ref["local_goal_x"], ref["local_goal_y"]))) > 3
 
 
 @pytest.mark.parametrize("step", [0.01, 0.005, 0.002])

@@ -74,15 +74,18 @@ fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
     names.extend(nav_input_names(&cfg));
     let rows = select_columns(&text, &names).map_err(|e| anyhow!("{path}: {e}"))?;
     let mut nav = Navigator::new(cfg)?;
-    let mut out = String::from("time,wheel_speed_left,wheel_speed_right,phi,reached,trapped\n");
+    let mut out = String::from(
+        "time,wheel_speed_left,wheel_speed_right,phi,reached,trapped,speed,delta_omega,local_goal_x,local_goal_y,fallback\n",
+    );
     let mut ranges = vec![0.0; n];
     let mut spent = std::time::Duration::ZERO;
     for w in rows.windows(2) {
         let (r, next) = (&w[0], &w[1]);
         ranges.copy_from_slice(&r[6..]);
         let (gx, gy) = (r[4], r[5]);
+        let pose = Pose::new(r[1], r[2], r[3]);
         let inputs = NavInputs {
-            pose: Pose::new(r[1], r[2], r[3]),
+            pose,
             goal: (gx.is_finite() && gy.is_finite()).then_some((gx, gy)),
             ranges: &ranges,
         };
@@ -91,10 +94,12 @@ fn replay_timed(path: &str) -> Result<(String, std::time::Duration, usize)> {
         spent += t0.elapsed();
         let reached = u8::from(o.state == NavState::Reached);
         let trapped = u8::from(matches!(o.state, NavState::Trapped(_)));
+        let (lx, ly) = agvfmu::runtime::local_goal_output(&o, &pose);
+        let fallback = u8::from(o.fallback);
         let _ = writeln!(
             out,
-            "{:?},{:?},{:?},{:?},{reached},{trapped}",
-            next[0], o.left, o.right, o.phi
+            "{:?},{:?},{:?},{:?},{reached},{trapped},{:?},{:?},{lx:?},{ly:?},{fallback}",
+            next[0], o.left, o.right, o.phi, o.speed, o.delta_omega
         );
     }
     Ok((out, spent, rows.len().saturating_sub(1)))
