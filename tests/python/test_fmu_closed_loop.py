@@ -3,7 +3,9 @@ step from Python (at 20 ms, and at 5 ms with the navigator at its 20 ms control 
 reach the goal on the paper world without collision; and on a map file's world (a MovingAI .map,
 and the same map as a map_server .yaml with its image), as the Rust simulator does."""
 
+import csv
 import json
+import math
 import struct
 import subprocess
 import zlib
@@ -174,6 +176,41 @@ def test_a_map_file_world_needs_the_start_and_the_goal_given(unset, names):
         plant.init(params=params)
     assert any(f"set {unset} false and give {names}" in m for m in plant.errors()), plant.errors()
     plant.free()
+
+
+def test_the_command_the_local_goal_and_the_fallback_are_the_rust_simulators_step_by_step():
+    """In the u-trap world the default planner leaves the cul-de-sac by the plan over the whole
+    known map: at every step of the loop over FMU2Slave, the navigator's speed, delta_omega,
+    local goal and fallback outputs are what `robot sim --direct --log` writes for the same run
+    (where the log has no local goal, NaN, the FMU gives the pose it stepped on)."""
+    log = scratch_dir() / "u-trap.csv"
+    subprocess.run([str(ROBOT), "sim", "--direct", "--world", "u-trap", "--log", str(log)],
+                   capture_output=True, check=True)
+    with open(log, newline="") as f:
+        rows = list(csv.DictReader(f))
+    nav, plant = Slave(NAV_FMU, "navigator"), Slave(PLANT_FMU, "plant")
+    nav.init()
+    plant.init(params={"world": "u-trap"})
+    loop = ClosedLoop(nav, plant)
+    names = ["speed", "delta_omega", "local_goal_x", "local_goal_y"]
+    out_vr, fallback_vr, pose_vr = nav.vr(*names), nav.vr("fallback"), plant.vr("x", "y")
+    got = []
+    while len(got) < len(rows):
+        # The dead-reckoned pose the navigator steps on.
+        pose = list(plant.fmu.getReal(pose_vr))
+        reached, trapped = loop.step()
+        got.append((list(nav.fmu.getReal(out_vr)), nav.fmu.getBoolean(fallback_vr)[0], pose))
+        if reached or trapped:
+            break
+    nav.free()
+    plant.free()
+    assert reached and len(got) == len(rows)
+    for k, (row, (values, fallback, pose)) in enumerate(zip(rows, got)):
+        goal = [float(row["local_goal_x"]), float(row["local_goal_y"])]
+        want = [float(row["speed"]), float(row["delta_omega"])] + (pose if math.isnan(goal[0]) else goal)
+        assert values == want, f"step {k}: {values} against {want}"
+        assert int(fallback) == int(row["fallback"]), f"step {k}"
+    assert sum(int(r["fallback"]) for r in rows) > 10, "the run leaves the cul-de-sac by the whole-map plan"
 
 
 def test_a_trap_says_why_in_trap_reason_and_in_an_event():
