@@ -5,7 +5,6 @@
 use anyhow::{bail, Context, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The largest map, image or world file read, bytes: a 16384 × 16384 MovingAI map is 270 MB.
 pub const MAX_MAP_BYTES: u64 = 512 << 20;
@@ -49,49 +48,52 @@ pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
 
 /// A file a command writes when it has something to put there (results, a map, a mission).
 ///
-/// It is opened when the command starts, so that a path that cannot be written is said before
-/// the work rather than after it, but not emptied: an earlier file stays as it was until
-/// [`OutputFile::replace`] puts the new contents in its place, whole (a new file beside it,
-/// flushed to the disk, renamed over it), so that a reader, or a program killed while it
-/// writes, never meets half a file. A file this opening made is taken away again if nothing
-/// went into it (an empty results table or map would read as a broken one).
+/// It is checked when the command starts, so that a path that cannot be written is said before
+/// the work rather than after it, but nothing is made or emptied there: an earlier file stays as
+/// it was until [`OutputFile::replace`] puts the new contents in its place, whole (a new file
+/// beside it, flushed to the disk, renamed over it), so that a reader, or a program killed while
+/// it writes, never meets half a file, and a run that writes nothing leaves nothing (an empty
+/// results table or map would read as a broken one).
 pub struct OutputFile {
     path: PathBuf,
     /// Where a new version is written before it is renamed over `path`.
     part: PathBuf,
     /// What the file is, for errors: "the map", "the results".
     what: String,
-    /// This opening made the file, and nothing has gone into it yet.
-    fresh: AtomicBool,
 }
 
 impl OutputFile {
-    /// Checks that `path` can be written, without emptying it, and that a file can be made
-    /// beside it; `what` names it in errors ("the map").
+    /// Checks that `path` can be written: an existing file opened for writing (not emptied),
+    /// and a new file made and taken away again beside it; `what` names it in errors ("the
+    /// map").
     pub fn open(path: &Path, what: &str) -> Result<OutputFile> {
         let shown = path.display();
         if path.is_dir() {
             bail!("cannot write {what} to {shown}: a directory is there");
         }
-        let fresh = !path.exists();
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)
-            .with_context(|| format!("cannot write {what} to {shown}"))?;
+        let exists = path.exists();
+        if exists {
+            // A file the user made read-only stays theirs, although a rename could replace it.
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .with_context(|| format!("cannot write {what} to {shown}"))?;
+        }
         let mut part = path.as_os_str().to_owned();
         part.push(".part");
         let file = OutputFile {
             path: path.to_path_buf(),
             part: PathBuf::from(part),
             what: what.to_string(),
-            fresh: AtomicBool::new(fresh),
         };
         std::fs::File::create(&file.part)
             .and_then(|_| std::fs::remove_file(&file.part))
             .with_context(|| {
-                format!("cannot write {what} to {shown}: no new file can be made beside it")
+                if exists {
+                    format!("cannot write {what} to {shown}: no new file can be made beside it")
+                } else {
+                    format!("cannot write {what} to {shown}")
+                }
             })?;
         Ok(file)
     }
@@ -122,15 +124,90 @@ impl OutputFile {
             };
             let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
         }
-        self.fresh.store(false, Ordering::SeqCst);
         Ok(())
     }
 }
 
-impl Drop for OutputFile {
-    fn drop(&mut self) {
-        if *self.fresh.get_mut() {
-            let _ = std::fs::remove_file(&self.path);
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh temporary folder for one test, removed when the test drops it.
+    struct Scratch(PathBuf);
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+    fn scratch(name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("agvnav-files-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn an_output_file_is_made_only_by_its_first_write_and_an_earlier_one_kept_until_then() {
+        let tmp = scratch("first-write");
+        let dir = &tmp.0;
+        let path = dir.join("out.csv");
+        let out = OutputFile::open(&path, "the results").unwrap();
+        assert!(names(dir).is_empty(), "{:?}", names(dir));
+        drop(out);
+        assert!(names(dir).is_empty());
+        let out = OutputFile::open(&path, "the results").unwrap();
+        out.replace(b"a,b\n").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n");
+        // Opened again: the earlier contents stay until they are replaced, whole.
+        let again = OutputFile::open(&path, "the results").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n");
+        drop(again);
+        assert_eq!(std::fs::read(&path).unwrap(), b"a,b\n");
+        out.replace(b"c\n").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"c\n");
+        assert_eq!(names(dir), ["out.csv"]);
+    }
+
+    #[test]
+    fn a_path_that_cannot_be_written_is_refused_when_opened_with_its_name() {
+        let tmp = scratch("refused");
+        let dir = &tmp.0;
+        let e = format!("{:#}", OutputFile::open(dir, "the map").err().unwrap());
+        assert!(
+            e.contains("the map") && e.contains("a directory is there"),
+            "{e}"
+        );
+        let missing = dir.join("no/such/folder/m.yaml");
+        let e = format!("{:#}", OutputFile::open(&missing, "the map").err().unwrap());
+        assert!(
+            e.contains("cannot write the map to") && e.contains("m.yaml"),
+            "{e}"
+        );
+        assert!(!dir.join("no").exists());
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            // A read-only file is not replaced, though its folder would let a rename do it.
+            let kept = dir.join("kept.csv");
+            std::fs::write(&kept, b"mine\n").unwrap();
+            std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o444)).unwrap();
+            // Under a superuser every file is writable; nothing to check then.
+            if std::fs::OpenOptions::new().write(true).open(&kept).is_err() {
+                let e = format!(
+                    "{:#}",
+                    OutputFile::open(&kept, "the results").err().unwrap()
+                );
+                assert!(e.contains("cannot write the results to"), "{e}");
+                assert_eq!(std::fs::read(&kept).unwrap(), b"mine\n");
+            }
         }
     }
 }

@@ -111,10 +111,10 @@ pub fn parse_point(s: &str, what: &str) -> Result<Vec<f64>> {
 /// Where `--save-map FILE.yaml` writes the map the sonar built: the map_server YAML at `FILE.yaml`
 /// and its image beside it, `FILE.pgm` ([`models::mapfile::map_files`]).
 ///
-/// Both files are opened before the run, so that a path that cannot be written is said at once
-/// rather than after it; they are not emptied until the map is written, so a run that ends
-/// without one leaves an earlier map as it was, and a file that was not there before is taken
-/// away again. Each write replaces a file whole (a new file beside it, renamed over it), so a
+/// Both files are checked before the run, so that a path that cannot be written is said at once
+/// rather than after it; nothing is made or emptied there until the map is written, so a run
+/// that ends without one (or a robot killed before its first write) leaves an earlier map as it
+/// was, or none. Each write replaces a file whole (a new file beside it, renamed over it), so a
 /// robot that dies while writing leaves the last map it wrote, never half of one; `robot run`
 /// writes while it runs too, from another thread ([`robot::runtime::MapSink`]).
 pub struct MapOutput {
@@ -362,14 +362,11 @@ mod tests {
         let dir = tmp.path();
         let yaml = dir.join("m.yaml");
         let out = MapOutput::open(&yaml).unwrap();
-        // Opened, not written: the files are there (the check that they can be written), and
-        // taken away again when nothing was written.
-        assert!(yaml.exists() && dir.join("m.pgm").exists());
-        drop(out);
-        assert!(std::fs::read_dir(dir).unwrap().next().is_none());
-        let out = MapOutput::open(&yaml).unwrap();
+        // Opened (checked), and an empty grid written: nothing is in the folder, so a robot
+        // stopped before it has seen anything leaves no empty map behind.
         let empty = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
         assert_eq!(out.write(&empty).unwrap(), None);
+        assert!(std::fs::read_dir(dir).unwrap().next().is_none());
         let first = out
             .write(&seen(empty.clone(), 0.0))
             .unwrap()
@@ -397,7 +394,6 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["m.pgm", "m.yaml"]);
-        // Written once: no longer taken away when dropped.
         drop(out);
         assert!(yaml.exists() && dir.join("m.pgm").exists());
     }
