@@ -122,6 +122,10 @@ pub struct MapOutput {
     pgm: OutputFile,
     /// The image's name, as the YAML gives it.
     image: String,
+    /// The map the files were last given, so that a write that would change neither (the robot
+    /// parked, or the write at the stop after a periodic one) is skipped: an AGV's flash card
+    /// wears with every write.
+    last: std::sync::Mutex<Option<models::mapfile::MapFiles>>,
 }
 
 impl MapOutput {
@@ -158,21 +162,37 @@ impl MapOutput {
             yaml,
             pgm: OutputFile::open(&pgm_path, "the map")?,
             image,
+            last: std::sync::Mutex::new(None),
         })
     }
 
     /// Writes the map `grid` holds, in place of what the files held: its size in cells, or
-    /// `None` when no reading changed the grid (then nothing is written).
+    /// `None` when no reading changed the grid (then nothing is written). When the files
+    /// already hold this very map (the last write's, and both still there at its length),
+    /// they are left as they are.
     pub fn write(&self, grid: &OccupancyGrid) -> Result<Option<(usize, usize)>> {
         let Some(map) =
             models::mapfile::map_files(grid, &self.image).map_err(anyhow::Error::msg)?
         else {
             return Ok(None);
         };
-        // The image first: a YAML is only there once its image is.
-        self.pgm.replace(&map.pgm)?;
-        self.yaml.replace(map.yaml.as_bytes())?;
-        Ok(Some(map.size))
+        let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
+        let len = |p: &Path| std::fs::metadata(p).map(|m| m.len()).ok();
+        let same = last.as_ref().is_some_and(|l| {
+            l.pgm == map.pgm
+                && l.yaml == map.yaml
+                && len(self.pgm.path()) == Some(map.pgm.len() as u64)
+                && len(self.yaml.path()) == Some(map.yaml.len() as u64)
+        });
+        if !same {
+            *last = None;
+            // The image first: a YAML is only there once its image is.
+            self.pgm.replace(&map.pgm)?;
+            self.yaml.replace(map.yaml.as_bytes())?;
+        }
+        let size = map.size;
+        *last = Some(map);
+        Ok(Some(size))
     }
 
     /// The YAML's path.
@@ -396,6 +416,65 @@ mod tests {
         assert_eq!(names, ["m.pgm", "m.yaml"]);
         drop(out);
         assert!(yaml.exists() && dir.join("m.pgm").exists());
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_map_the_files_already_hold_is_not_written_again_unless_a_file_went() {
+        use std::os::unix::fs::MetadataExt;
+        let tmp = scratch("same-map");
+        let dir = tmp.path();
+        let yaml = dir.join("m.yaml");
+        let pgm = dir.join("m.pgm");
+        let out = MapOutput::open(&yaml).unwrap();
+        let empty = OccupancyGrid::new(models::occupancy::OccupancyParams::default()).unwrap();
+        // Readings of one wall until the drawn map stays as it is (its echo cell marked).
+        let mut grid = seen(empty, 0.0);
+        let mut drawn = models::mapfile::map_files(&grid, "m.pgm").unwrap().unwrap();
+        for _ in 0..50 {
+            let next = seen(grid.clone(), 0.0);
+            let d = models::mapfile::map_files(&next, "m.pgm").unwrap().unwrap();
+            grid = next;
+            if d == drawn {
+                break;
+            }
+            drawn = d;
+        }
+        let size = out.write(&grid).unwrap();
+        // Every write renames a new file into place, so an unchanged inode is a skipped write.
+        let inodes = || {
+            (
+                std::fs::metadata(&yaml).unwrap().ino(),
+                std::fs::metadata(&pgm).unwrap().ino(),
+            )
+        };
+        let first = inodes();
+        // The same grid, and a grid whose log-odds moved without changing a pixel of the map
+        // (one more reading of the same wall): no write.
+        assert_eq!(out.write(&grid).unwrap(), size);
+        assert_eq!(inodes(), first);
+        let before = grid.log_odds(2, 0);
+        grid = seen(grid, 0.0);
+        assert_ne!(grid.log_odds(2, 0), before);
+        assert_eq!(
+            models::mapfile::map_files(&grid, "m.pgm").unwrap().unwrap(),
+            drawn
+        );
+        assert_eq!(out.write(&grid).unwrap(), size);
+        assert_eq!(inodes(), first);
+        // A file taken away is written again, though the map is the same.
+        std::fs::remove_file(&pgm).unwrap();
+        out.write(&grid).unwrap();
+        assert_eq!(std::fs::read(&pgm).unwrap(), drawn.pgm);
+        let rewritten = inodes();
+        assert_ne!(rewritten.0, first.0);
+        // A map that changed is written.
+        let grid = seen(grid, 2.0);
+        out.write(&grid).unwrap();
+        assert_ne!(inodes(), rewritten);
+        let now = models::mapfile::map_files(&grid, "m.pgm").unwrap().unwrap();
+        assert_eq!(std::fs::read(&pgm).unwrap(), now.pgm);
+        assert_eq!(std::fs::read_to_string(&yaml).unwrap(), now.yaml);
     }
 
     /// The error, with its causes, of loading the map of image `name` in `dir`.
