@@ -643,8 +643,24 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, MapError> {
         })?;
     let mut data = Vec::with_capacity(n.min(bytes.len()));
     if binary {
-        // Exactly one whitespace byte separates the header from the samples.
+        // Exactly one whitespace byte separates the header from the samples; but a header
+        // written with CR LF line ends (by a program on Windows) ends in two, which the samples'
+        // count then tells: read as one, the image would be shifted by a pixel.
+        let crlf = bytes.get(cur.pos..cur.pos + 2) == Some(b"\r\n");
         cur.pos += 1;
+        if crlf && bytes.len() - cur.pos == n * sample + 1 {
+            cur.pos += 1;
+        } else if crlf && bytes.len() - cur.pos > n * sample + 1 {
+            return Err(MapError::PgmData {
+                problem: format!(
+                    "the header ends in CR LF, and {} bytes follow it for the {} of \
+                     {width}×{height} pixels, so where they start is unclear (a file converted \
+                     to Windows line ends has its binary pixels changed too)",
+                    bytes.len() - cur.pos - 1,
+                    n * sample
+                ),
+            });
+        }
         let body = bytes.get(cur.pos..).unwrap_or(&[]);
         if body.len() < n * sample {
             return Err(MapError::PgmData {

@@ -274,6 +274,44 @@ fn pgm_p2_p5_and_16_bit() {
 }
 
 #[test]
+fn a_p5_header_with_windows_line_ends_is_read_from_after_its_cr_lf_or_refused_when_unclear() {
+    let pixels = [10u8, 0, 13, 255, 10, 7];
+    let mut unix = b"P5\n3 2\n255\n".to_vec();
+    unix.extend(pixels);
+    let mut windows = b"P5\r\n3 2\r\n255\r\n".to_vec();
+    windows.extend(pixels);
+    // Not shifted by the LF: the same image.
+    assert_eq!(parse_pgm(&windows).unwrap(), parse_pgm(&unix).unwrap());
+    assert_eq!(
+        parse_pgm(&windows).unwrap().pixels.data(),
+        &[10, 0, 13, 255, 10, 7]
+    );
+    // A CR alone ends the header as a single whitespace may, and a first pixel 10 after it is
+    // a pixel.
+    let mut cr = b"P5 3 2 255\r".to_vec();
+    cr.extend(pixels);
+    assert_eq!(parse_pgm(&cr).unwrap(), parse_pgm(&unix).unwrap());
+    // The file converted to Windows line ends whole: every pixel 10 became 13 10, so more
+    // bytes follow than the pixels and the LF, and where the pixels begin cannot be told.
+    let converted: Vec<u8> = unix
+        .iter()
+        .flat_map(|&b| {
+            if b == b'\n' {
+                vec![b'\r', b'\n']
+            } else {
+                vec![b]
+            }
+        })
+        .collect();
+    check(
+        parse_pgm(&converted),
+        "pgm pixel data: the header ends in CR LF, and 8 bytes follow it for the 6 of 3×2 \
+         pixels, so where they start is unclear (a file converted to Windows line ends has its \
+         binary pixels changed too)",
+    );
+}
+
+#[test]
 fn raw_mode_reads_percent_and_takes_values_above_100_as_unknown() {
     let raw = parse_map_yaml(&format!("{YAML}mode: raw\n")).unwrap();
     // Percent 0, 50, 65, 66, 100 and the unknowns 101 and 255; blocked above 65 %. Negate has
