@@ -46,20 +46,33 @@ pub fn read_text(path: &Path, what: &str, max: u64) -> Result<String> {
         .map_err(|e| anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))
 }
 
-/// A file a command writes when it has something to put there (results, a map, a mission).
+/// A file a command writes when it has something to put there (results, a map, a mission, a
+/// log).
 ///
 /// It is checked when the command starts, so that a path that cannot be written is said before
 /// the work rather than after it, but nothing is made or emptied there: an earlier file stays as
-/// it was until [`OutputFile::replace`] puts the new contents in its place, whole (a new file
-/// beside it, flushed to the disk, renamed over it), so that a reader, or a program killed while
+/// it was until [`OutputFile::replace`] (or [`OutputFile::begin`] and [`Replacement::commit`])
+/// puts the new contents in its place, whole (a new file beside it, flushed to the disk, given
+/// the old file's permissions and renamed over it), so that a reader, or a program killed while
 /// it writes, never meets half a file, and a run that writes nothing leaves nothing (an empty
-/// results table or map would read as a broken one).
+/// results table or map would read as a broken one). A symbolic link is written through: the
+/// file it names is replaced. What cannot be replaced, a device or a pipe (`/dev/stdout`), is
+/// written straight into.
 pub struct OutputFile {
+    /// The path as the user gave it, for messages.
     path: PathBuf,
-    /// Where a new version is written before it is renamed over `path`.
-    part: PathBuf,
+    /// How a new version gets there.
+    how: Placing,
     /// What the file is, for errors: "the map", "the results".
     what: String,
+}
+
+enum Placing {
+    /// A regular file, or none yet: written to `part`, then renamed over `target` (the path,
+    /// its symbolic links followed).
+    Replaced { target: PathBuf, part: PathBuf },
+    /// A device, a pipe or a socket: written into, as it comes.
+    InPlace,
 }
 
 impl OutputFile {
@@ -68,37 +81,52 @@ impl OutputFile {
     /// map").
     pub fn open(path: &Path, what: &str) -> Result<OutputFile> {
         let shown = path.display();
-        if path.is_dir() {
-            bail!("cannot write {what} to {shown}: a directory is there");
-        }
-        let exists = path.exists();
-        if exists {
-            // A file the user made read-only stays theirs, although a rename could replace it.
-            std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .with_context(|| format!("cannot write {what} to {shown}"))?;
-        }
-        let mut part = path.as_os_str().to_owned();
-        part.push(".part");
-        let file = OutputFile {
-            path: path.to_path_buf(),
-            part: PathBuf::from(part),
-            what: what.to_string(),
-        };
-        std::fs::File::create(&file.part)
-            .and_then(|_| std::fs::remove_file(&file.part))
-            .with_context(|| {
-                if exists {
-                    format!("cannot write {what} to {shown}: no new file can be made beside it")
-                } else {
-                    format!("cannot write {what} to {shown}")
+        let cannot = || format!("cannot write {what} to {shown}");
+        let how = match std::fs::metadata(path) {
+            Ok(m) if m.is_dir() => bail!("cannot write {what} to {shown}: a directory is there"),
+            Ok(m) if m.is_file() => {
+                // A file the user made read-only stays theirs, although a rename could replace
+                // it.
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(path)
+                    .with_context(cannot)?;
+                let target = std::fs::canonicalize(path).with_context(cannot)?;
+                let part = part_beside(&target);
+                std::fs::File::create(&part)
+                    .and_then(|_| std::fs::remove_file(&part))
+                    .with_context(|| format!("{}: no new file can be made beside it", cannot()))?;
+                Placing::Replaced { target, part }
+            }
+            // Opened only when written: a pipe's opening waits for its reader.
+            Ok(_) => Placing::InPlace,
+            // A symbolic link to nothing yet: the file is made where it points.
+            Err(e)
+                if e.kind() == std::io::ErrorKind::NotFound
+                    && std::fs::symlink_metadata(path).is_ok() =>
+            {
+                Placing::InPlace
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                let part = part_beside(path);
+                std::fs::File::create(&part)
+                    .and_then(|_| std::fs::remove_file(&part))
+                    .with_context(cannot)?;
+                Placing::Replaced {
+                    target: path.to_path_buf(),
+                    part,
                 }
-            })?;
-        Ok(file)
+            }
+            Err(e) => return Err(e).with_context(cannot),
+        };
+        Ok(OutputFile {
+            path: path.to_path_buf(),
+            how,
+            what: what.to_string(),
+        })
     }
 
-    /// The file's path.
+    /// The file's path, as given.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -106,25 +134,106 @@ impl OutputFile {
     /// Replaces what the file holds with `bytes`: written to a new file beside it, flushed to
     /// the disk, then renamed over it. Calls must not overlap.
     pub fn replace(&self, bytes: &[u8]) -> Result<()> {
-        let written = std::fs::File::create(&self.part).and_then(|mut f| {
-            f.write_all(bytes)?;
-            f.sync_all()
-        });
-        if let Err(e) = written.and_then(|()| std::fs::rename(&self.part, &self.path)) {
-            let _ = std::fs::remove_file(&self.part);
-            return Err(e)
-                .with_context(|| format!("cannot write {} to {}", self.what, self.path.display()));
+        let mut r = self.begin()?;
+        r.write_all(bytes).map_err(|e| self.error(e))?;
+        r.commit()
+    }
+
+    /// Starts a new version of the file, written as it comes (a run's log): the bytes go to
+    /// the new file beside it, and [`Replacement::commit`] puts it in place, whole; dropped
+    /// before that, the new file is taken away and the file stays as it was. Replacements
+    /// must not overlap.
+    pub fn begin(&self) -> Result<Replacement<'_>> {
+        let f = match &self.how {
+            Placing::Replaced { target, part } => {
+                let f = std::fs::File::create(part).map_err(|e| self.error(e))?;
+                // The old file's permissions (not the default ones) on its new version.
+                if let Ok(m) = std::fs::metadata(target) {
+                    let _ = f.set_permissions(m.permissions());
+                }
+                f
+            }
+            Placing::InPlace => std::fs::File::create(&self.path).map_err(|e| self.error(e))?,
+        };
+        Ok(Replacement {
+            file: self,
+            w: Some(std::io::BufWriter::new(f)),
+        })
+    }
+
+    fn error(&self, e: std::io::Error) -> anyhow::Error {
+        anyhow::Error::new(e).context(format!(
+            "cannot write {} to {}",
+            self.what,
+            self.path.display()
+        ))
+    }
+}
+
+/// `NAME.part` beside `path`.
+fn part_beside(path: &Path) -> PathBuf {
+    let mut part = path.as_os_str().to_owned();
+    part.push(".part");
+    PathBuf::from(part)
+}
+
+/// A new version of an [`OutputFile`] on its way ([`OutputFile::begin`]).
+pub struct Replacement<'a> {
+    file: &'a OutputFile,
+    /// The new file, until it is committed.
+    w: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl Replacement<'_> {
+    /// Flushes the new version to the disk and renames it over the file.
+    pub fn commit(mut self) -> Result<()> {
+        let out = self.file;
+        let w = self.w.take().expect("a replacement is committed once");
+        let flushed = w.into_inner().map_err(|e| e.into_error());
+        let Placing::Replaced { target, part } = &out.how else {
+            return flushed.map(|_| ()).map_err(|e| out.error(e));
+        };
+        let placed = flushed
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(part, target));
+        if let Err(e) = placed {
+            let _ = std::fs::remove_file(part);
+            return Err(out.error(e));
         }
         // The rename on the disk too: the folder's entry.
         #[cfg(unix)]
         {
-            let dir = match self.path.parent() {
+            let dir = match target.parent() {
                 Some(d) if !d.as_os_str().is_empty() => d,
                 _ => Path::new("."),
             };
             let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
         }
         Ok(())
+    }
+}
+
+impl Write for Replacement<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match &mut self.w {
+            Some(w) => w.write(buf),
+            None => Err(std::io::Error::other("the replacement was committed")),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match &mut self.w {
+            Some(w) => w.flush(),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Replacement<'_> {
+    fn drop(&mut self) {
+        if let (Some(_), Placing::Replaced { part, .. }) = (self.w.take(), &self.file.how) {
+            let _ = std::fs::remove_file(part);
+        }
     }
 }
 
@@ -174,6 +283,83 @@ mod tests {
         out.replace(b"c\n").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"c\n");
         assert_eq!(names(dir), ["out.csv"]);
+    }
+
+    #[test]
+    fn a_new_version_written_as_it_comes_is_in_place_only_once_committed() {
+        let tmp = scratch("stream");
+        let dir = &tmp.0;
+        let path = dir.join("log.csv");
+        std::fs::write(&path, b"the earlier log\n").unwrap();
+        let out = OutputFile::open(&path, "the log").unwrap();
+        let mut w = out.begin().unwrap();
+        writeln!(w, "t,x").unwrap();
+        w.flush().unwrap();
+        // Not there yet, and dropped before it is: the earlier log stays, nothing beside it.
+        assert_eq!(std::fs::read(&path).unwrap(), b"the earlier log\n");
+        drop(w);
+        assert_eq!(std::fs::read(&path).unwrap(), b"the earlier log\n");
+        assert_eq!(names(dir), ["log.csv"]);
+        let mut w = out.begin().unwrap();
+        for k in 0..1000 {
+            writeln!(w, "{k},0.5").unwrap();
+        }
+        w.commit().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.lines().count(), 1000);
+        assert!(text.starts_with("0,0.5\n") && text.ends_with("999,0.5\n"));
+        assert_eq!(names(dir), ["log.csv"]);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_link_is_written_through_a_file_keeps_its_permissions_and_a_device_is_written_into() {
+        use std::os::unix::fs::{FileTypeExt, PermissionsExt};
+        let tmp = scratch("link");
+        let dir = &tmp.0;
+        let real = dir.join("real.csv");
+        std::fs::write(&real, b"old\n").unwrap();
+        std::fs::set_permissions(&real, std::fs::Permissions::from_mode(0o640)).unwrap();
+        let link = dir.join("link.csv");
+        std::os::unix::fs::symlink("real.csv", &link).unwrap();
+        OutputFile::open(&link, "the results")
+            .unwrap()
+            .replace(b"new\n")
+            .unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&real).unwrap(), b"new\n");
+        let mode = std::fs::metadata(&real).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o640);
+        assert_eq!(names(dir), ["link.csv", "real.csv"]);
+        // A device is written into, never replaced by a file (as a user's `--out /dev/stdout`
+        // wants), and its errors name it.
+        OutputFile::open(Path::new("/dev/null"), "the results")
+            .unwrap()
+            .replace(b"anything\n")
+            .unwrap();
+        if cfg!(target_os = "linux") {
+            let full = Path::new("/dev/full");
+            let e = OutputFile::open(full, "the log")
+                .unwrap()
+                .replace(b"x")
+                .unwrap_err();
+            assert!(
+                format!("{e:#}").starts_with("cannot write the log to /dev/full:"),
+                "{e:#}"
+            );
+            assert!(std::fs::metadata(full)
+                .unwrap()
+                .file_type()
+                .is_char_device());
+        }
+        assert!(std::fs::metadata("/dev/null")
+            .unwrap()
+            .file_type()
+            .is_char_device());
+        assert!(!Path::new("/dev/null.part").exists());
     }
 
     #[test]

@@ -158,6 +158,12 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|p| crate::maps::map_output(p, &cfg))
         .transpose()?;
+    // The log's file too; an earlier log stays until this run's is whole.
+    let log_out = args
+        .log
+        .as_deref()
+        .map(|p| robot::files::OutputFile::open(p, "the log"))
+        .transpose()?;
     if let Some(ground) = &args.ground {
         return crate::mav::sim_ground(crate::mav::SimGround {
             world: &world,
@@ -184,12 +190,11 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     };
     let limit = params.time_limit_s.unwrap_or(world.time_limit_s);
 
-    let mut log = match &args.log {
-        Some(p) => {
-            let f = std::fs::File::create(p)
-                .with_context(|| format!("cannot create log file {}", p.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,local_goal_x,local_goal_y,state,fallback")?;
+    let mut log = match &log_out {
+        Some(out) => {
+            let mut w = out.begin()?;
+            writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,local_goal_x,local_goal_y,state,fallback")
+                .with_context(|| format!("cannot write the log to {}", out.path().display()))?;
             Some(w)
         }
         None => None,
@@ -283,15 +288,27 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         robot::simloop::run(&world, &cfg, &rt, &plant, limits, on_step)?
     };
     bar.finish_and_clear();
-    let log_name = || {
-        let p = args.log.as_deref().unwrap_or(std::path::Path::new(""));
-        format!("writing the log file {}", p.display())
+    // A log piped to a reader that went away (`--log /dev/stdout | head`) ends the program
+    // quietly, as a closed standard output does.
+    let closed = |e: &std::io::Error| {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(robot::console::CLOSED_OUTPUT_STATUS);
+        }
     };
-    if let Some(mut w) = log {
-        w.flush().with_context(log_name)?;
-    }
     if let Some(e) = log_err {
-        return Err(e).with_context(log_name);
+        closed(&e);
+        let p = args.log.as_deref().unwrap_or(std::path::Path::new(""));
+        // Dropped uncommitted: the new log is taken away, an earlier one stays.
+        drop(log);
+        return Err(e).with_context(|| format!("cannot write the log to {}", p.display()));
+    }
+    if let Some(w) = log {
+        if let Err(e) = w.commit() {
+            if let Some(io) = e.downcast_ref::<std::io::Error>() {
+                closed(io);
+            }
+            return Err(e);
+        }
     }
     if args.json {
         /// The outcome and the loop that ran it.

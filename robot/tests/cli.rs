@@ -513,16 +513,74 @@ fn sim_errors_name_what_was_wrong() {
 }
 
 #[test]
+fn a_log_or_results_may_go_to_a_pipe_and_an_earlier_log_stays_until_a_run_replaces_it() {
+    // Standard output is a pipe here: the log streams into it, rows and then the summary.
+    let o = robot(&["sim", "--world", "u-trap", "--log", "/dev/stdout"]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.starts_with("t,true_x,true_y,true_theta,"), "{out}");
+    assert!(out.lines().count() > 1000, "{out}");
+    assert!(
+        out.contains("world u-trap") && out.contains("reached the goal"),
+        "{out}"
+    );
+    let o = robot(&[
+        "bench",
+        "--suites",
+        "traps",
+        "--planners",
+        "vff",
+        "--out",
+        "/dev/stdout",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.code().is_some(), "{err}");
+    assert!(out.starts_with("{\"suite\":\"traps\""), "{out}");
+    // A run that stops before it starts leaves an earlier log as it was, with nothing beside it.
+    let tmp = scratch("earlier-log");
+    let dir = tmp.path();
+    let log = dir.join("log.csv");
+    std::fs::write(&log, "the earlier log\n").unwrap();
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let o = robot(&[
+        "sim",
+        "--log",
+        log.to_str().unwrap(),
+        "--plot",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert_eq!(std::fs::read_to_string(&log).unwrap(), "the earlier log\n");
+    let o = robot(&["sim", "--world", "u-trap", "--log", log.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
+    assert!(std::fs::read_to_string(&log)
+        .unwrap()
+        .starts_with("t,true_x,"));
+    let mut names: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["a-file", "log.csv"]);
+}
+
+#[test]
 fn errors_about_files_and_ports_name_them() {
-    // A log that cannot be written names its file.
+    // A log that cannot be written names its file, and the device is still a device.
     if cfg!(target_os = "linux") {
         let o = robot(&["sim", "--log", "/dev/full"]);
         assert_eq!(o.status.code(), Some(2));
         assert!(
-            text(&o).1.contains("writing the log file /dev/full"),
+            text(&o).1.contains("cannot write the log to /dev/full"),
             "{}",
             text(&o).1
         );
+        use std::os::unix::fs::FileTypeExt;
+        assert!(std::fs::metadata("/dev/full")
+            .unwrap()
+            .file_type()
+            .is_char_device());
     }
     // A tlog that cannot be created, and a board port that cannot be opened: both named, the
     // latter with the reason (the robot goes on trying until its duration ends).
