@@ -683,6 +683,37 @@ fn a_tcp_robot_that_refuses_the_connection_does_not_answer() {
 }
 
 #[test]
+fn a_tcp_robot_that_never_takes_the_connection_is_given_up_at_the_connect_timeout() {
+    // A listener that accepts nothing, its queue filled: a further connection waits (its
+    // handshake unanswered), as one to a robot whose board hangs would.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let mut held = Vec::new();
+    let full = (0..4096).any(|_| {
+        match std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(100)) {
+            Ok(s) => {
+                held.push(s);
+                false
+            }
+            Err(_) => true,
+        }
+    });
+    assert!(full, "the listener's queue never filled");
+    let link = format!("tcpout:{addr}");
+    let start = std::time::Instant::now();
+    let o = ground(&["--link", &link, "--connect-timeout", "0.5", "stop"]);
+    let waited = start.elapsed();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains(&format!("the robot does not answer on {link} within 0.5 s")),
+        "{err}"
+    );
+    assert!(waited.as_secs_f64() < 10.0, "{waited:?}");
+    drop(held);
+}
+
+#[test]
 fn pause_holds_a_driving_robot_and_continue_takes_it_on() {
     let robot = SimulatedRobot::start();
     let (code, _, err) = robot.ground(&["goto", "3", "6", "--no-wait"]);
