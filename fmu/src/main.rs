@@ -339,13 +339,19 @@ fn write_fmu(
     zip_files(out, &files)
 }
 
-fn connectors(spec: &ModelSpec) -> String {
+/// The connectors of component `element`: its outputs, and those of its inputs that `links`
+/// drive. An input left out keeps its start value: an importer drives every input connector it
+/// is given, from a connection or else from a default (fmpy's simulate_ssp sets 0 at every
+/// step).
+fn connectors(spec: &ModelSpec, element: &str, links: &[(&str, &str, &str, &str)]) -> String {
     let mut s = String::new();
-    for v in spec
-        .vars
-        .iter()
-        .filter(|v| v.causality != Causality::Parameter)
-    {
+    for v in spec.vars.iter().filter(|v| match v.causality {
+        Causality::Parameter => false,
+        Causality::Input => links
+            .iter()
+            .any(|&(_, _, b, bc)| b == element && bc == v.name),
+        _ => true,
+    }) {
         let kind = if v.causality == Causality::Input {
             "input"
         } else {
@@ -367,7 +373,7 @@ fn connectors(spec: &ModelSpec) -> String {
 
 /// The closed loop: the plant's believed pose, sonar ranges and goal into the navigator, the
 /// navigator's wheel speeds into the plant. The navigator's `speed_limit`, an operator's
-/// setting, is left at its start value (no cap). The default experiment carries the step in the
+/// setting, is no connector of the system, so that it keeps its start value (no cap). The default experiment carries the step in the
 /// annotation that Open Simulation Platform tools read for their fixed-step master (without one,
 /// they have no master to run the system with); other tools skip the annotation.
 fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
@@ -389,7 +395,7 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
         links.push(("navigator", &v.name, "plant", &v.name));
     }
     let mut conns = String::new();
-    for (a, ac, b, bc) in links {
+    for &(a, ac, b, bc) in &links {
         conns.push_str(&format!(
             "      <ssd:Connection startElement=\"{a}\" startConnector=\"{}\" endElement=\"{b}\" endConnector=\"{}\"/>\n",
             escape(ac),
@@ -424,8 +430,8 @@ fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
   </ssd:DefaultExperiment>
 </ssd:SystemStructureDescription>
 "#,
-        pc = connectors(plant),
-        nc = connectors(nav),
+        pc = connectors(plant, "plant", &links),
+        nc = connectors(nav, "navigator", &links),
         stop = nav.stop_time,
         step = nav.step_size,
     ))

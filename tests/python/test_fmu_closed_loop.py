@@ -19,8 +19,13 @@ import pytest
 from fmuhelp import NAV_FMU, PLANT_FMU, ROBOT, ROOT, SSP, ClosedLoop, Slave, scratch_dir
 
 
-def test_ssp_closed_loop_reaches_the_goal_on_paper():
+def test_ssp_closed_loop_reaches_the_goal_on_paper(capfd):
     r = simulate_ssp(str(SSP), stop_time=100.0, step_size=0.02)
+    # simulate_ssp drives every input connector, an unconnected one with 0 at every step: the
+    # navigator's speed_limit is no connector, so it keeps its start value and nothing is said
+    # of it.
+    said = capfd.readouterr().out
+    assert "speed_limit" not in said, said
     # fmpy starts every connector at 0, so the first step sees the goal at the pose (0, 0).
     later = r["time"] > 1.0
     reached = later & r["navigator.reached"]

@@ -102,6 +102,10 @@ def test_the_ssp_connects_every_navigator_input_and_plant_input():
         if v.causality == "input":
             assert (("navigator", v.name) in ends) == (v.name != "speed_limit"), v.name
     assert ("plant", "wheel_speed_left") in ends and ("plant", "wheel_speed_right") in ends
+    # An importer drives every input connector it is given (simulate_ssp with 0 when nothing is
+    # connected to it): only the connected ones are declared.
+    declared = {(e.name, c.name) for e in ssd.system.elements for c in e.connectors if c.kind == "input"}
+    assert declared == ends
 
 
 @pytest.mark.parametrize("path", [NAV_FMU, PLANT_FMU, PASS_FMU], ids=lambda p: p.name)
