@@ -33,6 +33,14 @@ impl Drop for Kill {
     }
 }
 
+/// A temporary folder (the robot's configuration and tlog), removed when dropped.
+struct Scratch(std::path::PathBuf);
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// utime + stime of a process, in seconds.
 fn cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).expect("stat");
@@ -102,7 +110,8 @@ fn wheel_command_latency_and_cpu_over_a_pty() {
         let mut pty = PtyMaster::open().expect("pty");
         let ground = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
         let port = ground.local_addr().expect("addr").port();
-        let dir = std::env::temp_dir().join(format!("agvnav-bench-{port}"));
+        let scratch = Scratch(std::env::temp_dir().join(format!("agvnav-bench-{port}")));
+        let dir = scratch.0.clone();
         std::fs::create_dir_all(&dir).expect("dir");
         let cfg_file = dir.join("robot.toml");
         std::fs::write(
