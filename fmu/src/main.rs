@@ -373,9 +373,10 @@ fn connectors(spec: &ModelSpec, element: &str, links: &[(&str, &str, &str, &str)
 
 /// The closed loop: the plant's believed pose, sonar ranges and goal into the navigator, the
 /// navigator's wheel speeds into the plant. The navigator's `speed_limit`, an operator's
-/// setting, is no connector of the system, so that it keeps its start value (no cap). The default experiment carries the step in the
-/// annotation that Open Simulation Platform tools read for their fixed-step master (without one,
-/// they have no master to run the system with); other tools skip the annotation.
+/// setting, is no connector of the system, so that it keeps its start value (no cap). The
+/// default experiment carries the step in the annotation that Open Simulation Platform tools
+/// read for their fixed-step master (without one, they have no master to run the system with);
+/// other tools skip the annotation.
 fn system_structure(nav: &ModelSpec, plant: &ModelSpec) -> Result<String> {
     let mut links: Vec<(&str, &str, &str, &str)> = Vec::new();
     for v in nav.driven_inputs() {
