@@ -1390,8 +1390,15 @@ async fn perform(
             let items = download(st).await?;
             let text = wpl_text(&items);
             if let Some(out) = &download_to {
-                out.replace(text.as_bytes())
-                    .or_else(|e| fail(2, format!("{e:#}")))?;
+                out.replace(text.as_bytes()).or_else(|e| {
+                    // Piped to a reader that went away: quietly, as for standard output.
+                    let code = if robot::files::output_closed(&e) {
+                        robot::console::CLOSED_OUTPUT_STATUS as u8
+                    } else {
+                        2
+                    };
+                    fail(code, format!("{e:#}"))
+                })?;
                 outln!(
                     "{} mission items written to {}",
                     items.len(),
@@ -1764,6 +1771,10 @@ fn main() -> ExitCode {
         // Ended by a signal: what happened, not an error.
         Err(Failure(code, msg)) if StopSignal::ALL.iter().any(|s| s.exit_status() == code) => {
             errln!("{msg}");
+            ExitCode::from(code)
+        }
+        // A file piped to a reader that went away: nothing to say to anyone.
+        Err(Failure(code, _)) if i32::from(code) == robot::console::CLOSED_OUTPUT_STATUS => {
             ExitCode::from(code)
         }
         Err(Failure(code, msg)) => {

@@ -135,7 +135,7 @@ impl OutputFile {
     /// the disk, then renamed over it. Calls must not overlap.
     pub fn replace(&self, bytes: &[u8]) -> Result<()> {
         let mut r = self.begin()?;
-        r.write_all(bytes).map_err(|e| self.error(e))?;
+        r.write_all(bytes).map_err(|e| self.write_error(e))?;
         r.commit()
     }
 
@@ -146,14 +146,16 @@ impl OutputFile {
     pub fn begin(&self) -> Result<Replacement<'_>> {
         let f = match &self.how {
             Placing::Replaced { target, part } => {
-                let f = std::fs::File::create(part).map_err(|e| self.error(e))?;
+                let f = std::fs::File::create(part).map_err(|e| self.write_error(e))?;
                 // The old file's permissions (not the default ones) on its new version.
                 if let Ok(m) = std::fs::metadata(target) {
                     let _ = f.set_permissions(m.permissions());
                 }
                 f
             }
-            Placing::InPlace => std::fs::File::create(&self.path).map_err(|e| self.error(e))?,
+            Placing::InPlace => {
+                std::fs::File::create(&self.path).map_err(|e| self.write_error(e))?
+            }
         };
         Ok(Replacement {
             file: self,
@@ -161,13 +163,41 @@ impl OutputFile {
         })
     }
 
-    fn error(&self, e: std::io::Error) -> anyhow::Error {
+    /// The error of a write `e` into the file: [`OutputClosed`] when the file is a pipe whose
+    /// reader went away, else `e` with the file named.
+    pub fn write_error(&self, e: std::io::Error) -> anyhow::Error {
+        if matches!(self.how, Placing::InPlace) && e.kind() == std::io::ErrorKind::BrokenPipe {
+            return anyhow::Error::new(OutputClosed {
+                what: format!("{} to {}", self.what, self.path.display()),
+            });
+        }
         anyhow::Error::new(e).context(format!(
             "cannot write {} to {}",
             self.what,
             self.path.display()
         ))
     }
+}
+
+/// A write into a pipe whose reader went away (`robot bench --out /dev/stdout | head`): as
+/// when a program's own output closes, nobody reads the rest, and the program ends quietly
+/// with [`crate::console::CLOSED_OUTPUT_STATUS`] ([`output_closed`]).
+#[derive(Debug)]
+pub struct OutputClosed {
+    what: String,
+}
+
+impl std::fmt::Display for OutputClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "the reader of {} went away", self.what)
+    }
+}
+
+impl std::error::Error for OutputClosed {}
+
+/// Whether `e` is, or was caused by, an [`OutputClosed`].
+pub fn output_closed(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.is::<OutputClosed>())
 }
 
 /// `NAME.part` beside `path`.
@@ -191,14 +221,14 @@ impl Replacement<'_> {
         let w = self.w.take().expect("a replacement is committed once");
         let flushed = w.into_inner().map_err(|e| e.into_error());
         let Placing::Replaced { target, part } = &out.how else {
-            return flushed.map(|_| ()).map_err(|e| out.error(e));
+            return flushed.map(|_| ()).map_err(|e| out.write_error(e));
         };
         let placed = flushed
             .and_then(|f| f.sync_all())
             .and_then(|()| std::fs::rename(part, target));
         if let Err(e) = placed {
             let _ = std::fs::remove_file(part);
-            return Err(out.error(e));
+            return Err(out.write_error(e));
         }
         // The rename on the disk too: the folder's entry.
         #[cfg(unix)]

@@ -95,6 +95,10 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // A log or results piped to a reader that went away: quietly, as for standard output.
+        Err(e) if robot::files::output_closed(&e) => {
+            ExitCode::from(robot::console::CLOSED_OUTPUT_STATUS as u8)
+        }
         Err(e) => {
             errln!("error: {e:#}");
             ExitCode::from(2)

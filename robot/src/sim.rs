@@ -194,7 +194,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         Some(out) => {
             let mut w = out.begin()?;
             writeln!(w, "t,true_x,true_y,true_theta,x,y,theta,wheel_left,wheel_right,phi,delta_omega,speed,local_goal_x,local_goal_y,state,fallback")
-                .with_context(|| format!("cannot write the log to {}", out.path().display()))?;
+                .map_err(|e| out.write_error(e))?;
             Some(w)
         }
         None => None,
@@ -288,27 +288,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         robot::simloop::run(&world, &cfg, &rt, &plant, limits, on_step)?
     };
     bar.finish_and_clear();
-    // A log piped to a reader that went away (`--log /dev/stdout | head`) ends the program
-    // quietly, as a closed standard output does.
-    let closed = |e: &std::io::Error| {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(robot::console::CLOSED_OUTPUT_STATUS);
-        }
-    };
-    if let Some(e) = log_err {
-        closed(&e);
-        let p = args.log.as_deref().unwrap_or(std::path::Path::new(""));
+    if let (Some(e), Some(out)) = (log_err, &log_out) {
         // Dropped uncommitted: the new log is taken away, an earlier one stays.
         drop(log);
-        return Err(e).with_context(|| format!("cannot write the log to {}", p.display()));
+        return Err(out.write_error(e));
     }
     if let Some(w) = log {
-        if let Err(e) = w.commit() {
-            if let Some(io) = e.downcast_ref::<std::io::Error>() {
-                closed(io);
-            }
-            return Err(e);
-        }
+        w.commit()?;
     }
     if args.json {
         /// The outcome and the loop that ran it.

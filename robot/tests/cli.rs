@@ -536,6 +536,26 @@ fn a_log_or_results_may_go_to_a_pipe_and_an_earlier_log_stays_until_a_run_replac
     let (out, err) = text(&o);
     assert!(o.status.code().is_some(), "{err}");
     assert!(out.starts_with("{\"suite\":\"traps\""), "{out}");
+    // Results piped to a reader that went away before they came: the bench ends quietly with
+    // 141, as for its own output (which goes elsewhere here: the results are on descriptor 3).
+    if cfg!(unix) {
+        let mut child = Command::new("sh")
+            .arg("-c")
+            .arg(
+                r#"exec "$0" bench --suites traps --planners vff --out /dev/fd/3 3>&1 1>/dev/null"#,
+            )
+            .arg(env!("CARGO_BIN_EXE_robot"))
+            .current_dir(repo())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("robot runs");
+        drop(child.stdout.take());
+        let o = child.wait_with_output().expect("robot ends");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(141), "{err}");
+        assert!(!err.contains("error"), "{err}");
+    }
     // A run that stops before it starts leaves an earlier log as it was, with nothing beside it.
     let tmp = scratch("earlier-log");
     let dir = tmp.path();
