@@ -93,8 +93,7 @@ impl OutputFile {
                     .with_context(cannot)?;
                 let target = std::fs::canonicalize(path).with_context(cannot)?;
                 let part = part_beside(&target);
-                std::fs::File::create(&part)
-                    .and_then(|_| std::fs::remove_file(&part))
+                probe(&part)
                     .with_context(|| format!("{}: no new file can be made beside it", cannot()))?;
                 Placing::Replaced { target, part }
             }
@@ -109,9 +108,7 @@ impl OutputFile {
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 let part = part_beside(path);
-                std::fs::File::create(&part)
-                    .and_then(|_| std::fs::remove_file(&part))
-                    .with_context(cannot)?;
+                probe(&part).with_context(cannot)?;
                 Placing::Replaced {
                     target: path.to_path_buf(),
                     part,
@@ -205,6 +202,11 @@ fn part_beside(path: &Path) -> PathBuf {
     let mut part = path.as_os_str().to_owned();
     part.push(".part");
     PathBuf::from(part)
+}
+
+/// Whether a file can be made at `part` (made, then taken away again).
+fn probe(part: &Path) -> std::io::Result<()> {
+    std::fs::File::create(part).and_then(|_| std::fs::remove_file(part))
 }
 
 /// A new version of an [`OutputFile`] on its way ([`OutputFile::begin`]).
