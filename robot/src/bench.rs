@@ -82,10 +82,12 @@ pub struct BenchArgs {
     /// Worker threads, 1 to 1024 (default: the available cores; never more than runs).
     #[arg(long, value_parser = jobs_count)]
     jobs: Option<usize>,
-    /// Control rate in Hz.
-    #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
-    rate: f64,
-    /// Configuration file (TOML); its planner is replaced by each of `--planners`.
+    /// Control rate in Hz (default: the configuration's `[runtime] control_rate_hz`, 50 unless
+    /// the file says otherwise).
+    #[arg(long, value_parser = robot::args::rate_hz)]
+    rate: Option<f64>,
+    /// Configuration file (TOML); its planner is replaced by each of `--planners`, and its
+    /// `[runtime]` table sets the runs through the robot's runtime (`+mavlink`).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Write one line per run here: CSV when the name ends in `.csv`, JSON lines otherwise.
@@ -316,7 +318,15 @@ pub fn barn_metric(reached: bool, time_s: f64, ref_len: f64) -> f64 {
 }
 
 /// Runs one world with one planner and measures it.
-pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Result<RunResult> {
+/// One run of `scn` with `method`, at `rt`'s control rate (and, through the robot's runtime,
+/// with `rt`'s other settings).
+pub fn run_one(
+    scn: &Scenario,
+    method: Method,
+    base: &Config,
+    rt: &robot::params::RuntimeParams,
+) -> Result<RunResult> {
+    let rate = rt.control_rate_hz;
     let world = &scn.world;
     let mut cfg = base.clone();
     cfg.planner = method.planner;
@@ -334,11 +344,7 @@ pub fn run_one(scn: &Scenario, method: Method, base: &Config, rate: f64) -> Resu
         poses.push(rec.true_pose);
     };
     let (out, _) = if method.mavlink {
-        let rt = robot::params::RuntimeParams {
-            control_rate_hz: rate,
-            ..Default::default()
-        };
-        robot::simloop::run(world, &cfg, &rt, &plant, (None, None), record)
+        robot::simloop::run(world, &cfg, rt, &plant, (None, None), record)
     } else {
         models::sim::run(world, &cfg, &plant, &params, record)
     }
@@ -610,7 +616,7 @@ pub fn run_all(
     scns: &[Scenario],
     planners: &[Method],
     cfg: &Config,
-    rate: f64,
+    rt: &robot::params::RuntimeParams,
     jobs: usize,
     bar: &ProgressBar,
 ) -> Result<Vec<RunResult>> {
@@ -626,7 +632,7 @@ pub fn run_all(
                 let Some(&(s, p)) = work.get(k) else {
                     break;
                 };
-                let r = run_one(&scns[s], planners[p], cfg, rate);
+                let r = run_one(&scns[s], planners[p], cfg, rt);
                 bar.inc(1);
                 if let Ok(mut v) = results.lock() {
                     v.push((s, p, r));
@@ -951,7 +957,11 @@ fn jobs_count(s: &str) -> Result<usize, String> {
 
 /// Runs `robot bench`.
 pub fn run(args: &BenchArgs) -> Result<ExitCode> {
-    let cfg = crate::load_config(args.config.as_deref())?;
+    let (cfg, rt) = crate::load_all(args.config.as_deref())?;
+    let rt = robot::params::RuntimeParams {
+        control_rate_hz: args.rate.unwrap_or(rt.control_rate_hz),
+        ..rt
+    };
     let planners = parse_planners(&args.planners)?;
     if planners.is_empty() {
         bail!("--planners names no planner");
@@ -983,7 +993,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         crate::plot::make_dir(dir)?;
     }
     let started = Instant::now();
-    let results = run_all(&scns, &planners, &cfg, args.rate, jobs, &bar)?;
+    let results = run_all(&scns, &planners, &cfg, &rt, jobs, &bar)?;
     bar.finish_and_clear();
     if let Some(out) = &out {
         write_results(out, &results)?;
@@ -1057,7 +1067,7 @@ mod tests {
             },
         ];
         for m in methods {
-            let r = run_one(&scn, m, &Config::default(), 50.0).unwrap();
+            let r = run_one(&scn, m, &Config::default(), &Default::default()).unwrap();
             let name = m.name();
             assert!(r.reached && !r.collided, "{name}: {r:?}");
             let ratio = r.path_ratio.unwrap();
@@ -1114,8 +1124,9 @@ mod tests {
             .collect();
         let planners = [Method::direct(PlannerKind::Vff)];
         let bar = ProgressBar::hidden();
-        let a = run_all(&scns, &planners, &Config::default(), 50.0, 2, &bar).unwrap();
-        let b = run_all(&scns, &planners, &Config::default(), 50.0, 1, &bar).unwrap();
+        let rt = robot::params::RuntimeParams::default();
+        let a = run_all(&scns, &planners, &Config::default(), &rt, 2, &bar).unwrap();
+        let b = run_all(&scns, &planners, &Config::default(), &rt, 1, &bar).unwrap();
         let key = |v: &[RunResult]| -> Vec<(String, u64, f64)> {
             v.iter()
                 .map(|r| (r.world.clone(), r.steps, r.path_length_m))

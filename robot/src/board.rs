@@ -55,6 +55,11 @@ impl VirtualBoard {
         }
     }
 
+    /// When the next cycle runs (its readings sent, the plant stepped by a period).
+    pub fn next_cycle(&self) -> f64 {
+        self.next_cycle
+    }
+
     /// Measures the run from here on, cycle by cycle, as the closed loops do (path length,
     /// turning, clearance on the true map): for a run whose navigator is out of reach, behind
     /// a MAVLink line. The plant must be in `world`.

@@ -249,6 +249,9 @@ pub fn sim_ground(s: SimGround<'_>) -> Result<ExitCode> {
     let mut outcome = meter.finish(p, summary.believed, goal.unwrap_or(s.world.goal));
     // Control steps, as the closed loops count them (the board counted its cycles).
     outcome.steps = summary.steps;
+    // The board's clock sums its periods; whole microseconds read cleanly, as in `robot sim`'s
+    // other loops (2.0000000000000013 s was 2 s).
+    outcome.time_s = (outcome.time_s * 1e6).round() / 1e6;
     if goal.is_none() {
         // No goal came from the ground: no distance to one (null in the JSON).
         outcome.final_goal_distance_m = f64::NAN;

@@ -101,6 +101,14 @@ impl RuntimeParams {
                 ));
             }
         }
+        // A board cycle must come well within the board timeout, as on the command line.
+        if self.control_rate_hz < crate::args::MIN_RATE_HZ {
+            return Err(format!(
+                "runtime.control_rate_hz must be in [{}, {hz}] Hz: a step must come well within the board timeout (got {})",
+                crate::args::MIN_RATE_HZ,
+                Num(self.control_rate_hz)
+            ));
+        }
         if self.mission_retries == 0 {
             return Err("runtime.mission_retries must be at least 1".into());
         }

@@ -45,9 +45,10 @@ pub struct SimArgs {
     /// Simulate sensor noise: encoder drift and slip, sonar range noise and dropouts.
     #[arg(long)]
     noise: bool,
-    /// Control rate in Hz.
-    #[arg(long, default_value_t = 50.0, value_parser = robot::args::rate_hz)]
-    rate: f64,
+    /// Control rate in Hz (default: the configuration's `[runtime] control_rate_hz`, 50 unless
+    /// the file says otherwise).
+    #[arg(long, value_parser = robot::args::rate_hz)]
+    rate: Option<f64>,
     /// Time limit in seconds (default: the world's).
     #[arg(long)]
     time_limit: Option<f64>,
@@ -103,7 +104,7 @@ pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let (mut cfg, rt) = crate::load_all(args.config.as_deref())?;
     let rt = robot::params::RuntimeParams {
-        control_rate_hz: args.rate,
+        control_rate_hz: args.rate.unwrap_or(rt.control_rate_hz),
         ..rt
     };
     if let Some(p) = &args.planner {
@@ -184,7 +185,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     }
     let plant = plant_for(&cfg, args.noise, args.seed);
     let params = SimParams {
-        control_rate_hz: args.rate,
+        control_rate_hz: rt.control_rate_hz,
         time_limit_s: args.time_limit,
         speed_limit: args.speed_limit,
     };

@@ -49,6 +49,10 @@ pub fn run(
     let board = VirtualBoard::new(plant, rt.control_rate_hz, 0.0);
     let mut lb = Loopback::new(vehicle, board, 0.0);
     lb.run_until(GROUND_START_S, |_| false);
+    // The goal goes out just after a board cycle, so that the steps after it come a whole
+    // period apart from it (t = 0.02, 0.04, … at 50 Hz), as in the core loop.
+    let t_goal = lb.board.next_cycle();
+    lb.run_until(t_goal, |_| false);
     let t0 = lb.now;
     lb.send_ground(&heartbeat());
     lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
@@ -76,7 +80,13 @@ pub fn run(
     let steps0 = lb.vehicle.stats().steps;
     let mut seen = steps0;
     let mut over = false;
-    let end = t0 + limit;
+    // As many steps as the core loop makes in the time limit: the board's cycles, times that
+    // sum its period, need not land on t0 + limit itself (the last step of a 2 s run at 50 Hz
+    // came just after it and was not made). Time still ends a run whose steps stall (a
+    // failsafe), a period after the limit.
+    let dt = 1.0 / rt.control_rate_hz;
+    let max_steps = (limit / dt).ceil() as u64;
+    let end = t0 + limit + dt;
     let mut stop = |lb: &Loopback| {
         let steps = lb.vehicle.stats().steps;
         if steps != seen {
@@ -94,7 +104,8 @@ pub fn run(
                     ranges: lb.vehicle.ranges(),
                     navigator: lb.vehicle.navigator(),
                 });
-                over = meter.end_step(lb.board.plant().collided(), nav.state);
+                over = meter.end_step(lb.board.plant().collided(), nav.state)
+                    || steps - steps0 >= max_steps;
             }
         }
         over || lb.board.plant().collided()

@@ -360,6 +360,9 @@ fn sim_from_a_silent_ground_ends_unreached_and_says_so() {
     assert_eq!(v["timed_out"], true);
     assert_eq!(v["path_length_m"], 0.0);
     assert!(v["steps"].as_u64().is_some_and(|n| n > 10), "{v}");
+    // In whole microseconds, as the other loops give it (the board's clock sums its periods).
+    let t = v["time_s"].as_f64().unwrap();
+    assert_eq!(t, (t * 1e6).round() / 1e6, "{v}");
     let o = robot(&["sim", "--ground", "udpout:127.0.0.1:9", "--time-limit", "1"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(
@@ -688,6 +691,101 @@ fn bad_rates_and_durations_are_refused_with_their_bounds() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn sim_and_bench_take_the_control_rate_of_the_configuration_unless_rate_is_given() {
+    let dir = scratch("rate");
+    let cfg = dir.path().join("rate.toml");
+    std::fs::write(&cfg, "[runtime]\ncontrol_rate_hz = 25\n").unwrap();
+    let cfg = cfg.to_str().unwrap();
+    let steps = |args: &[&str]| -> (u64, f64) {
+        let o = robot(args);
+        let (out, err) = text(&o);
+        // Stopped by the time limit short of the goal: status 1.
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {out}{err}");
+        let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+        assert_eq!(v["timed_out"], true, "{args:?}: {out}");
+        (v["steps"].as_u64().unwrap(), v["time_s"].as_f64().unwrap())
+    };
+    for link in [&[][..], &["--direct"][..]] {
+        let base = [&["sim", "--json", "--time-limit", "4"][..], link].concat();
+        // The file's 25 Hz: 100 steps in 4 s, where the default makes 200.
+        assert_eq!(
+            steps(&[&base[..], &["--config", cfg]].concat()),
+            (100, 4.0),
+            "{link:?}"
+        );
+        assert_eq!(steps(&base), (200, 4.0), "{link:?}");
+        // --rate wins over the file.
+        let with_rate = [&base[..], &["--config", cfg, "--rate", "50"]].concat();
+        assert_eq!(steps(&with_rate), (200, 4.0), "{link:?}");
+    }
+    // The time limit gives both loops the same steps, whatever the rate: through the runtime,
+    // a 2 s run at 50 Hz made 99 steps and ended at 1.98 s, one at 100 Hz made 201 (one at the
+    // instant of the goal).
+    for (limit, rate, want) in [
+        ("2", "50", (100, 2.0)),
+        ("2", "100", (200, 2.0)),
+        ("2.01", "50", (101, 2.02)),
+        ("2", "30", (60, 2.0)),
+    ] {
+        for link in [&[][..], &["--direct"][..]] {
+            let args = [
+                &["sim", "--json", "--time-limit", limit, "--rate", rate][..],
+                link,
+            ]
+            .concat();
+            let (n, t) = steps(&args);
+            assert_eq!(n, want.0, "{args:?}");
+            assert!((t - want.1).abs() < 1e-9, "{args:?}: {t}");
+        }
+    }
+    // bench: the same worlds at 25 Hz take half the steps of its default 50.
+    let out = dir.path().join("b.csv");
+    let bench = |extra: &[&str]| -> String {
+        let o = robot(
+            &[
+                &[
+                    "bench",
+                    "--suites",
+                    "traps",
+                    "--planners",
+                    "paper",
+                    "--out",
+                    out.to_str().unwrap(),
+                ][..],
+                extra,
+            ]
+            .concat(),
+        );
+        assert!(o.status.success(), "{extra:?}: {}", text(&o).1);
+        // Each run's steps (the other columns hold timings as well).
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = header.iter().position(|&h| h == "steps").unwrap();
+        lines
+            .map(|l| l.split(',').nth(col).unwrap().to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    assert_ne!(bench(&["--config", cfg]), bench(&[]));
+    assert_eq!(bench(&["--config", cfg, "--rate", "50"]), bench(&[]));
+    // Below the command line's 5 Hz, the file's rate is refused by name, as --rate is.
+    std::fs::write(
+        dir.path().join("slow.toml"),
+        "[runtime]\ncontrol_rate_hz = 1\n",
+    )
+    .unwrap();
+    let slow = dir.path().join("slow.toml");
+    let o = robot(&["sim", "--config", slow.to_str().unwrap()]);
+    let err = text(&o).1;
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("runtime.control_rate_hz") && err.contains("[5, 10000] Hz"),
+        "{err}"
+    );
 }
 
 #[test]
