@@ -284,9 +284,15 @@ pub struct ScenarioRow {
 impl ScenarioRow {
     /// Whether a computed length matches the expected one: within 1e-6 relative, or within half
     /// a unit of the last decimal the file prints, whichever is wider (some files print 3.41421
-    /// for 2 + √2, which is 1.04e-6 relative off).
+    /// for 2 + √2, which is 1.04e-6 relative off). A length printed without decimals is a whole
+    /// number of straight moves, exact: 1e-6 relative alone (half a unit would let 6.41421 pass
+    /// for 6).
     pub fn matches(&self, length: f64) -> bool {
-        let printed = 0.5 * 10f64.powi(-(self.length_decimals as i32)) * (1.0 + 1e-9);
+        let printed = if self.length_decimals == 0 {
+            0.0
+        } else {
+            0.5 * 10f64.powi(-(self.length_decimals as i32)) * (1.0 + 1e-9)
+        };
         let tolerance = (1e-6 * self.optimal_length.abs()).max(printed);
         (length - self.optimal_length).abs() <= tolerance
     }

@@ -126,6 +126,27 @@ fn a_long_line_is_quoted_cut_with_its_length() {
 }
 
 #[test]
+fn a_scenario_length_matches_to_its_printed_decimals_and_a_whole_one_exactly() {
+    let row = |expected: &str| {
+        let text = format!("version 1\n0\tm.map\t8\t8\t0\t0\t6\t1\t{expected}\n");
+        parse_scen(&text).unwrap().remove(0)
+    };
+    let diag = 5.0 + std::f64::consts::SQRT_2;
+    // 8 decimals: within 1e-6 relative.
+    assert!(row("6.41421356").matches(diag));
+    assert!(!row("6.41421356").matches(diag + 1e-5));
+    // 5 decimals, 1.04e-6 relative off for 2 + √2: half a unit of the last one.
+    assert!(row("3.41421").matches(2.0 + std::f64::consts::SQRT_2));
+    assert!(!row("3.41421").matches(3.4143));
+    // A whole number: exact to 1e-6 relative, not to half a unit.
+    assert!(row("6").matches(6.0));
+    assert!(!row("6").matches(diag));
+    assert!(!row("6").matches(6.4));
+    assert!(row("0").matches(0.0));
+    assert!(!row("0").matches(f64::INFINITY));
+}
+
+#[test]
 fn scen_reads_and_rejects() {
     let rows =
         parse_scen("version 1\n3\tm.map\t512\t512\t40\t261\t50\t267\t14.24264069\n").unwrap();

@@ -160,7 +160,7 @@ fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
     let (w, h) = (map.blocked.width(), map.blocked.height());
     let mut dij = Dijkstra::new();
     let mut pot = Vec::new();
-    let mut bad = 0usize;
+    let mut bad = Vec::new();
     outln!("index,start_x,start_y,goal_x,goal_y,expected,length");
     for (i, r) in rows.iter().enumerate() {
         if (r.map_width, r.map_height) != (w, h) {
@@ -183,9 +183,8 @@ fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
         let s = r.start_y * w + r.start_x;
         let g = r.goal_y * w + r.goal_x;
         let len = dij.potential_until(&grid, s, g, &mut pot)?;
-        let ok = r.matches(len);
-        if !ok {
-            bad += 1;
+        if !r.matches(len) {
+            bad.push((i, r.line));
         }
         outln!(
             "{i},{},{},{},{},{:.8},{:.8}",
@@ -197,10 +196,21 @@ fn run_scen(args: &PlanArgs, scen: &Path) -> Result<ExitCode> {
             len
         );
     }
-    if bad > 0 {
+    if !bad.is_empty() {
+        // Which ones: their index in the CSV and their line in the file, the first ten.
+        let mut which: Vec<String> = bad
+            .iter()
+            .take(10)
+            .map(|(i, line)| format!("{i} (line {line})"))
+            .collect();
+        if bad.len() > 10 {
+            which.push(format!("and {} more", bad.len() - 10));
+        }
         errln!(
-            "{bad} of {} scenarios differ from the expected length (by more than 1e-6 relative and half a unit of its last printed decimal)",
-            rows.len()
+            "{} of {} scenarios differ from the expected length (by more than 1e-6 relative and half a unit of its last printed decimal, if it has one): index {}",
+            bad.len(),
+            rows.len(),
+            which.join(", ")
         );
         return Ok(ExitCode::from(1));
     }

@@ -132,6 +132,39 @@ fn plan_movingai_scenarios_match() {
 }
 
 #[test]
+fn plan_names_the_scenarios_whose_length_differs_and_a_whole_length_is_exact() {
+    let dir = scratch("scen");
+    let map = dir.path().join("open.map");
+    let rows = "........\n".repeat(8);
+    std::fs::write(&map, format!("type octile\nheight 8\nwidth 8\nmap\n{rows}")).unwrap();
+    let scen = dir.path().join("open.map.scen");
+    // (0,0) to (6,1) is 5 + √2 = 6.41421356…; (0,0) to (6,0) is 6.
+    std::fs::write(
+        &scen,
+        "version 1\n\
+         0\topen.map\t8\t8\t0\t0\t6\t1\t6.41421356\n\
+         0\topen.map\t8\t8\t0\t0\t6\t1\t6\n\
+         0\topen.map\t8\t8\t0\t0\t6\t0\t6\n",
+    )
+    .unwrap();
+    let o = robot(&[
+        "plan",
+        "--map",
+        map.to_str().unwrap(),
+        "--scen",
+        scen.to_str().unwrap(),
+        "--octile",
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}{err}");
+    assert_eq!(out.lines().count(), 4, "{out}");
+    assert!(
+        err.contains("1 of 3 scenarios differ") && err.contains("index 1 (line 3)"),
+        "{err}"
+    );
+}
+
+#[test]
 fn plan_on_the_paper_world_writes_figures() {
     let tmp = scratch("plan");
     let dir = tmp.path();
