@@ -25,8 +25,9 @@ pub struct PlanArgs {
     // A value may start with a minus sign: `--goal -2.25,3.0` (BARN's starts are negative).
     #[arg(long, allow_hyphen_values = true)]
     goal: Option<String>,
-    /// MovingAI scenario file: plan every row and print CSV.
-    #[arg(long, conflicts_with_all = ["start", "goal"])]
+    /// MovingAI scenario file: plan every row and print CSV (in cells, with octile costs: no
+    /// figures, no configuration).
+    #[arg(long, conflicts_with_all = ["start", "goal", "plot", "config"])]
     scen: Option<PathBuf>,
     /// Octile costs (1 per straight move, √2 per diagonal, no bells); required with --scen.
     #[arg(long)]
@@ -35,10 +36,11 @@ pub struct PlanArgs {
     /// scenario plans in cells).
     #[arg(long, conflicts_with = "scen")]
     cell_size: Option<f64>,
-    /// Configuration file (cost map parameters and robot radius).
+    /// Configuration file (cost map parameters and robot radius; not with --scen).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Write the cost map, the potential surface and its contour lines with the path here.
+    /// Write the cost map, the potential surface and its contour lines with the path here (not
+    /// with --scen).
     #[arg(long)]
     plot: Option<PathBuf>,
 }

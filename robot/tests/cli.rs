@@ -524,6 +524,20 @@ fn sim_errors_name_what_was_wrong() {
             ],
             "--start",
         ),
+        // A scenario file plans in cells with octile costs: no figures, no configuration (a
+        // --plot there wrote nothing and said nothing).
+        (
+            &[
+                "plan", "--map", "m.map", "--scen", "s.scen", "--octile", "--plot", "out",
+            ],
+            "--plot",
+        ),
+        (
+            &[
+                "plan", "--map", "m.map", "--scen", "s.scen", "--octile", "--config", "c.toml",
+            ],
+            "--config",
+        ),
         // A run driven from the ground writes no figures or step log: refused, not ignored.
         (
             &["sim", "--ground", "udpout:127.0.0.1:9", "--plot", "out"],
