@@ -51,7 +51,7 @@ pub enum SimError {
     Params(String),
     /// The goal lies outside the world's map.
     #[error(
-        "goal ({}, {}) is outside the map (x in [{}, {}], y in [{}, {}])",
+        "goal ({}, {}) is outside the map (x in [{}, {}), y in [{}, {}))",
         Num(*.x),
         Num(*.y),
         Num(*.x0),
@@ -260,7 +260,9 @@ pub fn run_time_limit(world: &World, time_limit_s: Option<f64>) -> Result<f64, S
     }
     let (x0, y0, x1, y1) = world.map.extent();
     let (gx, gy) = world.goal;
-    if !(gx >= x0 && gx <= x1 && gy >= y0 && gy <= y1) {
+    // The map's cells cover [x0, x1) × [y0, y1): a goal on the far edges lies in no cell, as
+    // `robot plan` says of it.
+    if world.map.cell_of(gx, gy).is_none() {
         return Err(SimError::GoalOutside {
             x: gx,
             y: gy,

@@ -102,7 +102,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         let (r, c) = map.cell_of(p[0], p[1]).with_context(|| {
             let (x0, y0, x1, y1) = map.extent();
             format!(
-                "{what} ({}, {}) is outside the map (x in [{x0}, {x1}], y in [{y0}, {y1}])",
+                "{what} ({}, {}) is outside the map (x in [{x0}, {x1}), y in [{y0}, {y1}))",
                 p[0], p[1]
             )
         })?;

@@ -511,6 +511,22 @@ fn sim_errors_name_what_was_wrong() {
     let o = robot(&["sim", "--goal", "40,3"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("outside the map"), "{}", text(&o).1);
+    // The map's cells cover x in [0, 6): a goal on its far edge lies in no cell, for sim as for
+    // plan (sim took it and drove to it for the whole time limit).
+    for cmd in [
+        &["sim", "--goal", "6,4"][..],
+        &[
+            "plan", "--map", "paper", "--start", "0.9,0.9", "--goal", "6,4",
+        ],
+    ] {
+        let o = robot(cmd);
+        let err = text(&o).1;
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {err}");
+        assert!(
+            err.contains("(6, 4) is outside the map (x in [0, 6), y in [0, 8))"),
+            "{cmd:?}: {err}"
+        );
+    }
     let o = robot(&["sim", "--planner", "astar"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("astar"));
