@@ -13,6 +13,53 @@ pub use crate::vff::VffParams;
 use crate::window::WindowParams;
 use serde::{Deserialize, Serialize};
 
+/// Fixed-length arrays of numbers in a configuration, read with their length checked: serde's
+/// own `[f64; N]` takes the first N values of a longer array and drops the rest without a word
+/// (`start = [1, 2, 0.5, 9]` was a start of `[1, 2, 0.5]`). For `#[serde(with = ...)]`.
+pub mod exact_len {
+    use serde::{de::Error, Deserialize, Deserializer, Serialize, Serializer};
+
+    fn check<const N: usize, E: Error>(v: Vec<f64>) -> Result<[f64; N], E> {
+        let n = v.len();
+        <[f64; N]>::try_from(v)
+            .map_err(|_| E::custom(format!("expected an array of {N} numbers, found {n}")))
+    }
+
+    /// Reads `[a, b, …]` of exactly N numbers.
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<[f64; N], D::Error> {
+        check(Vec::<f64>::deserialize(d)?)
+    }
+
+    /// Writes the array as it is.
+    pub fn serialize<S: Serializer, const N: usize>(v: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
+        v[..].serialize(s)
+    }
+
+    /// The same for an optional array (a key that may be left out).
+    pub mod option {
+        use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+        /// Reads `[a, b, …]` of exactly N numbers, or nothing.
+        pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+            d: D,
+        ) -> Result<Option<[f64; N]>, D::Error> {
+            Option::<Vec<f64>>::deserialize(d)?
+                .map(super::check)
+                .transpose()
+        }
+
+        /// Writes the array as it is.
+        pub fn serialize<S: Serializer, const N: usize>(
+            v: &Option<[f64; N]>,
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            v.as_ref().map(|a| &a[..]).serialize(s)
+        }
+    }
+}
+
 /// An error in a configuration document.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -255,13 +302,15 @@ pub fn toml_error(mut e: toml::de::Error, text: &str) -> String {
 
 /// The Rust types a deserializer's message names, and what a configuration's reader calls them.
 const TYPE_WORDS: [(&str, &str); 9] = [
+    // The narrower ones with their range: `mission_max_items = 65536` is a whole number, 0 or
+    // more, and was refused as "expected a whole number, 0 or more".
     ("usize", "a whole number, 0 or more"),
     ("u64", "a whole number, 0 or more"),
-    ("u32", "a whole number, 0 or more"),
-    ("u16", "a whole number, 0 or more"),
-    ("u8", "a whole number, 0 or more"),
+    ("u32", "a whole number from 0 to 4294967295"),
+    ("u16", "a whole number from 0 to 65535"),
+    ("u8", "a whole number from 0 to 255"),
     ("i64", "a whole number"),
-    ("i32", "a whole number"),
+    ("i32", "a whole number from -2147483648 to 2147483647"),
     ("f64", "a number"),
     ("f32", "a number"),
 ];

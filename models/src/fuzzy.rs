@@ -147,10 +147,18 @@ pub struct TermConfig {
     /// The term's name, used by the rule table.
     pub name: String,
     /// Triangle [a, b, c]: 0 at a, 1 at b, 0 at c (a == b or b == c for a shoulder).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "crate::config::exact_len::option"
+    )]
     pub tri: Option<[f64; 3]>,
     /// Trapezoid [a, b, c, d]: 0 at a, 1 from b to c, 0 at d.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "crate::config::exact_len::option"
+    )]
     pub trap: Option<[f64; 4]>,
 }
 

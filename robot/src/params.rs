@@ -44,9 +44,11 @@ pub struct RuntimeParams {
     /// Rate of LOCAL_POSITION_NED, ATTITUDE and NAV_CONTROLLER_OUTPUT, Hz (default 4).
     pub telemetry_rate_hz: f64,
     /// Start pose of dead reckoning in the world frame: x, y (m), θ (rad) (default 0, 0, 0).
+    #[serde(with = "models::config::exact_len")]
     pub start: [f64; 3],
     /// Latitude and longitude of the world frame's origin, for missions in global frames and
     /// HOME_POSITION, degrees (default 0, 0).
+    #[serde(with = "models::config::exact_len")]
     pub origin: [f64; 2],
 }
 
@@ -229,6 +231,29 @@ mod tests {
             (
                 "[runtime]\ncontrol_rate_hz = \"fast\"\n",
                 "string \"fast\", expected a number",
+            ),
+            // A whole number too large for its key says the key's range.
+            (
+                "[runtime]\nmission_max_items = 65536\n",
+                "integer `65536`, expected a whole number from 0 to 65535",
+            ),
+            (
+                "[traps]\nmax_replans = 100000000000\n",
+                "integer `100000000000`, expected a whole number from 0 to 4294967295",
+            ),
+            // Arrays of a fixed length take that many numbers, no more (the rest was dropped)
+            // and no fewer.
+            (
+                "[runtime]\nstart = [1.0, 2.0, 0.5, 9.0]\n",
+                "expected an array of 3 numbers, found 4",
+            ),
+            (
+                "[runtime]\norigin = [1.0]\n",
+                "expected an array of 2 numbers, found 1",
+            ),
+            (
+                "[[fuzzy.heading.phi.terms]]\nname = \"NB\"\ntrap = [0.0, 1.0, 2.0, 3.0, 4.0]\n",
+                "expected an array of 4 numbers, found 5",
             ),
         ] {
             let e = parse_config(text).unwrap_err();
