@@ -677,7 +677,7 @@ impl Instance {
                 Num(current + h)
             ));
         }
-        let eps = crate::runtime::time_tolerance(self.time);
+        let eps = crate::runtime::time_tolerance(self.time, h);
         if current.is_nan() || (current - self.time).abs() > eps {
             return fail(format!(
                 "expected currentCommunicationPoint = {} but was {}",
@@ -937,6 +937,53 @@ mod tests {
             fourth.call("s", Call::DoStep, |i| i.do_step(0.0, -0.1)),
             Status::Error
         );
+    }
+
+    #[test]
+    fn the_communication_point_is_checked_to_a_fraction_of_the_step_at_any_time() {
+        let at = |t0: f64| {
+            let (mut inst, rec) = nav();
+            inst.call("fmi2SetupExperiment", Call::SetupExperiment, |i| {
+                i.setup_experiment(t0, None)
+            });
+            inst.call("e", Call::EnterInitializationMode, |i| {
+                i.enter_initialization_mode()
+            });
+            inst.call("x", Call::ExitInitializationMode, |i| {
+                i.exit_initialization_mode()
+            });
+            (inst, rec)
+        };
+        for t0 in [0.0, 3e7, 1.7e9] {
+            // An importer's grid t0 + n·h, its steps the differences of its points (rounded
+            // apart from 0.02 at large times), and a step of 0.1 as three that sum with
+            // rounding: all accepted.
+            let (mut inst, _) = at(t0);
+            for n in 0..50 {
+                let t = t0 + n as f64 * 0.02;
+                let h = (t0 + (n + 1) as f64 * 0.02) - t;
+                assert_eq!(inst.do_step(t, h), Ok(Status::Ok), "{t0} step {n}");
+            }
+            let t = t0 + 50.0 * 0.02;
+            let mut now = t;
+            for h in [0.01, 0.07, 0.02] {
+                assert_eq!(inst.do_step(now, h), Ok(Status::Ok), "{t0}");
+                now += h;
+            }
+            assert_eq!(inst.do_step(t + 0.1, 0.02), Ok(Status::Ok), "{t0}");
+            // A point off by a hundredth of the step is another point, at any time.
+            let (mut inst, rec) = at(t0);
+            let st = inst.call("s", Call::DoStep, |i| i.do_step(t0 + 2e-4, 0.02));
+            assert_eq!(st, Status::Error, "{t0}");
+            let log = rec.0.borrow();
+            assert!(
+                log.last()
+                    .unwrap()
+                    .1
+                    .contains("expected currentCommunicationPoint"),
+                "{log:?}"
+            );
+        }
     }
 
     #[test]

@@ -220,10 +220,12 @@ pub const MIN_CONTROL_PERIOD: f64 = 1e-6;
 /// holds more sample instants is refused before it takes any.
 pub const MAX_CONTROL_STEPS: u64 = 1_000_000;
 
-/// How far apart two times near `t` may lie and still count as one communication point: the
-/// rounding of an importer's sums of steps.
-pub fn time_tolerance(t: f64) -> f64 {
-    1e-9 * (1.0 + t.abs())
+/// How far apart two times near `t` may lie and still be one instant, among steps (or sample
+/// periods) of `scale` seconds: a millionth of `scale` beyond the rounding of times near `t` (a
+/// few units in their last place), the error of an importer's sums of steps. Relative to the
+/// step, not to `t`: at t = 1.7e9 s (Unix time) it is some 3 µs, far below any step.
+pub fn time_tolerance(t: f64, scale: f64) -> f64 {
+    1e-6 * scale.abs() + 8.0 * f64::EPSILON * t.abs()
 }
 
 /// When the navigator steps: once at every doStep, for the step's length (period 0), or at the
@@ -274,11 +276,13 @@ impl Clock {
             return Ok((1, h));
         }
         let origin = *self.origin.get_or_insert(current);
+        // The instants counted in time elapsed since the origin, where they are k·period
+        // whatever the start time; an instant within rounding of the step's end is the next
+        // step's first.
         let end = current + h;
-        // An instant within rounding of the step's end is the next step's first.
-        let limit = end - time_tolerance(end);
+        let limit = (end - origin) - time_tolerance(end, self.period.min(h));
         let mut k = self.ticks;
-        while origin + k as f64 * self.period < limit {
+        while k as f64 * self.period < limit {
             k += 1;
             if k - self.ticks > MAX_CONTROL_STEPS {
                 return Err(format!(
@@ -921,6 +925,37 @@ mod tests {
                 t += h;
             }
         }
+    }
+
+    #[test]
+    fn the_clock_takes_its_instants_on_time_whatever_the_start_time() {
+        // An importer's grid from a start time up to Unix time: t0 + n·h, each step the
+        // difference of two of its points, rounded as they are (at 1.7e9 s, to 0.24 µs).
+        for t0 in [0.0, 0.25, 3e7, 1.7e9] {
+            for (period, h, pattern) in [
+                (0.02, 0.02, &[1][..]),
+                (0.02, 0.005, &[1, 0, 0, 0]),
+                (0.02, 0.06, &[3]),
+                (0.03, 0.02, &[1, 1, 0]),
+            ] {
+                let mut clock = Clock::new(period).unwrap();
+                for n in 0..600 {
+                    let t = t0 + n as f64 * h;
+                    let step = (t0 + (n + 1) as f64 * h) - t;
+                    let want = pattern[n % pattern.len()];
+                    let got = clock.steps(t, step);
+                    assert_eq!(got, Ok((want, period)), "t0 {t0} {period} {h} step {n}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_tolerance_of_a_time_is_a_fraction_of_the_step() {
+        assert_eq!(time_tolerance(0.0, 0.02), 2e-8);
+        // At Unix time, a few microseconds: the rounding of the times, far below a step.
+        let at_epoch = time_tolerance(1.7e9, 0.02);
+        assert!(at_epoch > 1e-6 && at_epoch < 1e-5, "{at_epoch}");
     }
 
     #[test]

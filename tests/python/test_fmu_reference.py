@@ -86,6 +86,27 @@ def test_with_a_control_period_finer_steps_give_the_reference(step):
     assert not np.array_equal(default["wheel_speed_left"][per_sample::per_sample], ref["wheel_speed_left"])
 
 
+@pytest.mark.parametrize("start", [3e7, 1.7e9], ids=["1 year", "Unix time"])
+def test_with_a_control_period_the_run_is_the_same_whatever_the_start_time(start):
+    """The control steps come at start + k·control_period from any start time: an importer that
+    runs in Unix time gets the run that starts at 0, its first command after the first doStep."""
+    names = ["wheel_speed_left", "wheel_speed_right", "phi"]
+    values = {"control_period": 0.02, "x": 1.0, "y": 1.0, "goal_x": 5.0, "goal_y": 7.0}
+
+    def run(t0):
+        return simulate_fmu(str(NAV_FMU), start_time=t0, stop_time=t0 + 4.0, output_interval=0.02,
+                            start_values=values, output=names)
+
+    at_zero, later = run(0.0), run(start)
+    assert np.flatnonzero(at_zero["wheel_speed_left"])[0] == 1
+    # fmpy ends a run when its time is close to the stop time relatively: at large times some
+    # steps before it.
+    n = len(later)
+    assert n > 100
+    for name in names:
+        assert np.array_equal(later[name], at_zero[name][:n]), name
+
+
 def test_plant_fmu_matches_the_core_bit_for_bit():
     ref = read_csv(str(REFERENCE / "agvplant_ref.csv"))
     names = ["x", "y", "theta", "true_x", "true_y", "true_theta"] + [f"sonar[{i}]" for i in range(1, N_SONARS + 1)]
