@@ -555,69 +555,90 @@ impl Instance {
 
     /// In Initialization Mode, computes the outputs the model would start with from the values
     /// set so far, unless they are computed already (FMI 2.0 lets an importer read calculated
-    /// outputs there, to settle the connections between FMUs before the first step).
-    fn compute_init_outputs(&mut self) -> Result<(), Failure> {
+    /// outputs there, to settle the connections between FMUs before the first step). `output`
+    /// names the output read, for the message.
+    ///
+    /// The parameters may not fit together yet while an importer sets them one by one: then
+    /// only this read fails, with fmi2Discard, and the instance stays in Initialization Mode;
+    /// fmi2ExitInitializationMode refuses the set if it is still wrong then.
+    fn compute_init_outputs(&mut self, output: &str) -> Result<(), Failure> {
         if self.fsm != Fsm::InitializationMode || self.init_outputs.is_some() {
             return Ok(());
         }
         let mut v = self.values.clone();
         // Its warnings are told when the model is built for the run, at
         // fmi2ExitInitializationMode.
-        Runtime::build(
+        let built = Runtime::build(
             &self.spec,
             &self.base,
             &mut v,
             self.resources.as_deref(),
             &mut Vec::new(),
-        )
-        .map_err(|e| format!("cannot compute the initial outputs: bad parameters: {e}"))
-        .or_else(fail)?;
+        );
+        if let Err(e) = built {
+            return Err(Failure {
+                status: Status::Discard,
+                message: format!(
+                    "cannot compute the initial value of output {output:?}: bad parameters: {e}"
+                ),
+            });
+        }
         self.init_outputs = Some(v);
         Ok(())
     }
 
-    /// The values fmi2Get* reads.
-    fn readable(&self) -> &Values {
-        match &self.init_outputs {
+    /// The values fmi2Get* reads for `vrs`, all of type `ty`: the parameters and inputs as
+    /// set, and the outputs, which in Initialization Mode are computed from them first.
+    fn readable(&mut self, vrs: &[u32], ty: VarType) -> Result<&Values, Failure> {
+        let mut output = None;
+        for vr in vrs {
+            let i = self.slot(*vr, ty)?;
+            if output.is_none() && self.spec.vars[i].causality == Causality::Output {
+                output = Some(i);
+            }
+        }
+        if let Some(i) = output {
+            let name = self.spec.vars[i].name.clone();
+            self.compute_init_outputs(&name)?;
+        }
+        Ok(match &self.init_outputs {
             Some(v) if self.fsm == Fsm::InitializationMode => v,
             _ => &self.values,
-        }
+        })
     }
 
     /// fmi2GetReal.
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<Status, Failure> {
-        self.compute_init_outputs()?;
+        let v = self.readable(vrs, VarType::Real)?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.readable().real[self.slot(*vr, VarType::Real)?];
+            *o = v.real[*vr as usize];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetInteger.
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<Status, Failure> {
-        self.compute_init_outputs()?;
+        let v = self.readable(vrs, VarType::Integer)?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.readable().int[self.slot(*vr, VarType::Integer)?];
+            *o = v.int[*vr as usize];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetBoolean.
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [bool]) -> Result<Status, Failure> {
-        self.compute_init_outputs()?;
+        let v = self.readable(vrs, VarType::Boolean)?;
         for (vr, o) in vrs.iter().zip(out) {
-            *o = self.readable().boolean[self.slot(*vr, VarType::Boolean)?];
+            *o = v.boolean[*vr as usize];
         }
         Ok(Status::Ok)
     }
 
     /// fmi2GetString: the values, valid until the next call.
     pub fn get_string(&mut self, vrs: &[u32], out: &mut Vec<String>) -> Result<Status, Failure> {
-        self.compute_init_outputs()?;
         out.clear();
-        for vr in vrs {
-            out.push(self.readable().string[self.slot(*vr, VarType::String)?].clone());
-        }
+        let v = self.readable(vrs, VarType::String)?;
+        out.extend(vrs.iter().map(|vr| v.string[*vr as usize].clone()));
         Ok(Status::Ok)
     }
 
@@ -1153,13 +1174,139 @@ mod tests {
         assert_eq!(set.0, [2.5, 3.5, 0.7]);
         inst.exit_initialization_mode().unwrap();
         assert_eq!(read(&mut inst), set);
-        // A start that cannot be built is an error at the read, as at the exit.
+        // A start that cannot be built fails the read of an output, as at the exit.
         inst.reset().unwrap();
         inst.enter_initialization_mode().unwrap();
         inst.set_boolean(&[r.use_world_start], &[false]).unwrap();
         inst.set_real(&r.start, &[0.0, 0.0, 0.0]).unwrap();
         let e = inst.get_real(&r.pose, &mut [0.0; 3]).unwrap_err();
         assert!(e.message.contains("bad parameters"), "{}", e.message);
+    }
+
+    /// A plant in Initialization Mode, through the calls as the FFI makes them, and its log.
+    fn plant_in_initialization_mode() -> (Instance, Recorder, crate::spec::PlantRefs) {
+        let rec = Recorder::default();
+        let guid = specs()[1].guid.clone();
+        let mut inst = Instance::new("plant", &guid, None, Box::new(rec.clone()), false).unwrap();
+        let crate::spec::Refs::Plant(r) = inst.spec().refs.clone() else {
+            unreachable!()
+        };
+        assert_eq!(
+            inst.call("s", Call::SetupExperiment, |i| i
+                .setup_experiment(0.0, None)),
+            Status::Ok
+        );
+        assert_eq!(
+            inst.call("e", Call::EnterInitializationMode, |i| i
+                .enter_initialization_mode()),
+            Status::Ok
+        );
+        (inst, rec, r)
+    }
+
+    #[test]
+    fn parameters_set_one_by_one_can_be_read_back_before_they_fit_together() {
+        let (mut inst, rec, r) = plant_in_initialization_mode();
+        // A MovingAI map has no start of its own: with use_world_start still true the set is
+        // incomplete, and a parameter or an input reads back what was set.
+        let map = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/data/movingai/arena.map"
+        );
+        let st = inst.call("fmi2SetString", Call::SetOther, |i| {
+            i.set_string(&[r.world], &[map.to_string()])
+        });
+        assert_eq!(st, Status::Ok);
+        let mut world = Vec::new();
+        let st = inst.call("fmi2GetString", Call::Get, |i| {
+            i.get_string(&[r.world], &mut world)
+        });
+        assert_eq!(st, Status::Ok, "{:?}", rec.0.borrow());
+        assert_eq!(world, [map]);
+        let mut flag = [false];
+        let st = inst.call("fmi2GetBoolean", Call::Get, |i| {
+            i.get_boolean(&[r.use_world_start], &mut flag)
+        });
+        assert_eq!(st, Status::Ok);
+        assert_eq!(flag, [true]);
+        let mut wheels = [1.0; 2];
+        let st = inst.call("fmi2GetReal", Call::Get, |i| {
+            i.get_real(&r.wheels, &mut wheels)
+        });
+        assert_eq!((st, wheels), (Status::Ok, [0.0; 2]));
+        // An output cannot be computed yet: that read fails, with what is wrong, and the
+        // instance goes on.
+        let st = inst.call("fmi2GetReal", Call::Get, |i| {
+            i.get_real(&r.pose, &mut [0.0; 3])
+        });
+        assert_eq!(st, Status::Discard);
+        let said = rec.0.borrow().last().unwrap().1.clone();
+        assert!(
+            said.contains("output \"x\"") && said.contains("set use_world_start false"),
+            "{said}"
+        );
+        assert_eq!(inst.fsm(), Fsm::InitializationMode);
+        // The rest of the set, then the outputs and the run.
+        let st = inst.call("fmi2SetBoolean", Call::SetOther, |i| {
+            i.set_boolean(&[r.use_world_start, r.use_world_goal], &[false, false])
+        });
+        assert_eq!(st, Status::Ok);
+        let st = inst.call("fmi2SetReal", Call::SetReal, |i| {
+            i.set_real(&r.start, &[1.5, 1.5, 0.0])
+        });
+        assert_eq!(st, Status::Ok);
+        let mut pose = [0.0; 3];
+        let st = inst.call("fmi2GetReal", Call::Get, |i| i.get_real(&r.pose, &mut pose));
+        assert_eq!((st, pose), (Status::Ok, [1.5, 1.5, 0.0]));
+        let st = inst.call("x", Call::ExitInitializationMode, |i| {
+            i.exit_initialization_mode()
+        });
+        assert_eq!(st, Status::Ok, "{:?}", rec.0.borrow());
+    }
+
+    #[test]
+    fn a_set_that_is_still_wrong_is_refused_at_the_exit() {
+        let (mut inst, rec, r) = plant_in_initialization_mode();
+        let map = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/data/movingai/arena.map"
+        );
+        inst.set_string(&[r.world], &[map.to_string()]).unwrap();
+        let mut world = Vec::new();
+        inst.get_string(&[r.world], &mut world).unwrap();
+        let st = inst.call("x", Call::ExitInitializationMode, |i| {
+            i.exit_initialization_mode()
+        });
+        assert_eq!(st, Status::Error);
+        assert_eq!(inst.fsm(), Fsm::Error);
+        let said = rec.0.borrow().last().unwrap().1.clone();
+        assert!(said.contains("bad parameters"), "{said}");
+    }
+
+    #[test]
+    fn navigator_parameters_read_back_while_they_contradict_each_other() {
+        let (mut inst, rec) = nav();
+        let vr = |name: &str| inst.spec().by_name(name).unwrap().vr;
+        let (min, max, phi) = (vr("sonar_min_range"), vr("sonar_max_range"), vr("phi"));
+        inst.call("e", Call::EnterInitializationMode, |i| {
+            i.enter_initialization_mode()
+        });
+        // The minimum raised first, above the maximum still in place, then the maximum.
+        let st = inst.call("s", Call::SetReal, |i| i.set_real(&[min], &[4.0]));
+        assert_eq!(st, Status::Ok);
+        let mut got = [0.0];
+        let st = inst.call("g", Call::Get, |i| i.get_real(&[min], &mut got));
+        assert_eq!((st, got), (Status::Ok, [4.0]), "{:?}", rec.0.borrow());
+        let st = inst.call("g", Call::Get, |i| i.get_real(&[phi], &mut got));
+        assert_eq!(st, Status::Discard);
+        let st = inst.call("s", Call::SetReal, |i| i.set_real(&[max], &[6.0]));
+        assert_eq!(st, Status::Ok);
+        let st = inst.call("g", Call::Get, |i| i.get_real(&[phi], &mut got));
+        assert_eq!(st, Status::Ok);
+        let st = inst.call("x", Call::ExitInitializationMode, |i| {
+            i.exit_initialization_mode()
+        });
+        assert_eq!(st, Status::Ok, "{:?}", rec.0.borrow());
     }
 
     #[test]

@@ -11,9 +11,9 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException  # where every fmpy release defines it
 from fmpy.fmi2 import fmi2CallbackFunctions
 
-from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, Slave, unzipped
+from fmuhelp import NAV_FMU, NAV_INPUTS, PLANT_FMU, ROOT, Slave, unzipped
 
-ERROR = 3
+DISCARD, ERROR = 2, 3
 
 
 @pytest.fixture
@@ -159,6 +159,39 @@ def test_percent_signs_in_messages_are_passed_as_text():
     expect_error(p.fmu.exitInitializationMode)
     assert any("no%such%n%s%world" in m for m in p.errors())
     p.free()
+
+
+def test_parameters_read_back_while_the_set_is_incomplete_and_the_exit_judges_it():
+    """An importer sets a map world, reads it back, then gives the start the map lacks: every
+    read of a parameter answers, only an output read fails (Discard, the instance goes on), and
+    fmi2ExitInitializationMode takes the completed set."""
+    p = Slave(PLANT_FMU, "plant")
+    world = str(ROOT / "tests" / "data" / "movingai" / "arena.map")
+    p.fmu.setupExperiment(startTime=0.0)
+    p.fmu.enterInitializationMode()
+    p.set("world", world)
+    assert p.get("world") == world
+    assert p.get("use_world_start") == 1
+    with pytest.raises(FMICallException) as e:
+        p.get("x")
+    assert e.value.status == DISCARD
+    assert any('output "x"' in m and "set use_world_start false" in m for _, _, m in p.messages)
+    for name, value in [("use_world_start", False), ("use_world_goal", False), ("start_x", 1.5),
+                        ("start_y", 1.5), ("target_x", 3.5), ("target_y", 3.5)]:
+        p.set(name, value)
+    assert p.get("x") == 1.5
+    p.fmu.exitInitializationMode()
+    p.fmu.doStep(0.0, 0.02)
+    p.free()
+
+
+def test_an_incomplete_set_is_refused_at_the_exit(nav):
+    nav.fmu.setupExperiment(startTime=0.0)
+    nav.fmu.enterInitializationMode()
+    nav.set("sonar_min_range", 5.0)
+    assert nav.get("sonar_min_range") == 5.0
+    expect_error(nav.fmu.exitInitializationMode)
+    assert any("bad parameters" in m and "sonar_min_range" in m for m in nav.errors()), nav.errors()
 
 
 def test_an_unknown_planner_is_an_error_that_names_the_choices():
