@@ -1265,6 +1265,31 @@ mod tests {
     }
 
     #[test]
+    fn the_believed_heading_is_wrapped_from_the_start_as_the_true_one() {
+        for start_theta in [4.712, -7.0, 1e300] {
+            let (mut inst, rec, r) = plant_in_initialization_mode();
+            inst.set_boolean(&[r.use_world_start], &[false]).unwrap();
+            inst.set_real(&r.start, &[2.5, 3.5, start_theta]).unwrap();
+            let thetas = |inst: &mut Instance| {
+                let (mut believed, mut truth) = ([0.0], [0.0]);
+                inst.get_real(&r.pose[2..], &mut believed).unwrap();
+                inst.get_real(&r.true_pose[2..], &mut truth).unwrap();
+                (believed[0], truth[0])
+            };
+            let wrapped = models::geom::wrap_angle(start_theta);
+            assert_eq!(thetas(&mut inst), (wrapped, wrapped), "{start_theta}");
+            let st = inst.call("x", Call::ExitInitializationMode, |i| {
+                i.exit_initialization_mode()
+            });
+            assert_eq!(st, Status::Ok, "{:?}", rec.0.borrow());
+            assert_eq!(thetas(&mut inst), (wrapped, wrapped), "{start_theta}");
+            // At rest the heading holds: no jump of 2π at the first step.
+            assert_eq!(inst.do_step(0.0, 0.02), Ok(Status::Ok));
+            assert_eq!(thetas(&mut inst), (wrapped, wrapped), "{start_theta}");
+        }
+    }
+
+    #[test]
     fn a_set_that_is_still_wrong_is_refused_at_the_exit() {
         let (mut inst, rec, r) = plant_in_initialization_mode();
         let map = concat!(

@@ -567,7 +567,10 @@ impl Runtime {
                 };
                 let plant = Plant::new(pc, &world.map, start)
                     .map_err(|e| with_noise_names(e.to_string()))?;
-                let mut odo = Odometry::new(start, plant.config().kinematics.wheel_base);
+                // The believed heading starts as the true one, wrapped to (−π, π] as every
+                // step leaves it.
+                let believed = Pose::new(start.x, start.y, models::geom::wrap_angle(start.theta));
+                let mut odo = Odometry::new(believed, plant.config().kinematics.wheel_base);
                 let (l, rr) = plant.wheel_distances();
                 odo.update(l, rr);
                 let mut rt = PlantRuntime {

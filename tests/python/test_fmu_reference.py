@@ -117,3 +117,16 @@ def test_plant_fmu_matches_the_core_bit_for_bit():
         assert np.array_equal(result[name], ref[name]), name
     assert not result["collided"].any()
     assert ref["true_x"][-1] != ref["true_x"][0]
+
+
+@pytest.mark.parametrize("start_theta", [4.712, 1e300])
+def test_the_plant_s_believed_heading_is_wrapped_from_the_start(start_theta):
+    """theta, the dead-reckoned heading, is in (−π, π] from t = 0 on, as true_theta is: no jump
+    of 2π at the first step."""
+    result = simulate_fmu(str(PLANT_FMU), stop_time=1.0, output_interval=0.02, output=["theta", "true_theta"],
+                          start_values={"use_world_start": False, "start_x": 2.5, "start_y": 3.5,
+                                        "start_theta": start_theta, "wheel_speed_left": 0.3,
+                                        "wheel_speed_right": 0.25})
+    assert result["theta"][0] == result["true_theta"][0]
+    assert np.all(np.abs(result["theta"]) <= np.pi)
+    assert np.max(np.abs(np.diff(result["theta"]))) < 0.1
