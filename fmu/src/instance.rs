@@ -243,7 +243,8 @@ pub struct Instance {
     name: String,
     spec: ModelSpec,
     log: Box<dyn Log>,
-    logging_on: bool,
+    /// Which of [`LOG_CATEGORIES`] go to the logger: events as fmi2Instantiate's loggingOn
+    /// says, warnings and errors from the start; fmi2SetDebugLogging switches each.
     categories: [bool; LOG_CATEGORIES.len()],
     fsm: Fsm,
     time: f64,
@@ -343,8 +344,7 @@ impl Instance {
             start_values,
             spec,
             log,
-            logging_on,
-            categories: [true; LOG_CATEGORIES.len()],
+            categories: [logging_on, true, true],
             fsm: Fsm::Instantiated,
             time: 0.0,
             stop_time: None,
@@ -393,7 +393,7 @@ impl Instance {
     }
 
     fn event(&self, message: &str) {
-        if self.logging_on && self.categories[0] {
+        if self.categories[0] {
             self.emit(Status::Ok, LOG_CATEGORIES[0].0, message);
         }
     }
@@ -415,7 +415,7 @@ impl Instance {
             f(self)
         };
         let warnings = std::mem::take(&mut self.warnings);
-        for w in &warnings {
+        for w in warnings.iter().filter(|_| self.categories[1]) {
             self.emit(
                 Status::Warning,
                 "logStatusWarning",
@@ -429,13 +429,16 @@ impl Instance {
         }
     }
 
-    /// Logs a failure of `fname` and enters Error (or Fatal).
+    /// Logs a failure of `fname` (unless logStatusError is switched off) and enters Error (or
+    /// Fatal).
     pub fn failed(&mut self, fname: &str, e: Failure) -> Status {
-        self.emit(
-            e.status,
-            "logStatusError",
-            &format!("{fname}: {}", e.message),
-        );
+        if self.categories[2] {
+            self.emit(
+                e.status,
+                "logStatusError",
+                &format!("{fname}: {}", e.message),
+            );
+        }
         match e.status {
             Status::Fatal => self.fsm = Fsm::Fatal,
             Status::Error if self.fsm != Fsm::Fatal => self.fsm = Fsm::Error,
@@ -444,21 +447,34 @@ impl Instance {
         e.status
     }
 
-    /// fmi2SetDebugLogging.
+    /// fmi2SetDebugLogging, as the Reference FMUs take it: switched on, the categories listed
+    /// (every one when none is) go to the logger from now on, and an unknown name is an error
+    /// that changes nothing; switched off, those listed (every one when none is) no longer do,
+    /// and names are not checked. The categories not listed keep their setting.
     pub fn set_debug_logging(
         &mut self,
         on: bool,
         categories: &[String],
     ) -> Result<Status, Failure> {
-        let mut enabled = [categories.is_empty(); LOG_CATEGORIES.len()];
+        let mut listed = [categories.is_empty(); LOG_CATEGORIES.len()];
         for c in categories {
             match LOG_CATEGORIES.iter().position(|(n, _)| n == c) {
-                Some(i) => enabled[i] = true,
-                None => return fail(format!("unknown log category {c:?}")),
+                Some(i) => listed[i] = true,
+                None if on => {
+                    let names: Vec<&str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
+                    return fail(format!(
+                        "unknown log category {c:?} (the categories are {})",
+                        names.join(", ")
+                    ));
+                }
+                None => {}
             }
         }
-        self.logging_on = on;
-        self.categories = enabled;
+        for (enabled, listed) in self.categories.iter_mut().zip(listed) {
+            if listed {
+                *enabled = on;
+            }
+        }
         Ok(Status::Ok)
     }
 
@@ -1352,11 +1368,91 @@ mod tests {
     }
 
     #[test]
-    fn unknown_log_category_is_an_error() {
-        let (mut inst, _) = nav();
+    fn unknown_log_category_is_an_error_when_logging_is_switched_on() {
+        let (mut inst, rec) = nav();
         let st = inst.call("d", Call::SetDebugLogging, |i| {
             i.set_debug_logging(true, &["logNope".into()])
         });
         assert_eq!(st, Status::Error);
+        let said = rec.0.borrow().last().unwrap().1.clone();
+        assert!(
+            said.contains("\"logNope\" (the categories are logEvents, logStatusWarning"),
+            "{said}"
+        );
+        // Switched off, the names are not checked (as in the Reference FMUs).
+        let (mut inst, rec) = nav();
+        let st = inst.call("d", Call::SetDebugLogging, |i| {
+            i.set_debug_logging(false, &["nope".into()])
+        });
+        assert_eq!((st, inst.fsm()), (Status::Ok, Fsm::Instantiated));
+        assert!(rec.0.borrow().is_empty());
+        init(&mut inst);
+    }
+
+    #[test]
+    fn warnings_and_errors_can_be_switched_off_and_on_again() {
+        let (mut inst, rec) = nav();
+        init(&mut inst);
+        let crate::spec::Refs::Nav(r) = inst.spec().refs.clone() else {
+            unreachable!()
+        };
+        let logged = |rec: &Recorder| rec.0.borrow().len();
+        let set = |inst: &mut Instance, on: bool, cats: &[&str]| {
+            let cats: Vec<String> = cats.iter().map(|c| c.to_string()).collect();
+            let st = inst.call("d", Call::SetDebugLogging, |i| {
+                i.set_debug_logging(on, &cats)
+            });
+            assert_eq!(st, Status::Ok);
+        };
+        // A goal that is no goal warns (each time it becomes one); a step from the wrong time
+        // fails, and a saved state takes the instance out of Error again.
+        let warn = |inst: &mut Instance, t: f64| {
+            inst.set_real(&r.goal, &[f64::NAN, 0.0]).unwrap();
+            let st = inst.call("s", Call::DoStep, |i| i.do_step(t, 0.02));
+            inst.set_real(&r.goal, &[1.0, 0.0]).unwrap();
+            assert_eq!(
+                inst.call("s", Call::DoStep, |i| i.do_step(t + 0.02, 0.02)),
+                Status::Ok
+            );
+            st
+        };
+        let error = |inst: &mut Instance| {
+            let saved = inst.save().unwrap();
+            let st = inst.call("s", Call::DoStep, |i| i.do_step(-5.0, 0.02));
+            assert_eq!(
+                inst.call("r", Call::FmuState, |i| i.restore(&saved)),
+                Status::Ok
+            );
+            st
+        };
+        let n = logged(&rec);
+        assert_eq!(warn(&mut inst, 0.0), Status::Warning);
+        assert_eq!(error(&mut inst), Status::Error);
+        assert_eq!(logged(&rec), n + 2);
+        // Each category alone: the status stays, only the message goes.
+        set(&mut inst, false, &["logStatusWarning"]);
+        let n = logged(&rec);
+        assert_eq!(warn(&mut inst, 0.04), Status::Warning);
+        assert_eq!(logged(&rec), n);
+        assert_eq!(error(&mut inst), Status::Error);
+        assert_eq!(logged(&rec), n + 1);
+        set(&mut inst, false, &["logStatusError"]);
+        let n = logged(&rec);
+        assert_eq!(error(&mut inst), Status::Error);
+        assert_eq!(logged(&rec), n);
+        // Switched on by name again, and all at once: events too.
+        set(&mut inst, true, &["logStatusError"]);
+        assert_eq!(error(&mut inst), Status::Error);
+        assert_eq!(logged(&rec), n + 1);
+        set(&mut inst, false, &[]);
+        let n = logged(&rec);
+        assert_eq!(error(&mut inst), Status::Error);
+        assert_eq!(warn(&mut inst, 0.08), Status::Warning);
+        assert_eq!(logged(&rec), n);
+        set(&mut inst, true, &[]);
+        assert_eq!(warn(&mut inst, 0.12), Status::Warning);
+        assert_eq!(error(&mut inst), Status::Error);
+        // The warning, the error, and the events of the save and restore.
+        assert_eq!(logged(&rec), n + 4);
     }
 }

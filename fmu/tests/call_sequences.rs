@@ -1,5 +1,6 @@
 //! Random sequences of FMI calls on every model, misuse and bad values included, as an importer
-//! may make them: no call panics, every failed call logs why, fmi2Error is sticky until a reset
+//! may make them: no call panics, every failed call logs why (unless fmi2SetDebugLogging switched
+//! its category off), fmi2Error is sticky until a reset
 //! or a restored state, the navigator's outputs stay finite, and the same calls on a fresh
 //! instance give the same results bit for bit.
 
@@ -255,6 +256,8 @@ struct Run {
     /// Saved states, each with whether the instance was in Error when it was saved.
     saved: Vec<(FmuState, bool)>,
     in_error: bool,
+    /// Whether warnings and errors go to the logger, as fmi2SetDebugLogging last set them.
+    logged: [bool; 2],
 }
 
 impl Run {
@@ -268,6 +271,7 @@ impl Run {
             spec: spec.clone(),
             saved: vec![(foreign.clone(), false)],
             in_error: false,
+            logged: [true; 2],
         }
     }
 
@@ -419,7 +423,12 @@ impl Run {
         };
         let log = self.log.0.borrow();
         let new = &log[logged_before..];
-        if status != Status::Ok {
+        let shown = match status {
+            Status::Ok => false,
+            Status::Warning => self.logged[0],
+            _ => self.logged[1],
+        };
+        if shown {
             assert!(
                 new.iter().any(|(s, _)| *s == status),
                 "step {step}: {op:?} returned {status:?} and logged {new:?}"
@@ -444,6 +453,17 @@ impl Run {
             );
             if must_fail {
                 assert_eq!(status, Status::Error, "step {step}: {op:?} after an error");
+            }
+        }
+        if let (Op::DebugLogging(on, cats), Status::Ok) = (op, status) {
+            for (logged, name) in self
+                .logged
+                .iter_mut()
+                .zip(["logStatusWarning", "logStatusError"])
+            {
+                if cats.is_empty() || cats.iter().any(|c| c == name) {
+                    *logged = *on;
+                }
             }
         }
         match (op, status) {

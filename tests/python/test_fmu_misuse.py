@@ -194,6 +194,25 @@ def test_an_incomplete_set_is_refused_at_the_exit(nav):
     assert any("bad parameters" in m and "sonar_min_range" in m for m in nav.errors()), nav.errors()
 
 
+def test_debug_logging_switched_off_checks_no_names_and_can_silence_warnings_and_errors(nav):
+    """As in the Reference FMUs: category names are checked when logging is switched on, and
+    logStatusWarning and logStatusError can be switched off (the statuses stay)."""
+    nav.fmu.setDebugLogging(False, ["nope"])
+    with pytest.raises(FMICallException):
+        nav.fmu.setDebugLogging(True, ["nope"])
+    assert any('"nope"' in m for m in nav.errors())
+    nav.fmu.reset()
+    nav.init()
+    nav.fmu.setDebugLogging(False, ["logStatusError"])
+    before = len(nav.messages)
+    expect_error(nav.fmu.doStep, 5.0, 0.02)
+    assert len(nav.messages) == before
+    nav.fmu.reset()
+    nav.fmu.setDebugLogging(True, ["logStatusError"])
+    expect_error(nav.fmu.doStep, 0.0, 0.02)
+    assert len(nav.messages) == before + 1
+
+
 def test_an_unknown_planner_is_an_error_that_names_the_choices():
     p = Slave(NAV_FMU, "navigator")
     with pytest.raises(FMICallException):
