@@ -14,6 +14,59 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 /// 5 MB).
 pub const MAX_MISSION_BYTES: u64 = 64 << 20;
 
+/// Which file a path names, to tell two paths of one file apart from two files: the device and
+/// the inode of a file that exists (through links, `./a` and `a` alike), or its folder's real
+/// path and its name for one that does not yet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum FileId {
+    #[cfg(unix)]
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+impl FileId {
+    fn of(path: &Path) -> Option<FileId> {
+        match std::fs::metadata(path) {
+            #[cfg(unix)]
+            Ok(m) => {
+                use std::os::unix::fs::MetadataExt;
+                Some(FileId::Inode(m.dev(), m.ino()))
+            }
+            #[cfg(not(unix))]
+            Ok(_) => std::fs::canonicalize(path).ok().map(FileId::Path),
+            Err(_) => {
+                let name = path.file_name()?;
+                let dir = match path.parent() {
+                    Some(d) if !d.as_os_str().is_empty() => d,
+                    _ => Path::new("."),
+                };
+                Some(FileId::Path(std::fs::canonicalize(dir).ok()?.join(name)))
+            }
+        }
+    }
+}
+
+/// The files this command has read (an input) or will write (an output), with what they are
+/// ("configuration file", "the log"), so that an output naming an input, or another output,
+/// is refused before the work: `robot sim --log cfg.toml --config cfg.toml` replaced the
+/// configuration with the log.
+static FILES_SEEN: std::sync::Mutex<Vec<(FileId, String, bool)>> =
+    std::sync::Mutex::new(Vec::new());
+
+fn note_file(id: FileId, what: &str, output: bool) {
+    if let Ok(mut seen) = FILES_SEEN.lock() {
+        seen.push((id, what.to_string(), output));
+    }
+}
+
+/// What this command already reads or writes at `id`, and whether that is an output.
+fn file_seen(id: &FileId) -> Option<(String, bool)> {
+    let seen = FILES_SEEN.lock().ok()?;
+    seen.iter()
+        .find(|(i, _, _)| i == id)
+        .map(|(_, what, output)| (what.clone(), *output))
+}
+
 /// The bytes of the regular file at `path`, of at most `max` bytes; `what` names it in the
 /// error. A device, a pipe or a directory is refused before anything is read from it.
 pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
@@ -21,6 +74,9 @@ pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
     let meta = std::fs::metadata(path).with_context(|| format!("cannot read {what} {shown}"))?;
     if !meta.is_file() {
         bail!("cannot read {what} {shown}: not a regular file");
+    }
+    if let Some(id) = FileId::of(path) {
+        note_file(id, what, false);
     }
     if meta.len() > max {
         bail!(
@@ -79,9 +135,19 @@ impl OutputFile {
     /// Checks that `path` can be written: an existing file opened for writing (not emptied),
     /// and a new file made and taken away again beside it; `what` names it in errors ("the
     /// map").
+    ///
+    /// A file this command reads, or writes as another output, is refused by name: the output
+    /// would replace it.
     pub fn open(path: &Path, what: &str) -> Result<OutputFile> {
         let shown = path.display();
         let cannot = || format!("cannot write {what} to {shown}");
+        let id = FileId::of(path);
+        if let Some((other, output)) = id.as_ref().and_then(file_seen) {
+            if output {
+                bail!("{}: {other} is written there too", cannot());
+            }
+            bail!("{}: it is the {other} this command reads", cannot());
+        }
         let how = match std::fs::metadata(path) {
             Ok(m) if m.is_dir() => bail!("cannot write {what} to {shown}: a directory is there"),
             Ok(m) if m.is_file() => {
@@ -116,6 +182,10 @@ impl OutputFile {
             }
             Err(e) => return Err(e).with_context(cannot),
         };
+        // Devices and pipes (`/dev/stdout` for two outputs) are no file to replace.
+        if let (Some(id), Placing::Replaced { .. }) = (id, &how) {
+            note_file(id, what, true);
+        }
         Ok(OutputFile {
             path: path.to_path_buf(),
             how,

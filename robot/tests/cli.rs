@@ -1187,6 +1187,149 @@ fn files_an_editor_began_with_a_byte_order_mark_read_as_without_it() {
     );
 }
 
+/// An output that names a file the command reads, or another of its outputs, is refused before
+/// the run, by name, and the file is left as it was: the log once replaced the world's map or
+/// the configuration, the results a BARN arena, and a log named as the saved map was lost.
+#[test]
+fn an_output_that_names_an_input_or_another_output_is_refused() {
+    let tmp = scratch("overlap");
+    let dir = tmp.path();
+    let map = dir.join("ar.map");
+    std::fs::copy(repo().join("tests/data/movingai/arena.map"), &map).unwrap();
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, "[goal]\ntolerance = 0.3\n").unwrap();
+    let barn = dir.join("barn");
+    std::fs::create_dir(&barn).unwrap();
+    std::fs::copy(
+        repo().join("tests/data/barn/world_0_arena.txt"),
+        barn.join("world_0_arena.txt"),
+    )
+    .unwrap();
+    let p = |f: &std::path::Path| f.to_str().unwrap().to_string();
+    let arena = barn.join("world_0_arena.txt");
+    // The same file by another path: through a link, and with `./` in it.
+    let link = dir.join("link.toml");
+    std::os::unix::fs::symlink(&cfg, &link).unwrap();
+    let dotted = format!("{}/./ar.map", dir.display());
+    let sim_map = [
+        "sim",
+        "--start",
+        "1.5,1.5",
+        "--goal",
+        "8,8",
+        "--time-limit",
+        "1",
+    ];
+    let (x_yaml, x_pgm) = (p(&dir.join("x.yaml")), p(&dir.join("x.pgm")));
+    let cases: Vec<(Vec<String>, String)> = vec![
+        (
+            [&sim_map[..], &["--world", &p(&map), "--log", &dotted]]
+                .concat()
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            format!("cannot write the log to {dotted}: it is the map file this command reads"),
+        ),
+        (
+            [
+                "sim",
+                "--time-limit",
+                "1",
+                "--config",
+                &p(&cfg),
+                "--log",
+                &p(&link),
+            ]
+            .map(String::from)
+            .to_vec(),
+            format!(
+                "cannot write the log to {}: it is the configuration file this command reads",
+                p(&link)
+            ),
+        ),
+        (
+            [
+                "bench",
+                "--suites",
+                "barn",
+                "--barn",
+                &p(&barn),
+                "--planners",
+                "paper",
+                "--out",
+                &p(&arena),
+            ]
+            .map(String::from)
+            .to_vec(),
+            format!(
+                "cannot write the results to {}: it is the world file this command reads",
+                p(&arena)
+            ),
+        ),
+        (
+            [
+                "sim",
+                "--time-limit",
+                "1",
+                "--save-map",
+                &x_yaml,
+                "--log",
+                &x_yaml,
+            ]
+            .map(String::from)
+            .to_vec(),
+            format!("cannot write the log to {x_yaml}: the map is written there too"),
+        ),
+        (
+            [
+                "sim",
+                "--time-limit",
+                "1",
+                "--save-map",
+                &x_yaml,
+                "--log",
+                &x_pgm,
+            ]
+            .map(String::from)
+            .to_vec(),
+            format!("cannot write the log to {x_pgm}: the map is written there too"),
+        ),
+    ];
+    for (args, why) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = robot(&args);
+        let err = text(&o).1;
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&why), "{args:?}: {err}");
+    }
+    // Nothing was written over, and nothing made.
+    assert_eq!(
+        std::fs::read(&map).unwrap(),
+        std::fs::read(repo().join("tests/data/movingai/arena.map")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read_to_string(&cfg).unwrap(),
+        "[goal]\ntolerance = 0.3\n"
+    );
+    assert_eq!(
+        std::fs::read(&arena).unwrap(),
+        std::fs::read(repo().join("tests/data/barn/world_0_arena.txt")).unwrap()
+    );
+    assert!(!dir.join("x.yaml").exists() && !dir.join("x.pgm").exists());
+    // Two outputs into one device are no file to replace: both go there.
+    let o = robot(&[
+        "sim",
+        "--time-limit",
+        "1",
+        "--json",
+        "--log",
+        "/dev/null",
+        "--save-map",
+        &x_yaml,
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o).1);
+}
+
 /// An output that cannot be written is said before the run, which it would otherwise lose
 /// after the run: the figure folder of `sim`, `plan` and `bench`, and `bench`'s results file.
 #[test]
