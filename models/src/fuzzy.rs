@@ -225,9 +225,10 @@ fn default_resolution() -> usize {
 
 /// One controller as data.
 ///
-/// Unlike the other parameter structs this one has no defaults per field (except
-/// `resolution`): a rule table only makes sense with its own terms, so a section that is given
-/// must be complete. [`FuzzyParams`] supplies whole default controllers.
+/// In a configuration file each of its five parts (`resolution`, `phi`, `prev`, `output`,
+/// `rules`) may be left out and is then the default controller's ([`FuzzyParams`]); a variable
+/// that is given must be whole (its universe and its terms), and the rule table must name its
+/// terms (checked by [`FuzzyConfig::validate`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FuzzyConfig {
@@ -302,7 +303,7 @@ impl FuzzyConfig {
 
 /// Both controllers, as a configuration section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "FuzzyParamsDoc")]
 pub struct FuzzyParams {
     /// The heading controller (φ, previous Δω → Δω). Default [`FuzzyConfig::heading`] with
     /// Δmax = 0.25 m/s.
@@ -310,6 +311,56 @@ pub struct FuzzyParams {
     /// The speed controller (φ, previous speed → speed). Default [`FuzzyConfig::speed`] with
     /// vmax = 0.5 m/s.
     pub speed: FuzzyConfig,
+}
+
+/// `[fuzzy]` as a file may give it: each controller, and each of its parts, optional.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FuzzyParamsDoc {
+    #[serde(default)]
+    heading: Option<ControllerDoc>,
+    #[serde(default)]
+    speed: Option<ControllerDoc>,
+}
+
+/// `[fuzzy.heading]` or `[fuzzy.speed]` as a file may give it (`[fuzzy.heading] resolution =
+/// 301` alone was refused for a missing `phi`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ControllerDoc {
+    #[serde(default)]
+    resolution: Option<usize>,
+    #[serde(default)]
+    phi: Option<VariableConfig>,
+    #[serde(default)]
+    prev: Option<VariableConfig>,
+    #[serde(default)]
+    output: Option<VariableConfig>,
+    #[serde(default)]
+    rules: Option<Vec<RuleRow>>,
+}
+
+impl ControllerDoc {
+    /// The controller: the parts given, the rest from `default`.
+    fn over(self, default: FuzzyConfig) -> FuzzyConfig {
+        FuzzyConfig {
+            resolution: self.resolution.unwrap_or(default.resolution),
+            phi: self.phi.unwrap_or(default.phi),
+            prev: self.prev.unwrap_or(default.prev),
+            output: self.output.unwrap_or(default.output),
+            rules: self.rules.unwrap_or(default.rules),
+        }
+    }
+}
+
+impl From<FuzzyParamsDoc> for FuzzyParams {
+    fn from(doc: FuzzyParamsDoc) -> Self {
+        let d = FuzzyParams::default();
+        FuzzyParams {
+            heading: doc.heading.map_or(d.heading.clone(), |c| c.over(d.heading)),
+            speed: doc.speed.map_or(d.speed.clone(), |c| c.over(d.speed)),
+        }
+    }
 }
 
 impl Default for FuzzyParams {
@@ -863,16 +914,23 @@ mod tests {
         assert_eq!(toml::from_str::<FuzzyParams>(&text).unwrap(), p);
         let json = serde_json::to_string(&p).unwrap();
         assert_eq!(serde_json::from_str::<FuzzyParams>(&json).unwrap(), p);
-        // A missing section is the default; a given one needs its terms and rules.
+        // A missing section is the default, and so is a missing part of a given one; a
+        // variable given is whole.
         let mut table = toml::Table::new();
         table.insert("speed".into(), toml::Value::try_from(&p.speed).unwrap());
         let only_speed = toml::to_string(&table).unwrap();
         let q: FuzzyParams = toml::from_str(&only_speed).unwrap();
         assert_eq!(q, p);
-        assert!(toml::from_str::<FuzzyParams>("[heading]\nresolution = 101")
-            .unwrap_err()
-            .to_string()
-            .contains("missing field"));
+        let q: FuzzyParams = toml::from_str("[heading]\nresolution = 101").unwrap();
+        let mut want = p.clone();
+        want.heading.resolution = 101;
+        assert_eq!(q, want);
+        assert!(
+            toml::from_str::<FuzzyParams>("[heading.prev]\nmin = 0.0\nmax = 1.0")
+                .unwrap_err()
+                .to_string()
+                .contains("missing field `terms`")
+        );
         let e = toml::from_str::<FuzzyParams>("[steering]\nresolution = 101").unwrap_err();
         assert!(e.to_string().contains("steering"));
     }

@@ -71,6 +71,40 @@ fn partial_config_keeps_defaults() {
 }
 
 #[test]
+fn a_fuzzy_controller_given_in_part_keeps_the_default_controller_s_other_parts() {
+    let d = Config::default().fuzzy;
+    // The resolution alone (refused for a missing `phi`).
+    let cfg = Config::from_toml("[fuzzy.heading]\nresolution = 301\n").unwrap();
+    assert_eq!(cfg.fuzzy.heading.resolution, 301);
+    assert_eq!(
+        (&cfg.fuzzy.heading.phi, &cfg.fuzzy.heading.rules),
+        (&d.heading.phi, &d.heading.rules)
+    );
+    assert_eq!(cfg.fuzzy.speed, d.speed);
+    // A whole variable, the rules and the other variables the default's.
+    let text = "[fuzzy.speed.output]\nmin = 0.0\nmax = 1.0\n\
+        [[fuzzy.speed.output.terms]]\nname = \"Z\"\ntri = [0.0, 0.0, 0.25]\n\
+        [[fuzzy.speed.output.terms]]\nname = \"S\"\ntri = [0.0, 0.25, 0.5]\n\
+        [[fuzzy.speed.output.terms]]\nname = \"M\"\ntri = [0.25, 0.5, 0.75]\n\
+        [[fuzzy.speed.output.terms]]\nname = \"B\"\ntri = [0.5, 0.75, 1.0]\n\
+        [[fuzzy.speed.output.terms]]\nname = \"VB\"\ntri = [0.75, 1.0, 1.0]\n";
+    let cfg = Config::from_toml(text).unwrap();
+    assert_eq!(cfg.fuzzy.speed.output.max, 1.0);
+    assert_eq!(
+        (&cfg.fuzzy.speed.prev, &cfg.fuzzy.speed.rules),
+        (&d.speed.prev, &d.speed.rules)
+    );
+    cfg.validate().unwrap();
+    // A variable is given whole; a misspelt part is named.
+    let e = Config::from_toml("[fuzzy.heading.phi]\nmin = -1.0\n").unwrap_err();
+    assert!(e.to_string().contains("missing field `max`"), "{e}");
+    let e = Config::from_toml("[fuzzy.heading]\nresolutoin = 301\n").unwrap_err();
+    assert!(e.to_string().contains("unknown field `resolutoin`"), "{e}");
+    let e = Config::from_toml("[fuzzy]\nheadin = 1\n").unwrap_err();
+    assert!(e.to_string().contains("unknown field `headin`"), "{e}");
+}
+
+#[test]
 fn config_errors_name_the_key() {
     let cases = [
         ("[robot]\nwheel_bas = 0.4\n", "wheel_bas"),
