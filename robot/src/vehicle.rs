@@ -923,11 +923,13 @@ impl Vehicle {
         }
     }
 
-    /// The time the ground timeout counts from, when the ground failsafe is armed.
+    /// The time the ground timeout counts from, when the ground failsafe is armed: in GUIDED
+    /// and AUTO, lost link or not. A station that sets one of them again while no heartbeat
+    /// comes (a script that sends none) starts the clock with its command: the robot drives
+    /// for the ground timeout at most, then holds again.
     fn ground_deadline_base(&self) -> Option<f64> {
         if !matches!(self.mode, Mode::Guided | Mode::Auto)
             || self.rt.ground_loss_action == GroundLossAction::Continue
-            || self.ground_lost
         {
             return None;
         }
@@ -936,6 +938,22 @@ impl Vehicle {
                 .unwrap_or(f64::NEG_INFINITY)
                 .max(self.ground_clock_start),
         )
+    }
+
+    /// Starts the ground link's clock again at `now`, for a mode the station set. While the
+    /// link is lost, the failsafe then counts from here, and a STATUSTEXT says so.
+    fn restart_ground_clock(&mut self, now: f64) {
+        self.ground_clock_start = now;
+        if self.ground_lost && self.ground_deadline_base().is_some() {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "ground link still lost: {} for {} s at most without a heartbeat",
+                    self.mode.name(),
+                    models::text::Num(self.rt.ground_timeout_s)
+                ),
+            );
+        }
     }
 
     fn check_ground(&mut self, now: f64) {
@@ -1202,7 +1220,7 @@ impl Vehicle {
     fn reposition(&mut self, now: f64, sys: u8, comp: u8, flags: f32, lat: f64, lon: f64) {
         if flags.is_finite() && (flags as u32) & 1 != 0 && self.mode != Mode::Guided {
             self.set_mode(Mode::Guided);
-            self.ground_clock_start = now;
+            self.restart_ground_clock(now);
         }
         let result = if self.global_goal(lat, lon) {
             MavResult::MAV_RESULT_ACCEPTED
@@ -1270,7 +1288,7 @@ impl Vehicle {
             self.return_home(now);
         } else {
             self.set_mode(mode);
-            self.ground_clock_start = now;
+            self.restart_ground_clock(now);
         }
     }
 
@@ -1298,7 +1316,7 @@ impl Vehicle {
                 Some(m) if self.mode == Mode::Hold => {
                     self.set_mode(m);
                     // The ground link's clock starts again, as at any mode the station sets.
-                    self.ground_clock_start = now;
+                    self.restart_ground_clock(now);
                     self.say(
                         MavSeverity::MAV_SEVERITY_INFO,
                         &format!("continuing: {} resumed", m.name()),
@@ -1319,7 +1337,7 @@ impl Vehicle {
             self.announced = false;
         }
         self.set_mode(Mode::Rtl);
-        self.ground_clock_start = now;
+        self.restart_ground_clock(now);
     }
 
     fn send_home(&mut self) {
@@ -1670,7 +1688,7 @@ impl Vehicle {
                     MAV_RESULT_DENIED
                 } else {
                     self.set_mode(Mode::Auto);
-                    self.ground_clock_start = now;
+                    self.restart_ground_clock(now);
                     MAV_RESULT_ACCEPTED
                 }
             }

@@ -1852,6 +1852,61 @@ fn ground_silence_holds_and_the_heartbeat_resumes() {
 }
 
 #[test]
+fn a_mode_set_while_the_ground_link_is_lost_holds_again_after_the_ground_timeout() {
+    // GUIDED (a new goal with it) or MISSION_START after a ground-loss hold, still without a
+    // heartbeat: the robot drives for the ground timeout at most, then holds again, and says so.
+    let count_lost = |lb: &Loopback| {
+        texts(lb)
+            .iter()
+            .filter(|t| t.starts_with("failsafe: ground link lost"))
+            .count()
+    };
+    let timeout = RuntimeParams::default().ground_timeout_s;
+    for restart in ["guided", "mission start"] {
+        let (mut lb, w) = setup("paper", Config::default());
+        lb.run_until(0.2, |_| false);
+        lb.send_ground(&heartbeat());
+        let s = w.start;
+        upload(&mut lb, &[(s.x + 1.0, s.y), w.goal]);
+        guided_to(&mut lb, w.goal);
+        run_with_heartbeats(&mut lb, 2.0, |_| false);
+        let last_hb = lb.now;
+        lb.run_until(last_hb + timeout + 0.2, |_| false);
+        assert_eq!(lb.vehicle.mode(), Mode::Hold, "{restart}: {:?}", texts(&lb));
+        assert_eq!(count_lost(&lb), 1);
+        let t0 = lb.now;
+        if restart == "guided" {
+            lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+            lb.send_ground(&position_target(w.goal.0, w.goal.1));
+            assert_eq!(lb.vehicle.mode(), Mode::Guided);
+        } else {
+            lb.send_ground(&command(MavCmd::MAV_CMD_MISSION_START, 0.0, 0.0));
+            assert_eq!(lb.vehicle.mode(), Mode::Auto);
+        }
+        assert!(
+            has_text(&lb, "ground link still lost: ")
+                && has_text(&lb, " for 5 s at most without a heartbeat"),
+            "{restart}: {:?}",
+            texts(&lb)
+        );
+        lb.run_until(t0 + timeout - 0.1, |_| false);
+        assert!(moving_lately(&lb, 10), "{restart}: it drives until then");
+        lb.run_until(t0 + timeout + 0.2, |_| false);
+        assert_eq!(lb.vehicle.mode(), Mode::Hold, "{restart}: {:?}", texts(&lb));
+        assert_eq!(count_lost(&lb), 2, "{restart}: {:?}", texts(&lb));
+        let held = lb.board.plant().true_pose();
+        lb.run_until(t0 + 12.0, |_| false);
+        assert!(stopped_lately(&lb, 50), "{restart}: still held");
+        let p = lb.board.plant().true_pose();
+        assert!(p.distance_to(held.x, held.y) < 0.05, "{restart}: {p:?}");
+        assert_eq!(lb.vehicle.mode(), Mode::Hold);
+        // The heartbeat takes it up again, as after the first hold.
+        lb.send_ground(&heartbeat());
+        assert_ne!(lb.vehicle.mode(), Mode::Hold, "{restart}: {:?}", texts(&lb));
+    }
+}
+
+#[test]
 fn heartbeats_from_other_vehicles_or_in_the_robots_name_do_not_keep_the_ground_link() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
