@@ -672,6 +672,11 @@ async fn follow(
                 paused = true;
                 left = None;
             }
+            // The link back with nothing resumed: a HOLD or a pause came meanwhile (another
+            // station's), and the robot stays; the hold is then a mode left like any other.
+            if paused && t.starts_with("ground link back") && !t.ends_with(" resumed") {
+                paused = false;
+            }
         }
         if done(&m, text.as_deref()) {
             return Ok(());

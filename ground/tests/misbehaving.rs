@@ -1102,6 +1102,29 @@ fn a_ground_link_failsafe_pauses_goto_until_the_robot_resumes() {
 }
 
 #[test]
+fn a_hold_given_during_a_ground_link_failsafe_ends_goto_with_7_when_the_link_is_back() {
+    // Another station held the robot while this one was not heard: the link comes back with
+    // nothing resumed, and goto ends as for any stop rather than wait for its timeout.
+    let started = Instant::now();
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(|f, n| match n {
+            1 => {
+                f.mode = 4;
+                say(f, "failsafe: ground link lost, holding (GUIDED paused)");
+            }
+            4 => say(f, "ground link back"),
+            _ => {}
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(err.contains("holds until it hears this station"), "{err}");
+    assert!(err.contains("left GUIDED for HOLD"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
+#[test]
 fn a_ground_link_failsafe_that_returns_home_ends_goto_with_7() {
     // With GCS_LOSS_ACT 2 the robot drives home instead of holding: the goal is over, and goto
     // says so rather than waiting for a GUIDED that will not come back.

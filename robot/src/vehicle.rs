@@ -1280,10 +1280,12 @@ impl Vehicle {
     }
 
     /// A mode a station sets (SET_MODE, DO_SET_MODE): RTL by [`Vehicle::return_home`], the
-    /// others with the ground link's clock started again. A pause is forgotten, even when the
-    /// mode is the one the robot is in: HOLD set while paused means stay.
+    /// others with the ground link's clock started again. A pause is forgotten, and so is the
+    /// mode a ground-loss hold would take up again, even when the mode is the one the robot is
+    /// in: HOLD set while paused, or while the failsafe holds, means stay.
     fn station_mode(&mut self, now: f64, mode: Mode) {
         self.paused = None;
+        self.resume_mode = None;
         if mode == Mode::Rtl {
             self.return_home(now);
         } else {
@@ -1294,8 +1296,10 @@ impl Vehicle {
 
     /// DO_PAUSE_CONTINUE: 0 pauses GUIDED, AUTO or RTL (the robot holds, the goal, the
     /// mission's place or the way home kept), 1 goes on in the mode it paused. Pausing a robot
-    /// that holds already is accepted and changes nothing; pausing MANUAL, going on when nothing
-    /// is paused (or the mode was changed since), or any other param 1 is DENIED.
+    /// that holds already is accepted and changes nothing, except in a ground-loss hold: the
+    /// mode it would take up again when the link is back is paused instead, until a continue.
+    /// Pausing MANUAL, going on when nothing is paused (or the mode was changed since), or any
+    /// other param 1 is DENIED.
     fn pause_continue(&mut self, now: f64, what: f32) -> MavResult {
         match what {
             0.0 => match self.mode {
@@ -1309,7 +1313,16 @@ impl Vehicle {
                     );
                     MavResult::MAV_RESULT_ACCEPTED
                 }
-                Mode::Hold => MavResult::MAV_RESULT_ACCEPTED,
+                Mode::Hold => {
+                    if let Some(m) = self.resume_mode.take() {
+                        self.paused = Some(m);
+                        self.say(
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            &format!("paused: holding ({} paused)", m.name()),
+                        );
+                    }
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
                 Mode::Manual => MavResult::MAV_RESULT_DENIED,
             },
             1.0 => match self.paused.take() {

@@ -1907,6 +1907,66 @@ fn a_mode_set_while_the_ground_link_is_lost_holds_again_after_the_ground_timeout
 }
 
 #[test]
+fn a_hold_or_pause_given_during_a_ground_loss_hold_stays_when_the_link_is_back() {
+    // The operator's HOLD (or pause) during the failsafe is the operator's: the heartbeat that
+    // comes back does not drive the robot off again. A pause goes on at a continue.
+    let timeout = RuntimeParams::default().ground_timeout_s;
+    for given in ["hold", "pause"] {
+        let (mut lb, w) = setup("paper", Config::default());
+        guided_to(&mut lb, w.goal);
+        run_with_heartbeats(&mut lb, 2.0, |_| false);
+        let last_hb = lb.now;
+        lb.run_until(last_hb + timeout + 0.2, |_| false);
+        assert_eq!(lb.vehicle.mode(), Mode::Hold, "{given}: {:?}", texts(&lb));
+        let (cmd, p1, p2) = match given {
+            "hold" => (MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0),
+            _ => (MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 0.0, 0.0),
+        };
+        lb.send_ground(&command(cmd, p1, p2));
+        assert_eq!(
+            acks(&lb).last(),
+            Some(&(cmd, MavResult::MAV_RESULT_ACCEPTED))
+        );
+        lb.send_ground(&heartbeat());
+        let t = lb.now + 5.0;
+        run_with_heartbeats(&mut lb, t, |_| false);
+        assert_eq!(lb.vehicle.mode(), Mode::Hold, "{given}: {:?}", texts(&lb));
+        assert!(stopped_lately(&lb, 100), "{given}: still held");
+        assert!(
+            has_text(&lb, "ground link back"),
+            "{given}: {:?}",
+            texts(&lb)
+        );
+        assert!(
+            !has_text(&lb, "GUIDED resumed"),
+            "{given}: {:?}",
+            texts(&lb)
+        );
+        let pause = MavCmd::MAV_CMD_DO_PAUSE_CONTINUE;
+        lb.send_ground(&command(pause, 1.0, 0.0));
+        if given == "hold" {
+            assert_eq!(
+                acks(&lb).last(),
+                Some(&(pause, MavResult::MAV_RESULT_DENIED))
+            );
+            assert_eq!(lb.vehicle.mode(), Mode::Hold);
+        } else {
+            assert!(has_text(&lb, "paused: holding (GUIDED paused)"));
+            assert_eq!(
+                acks(&lb).last(),
+                Some(&(pause, MavResult::MAV_RESULT_ACCEPTED))
+            );
+            assert_eq!(lb.vehicle.mode(), Mode::Guided);
+            let (gx, gy) = lb.vehicle.goal().expect("the goal kept");
+            assert!((gx - w.goal.0).abs() < 1e-5 && (gy - w.goal.1).abs() < 1e-5);
+            let t = lb.now + 2.0;
+            run_with_heartbeats(&mut lb, t, |_| false);
+            assert!(moving_lately(&lb, 10), "on with the goal at the continue");
+        }
+    }
+}
+
+#[test]
 fn heartbeats_from_other_vehicles_or_in_the_robots_name_do_not_keep_the_ground_link() {
     let (mut lb, w) = setup("paper", Config::default());
     guided_to(&mut lb, w.goal);
