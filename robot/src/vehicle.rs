@@ -1216,9 +1216,11 @@ impl Vehicle {
     }
 
     /// DO_REPOSITION, answered: a GUIDED goal at latitude `lat` and longitude `lon`; with bit 0
-    /// of `flags` (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) the robot switches to GUIDED first.
+    /// of `flags` (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) the robot switches to GUIDED first,
+    /// which starts stopped (a refused goal leaves it holding).
     fn reposition(&mut self, now: f64, sys: u8, comp: u8, flags: f32, lat: f64, lon: f64) {
         if flags.is_finite() && (flags as u32) & 1 != 0 && self.mode != Mode::Guided {
+            self.guided_goal = None;
             self.set_mode(Mode::Guided);
             self.restart_ground_clock(now);
         }
@@ -1282,10 +1284,15 @@ impl Vehicle {
     /// A mode a station sets (SET_MODE, DO_SET_MODE): RTL by [`Vehicle::return_home`], the
     /// others with the ground link's clock started again. A pause is forgotten, and so is the
     /// mode a ground-loss hold would take up again, even when the mode is the one the robot is
-    /// in: HOLD set while paused, or while the failsafe holds, means stay.
+    /// in: HOLD set while paused, or while the failsafe holds, means stay. GUIDED entered from
+    /// another mode starts stopped, as ArduPilot Rover's does: the robot holds until a target
+    /// comes, never driving off to the goal it had before.
     fn station_mode(&mut self, now: f64, mode: Mode) {
         self.paused = None;
         self.resume_mode = None;
+        if mode == Mode::Guided && self.mode != Mode::Guided {
+            self.guided_goal = None;
+        }
         if mode == Mode::Rtl {
             self.return_home(now);
         } else {

@@ -375,6 +375,37 @@ fn pause_holds_the_robot_and_continue_goes_on_with_the_goal() {
     assert_eq!(pause(&mut lb, 0.0), MAV_RESULT_DENIED);
 }
 
+#[test]
+fn guided_set_again_starts_stopped_until_a_new_target_comes() {
+    // ArduPilot Rover's GUIDED holds position until it gets a target: GUIDED set again after
+    // a HOLD does not drive off to the goal from before. GUIDED set while in GUIDED changes
+    // nothing (a station that repeats its command).
+    let (mut lb, w) = driving_in_paper(3.0);
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    assert!(lb.vehicle.goal().is_some(), "GUIDED again while in GUIDED");
+    let t = lb.now + 1.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    assert!(moving_lately(&lb, 10));
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 4.0));
+    let t = lb.now + 2.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0));
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert_eq!(lb.vehicle.goal(), None);
+    let held = lb.board.plant().true_pose();
+    let t = lb.now + 5.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    assert!(stopped_lately(&lb, 200), "GUIDED without a target holds");
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(held.x, held.y) < 0.05, "{p:?} from {held:?}");
+    // A target then drives it as usual.
+    lb.send_ground(&position_target(w.goal.0, w.goal.1));
+    assert!(lb.vehicle.goal().is_some());
+    let t = lb.now + 2.0;
+    run_with_heartbeats(&mut lb, t, |_| false);
+    assert!(moving_lately(&lb, 10), "driving to the new target");
+}
+
 /// The last HOME_POSITION the robot sent, as world (east, north).
 fn last_home(lb: &Loopback) -> Option<(f64, f64)> {
     lb.ground_rx.iter().rev().find_map(|(_, m)| match m {
