@@ -2154,7 +2154,8 @@ impl Vehicle {
 
     /// A waypoint's world position from its x and y: `Ok` north and east metres (LOCAL_NED),
     /// `Err` latitude and longitude in degrees (a global frame). Refused with the parameter
-    /// that is not a position: x for a NaN north or a latitude beyond ±90°, y likewise.
+    /// that is not a position: x for a north that is not finite (NaN, ±infinity) or a latitude
+    /// beyond ±90°, y likewise.
     fn item_position(
         &self,
         xy: Result<(f64, f64), (f64, f64)>,
@@ -2163,10 +2164,10 @@ impl Vehicle {
             Ok(ne) => (ne, (f64::INFINITY, f64::INFINITY)),
             Err(ll) => (ll, (90.0, 180.0)),
         };
-        if x.is_nan() || x.abs() > x_max {
+        if !x.is_finite() || x.abs() > x_max {
             return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X);
         }
-        if y.is_nan() || y.abs() > y_max {
+        if !y.is_finite() || y.abs() > y_max {
             return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y);
         }
         Ok(match xy {

@@ -1634,15 +1634,17 @@ fn a_waypoint_that_is_not_a_position_is_refused_naming_its_parameter() {
             _ => None,
         })
     };
-    let nan_north = MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
-        x: f32::NAN,
-        y: 1.0,
-        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-        frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    });
+    let local = |x: f32, y: f32| {
+        MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+            x,
+            y,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    };
     let global = |lat: f64, lon: f64| {
         MavMessage::MISSION_ITEM_INT(waypoint(
             0,
@@ -1654,9 +1656,20 @@ fn a_waypoint_that_is_not_a_position_is_refused_naming_its_parameter() {
     use MavMissionResult::*;
     for (item, result, why) in [
         (
-            nan_north,
+            local(f32::NAN, 1.0),
             MAV_MISSION_INVALID_PARAM5_X,
             "x (north or latitude)",
+        ),
+        // Infinity is no position either: the robot would wait in AUTO for ever.
+        (
+            local(f32::INFINITY, 1.0),
+            MAV_MISSION_INVALID_PARAM5_X,
+            "x (north or latitude)",
+        ),
+        (
+            local(1.0, f32::NEG_INFINITY),
+            MAV_MISSION_INVALID_PARAM6_Y,
+            "y (east or longitude)",
         ),
         (
             global(214.7, 8.0),
