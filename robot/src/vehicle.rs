@@ -1060,7 +1060,11 @@ impl Vehicle {
                 errors_count3: self.stats.unknown_sonar_ids.min(u16::MAX as u64) as u16,
                 errors_count4: self.stats.odometry_refused.min(u16::MAX as u64) as u16,
                 battery_remaining: -1,
-                ..Default::default()
+                // Every field is set: the bitflags' Default is their first flag, not none
+                // (here a recovery system, a parachute, that the robot does not have).
+                onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
             }),
         );
     }

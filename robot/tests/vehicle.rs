@@ -758,6 +758,26 @@ fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_
 }
 
 /// How many messages named `name` the ground received in [t0, t1).
+#[test]
+fn sys_status_reports_the_sonars_and_motors_and_no_other_system() {
+    // The extended sensor fields (a recovery system, a parachute, is their first bit) stay
+    // empty: a station would show a parachute that the robot does not have.
+    let (mut lb, _) = setup("paper", Config::default());
+    lb.run_until(2.5, |_| false);
+    let Some(MavMessage::SYS_STATUS(s)) = last_named(&lb, "SYS_STATUS") else {
+        panic!("no SYS_STATUS")
+    };
+    let has = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+    assert_eq!(s.onboard_control_sensors_present, has);
+    assert_eq!(s.onboard_control_sensors_enabled, has);
+    assert!(s.onboard_control_sensors_health.contains(has), "{s:?}");
+    let none = MavSysStatusSensorExtended::empty();
+    assert_eq!(s.onboard_control_sensors_present_extended, none, "{s:?}");
+    assert_eq!(s.onboard_control_sensors_enabled_extended, none, "{s:?}");
+    assert_eq!(s.onboard_control_sensors_health_extended, none, "{s:?}");
+}
+
 fn count_named(lb: &Loopback, name: &str, t0: f64, t1: f64) -> usize {
     use mavlink::Message;
     lb.ground_rx
