@@ -260,6 +260,9 @@ pub struct Vehicle {
     /// How often each DO_JUMP of the mission has jumped (0 for the other items).
     jumps_done: Vec<u32>,
     mission_seq: usize,
+    /// The item after which the mission ends, as MISSION_START's param 2 gave it (`None`: at
+    /// the end of the list).
+    mission_last: Option<usize>,
     upload: Option<Upload>,
     announced: bool,
     last_ground_hb: Option<f64>,
@@ -377,6 +380,7 @@ impl Vehicle {
             mission_as_sent: Vec::new(),
             jumps_done: Vec::new(),
             mission_seq: 0,
+            mission_last: None,
             upload: None,
             announced: false,
             last_ground_hb: None,
@@ -812,18 +816,18 @@ impl Vehicle {
                 Some(&MissionItem::Speed(v)) => {
                     // Checked when it was uploaded: always taken.
                     self.change_speed(1.0, v);
-                    seq + 1
+                    self.next_in_order(seq)
                 }
                 Some(&MissionItem::Jump(to, repeat)) => {
                     // A jump for ever counts nothing (a patrol of years would overflow).
                     let done = &mut self.jumps_done[seq];
                     if repeat < 0 {
-                        usize::from(to)
+                        Some(usize::from(to))
                     } else if i64::from(*done) < i64::from(repeat) {
                         *done += 1;
-                        usize::from(to)
+                        Some(usize::from(to))
                     } else {
-                        seq + 1
+                        self.next_in_order(seq)
                     }
                 }
                 _ => return,
@@ -840,14 +844,22 @@ impl Vehicle {
                 self.set_mode(Mode::Hold);
                 return;
             }
-            if next < self.mission.len() {
-                self.mission_seq = next;
-                self.announced = false;
-                self.send_mission_current();
-            } else {
-                self.complete_mission();
+            match next.filter(|&n| n < self.mission.len()) {
+                Some(next) => {
+                    self.mission_seq = next;
+                    self.announced = false;
+                    self.send_mission_current();
+                }
+                None => self.complete_mission(),
             }
         }
+    }
+
+    /// The item the mission goes on to after item `seq` in the order of the list; `None` when
+    /// it ends there: at the list's last item, or at the last one MISSION_START gave (a jump
+    /// from that item still jumps while it has jumps left).
+    fn next_in_order(&self, seq: usize) -> Option<usize> {
+        (seq + 1 < self.mission.len() && self.mission_last != Some(seq)).then_some(seq + 1)
     }
 
     fn complete_mission(&mut self) {
@@ -872,12 +884,13 @@ impl Vehicle {
                         MavSeverity::MAV_SEVERITY_INFO,
                         &format!("reached waypoint {seq}"),
                     );
-                    if seq + 1 < self.mission.len() {
-                        self.mission_seq += 1;
-                        self.announced = false;
-                        self.send_mission_current();
-                    } else {
-                        self.complete_mission();
+                    match self.next_in_order(seq) {
+                        Some(next) => {
+                            self.mission_seq = next;
+                            self.announced = false;
+                            self.send_mission_current();
+                        }
+                        None => self.complete_mission(),
                     }
                 } else if self.mode == Mode::Rtl {
                     self.say(MavSeverity::MAV_SEVERITY_INFO, "home reached");
@@ -1707,15 +1720,7 @@ impl Vehicle {
                 self.return_home(now);
                 MAV_RESULT_ACCEPTED
             }
-            MavCmd::MAV_CMD_MISSION_START => {
-                if self.mission.is_empty() {
-                    MAV_RESULT_DENIED
-                } else {
-                    self.set_mode(Mode::Auto);
-                    self.restart_ground_clock(now);
-                    MAV_RESULT_ACCEPTED
-                }
-            }
+            MavCmd::MAV_CMD_MISSION_START => self.mission_start(now, c.param1, c.param2),
             MavCmd::MAV_CMD_DO_SET_HOME => {
                 let (lat, lon) = (f64::from(c.param5), f64::from(c.param6));
                 return self.do_set_home(sys, comp, c.param1, lat, lon);
@@ -2104,6 +2109,62 @@ impl Vehicle {
         );
     }
 
+    /// MISSION_START: AUTO from item `first` (param 1) to item `last` (param 2), after which
+    /// the mission ends; 0 for `last`, as stations send it, or the list's last item run it to
+    /// the end. A start: the jumps count afresh, and a complete mission runs again. DENIED,
+    /// with a STATUSTEXT, without a mission or for an item that is not one of it.
+    fn mission_start(&mut self, now: f64, first: f32, last: f32) -> MavResult {
+        let n = self.mission.len();
+        if n == 0 {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "mission start refused: no mission",
+            );
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let item = |p: f32, from: usize| {
+            (p >= from as f32 && p.fract() == 0.0 && p < n as f32).then_some(p as usize)
+        };
+        let Some(first) = item(first, 0) else {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "mission start refused: first item (param 1) {} is not an item 0 to {}",
+                    models::text::Num(f64::from(first)),
+                    n - 1
+                ),
+            );
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        let last_item = if last == 0.0 {
+            Some(n - 1)
+        } else {
+            item(last, first)
+        };
+        let Some(last) = last_item else {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!(
+                    "mission start refused: last item (param 2) {} is not 0 (the end) or an \
+                     item {first} to {}",
+                    models::text::Num(f64::from(last)),
+                    n - 1
+                ),
+            );
+            return MavResult::MAV_RESULT_DENIED;
+        };
+        self.mission_last = (last + 1 < n).then_some(last);
+        self.jumps_done.iter_mut().for_each(|d| *d = 0);
+        self.mission_seq = first;
+        self.announced = false;
+        // Not complete any more: a mode left on the way pauses it.
+        self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
+        self.set_mode(Mode::Auto);
+        self.restart_ground_clock(now);
+        self.send_mission_current();
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
     /// Makes item `seq` the mission's current one when it has one (in AUTO the robot drives
     /// on to it), and says where the mission stands (MISSION_CURRENT) either way. With
     /// `reset`, the jumps start over, and a complete mission is paused at `seq`.
@@ -2132,6 +2193,7 @@ impl Vehicle {
         self.jumps_done.clear();
         self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
         self.mission_seq = 0;
+        self.mission_last = None;
     }
 
     fn mission_count(&mut self, now: f64, sys: u8, comp: u8, count: u16) {
@@ -2286,6 +2348,7 @@ impl Vehicle {
             self.mission = items;
             self.mission_phase = MissionState::MISSION_STATE_NOT_STARTED;
             self.mission_seq = 0;
+            self.mission_last = None;
             self.announced = false;
             self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
             self.say(

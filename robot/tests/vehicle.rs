@@ -1118,6 +1118,91 @@ fn a_mission_of_three_waypoints_reaches_each() {
 }
 
 #[test]
+fn mission_start_runs_from_its_first_item_to_its_last_and_again_when_complete() {
+    // MAV_CMD_MISSION_START: param 1 the first item to run, param 2 the last (0: to the end).
+    let start = |lb: &mut Loopback, first: f32, last: f32| {
+        lb.send_ground(&command(MavCmd::MAV_CMD_MISSION_START, first, last));
+        match acks(lb).last() {
+            Some(&(MavCmd::MAV_CMD_MISSION_START, r)) => r,
+            other => panic!("no answer: {other:?}"),
+        }
+    };
+    let completions = |lb: &Loopback| {
+        texts(lb)
+            .iter()
+            .filter(|t| *t == "mission complete")
+            .count()
+    };
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let s = w.start;
+    let pts = [
+        (s.x + 1.0, s.y),
+        (s.x + 1.0, s.y + 1.0),
+        (s.x + 2.0, s.y + 1.0),
+    ];
+    upload(&mut lb, &pts);
+    use MavResult::*;
+    // Items that are not the mission's, and a last item before the first.
+    for (first, last, why) in [
+        (3.0, 0.0, "first item (param 1) 3 is not an item 0 to 2"),
+        (0.5, 0.0, "first item (param 1) 0.5 is not an item 0 to 2"),
+        (-1.0, 0.0, "first item (param 1) -1 is not an item 0 to 2"),
+        (
+            2.0,
+            1.0,
+            "last item (param 2) 1 is not 0 (the end) or an item 2 to 2",
+        ),
+        (
+            0.0,
+            3.0,
+            "last item (param 2) 3 is not 0 (the end) or an item 0 to 2",
+        ),
+    ] {
+        assert_eq!(
+            start(&mut lb, first, last),
+            MAV_RESULT_DENIED,
+            "{first} {last}"
+        );
+        let text = format!("mission start refused: {why}");
+        assert!(texts(&lb).contains(&text), "{:?}", texts(&lb));
+        assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    }
+    // From item 1: the robot never goes to item 0.
+    lb.send_ground(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    assert_eq!(start(&mut lb, 1.0, 0.0), MAV_RESULT_ACCEPTED);
+    assert_eq!(lb.vehicle.mode(), Mode::Auto);
+    let MissionItem::Waypoint(x1, y1) = lb.vehicle.mission()[1] else {
+        panic!("item 1 is a waypoint")
+    };
+    assert_eq!(lb.vehicle.goal(), Some((x1, y1)));
+    run_with_heartbeats(&mut lb, 90.0, |lb| has_text(lb, "mission complete"));
+    assert_eq!(items_reached(&lb), vec![1, 2]);
+    // Complete: a start 0, 0 runs it all again, from item 0 (the robot drives back there).
+    assert_eq!(start(&mut lb, 0.0, 0.0), MAV_RESULT_ACCEPTED);
+    assert_eq!(lb.vehicle.mode(), Mode::Auto);
+    let t = lb.now + 90.0;
+    run_with_heartbeats(&mut lb, t, |lb| completions(lb) == 2);
+    assert_eq!(items_reached(&lb), vec![1, 2, 0, 1, 2], "{:?}", texts(&lb));
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(pts[2].0, pts[2].1) < 0.5, "{p:?}");
+    // From item 0 to item 1: the mission ends there, item 2 not driven to.
+    assert_eq!(start(&mut lb, 0.0, 1.0), MAV_RESULT_ACCEPTED);
+    let t = lb.now + 90.0;
+    run_with_heartbeats(&mut lb, t, |lb| completions(lb) == 3);
+    assert_eq!(
+        items_reached(&lb),
+        vec![1, 2, 0, 1, 2, 0, 1],
+        "{:?}",
+        texts(&lb)
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    let p = lb.board.plant().true_pose();
+    assert!(p.distance_to(pts[1].0, pts[1].1) < 0.5, "{p:?}");
+}
+
+#[test]
 #[allow(deprecated)] // MISSION_SET_CURRENT: ground stations still send it.
 fn geofence_and_rally_transactions_leave_the_mission_alone() {
     use MavMissionType::*;
