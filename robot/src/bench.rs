@@ -90,7 +90,8 @@ pub struct BenchArgs {
     /// `[runtime]` table sets the runs through the robot's runtime (`+mavlink`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Write one line per run here: CSV when the name ends in `.csv`, JSON lines otherwise.
+    /// Write one line per run here: CSV when the name ends in `.csv` (in any case), JSON lines
+    /// otherwise.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Write figures here: trajectories of the planners overlaid on a few worlds, histograms of
@@ -190,9 +191,9 @@ impl Method {
 }
 
 fn parse_planners(s: &str) -> Result<Vec<Method>> {
-    s.split(',')
-        .map(str::trim)
-        .filter(|p| !p.is_empty())
+    let names = listed(s, "--planners")?;
+    names
+        .into_iter()
         .map(|m| {
             let (p, mavlink) = match m.strip_suffix("+mavlink") {
                 Some(p) => (p, true),
@@ -208,6 +209,19 @@ fn parse_planners(s: &str) -> Result<Vec<Method>> {
             Ok(Method { planner, mavlink })
         })
         .collect()
+}
+
+/// The names of a comma-separated option's list, without blanks; a name given twice is refused
+/// (`--suites traps,traps` ran every world twice).
+fn listed<'a>(s: &'a str, option: &str) -> Result<Vec<&'a str>> {
+    let mut names: Vec<&str> = Vec::new();
+    for n in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        if names.contains(&n) {
+            bail!("{option} names {n:?} twice");
+        }
+        names.push(n);
+    }
+    Ok(names)
 }
 
 /// The optimal path length on the true map from the start to the goal, m: the full polyline
@@ -569,12 +583,7 @@ fn movingai_scenarios(dir: &Path, n: usize, seed: u64) -> Result<Vec<Scenario>> 
 
 fn scenarios(args: &BenchArgs) -> Result<Vec<Scenario>> {
     let mut out = Vec::new();
-    for suite in args
-        .suites
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-    {
+    for suite in listed(&args.suites, "--suites")? {
         match suite {
             "barn" => out.extend(barn_scenarios(&args.barn, args.barn_limit)?),
             "traps" => {
@@ -794,12 +803,16 @@ fn csv_opt(x: Option<f64>) -> String {
     x.map(|v| v.to_string()).unwrap_or_default()
 }
 
-/// Writes the results to `out` (whose extension says the format: `.csv`, else JSON lines), in
+/// Writes the results to `out` (whose extension says the format: `.csv` or `.CSV`, else JSON lines), in
 /// place of what it held.
 fn write_results(out: &OutputFile, results: &[RunResult]) -> Result<()> {
     let path = out.path();
     let mut w = Vec::new();
-    if path.extension().is_some_and(|e| e == "csv") {
+    if path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+    {
         writeln!(w, "suite,world,planner,reached,collided,trapped,timed_out,time_s,path_length_m,optimal_length_m,path_ratio,min_clearance_m,total_turn_rad,mean_abs_curvature,mean_abs_jerk,steps,step_time_us,barn_ref_m,barn_metric,final_goal_distance_m")?;
         for r in results {
             writeln!(

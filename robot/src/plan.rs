@@ -34,7 +34,8 @@ pub struct PlanArgs {
     octile: bool,
     /// Cell size in metres of a MovingAI map (default 0.2; the other maps have their own; a
     /// scenario plans in cells).
-    #[arg(long, conflicts_with = "scen")]
+    // A negative value reaches the check that says the size must be positive.
+    #[arg(long, conflicts_with = "scen", allow_hyphen_values = true)]
     cell_size: Option<f64>,
     /// Configuration file (cost map parameters and robot radius; not with --scen).
     #[arg(long)]

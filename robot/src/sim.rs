@@ -57,7 +57,8 @@ pub struct SimArgs {
     #[arg(long, value_parser = robot::args::speed, conflicts_with = "ground")]
     speed_limit: Option<f64>,
     /// Cell size in metres of a MovingAI world (default 0.2; the other worlds have their own).
-    #[arg(long)]
+    // A negative value reaches the check that says the size must be positive.
+    #[arg(long, allow_hyphen_values = true)]
     cell_size: Option<f64>,
     /// Print one JSON object with the outcome instead of the summary.
     #[arg(long)]

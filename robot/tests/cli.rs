@@ -318,13 +318,15 @@ fn cell_size_is_taken_by_movingai_maps_and_refused_elsewhere() {
     let o = plan(&["--cell-size", "0.5"]);
     assert!(o.status.success(), "{}", text(&o).1);
     assert!(text(&o).0.contains("path length"), "{}", text(&o).0);
-    let o = plan(&["--cell-size=-0.5"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        text(&o).1.contains("--cell-size must be positive"),
-        "{}",
-        text(&o).1
-    );
+    // With or without an equals sign (`--cell-size -0.5` was "unexpected argument '-0.5'").
+    for o in [plan(&["--cell-size=-0.5"]), plan(&["--cell-size", "-0.5"])] {
+        assert_eq!(o.status.code(), Some(2));
+        assert!(
+            text(&o).1.contains("--cell-size must be positive"),
+            "{}",
+            text(&o).1
+        );
+    }
     // The other maps and worlds have a scale of their own, which a --cell-size would not
     // change: refused, not ignored.
     let yaml = "tests/data/nav2_bench/100by100_10.yaml";
@@ -1038,6 +1040,20 @@ fn bench_runs_a_small_suite_and_writes_csv() {
     // Without a paths_txt folder beside tests/data/barn, L is the optimum: the metric is set.
     let cols: Vec<&str> = lines[1].split(',').collect();
     assert!(cols[17].parse::<f64>().unwrap() > 10.0, "{}", lines[1]);
+    // `.CSV` is CSV too (it was written as JSON lines).
+    let upper = dir.join("RUNS.CSV");
+    let o = robot(&[
+        "bench",
+        "--suites",
+        "traps",
+        "--planners",
+        "vff",
+        "--out",
+        upper.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let csv = std::fs::read_to_string(&upper).unwrap();
+    assert!(csv.starts_with("suite,world,planner,reached,"), "{csv}");
 }
 
 #[test]
@@ -1057,6 +1073,16 @@ fn bench_names_bad_suites_and_planners() {
     );
     let o = robot(&["bench", "--suites", "barn", "--barn", "no/such/dir"]);
     assert!(text(&o).1.contains("no/such/dir"), "{}", text(&o).1);
+    // A name given twice ran its runs twice.
+    for (option, list, name) in [
+        ("--suites", "traps, traps", "traps"),
+        ("--planners", "paper,vff,paper", "paper"),
+    ] {
+        let o = robot(&["bench", option, list]);
+        assert_eq!(o.status.code(), Some(2), "{list}");
+        let want = format!("{option} names \"{name}\" twice");
+        assert!(text(&o).1.contains(&want), "{}", text(&o).1);
+    }
     // Counts that would fill memory with worlds before the first run, or start threads by
     // the hundred thousand (or none), are refused with their bounds.
     for (args, why) in [
