@@ -434,9 +434,18 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
     let mut free_at = (0, String::new());
     let mut mode = None;
     let mut seen: Vec<String> = Vec::new();
-    let mut lines = text.lines().enumerate().peekable();
-    while let Some((i, raw)) = lines.next() {
-        let line = i + 1;
+    // The document's `key: value` lines with their line numbers: its own lines, or the entries
+    // of a flow mapping (`{image: a.pgm, resolution: 0.05, …}`), each at the line it begins on.
+    let entries = match flow_entries(text)? {
+        Some(e) => e,
+        None => text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.to_string()))
+            .collect(),
+    };
+    let mut lines = entries.iter().map(|(n, l)| (*n, l.as_str())).peekable();
+    while let Some((line, raw)) = lines.next() {
         let l = strip_comment(raw).trim();
         if l.is_empty() || l == "---" {
             continue;
@@ -568,6 +577,78 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml, MapError> {
         free_thresh: free.ok_or(MapError::MissingKey { key: "free_thresh" })?,
         mode: mode.unwrap_or_default(),
     })
+}
+
+/// The entries of a YAML document that is one flow mapping (`{key: value, …}`, on one line or
+/// several), as `key: value` texts with the line each begins on; `None` for a block document.
+/// Commas inside `[…]` or quotes belong to their value.
+fn flow_entries(text: &str) -> Result<Option<Vec<(usize, String)>>, MapError> {
+    let mut content = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, strip_comment(l).trim()))
+        .filter(|(_, l)| !l.is_empty() && *l != "---");
+    let Some((first, l)) = content.next() else {
+        return Ok(None);
+    };
+    if !l.starts_with('{') {
+        return Ok(None);
+    }
+    let mut entries = Vec::new();
+    let mut cur = String::new();
+    let (mut cur_line, mut depth, mut quote) = (first, 0usize, None);
+    let mut closed = false;
+    // The line as the file has it, for an error.
+    let syntax = |line: usize| MapError::YamlSyntax {
+        line,
+        found: excerpt(strip_comment(text.lines().nth(line - 1).unwrap_or("")).trim()),
+    };
+    for (line, l) in std::iter::once((first, &l[1..])).chain(content) {
+        if closed {
+            return Err(syntax(line));
+        }
+        if cur.trim().is_empty() {
+            cur_line = line;
+        }
+        for ch in l.chars() {
+            // Nothing may follow the mapping's closing brace.
+            if closed {
+                return Err(syntax(line));
+            }
+            match (ch, quote) {
+                ('"' | '\'', None) => quote = Some(ch),
+                (c, Some(q)) if c == q => quote = None,
+                (_, Some(_)) => {}
+                ('[' | '{', None) => depth += 1,
+                (']', None) => depth = depth.saturating_sub(1),
+                ('}', None) if depth == 0 => {
+                    closed = true;
+                    continue;
+                }
+                ('}', None) => depth -= 1,
+                (',', None) if depth == 0 => {
+                    if !cur.trim().is_empty() {
+                        entries.push((cur_line, cur.trim().to_string()));
+                    }
+                    cur.clear();
+                    continue;
+                }
+                _ => {}
+            }
+            if cur.trim().is_empty() {
+                cur_line = line;
+            }
+            cur.push(ch);
+        }
+        cur.push(' ');
+    }
+    if !closed {
+        return Err(syntax(first));
+    }
+    if !cur.trim().is_empty() {
+        entries.push((cur_line, cur.trim().to_string()));
+    }
+    Ok(Some(entries))
 }
 
 /// The value of a block sequence's item line (`- v`, indented or not), if `raw` is one.

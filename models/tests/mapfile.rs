@@ -200,6 +200,40 @@ fn y_plain() -> models::mapfile::MapYaml {
 }
 
 #[test]
+fn a_yaml_written_as_one_flow_mapping_reads_as_the_same_keys_a_line() {
+    // On one line, and over several with a comment; commas inside the origin's brackets or a
+    // quoted name belong to their value.
+    let one = "{image: map.pgm, resolution: 0.05, origin: [-1.5, 2.0, 0.0], negate: 0, \
+               occupied_thresh: 0.65, free_thresh: 0.196}\n";
+    assert_eq!(parse_map_yaml(one).unwrap(), y_plain());
+    let several = "# a map\n{\n  image: \"map.pgm\",  # the image\n  resolution: 0.05,\n  \
+                   origin: [-1.5,\n  2.0, 0.0], negate: 0,\n  occupied_thresh: 0.65, free_thresh: 0.196,\n}\n";
+    assert_eq!(parse_map_yaml(several).unwrap(), y_plain());
+    let quoted = one.replace("map.pgm", "'a, b.pgm'");
+    assert_eq!(parse_map_yaml(&quoted).unwrap().image, "a, b.pgm");
+    // An error names the line its entry begins on; an unclosed mapping, or more after it, its
+    // line.
+    for (text, want) in [
+        (
+            several.replace("resolution: 0.05", "resolution: -1"),
+            "line 4: bad value `-1` for resolution: expected a positive number",
+        ),
+        (
+            one.replace('}', ""),
+            "line 1: expected `key: value`, found `{image: map.pgm",
+        ),
+        (
+            one.replace('}', "}, x"),
+            "line 1: expected `key: value`, found `{image: map.pgm",
+        ),
+        (one.replace("negate: 0, ", ""), "missing key negate"),
+    ] {
+        let e = parse_map_yaml(&text).unwrap_err().to_string();
+        assert!(e.starts_with(want), "{text}: {e}");
+    }
+}
+
+#[test]
 fn yaml_reads_and_rejects() {
     let y = parse_map_yaml(&format!("{YAML}mode: trinary\nunknown_key: whatever\n")).unwrap();
     assert_eq!(y.image, "map.pgm");
