@@ -1199,6 +1199,39 @@ mod tests {
         assert!(e.message.contains("bad parameters"), "{}", e.message);
     }
 
+    #[test]
+    fn a_plant_state_with_a_pose_or_goal_no_run_makes_is_refused() {
+        let guid = specs()[1].guid.clone();
+        let rec = Recorder::default();
+        let mut inst = Instance::new("plant", &guid, None, Box::new(rec), false).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        inst.do_step(0.0, 0.02).unwrap();
+        let good = inst.save().unwrap();
+        let bytes = inst.serialize(&good).unwrap();
+        assert_eq!(inst.deserialize(&bytes).unwrap(), good);
+        let nan = models::geom::Pose::new(f64::NAN, 1.0, 0.0);
+        for (pose, goal, what) in [
+            (Some(nan), None, "its dead-reckoned pose"),
+            (None, Some((f64::INFINITY, 1.0)), "its goal"),
+        ] {
+            let mut bad = good.clone();
+            let Some(RuntimeState::Plant(p)) = bad.runtime.as_mut() else {
+                unreachable!()
+            };
+            p.edit(pose, goal);
+            // Set directly, and through its bytes (as a file edited by hand comes back).
+            let e = inst.restore(&bad).unwrap_err();
+            assert!(e.message.contains(what), "{}", e.message);
+            let bytes = bad.to_bytes().unwrap();
+            let e = inst.deserialize(&bytes).unwrap_err();
+            assert!(e.message.contains(what), "{}", e.message);
+        }
+        // The instance goes on from its own state: its outputs finite.
+        assert_eq!(inst.restore(&good), Ok(Status::Ok));
+        assert_eq!(inst.do_step(0.02, 0.02), Ok(Status::Ok));
+    }
+
     /// A plant in Initialization Mode, through the calls as the FFI makes them, and its log.
     fn plant_in_initialization_mode() -> (Instance, Recorder, crate::spec::PlantRefs) {
         let rec = Recorder::default();

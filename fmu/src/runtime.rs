@@ -643,7 +643,10 @@ impl Runtime {
                     ranges: Vec::with_capacity(n),
                 }))
             }
-            RuntimeState::Plant(p) => Runtime::Plant(p.clone()),
+            RuntimeState::Plant(p) => {
+                p.check()?;
+                Runtime::Plant(p.clone())
+            }
             RuntimeState::Pass => Runtime::Pass,
         })
     }
@@ -856,6 +859,45 @@ impl NavRuntime {
 }
 
 impl PlantRuntime {
+    /// Whether a plant from a state can go on: its configuration valid, its true and
+    /// dead-reckoned poses, its time and its goal finite, as no run makes them otherwise (an
+    /// edited state with a NaN pose gave NaN outputs).
+    fn check(&self) -> Result<(), String> {
+        self.plant
+            .config()
+            .validate()
+            .map_err(|e| format!("the plant's state is corrupt: {e}"))?;
+        let wheel_base = self.odo.wheel_base();
+        let bad = if !self.plant.true_pose().is_finite() || !self.plant.elapsed_s().is_finite() {
+            Some("its true pose or time")
+        } else if !self.odo.pose().is_finite() {
+            Some("its dead-reckoned pose")
+        } else if wheel_base.to_bits() != self.plant.config().kinematics.wheel_base.to_bits() {
+            Some("its dead reckoning's wheel base")
+        } else if !(self.goal.0.is_finite() && self.goal.1.is_finite()) {
+            Some("its goal")
+        } else {
+            None
+        };
+        match bad {
+            Some(what) => Err(format!(
+                "the plant's state is corrupt: {what} is not one a run makes"
+            )),
+            None => Ok(()),
+        }
+    }
+
+    /// For tests: the plant's state edited as a crafted serialized state could have it.
+    #[cfg(test)]
+    pub(crate) fn edit(&mut self, odometry_pose: Option<Pose>, goal: Option<(f64, f64)>) {
+        if let Some(p) = odometry_pose {
+            self.odo = Odometry::new(p, self.odo.wheel_base());
+        }
+        if let Some(g) = goal {
+            self.goal = g;
+        }
+    }
+
     fn publish(&mut self, r: &PlantRefs, v: &mut Values) {
         let b = self.odo.pose();
         let t = self.plant.true_pose();

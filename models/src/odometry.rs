@@ -55,6 +55,11 @@ impl Odometry {
         self.pose
     }
 
+    /// The wheel base the arcs are integrated with, m.
+    pub fn wheel_base(&self) -> f64 {
+        self.wheel_base
+    }
+
     /// Takes new cumulative wheel distances (metres, forward positive) and returns the new pose.
     ///
     /// Non-finite readings are ignored (the pose stays where it was) and reported as `false`;
