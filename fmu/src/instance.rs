@@ -807,8 +807,12 @@ impl Instance {
         Ok(Status::Ok)
     }
 
-    /// fmi2SerializeFMUstate's bytes.
+    /// fmi2SerializeFMUstate's bytes (and fmi2SerializedFMUstateSize's count of them), of a
+    /// state of this model: another model's is refused, as fmi2SetFMUstate refuses it.
     pub fn serialize(&mut self, state: &FmuState) -> Result<Vec<u8>, Failure> {
+        if state.guid != self.spec.guid {
+            return fail("the state belongs to another model".to_string());
+        }
         state.to_bytes().or_else(fail)
     }
 
@@ -1230,6 +1234,14 @@ mod tests {
         // The instance goes on from its own state: its outputs finite.
         assert_eq!(inst.restore(&good), Ok(Status::Ok));
         assert_eq!(inst.do_step(0.02, 0.02), Ok(Status::Ok));
+        // Another model's instance neither sets nor serializes it (the size was given).
+        let (mut other, _) = nav();
+        for e in [
+            other.restore(&good).unwrap_err(),
+            other.serialize(&good).unwrap_err(),
+        ] {
+            assert!(e.message.contains("another model"), "{}", e.message);
+        }
     }
 
     /// A plant in Initialization Mode, through the calls as the FFI makes them, and its log.
