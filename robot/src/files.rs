@@ -46,25 +46,25 @@ impl FileId {
     }
 }
 
-/// The files this command has read (an input) or will write (an output), with what they are
-/// ("configuration file", "the log"), so that an output naming an input, or another output,
-/// is refused before the work: `robot sim --log cfg.toml --config cfg.toml` replaced the
-/// configuration with the log.
-static FILES_SEEN: std::sync::Mutex<Vec<(FileId, String, bool)>> =
-    std::sync::Mutex::new(Vec::new());
+/// The files this process has read, with what they are ("configuration file"), so that an
+/// output naming one is refused before the work: `robot sim --log cfg.toml --config cfg.toml`
+/// replaced the configuration with the log.
+static INPUTS_READ: std::sync::Mutex<Vec<(FileId, String)>> = std::sync::Mutex::new(Vec::new());
 
-fn note_file(id: FileId, what: &str, output: bool) {
-    if let Ok(mut seen) = FILES_SEEN.lock() {
-        seen.push((id, what.to_string(), output));
+fn note_input(id: FileId, what: &str) {
+    if let Ok(mut seen) = INPUTS_READ.lock() {
+        if !seen.iter().any(|(i, _)| *i == id) {
+            seen.push((id, what.to_string()));
+        }
     }
 }
 
-/// What this command already reads or writes at `id`, and whether that is an output.
-fn file_seen(id: &FileId) -> Option<(String, bool)> {
-    let seen = FILES_SEEN.lock().ok()?;
+/// What this process read at `id`, if it read the file.
+fn input_at(id: &FileId) -> Option<String> {
+    let seen = INPUTS_READ.lock().ok()?;
     seen.iter()
-        .find(|(i, _, _)| i == id)
-        .map(|(_, what, output)| (what.clone(), *output))
+        .find(|(i, _)| i == id)
+        .map(|(_, what)| what.clone())
 }
 
 /// The bytes of the regular file at `path`, of at most `max` bytes; `what` names it in the
@@ -76,7 +76,7 @@ pub fn read_file(path: &Path, what: &str, max: u64) -> Result<Vec<u8>> {
         bail!("cannot read {what} {shown}: not a regular file");
     }
     if let Some(id) = FileId::of(path) {
-        note_file(id, what, false);
+        note_input(id, what);
     }
     if meta.len() > max {
         bail!(
@@ -121,6 +121,8 @@ pub struct OutputFile {
     how: Placing,
     /// What the file is, for errors: "the map", "the results".
     what: String,
+    /// Which file it is, when it is one to replace (not a device or a pipe).
+    id: Option<FileId>,
 }
 
 enum Placing {
@@ -136,17 +138,14 @@ impl OutputFile {
     /// and a new file made and taken away again beside it; `what` names it in errors ("the
     /// map").
     ///
-    /// A file this command reads, or writes as another output, is refused by name: the output
-    /// would replace it.
+    /// A file this process has read ([`read_file`]) is refused by name: the output would
+    /// replace it. Two outputs of one command are told apart by [`OutputFile::same_file`].
     pub fn open(path: &Path, what: &str) -> Result<OutputFile> {
         let shown = path.display();
         let cannot = || format!("cannot write {what} to {shown}");
         let id = FileId::of(path);
-        if let Some((other, output)) = id.as_ref().and_then(file_seen) {
-            if output {
-                bail!("{}: {other} is written there too", cannot());
-            }
-            bail!("{}: it is the {other} this command reads", cannot());
+        if let Some(input) = id.as_ref().and_then(input_at) {
+            bail!("{}: it is the {input} this command reads", cannot());
         }
         let how = match std::fs::metadata(path) {
             Ok(m) if m.is_dir() => bail!("cannot write {what} to {shown}: a directory is there"),
@@ -183,19 +182,24 @@ impl OutputFile {
             Err(e) => return Err(e).with_context(cannot),
         };
         // Devices and pipes (`/dev/stdout` for two outputs) are no file to replace.
-        if let (Some(id), Placing::Replaced { .. }) = (id, &how) {
-            note_file(id, what, true);
-        }
+        let id = id.filter(|_| matches!(how, Placing::Replaced { .. }));
         Ok(OutputFile {
             path: path.to_path_buf(),
             how,
             what: what.to_string(),
+            id,
         })
     }
 
     /// The file's path, as given.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Whether `other` names the same file, by another path or the same: one would replace the
+    /// other's contents. Devices and pipes are not files to replace.
+    pub fn same_file(&self, other: &OutputFile) -> bool {
+        self.id.is_some() && self.id == other.id
     }
 
     /// Replaces what the file holds with `bytes`: written to a new file beside it, flushed to

@@ -204,6 +204,12 @@ impl MapOutput {
     pub fn pgm_path(&self) -> &Path {
         self.pgm.path()
     }
+
+    /// Whether `other` is one of the map's two files, by any path: a second output there would
+    /// replace the map, or the map it.
+    pub fn holds(&self, other: &OutputFile) -> bool {
+        self.yaml.same_file(other) || self.pgm.same_file(other)
+    }
 }
 
 impl robot::runtime::MapSink for MapOutput {

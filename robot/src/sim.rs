@@ -166,6 +166,14 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|p| robot::files::OutputFile::open(p, "the log"))
         .transpose()?;
+    if let (Some(log), Some(map)) = (&log_out, &map_out) {
+        if map.holds(log) {
+            bail!(
+                "cannot write the log to {}: the map is written there too",
+                log.path().display()
+            );
+        }
+    }
     if let Some(ground) = &args.ground {
         return crate::mav::sim_ground(crate::mav::SimGround {
             world: &world,
