@@ -1406,11 +1406,19 @@ impl Vehicle {
 
     // ----- ground -----
 
-    /// Takes a message from the ground link.
+    /// Takes a message from the ground link. A message addressed to another system, or to
+    /// another component of this one (the board's, say), is not the robot's: MAVLink routing
+    /// has a component take what targets it or all (0). SET_MODE and MANUAL_CONTROL name a
+    /// system only.
     pub fn handle_ground(&mut self, now: f64, sys: u8, comp: u8, msg: &MavMessage) {
         self.stats.ground_messages += 1;
         if let Some(t) = msg.target_system_id() {
             if t != 0 && t != SYSTEM_ID {
+                return;
+            }
+        }
+        if let Some(t) = msg.target_component_id() {
+            if t != 0 && t != ROBOT_COMPONENT {
                 return;
             }
         }
@@ -1640,7 +1648,8 @@ impl Vehicle {
         let mut p = [0u8; 33];
         let n = payload.len().min(33);
         p[..n].copy_from_slice(&payload[..n]);
-        if p[30] != 0 && p[30] != SYSTEM_ID {
+        // Target system and component; a MAVLink 2 payload cut short of them means 0 (all).
+        if (p[30] != 0 && p[30] != SYSTEM_ID) || (p[31] != 0 && p[31] != ROBOT_COMPONENT) {
             return;
         }
         // COMMAND_ACK: command u16, result u8, then the extension fields target system and

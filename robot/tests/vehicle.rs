@@ -757,6 +757,91 @@ fn commands_in_their_integer_form_are_answered_and_a_message_id_must_be_a_whole_
     );
 }
 
+#[test]
+fn messages_for_another_component_of_the_system_are_left_to_it() {
+    // The board is component 158 of the robot's system: what a station addresses to it is
+    // not the robot's, though the system is.
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let to = |mut m: MavMessage, comp: u8| {
+        use mavlink::Message;
+        *m.target_component_id_mut().expect("a targeted message") = comp;
+        m
+    };
+    let arm = command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
+    let guided = command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 15.0);
+    let int_guided = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        param1: 1.0,
+        param2: 15.0,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let n0 = lb.ground_rx.len();
+    let answers = |lb: &Loopback| {
+        use mavlink::Message;
+        lb.ground_rx[n0..]
+            .iter()
+            .map(|(_, m)| m.message_name())
+            .filter(|n| {
+                matches!(
+                    *n,
+                    "COMMAND_ACK" | "MISSION_REQUEST_INT" | "MISSION_ACK" | "PARAM_VALUE"
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    for comp in [158, 190, 2] {
+        lb.send_ground(&to(arm.clone(), comp));
+        lb.send_ground(&to(guided.clone(), comp));
+        lb.send_ground(&to(int_guided.clone(), comp));
+        lb.send_ground(&to(
+            mission_count(2, MavMissionType::MAV_MISSION_TYPE_MISSION),
+            comp,
+        ));
+        lb.send_ground(&to(param_request_list(), comp));
+        lb.send_ground(&to(param_request_read(0, ""), comp));
+        lb.send_ground(&to(param_set("GCS_TIMEOUT", 9.0), comp));
+    }
+    // A command id outside the dialect, for the board: no UNSUPPORTED from the robot either.
+    let raw: Vec<u8> = [0; 28]
+        .iter()
+        .chain(&[0x39, 0xa4, 1, 158])
+        .copied()
+        .collect();
+    lb.vehicle
+        .handle_ground_undecoded(lb.now, 255, 190, 76, &raw);
+    assert!(lb.vehicle.poll_transmit().is_none());
+    assert_eq!(answers(&lb), Vec::<&str>::new());
+    assert!(!lb.vehicle.armed());
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert!(lb.vehicle.mission().is_empty());
+    // In GUIDED (set by a station addressing the robot), a target for the board moves nothing.
+    lb.send_ground(&guided);
+    lb.send_ground(&to(position_target(w.goal.0, w.goal.1), 158));
+    assert_eq!(lb.vehicle.goal(), None);
+    // Addressed to the robot (1) or to every component (0), the same messages are taken.
+    lb.send_ground(&to(arm.clone(), 0));
+    assert!(lb.vehicle.armed());
+    lb.send_ground(&to(position_target(w.goal.0, w.goal.1), 0));
+    assert!(lb.vehicle.goal().is_some());
+    lb.send_ground(&to(param_request_read(0, ""), 0));
+    lb.send_ground(&to(param_set("GCS_TIMEOUT", 9.0), 1));
+    let raw: Vec<u8> = [0; 28].iter().chain(&[0x39, 0xa4, 1, 0]).copied().collect();
+    lb.vehicle
+        .handle_ground_undecoded(lb.now, 255, 190, 76, &raw);
+    assert!(
+        lb.vehicle.poll_transmit().is_some(),
+        "an UNSUPPORTED for all"
+    );
+    assert_eq!(
+        answers(&lb),
+        ["COMMAND_ACK", "COMMAND_ACK", "PARAM_VALUE", "PARAM_VALUE"]
+    );
+}
+
 /// How many messages named `name` the ground received in [t0, t1).
 #[test]
 fn sys_status_reports_the_sonars_and_motors_and_no_other_system() {
