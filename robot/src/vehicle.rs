@@ -264,6 +264,10 @@ pub struct Vehicle {
     /// the end of the list).
     mission_last: Option<usize>,
     upload: Option<Upload>,
+    /// The uploader and last item's seq of the upload completed last, until another mission
+    /// transaction starts: a station that lost the MISSION_ACK sends that item again, and hears
+    /// the ACK again.
+    uploaded: Option<((u8, u8), u16)>,
     announced: bool,
     last_ground_hb: Option<f64>,
     ground_clock_start: f64,
@@ -382,6 +386,7 @@ impl Vehicle {
             mission_seq: 0,
             mission_last: None,
             upload: None,
+            uploaded: None,
             announced: false,
             last_ground_hb: None,
             ground_clock_start: now,
@@ -1540,6 +1545,7 @@ impl Vehicle {
                 self.mission_item(now, (sys, comp), i.seq, i.command, params, xy, sent);
             }
             MavMessage::MISSION_REQUEST_LIST(_) => {
+                self.uploaded = None;
                 let n = self.mission.len() as u16;
                 self.send_count((sys, comp), n, MavMissionType::MAV_MISSION_TYPE_MISSION);
             }
@@ -1547,6 +1553,7 @@ impl Vehicle {
             MavMessage::MISSION_REQUEST(r) => self.send_item(sys, comp, r.seq, false),
             MavMessage::MISSION_CLEAR_ALL(c) => {
                 // The mission, or all types (which holds no other).
+                self.uploaded = None;
                 self.clear_mission();
                 let to = (sys, comp);
                 self.mission_ack_of(to, MavMissionResult::MAV_MISSION_ACCEPTED, c.mission_type);
@@ -2206,6 +2213,7 @@ impl Vehicle {
     }
 
     fn mission_count(&mut self, now: f64, sys: u8, comp: u8, count: u16) {
+        self.uploaded = None;
         if count == 0 {
             self.upload = None;
             self.clear_mission();
@@ -2266,6 +2274,11 @@ impl Vehicle {
         sent: Option<AsSent>,
     ) {
         let Some(u) = &mut self.upload else {
+            // The last item of the upload just completed, again: its MISSION_ACK was lost on
+            // the way, so it goes again (the mission stays as it is).
+            if self.uploaded == Some((from, seq)) {
+                self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
+            }
             return;
         };
         if u.from != from {
@@ -2359,6 +2372,7 @@ impl Vehicle {
             self.mission_seq = 0;
             self.mission_last = None;
             self.announced = false;
+            self.uploaded = Some((from, expected));
             self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
             self.say(
                 MavSeverity::MAV_SEVERITY_INFO,

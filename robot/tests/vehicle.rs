@@ -1884,6 +1884,64 @@ fn a_waypoint_that_is_not_a_position_is_refused_naming_its_parameter() {
 }
 
 #[test]
+fn the_last_item_sent_again_after_an_upload_gets_its_ack_again() {
+    // The station did not hear the MISSION_ACK ACCEPTED and sends the last item again: it
+    // hears the ACK again, and the mission stays as it was.
+    let (mut lb, w) = setup("paper", Config::default());
+    lb.run_until(0.2, |_| false);
+    lb.send_ground(&heartbeat());
+    let s = w.start;
+    let pts = [
+        (s.x + 1.0, s.y),
+        (s.x + 1.0, s.y + 1.0),
+        (s.x + 2.0, s.y + 1.0),
+    ];
+    upload(&mut lb, &pts);
+    let mission = lb.vehicle.mission().to_vec();
+    assert_eq!(mission.len(), 3);
+    let answers = |lb: &Loopback| {
+        lb.ground_rx
+            .iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::MISSION_ACK(a) => {
+                    assert_eq!((a.target_system, a.target_component), (255, 190));
+                    Some(format!("ack {:?}", a.mavtype))
+                }
+                MavMessage::MISSION_REQUEST_INT(r) => Some(format!("request {}", r.seq)),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    let accepted = "ack MAV_MISSION_ACCEPTED".to_string();
+    let before = answers(&lb);
+    assert_eq!(before.last(), Some(&accepted));
+    lb.run_until(lb.now + 1.0, |_| false);
+    lb.send_ground(&at(2, pts[2]));
+    // Again, a while later, and with the item changed on the way: the ACK, and the mission
+    // as it was uploaded.
+    lb.run_until(lb.now + 5.0, |_| false);
+    lb.send_ground(&at(2, (s.x + 3.0, s.y)));
+    let mut expected = before.clone();
+    expected.extend([accepted.clone(), accepted.clone()]);
+    assert_eq!(answers(&lb), expected);
+    assert_eq!(lb.vehicle.mission(), &mission[..]);
+    // An item other than the last gets no answer.
+    lb.send_ground(&at(1, pts[1]));
+    assert_eq!(answers(&lb), expected);
+    // Once another mission transaction has begun (a download here), the upload is over.
+    lb.send_ground(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        },
+    ));
+    lb.send_ground(&at(2, pts[2]));
+    assert_eq!(answers(&lb), expected);
+    assert_eq!(lb.vehicle.mission(), &mission[..]);
+}
+
+#[test]
 fn mission_upload_retries_then_gives_up() {
     let (mut lb, _) = setup("paper", Config::default());
     lb.run_until(0.2, |_| false);
