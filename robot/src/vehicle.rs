@@ -1308,8 +1308,16 @@ impl Vehicle {
     /// mode a ground-loss hold would take up again, even when the mode is the one the robot is
     /// in: HOLD set while paused, or while the failsafe holds, means stay. GUIDED entered from
     /// another mode starts stopped, as ArduPilot Rover's does: the robot holds until a target
-    /// comes, never driving off to the goal it had before.
-    fn station_mode(&mut self, now: f64, mode: Mode) {
+    /// comes, never driving off to the goal it had before. AUTO without a mission is refused,
+    /// as ArduPilot refuses it, with a STATUSTEXT, and the robot stays as it was: false.
+    fn station_mode(&mut self, now: f64, mode: Mode) -> bool {
+        if mode == Mode::Auto && self.mission.is_empty() {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "AUTO refused: no mission (upload one first)",
+            );
+            return false;
+        }
         self.paused = None;
         self.resume_mode = None;
         if mode == Mode::Guided && self.mode != Mode::Guided {
@@ -1321,6 +1329,7 @@ impl Vehicle {
             self.set_mode(mode);
             self.restart_ground_clock(now);
         }
+        true
     }
 
     /// DO_PAUSE_CONTINUE: 0 pauses GUIDED, AUTO or RTL (the robot holds, the goal, the
@@ -1488,6 +1497,7 @@ impl Vehicle {
             }
             MavMessage::SET_MODE(m) => {
                 if let Some(mode) = Mode::from_custom(m.custom_mode) {
+                    // SET_MODE has no answer: a refusal is said in a STATUSTEXT.
                     self.station_mode(now, mode);
                 }
             }
@@ -1726,8 +1736,11 @@ impl Vehicle {
                 let custom = (c.param1 as u32) & 1 != 0;
                 match Mode::from_custom(c.param2 as u32) {
                     Some(m) if custom && c.param2.fract() == 0.0 => {
-                        self.station_mode(now, m);
-                        MAV_RESULT_ACCEPTED
+                        if self.station_mode(now, m) {
+                            MAV_RESULT_ACCEPTED
+                        } else {
+                            MAV_RESULT_DENIED
+                        }
                     }
                     _ => MAV_RESULT_DENIED,
                 }
@@ -2198,10 +2211,17 @@ impl Vehicle {
         self.send_mission_current();
     }
 
-    /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD.
+    /// Drops the mission (a clear, or an upload of none); AUTO gives way to HOLD, and an AUTO
+    /// paused or held by the ground-loss failsafe is not taken up again (it would run none).
     fn clear_mission(&mut self) {
         if self.mode == Mode::Auto {
             self.set_mode(Mode::Hold);
+        }
+        if self.paused == Some(Mode::Auto) {
+            self.paused = None;
+        }
+        if self.resume_mode == Some(Mode::Auto) {
+            self.resume_mode = None;
         }
         // After leaving AUTO, which would have marked the mission paused.
         self.mission.clear();

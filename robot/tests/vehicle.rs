@@ -1203,6 +1203,62 @@ fn a_mission_of_three_waypoints_reaches_each() {
 }
 
 #[test]
+#[allow(deprecated)] // SET_MODE: stations still send it.
+fn auto_without_a_mission_is_refused_and_the_mode_stays() {
+    let (mut lb, w) = setup("paper", Config::default());
+    guided_to(&mut lb, w.goal);
+    let goal = lb.vehicle.goal();
+    assert!(goal.is_some());
+    let refusals = |lb: &Loopback| {
+        texts(lb)
+            .iter()
+            .filter(|t| *t == "AUTO refused: no mission (upload one first)")
+            .count()
+    };
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_DENIED))
+    );
+    assert_eq!(refusals(&lb), 1);
+    // SET_MODE has no answer but the text.
+    lb.send_ground(&MavMessage::SET_MODE(SET_MODE_DATA {
+        custom_mode: 10,
+        target_system: 1,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    }));
+    assert_eq!(refusals(&lb), 2);
+    assert_eq!(lb.vehicle.mode(), Mode::Guided);
+    assert_eq!(lb.vehicle.goal(), goal);
+    let until = lb.now + 2.0;
+    run_with_heartbeats(&mut lb, until, |_| false);
+    assert!(moving_lately(&lb, 10), "still driving to the goal");
+    // With a mission, AUTO is taken.
+    let s = w.start;
+    upload(&mut lb, &[(s.x + 1.0, s.y)]);
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 10.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED))
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Auto);
+    // A mission cleared while AUTO is paused leaves nothing to go on with.
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 0.0, 0.0));
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    lb.send_ground(&robot::gcs::mission_clear_all());
+    lb.send_ground(&command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0, 0.0));
+    assert_eq!(
+        acks(&lb).last(),
+        Some(&(
+            MavCmd::MAV_CMD_DO_PAUSE_CONTINUE,
+            MavResult::MAV_RESULT_DENIED
+        ))
+    );
+    assert_eq!(lb.vehicle.mode(), Mode::Hold);
+    assert_eq!(refusals(&lb), 2);
+}
+
+#[test]
 fn mission_start_runs_from_its_first_item_to_its_last_and_again_when_complete() {
     // MAV_CMD_MISSION_START: param 1 the first item to run, param 2 the last (0: to the end).
     let start = |lb: &mut Loopback, first: f32, last: f32| {
