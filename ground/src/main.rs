@@ -4,8 +4,8 @@
 //!
 //! Exit status: 0 done (goal reached, mission complete, home reached, command accepted), 2 bad
 //! usage or input, 3 the robot reported a trap, 4 the robot did not answer, 5 the robot
-//! refused, 6 the timeout passed, 7 the robot left the command's mode (GUIDED, AUTO, RTL)
-//! before it was done.
+//! refused, 6 the timeout passed, 7 the robot left the command's mode (GUIDED, AUTO, RTL) or
+//! was disarmed before it was done.
 
 #![allow(deprecated)] // MISSION_REQUEST (float) still comes from older peers.
 
@@ -29,8 +29,8 @@ use std::time::{Duration, Instant, SystemTime};
     version,
     about = "agvnav ground station",
     after_help = "Exit status: 0 done; 2 bad input; 3 the robot is trapped; 4 the robot does not \
-                  answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED, AUTO or RTL, or \
-                  took another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), \
+                  answer; 5 it refuses; 6 timeout; 7 the robot left GUIDED, AUTO or RTL, was \
+                  disarmed, or took another station's goal; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), \
                   129 hung up (SIGHUP): goto, mission and rtl switch the robot to HOLD first; 141 the output closed."
 )]
 struct Cli {
@@ -525,9 +525,9 @@ impl Station {
     }
 }
 
-/// How long [`follow`] waits, once the robot has left the command's mode, for the news that
-/// explains it (a trap, the mission's end, which a MISSION_CURRENT repeats within a second) or
-/// for the mode to come back, before it gives up on the command.
+/// How long [`follow`] waits, once the robot has left the command's mode or been disarmed, for
+/// the news that explains it (a trap, the mission's end, which a MISSION_CURRENT repeats within
+/// a second) or for the mode or the arming to come back, before it gives up on the command.
 const LEFT_MODE_GRACE: Duration = Duration::from_secs(3);
 
 /// How near the goal the robot's reported position must be for `goto` to send the goal again
@@ -548,7 +548,8 @@ const GROUND_LOSS_TEXT: &str = "failsafe: ground link lost, holding";
 /// Shows the robot's progress in `mode` (GUIDED for a goal, AUTO for a mission, RTL for home)
 /// on stderr, once a second, until `done` says the command is over. Fails with 3 on a trap, 6 at the
 /// timeout, and 7 when the robot leaves `mode` for good (another station's command, a mode
-/// switch on the robot).
+/// switch on the robot) or is disarmed for good (another station's disarm: the robot stays in
+/// `mode` but its wheels stop until it is armed again), each after [`LEFT_MODE_GRACE`].
 ///
 /// A goal that another station gives the robot meanwhile ends `goto` with 7 too.
 ///
@@ -581,7 +582,21 @@ async fn follow(
     let mut seen_in_mode = false;
     let mut left: Option<(Instant, u32)> = None;
     let mut paused = false;
+    // Likewise whether a heartbeat showed the robot armed (this command armed it), and since
+    // when its heartbeats say it is disarmed.
+    let mut seen_armed = false;
+    let mut disarmed: Option<Instant> = None;
     loop {
+        if disarmed.is_some_and(|since| since.elapsed() >= LEFT_MODE_GRACE) {
+            return fail(
+                7,
+                format!(
+                    "the robot was disarmed in {} before it was done (another station's \
+                     command): its wheels stay stopped until it is armed again",
+                    mode.name()
+                ),
+            );
+        }
         if let Some((since, m)) = left {
             if since.elapsed() >= LEFT_MODE_GRACE {
                 let now_in =
@@ -598,6 +613,7 @@ async fn follow(
         }
         let soon = (Instant::now() + Duration::from_secs(1)).min(deadline);
         let soon = left.map_or(soon, |(since, _)| soon.min(since + LEFT_MODE_GRACE));
+        let soon = disarmed.map_or(soon, |since| soon.min(since + LEFT_MODE_GRACE));
         let Some(m) = st.next(soon).await? else {
             if Instant::now() >= deadline {
                 return fail(6, format!("timeout: {timeout} s passed"));
@@ -619,6 +635,14 @@ async fn follow(
             } else if seen_in_mode && !paused {
                 let since = left.map_or_else(Instant::now, |(t, _)| t);
                 left = Some((since, h.custom_mode));
+            }
+            if h.base_mode
+                .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+            {
+                seen_armed = true;
+                disarmed = None;
+            } else if seen_armed {
+                disarmed.get_or_insert_with(Instant::now);
             }
         }
         if let MavMessage::MISSION_CURRENT(c) = &m {

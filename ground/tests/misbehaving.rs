@@ -19,6 +19,8 @@ struct Fake {
     peer: Option<SocketAddr>,
     /// Custom mode its heartbeat reports.
     mode: u32,
+    /// Whether its heartbeat reports it armed.
+    armed: bool,
     /// Sends nothing while set (a robot out of radio range).
     mute: bool,
 }
@@ -35,6 +37,7 @@ impl Fake {
             encs: Vec::new(),
             peer: None,
             mode: 4,
+            armed: false,
             mute: false,
         };
         (fake, port)
@@ -68,11 +71,15 @@ impl Fake {
     }
 
     fn heartbeat(&mut self) -> MavMessage {
+        let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: self.mode,
             mavtype: MavType::MAV_TYPE_GROUND_ROVER,
             autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
-            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            base_mode,
             system_status: MavState::MAV_STATE_ACTIVE,
             mavlink_version: 3,
         })
@@ -948,10 +955,14 @@ fn say(f: &mut Fake, s: &str) {
     }
 }
 
-/// Accepts command `c`, switching to the mode a DO_SET_MODE names.
+/// Accepts command `c`, switching to the mode a DO_SET_MODE names and arming or disarming as
+/// a COMPONENT_ARM_DISARM says.
 fn obey(f: &mut Fake, c: &COMMAND_LONG_DATA) {
     if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
         f.mode = c.param2 as u32;
+    }
+    if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM {
+        f.armed = c.param1 == 1.0;
     }
     f.send(&ack(c.command, MavResult::MAV_RESULT_ACCEPTED));
 }
@@ -1000,6 +1011,52 @@ fn a_robot_switched_out_of_guided_ends_goto_with_7() {
     );
     assert_eq!(code, Some(7), "{err}");
     assert!(err.contains("the robot left GUIDED for HOLD"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
+#[test]
+fn a_robot_disarmed_by_another_station_ends_goto_and_mission_with_7() {
+    // Another station's disarm: the robot stays in its mode, its wheels stopped, and says
+    // nothing more; its heartbeats show it disarmed.
+    let disarm = |f: &mut Fake| {
+        f.armed = false;
+        let hb = f.heartbeat();
+        f.send(&hb);
+    };
+    let started = Instant::now();
+    let (code, _, err) = against(
+        &["goto", "1", "2", "--timeout", "30"],
+        true,
+        guided(move |f, n| {
+            if n == 2 {
+                disarm(f);
+            }
+        }),
+    );
+    assert_eq!(code, Some(7), "{err}");
+    assert!(
+        err.contains("the robot was disarmed in GUIDED before it was done"),
+        "{err}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+    let file = mission_file("disarmed", 3);
+    let started = Instant::now();
+    let (code, _, err) = against(
+        &["mission", file.to_str().unwrap(), "--timeout", "30"],
+        true,
+        auto(3, move |f, k| {
+            if k == 2 {
+                disarm(f);
+            }
+            f.send(&mission_current(1, 3, MissionState::MISSION_STATE_ACTIVE));
+        }),
+    );
+    let _ = std::fs::remove_file(&file);
+    assert_eq!(code, Some(7), "{err}");
+    assert!(
+        err.contains("the robot was disarmed in AUTO before it was done"),
+        "{err}"
+    );
     assert!(started.elapsed() < Duration::from_secs(20), "{err}");
 }
 
