@@ -333,6 +333,10 @@ fn bad_inputs_are_errors_not_panics() {
         "{e}"
     );
     assert_eq!(p, before);
+    // A parked robot told to stay parked sweeps nothing: a day in one step is one check.
+    let mut parked = p.clone();
+    parked.step(0.0, 0.0, 86_400.0).unwrap();
+    assert_eq!(parked.true_pose(), before.true_pose());
     let e = Plant::new(PlantConfig::default(), &world.map, Pose::new(0.1, 0.1, 0.0)).unwrap_err();
     assert!(matches!(e, PlantError::StartCollides { .. }));
     let mut map = world.map.clone();

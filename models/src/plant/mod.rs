@@ -326,9 +326,15 @@ impl Plant {
         let at = |t: f64| integrate(k, pose, speeds, cmd, t);
         let hits = |m: &Motion| disc_collides(&self.map, m.pose.x, m.pose.y, k.robot_radius);
         // Check the path at intervals of at most a quarter radius of travel, so that no obstacle
-        // is jumped over even with long steps; one check for ordinary steps.
-        let top_speed = k
-            .max_wheel_speed
+        // is jumped over even with long steps; one check for ordinary steps. A wheel ramps from
+        // its speed to its command (clamped to the top speed), so neither is exceeded: a parked
+        // robot's long step takes one check (counted at the top speed, a day was refused).
+        let vmax = k.max_wheel_speed;
+        let top_speed = cmd
+            .left
+            .abs()
+            .min(vmax)
+            .max(cmd.right.abs().min(vmax))
             .max(speeds.left.abs())
             .max(speeds.right.abs());
         let n_checks = ((top_speed * dt) / (0.25 * k.robot_radius)).ceil().max(1.0);
@@ -338,7 +344,7 @@ impl Plant {
                 value: dt,
                 // The count is MAX_COLLISION_CHECKS (a test checks they agree).
                 reason: "too long: more than 1000000 collision checks, one every quarter robot \
-                         radius of travel at the top wheel speed; take shorter steps",
+                         radius of travel at the wheels' speed; take shorter steps",
             });
         }
         let n_checks = n_checks as usize;
