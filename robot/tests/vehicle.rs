@@ -2421,6 +2421,15 @@ fn parameters_are_listed_read_and_set_and_a_set_timeout_acts() {
     lb.send_ground(&param_set("WHEEL_BASE", 0.5));
     assert_eq!(value(&lb, "WHEEL_BASE"), Some(0.4));
     assert!(has_text(&lb, "WHEEL_BASE is read-only"));
+    // A control rate below 5 Hz would leave the board's 0.5 s watchdog without commands
+    // between steps: refused, as on the command line and in the file (1 Hz was taken).
+    lb.send_ground(&param_set("CTRL_RATE_HZ", 1.0));
+    assert_eq!(value(&lb, "CTRL_RATE_HZ"), Some(50.0));
+    assert!(
+        has_text(&lb, "CTRL_RATE_HZ: 1 is out of range"),
+        "{:?}",
+        texts(&lb)
+    );
     // A good value is taken and acts: the ground failsafe now holds after 2 s of silence.
     lb.send_ground(&param_set("GCS_TIMEOUT", 2.0));
     assert_eq!(value(&lb, "GCS_TIMEOUT"), Some(2.0));
