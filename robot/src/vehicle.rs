@@ -561,12 +561,16 @@ impl Vehicle {
                 }
                 // cm → m; max_distance + 1 or more = no echo, read as the configured max range.
                 // A reading under min_distance is invalid (ignored and counted by the navigator).
+                // A valid one closer than the configured sonar.min_range, which the navigator
+                // would drop as no reading, is an echo there, as close as the navigator sees:
+                // an object against the robot stops it at once (at 3 cm from a board whose
+                // minimum is 2 cm, the robot drove into it unseen).
                 let r = if d.current_distance as u32 > d.max_distance as u32 {
                     self.cfg.sonar.max_range
                 } else if d.current_distance < d.min_distance {
                     f64::NAN
                 } else {
-                    d.current_distance as f64 / 100.0
+                    (d.current_distance as f64 / 100.0).max(self.cfg.sonar.min_range)
                 };
                 self.ranges[id] = r;
                 self.range_time[id] = now;

@@ -2051,9 +2051,11 @@ fn board_silence_stops_the_wheels_within_half_a_second_and_recovers() {
     assert_eq!(lb.vehicle.stats().board_failsafes, 1);
 }
 
-/// A fault on the board line that drops sonar `id`'s readings, or with `invalid` sends them
-/// below their minimum distance (what a board sends for a failed ping).
-fn sonar_fault(id: u8, invalid: bool) -> robot::loopback::LineFault {
+/// A fault on the board line that drops sonar `id`'s readings (`None`), or sends each as
+/// `Some((current_distance, min_distance))` in cm: below its minimum distance (what a board
+/// sends for a failed ping), or above the board's minimum but closer than the configured
+/// `sonar.min_range` (5 cm), which the navigator cannot take.
+fn sonar_fault(id: u8, reading: Option<(u16, u16)>) -> robot::loopback::LineFault {
     let mut enc = robot::codec::Encoder::new(1, robot::vehicle::BOARD_COMPONENT);
     Box::new(move |_, bytes| {
         let mut dec = Decoder::new();
@@ -2062,8 +2064,9 @@ fn sonar_fault(id: u8, invalid: bool) -> robot::loopback::LineFault {
         while let Some(f) = dec.next_frame() {
             match f.message() {
                 Ok(MavMessage::DISTANCE_SENSOR(mut d)) if d.id == id => {
-                    if invalid {
-                        d.current_distance = 0;
+                    if let Some((current, min)) = reading {
+                        d.current_distance = current;
+                        d.min_distance = min;
                         out.extend(enc.encode(&MavMessage::DISTANCE_SENSOR(d), 0));
                     }
                 }
@@ -2076,7 +2079,8 @@ fn sonar_fault(id: u8, invalid: bool) -> robot::loopback::LineFault {
 
 #[test]
 fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_again() {
-    for invalid in [false, true] {
+    // Silent, or below its minimum distance.
+    for invalid in [None, Some((0, 5))] {
         let (mut lb, _) = driving_in_paper(4.0);
         let lost = lb.now;
         lb.fault = Some(sonar_fault(3, invalid));
@@ -2086,7 +2090,7 @@ fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_a
                 .iter()
                 .filter(|c| c.0 >= lost + 0.5 + 0.05)
                 .all(|c| c.1 == 0.0 && c.2 == 0.0),
-            "invalid {invalid}: the wheels run on with sonar 3 unseen"
+            "{invalid:?}: the wheels run on with sonar 3 unseen"
         );
         assert!(
             has_text(&lb, "failsafe: sonar 3 gives no valid reading"),
@@ -2096,7 +2100,47 @@ fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_a
         lb.fault = None;
         run_with_heartbeats(&mut lb, lost + 2.5, |_| false);
         assert!(has_text(&lb, "board readings back"));
-        assert!(moving_lately(&lb, 10), "invalid {invalid}");
+        assert!(moving_lately(&lb, 10), "{invalid:?}");
+    }
+}
+
+#[test]
+fn an_echo_closer_than_the_navigator_sees_is_an_obstacle_there_and_stops_the_robot_at_once() {
+    // The front sonar reads 3 cm, or 0 cm, from a board whose minimum lets them through: below
+    // the 5 cm the navigator's sonars read from, so it dropped them and the robot drove on into
+    // the echo. They are echoes at 5 cm now: the front stop acts within a few steps, with no
+    // failsafe (the readings are valid), and the obstacle is in the map ahead.
+    // Whether the map holds an obstacle within two cells of the robot's centre.
+    let near = |lb: &Loopback| {
+        let p = lb.vehicle.pose();
+        let s = lb.vehicle.navigator().config().grid.cell_size;
+        let (cx, cy) = ((p.x / s).floor() as i64, (p.y / s).floor() as i64);
+        (-2..=2)
+            .any(|dx| (-2..=2).any(|dy| lb.vehicle.navigator().map().is_obstacle(cx + dx, cy + dy)))
+    };
+    for close in [(3, 2), (0, 0)] {
+        let (mut lb, _) = driving_in_paper(4.0);
+        let t0 = lb.now;
+        assert!(
+            !near(&lb),
+            "{close:?}: an obstacle near the robot before the fault"
+        );
+        lb.fault = Some(sonar_fault(0, Some(close)));
+        run_with_heartbeats(&mut lb, t0 + 1.0, |_| false);
+        let forward: Vec<f32> = lb
+            .commands
+            .iter()
+            .filter(|c| c.0 >= t0 + 0.1)
+            .map(|c| c.1 + c.2)
+            .collect();
+        assert!(!forward.is_empty());
+        assert!(
+            forward.iter().all(|&f| f <= 1e-6),
+            "{close:?}: driving forward into the echo: {forward:?}"
+        );
+        assert!(!has_text(&lb, "gives no valid reading"), "{:?}", texts(&lb));
+        // An obstacle against the robot (it may have turned in place since).
+        assert!(near(&lb), "{close:?}: no obstacle near the robot");
     }
 }
 
