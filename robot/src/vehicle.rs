@@ -707,6 +707,16 @@ impl Vehicle {
                 Some(k) if hb && wheels && any_sonar => {
                     format!("failsafe: sonar {k} gives no valid reading, wheels stopped")
                 }
+                // What stopped, when the rest still comes ("board silent" said for each).
+                _ if !hb && (wheels || any_sonar) => {
+                    "failsafe: board heartbeat lost, wheels stopped".to_string()
+                }
+                _ if hb && any_sonar && !wheels => {
+                    "failsafe: no wheel readings, wheels stopped".to_string()
+                }
+                _ if hb && wheels && !any_sonar => {
+                    "failsafe: no sonar readings, wheels stopped".to_string()
+                }
                 _ => "failsafe: board silent, wheels stopped".to_string(),
             };
             self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &text);

@@ -2077,6 +2077,45 @@ fn sonar_fault(id: u8, reading: Option<(u16, u16)>) -> robot::loopback::LineFaul
     })
 }
 
+/// A fault on the board line that drops its HEARTBEATs, or sends its WHEEL_DISTANCEs with a
+/// count of 1 (no right wheel).
+fn board_fault(heartbeats: bool) -> robot::loopback::LineFault {
+    let mut enc = robot::codec::Encoder::new(1, robot::vehicle::BOARD_COMPONENT);
+    Box::new(move |_, bytes| {
+        let mut dec = Decoder::new();
+        dec.push(&bytes);
+        let mut out = Vec::new();
+        while let Some(f) = dec.next_frame() {
+            match f.message() {
+                Ok(MavMessage::HEARTBEAT(_)) if heartbeats => {}
+                Ok(MavMessage::WHEEL_DISTANCE(mut w)) if !heartbeats => {
+                    w.count = 1;
+                    out.extend(enc.encode(&MavMessage::WHEEL_DISTANCE(w), 0));
+                }
+                _ => out.extend_from_slice(f.bytes()),
+            }
+        }
+        out
+    })
+}
+
+#[test]
+fn a_board_failsafe_says_what_stopped_when_the_rest_still_comes() {
+    // The wheels stop either way; the text said "board silent" while readings still came.
+    for (heartbeats, said, within) in [
+        (true, "failsafe: board heartbeat lost", 2.5),
+        (false, "failsafe: no wheel readings", 1.0),
+    ] {
+        let (mut lb, _) = driving_in_paper(4.0);
+        let t0 = lb.now;
+        lb.fault = Some(board_fault(heartbeats));
+        run_with_heartbeats(&mut lb, t0 + within, |_| false);
+        assert!(has_text(&lb, said), "{said}: {:?}", texts(&lb));
+        assert!(!has_text(&lb, "board silent"), "{said}: {:?}", texts(&lb));
+        assert!(stopped_lately(&lb, 10), "{said}");
+    }
+}
+
 #[test]
 fn a_sonar_silent_or_invalid_for_half_a_second_stops_the_wheels_until_it_reads_again() {
     // Silent, or below its minimum distance.
