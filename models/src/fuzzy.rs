@@ -317,9 +317,7 @@ pub struct FuzzyParams {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FuzzyParamsDoc {
-    #[serde(default)]
     heading: Option<ControllerDoc>,
-    #[serde(default)]
     speed: Option<ControllerDoc>,
 }
 
@@ -328,15 +326,10 @@ struct FuzzyParamsDoc {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ControllerDoc {
-    #[serde(default)]
     resolution: Option<usize>,
-    #[serde(default)]
     phi: Option<VariableConfig>,
-    #[serde(default)]
     prev: Option<VariableConfig>,
-    #[serde(default)]
     output: Option<VariableConfig>,
-    #[serde(default)]
     rules: Option<Vec<RuleRow>>,
 }
 
@@ -355,10 +348,14 @@ impl ControllerDoc {
 
 impl From<FuzzyParamsDoc> for FuzzyParams {
     fn from(doc: FuzzyParamsDoc) -> Self {
-        let d = FuzzyParams::default();
+        let FuzzyParams { heading, speed } = FuzzyParams::default();
+        let over = |given: Option<ControllerDoc>, default| match given {
+            Some(c) => c.over(default),
+            None => default,
+        };
         FuzzyParams {
-            heading: doc.heading.map_or(d.heading.clone(), |c| c.over(d.heading)),
-            speed: doc.speed.map_or(d.speed.clone(), |c| c.over(d.speed)),
+            heading: over(doc.heading, heading),
+            speed: over(doc.speed, speed),
         }
     }
 }
