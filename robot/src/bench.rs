@@ -970,11 +970,7 @@ fn jobs_count(s: &str) -> Result<usize, String> {
 
 /// Runs `robot bench`.
 pub fn run(args: &BenchArgs) -> Result<ExitCode> {
-    let (cfg, rt) = crate::load_all(args.config.as_deref())?;
-    let rt = robot::params::RuntimeParams {
-        control_rate_hz: args.rate.unwrap_or(rt.control_rate_hz),
-        ..rt
-    };
+    let (cfg, rt) = crate::load_all_at_rate(args.config.as_deref(), args.rate)?;
     let planners = parse_planners(&args.planners)?;
     if planners.is_empty() {
         bail!("--planners names no planner");

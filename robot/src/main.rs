@@ -67,6 +67,23 @@ pub fn load_all(path: Option<&Path>) -> Result<(Config, robot::params::RuntimePa
         .with_context(|| format!("in configuration file {}", path.display()))
 }
 
+/// [`load_all`], with the control rate `rate` when one was given (`--rate`) in place of the
+/// file's `[runtime] control_rate_hz`.
+pub fn load_all_at_rate(
+    path: Option<&Path>,
+    rate: Option<f64>,
+) -> Result<(Config, robot::params::RuntimeParams)> {
+    let (cfg, rt) = load_all(path)?;
+    let control_rate_hz = rate.unwrap_or(rt.control_rate_hz);
+    Ok((
+        cfg,
+        robot::params::RuntimeParams {
+            control_rate_hz,
+            ..rt
+        },
+    ))
+}
+
 /// The navigator's configuration from a file, or the defaults (see [`load_all`]).
 pub fn load_config(path: Option<&Path>) -> Result<Config> {
     load_all(path).map(|(cfg, _)| cfg)

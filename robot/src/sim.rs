@@ -103,11 +103,7 @@ pub fn plant_for(cfg: &Config, noise: bool, seed: u64) -> PlantConfig {
 
 /// Runs `robot sim`.
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
-    let (mut cfg, rt) = crate::load_all(args.config.as_deref())?;
-    let rt = robot::params::RuntimeParams {
-        control_rate_hz: args.rate.unwrap_or(rt.control_rate_hz),
-        ..rt
-    };
+    let (mut cfg, rt) = crate::load_all_at_rate(args.config.as_deref(), args.rate)?;
     if let Some(p) = &args.planner {
         cfg.planner = match PlannerKind::from_name(p) {
             Some(planner) => planner,
